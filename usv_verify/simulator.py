@@ -1,0 +1,492 @@
+"""The one place that integrates: B scenarios advance together in vectorized numpy.
+
+* The plant (eq. 2, 17) is integrated with classical RK4 at a fixed step ``dt``.
+* The controller and the shared-control switch are sampled every
+  ``control_every`` steps (period ``h = control_every * dt``) and their output
+  is held (zero-order hold) in between, as on a real vessel; the controller's
+  own states (filter, adaptive estimates) advance by explicit Euler over ``h``.
+* Per scenario a :class:`Status`: ``ok``, ``diverged`` (non-finite state),
+  ``barrier_breached`` (``|z| >= k`` while the autonomy is engaged) or
+  ``precondition_failed`` (``|z| >= k`` at the moment the autonomy engages,
+  Remark 6). A scenario that stops is frozen from then on and its series are
+  NaN after ``t_stop``; the status and ``message`` say why. Nothing crashes.
+* Running summaries (:class:`Summary`) are always kept; full series
+  (:class:`Series`) only when ``keep_series`` is set, so a sweep's memory stays
+  flat in B apart from O(B) summaries.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from . import _validate as v
+from .constraints import Polytope, constraint_groups
+from .controller import FilterInit, tracking_error
+from .disturbance import NO_DISTURBANCE, Disturbance
+from .errors import InvalidParameter
+from .human import DEFAULT_GAIN, Joystick, joystick_force
+from .plant import CYBERSHIP2, VesselParams, derivatives
+from .reference import Reference
+from .shared import BlendLaw, SwitchParams, blend, classify, update_switch
+
+__all__ = [
+    "Mode",
+    "ClockMode",
+    "Status",
+    "SimOptions",
+    "Problem",
+    "Summary",
+    "Series",
+    "SimResult",
+    "simulate",
+    "rk4_step",
+]
+
+
+class Mode(str, enum.Enum):
+    """Who drives: the autonomy alone, the human alone, or the shared law (eq. 46)."""
+
+    AUTO = "auto"
+    HUMAN = "human"
+    SHARED = "shared"
+
+
+class ClockMode(str, enum.Enum):
+    """Envelope clock when the autonomy takes over (see docs/interpretations.md)."""
+
+    RESTART = "restart"  # envelope restarts at the handover (our consistent reading)
+    GLOBAL = "global"  # paper-literal: psi(t) runs from t = 0 regardless of handovers
+
+
+class Status(str, enum.Enum):
+    OK = "ok"
+    DIVERGED = "diverged"
+    BARRIER_BREACHED = "barrier_breached"
+    PRECONDITION_FAILED = "precondition_failed"
+
+
+def _enum(cls, name, value):
+    try:
+        return cls(value)
+    except ValueError as err:
+        raise InvalidParameter(name, value, f"must be one of {[m.value for m in cls]}") from err
+
+
+MAX_STEPS = 20_000_000
+
+
+@dataclass(frozen=True, kw_only=True)
+class SimOptions:
+    """How to simulate.
+
+    ``t_final`` (s) horizon; ``dt`` (s) plant step; ``control_every`` plant
+    steps per controller sample; ``clock`` and ``blend`` select readings;
+    ``keep_series`` keeps full time series, decimated by ``record_every``
+    control samples; ``settle_after`` (s) start of the window of
+    ``max_abs_error_after_settling`` (default: the controller's settling time).
+    """
+
+    t_final: float
+    dt: float = 0.0025
+    control_every: int = 1
+    clock: ClockMode = ClockMode.RESTART
+    blend: BlendLaw = BlendLaw.CONSISTENT
+    keep_series: bool = True
+    record_every: int = 1
+    settle_after: float | None = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "t_final", v.positive("t_final", self.t_final))
+        object.__setattr__(self, "dt", v.positive("dt", self.dt))
+        for key in ("control_every", "record_every"):
+            val = getattr(self, key)
+            if isinstance(val, bool) or not isinstance(val, (int, np.integer)) or val < 1:
+                raise InvalidParameter(key, val, "must be an integer >= 1")
+        steps = self.t_final / self.dt
+        if steps > MAX_STEPS:
+            raise InvalidParameter(
+                "t_final", self.t_final,
+                f"t_final/dt = {steps:.3g} steps exceeds the limit {MAX_STEPS:.0e}; raise dt or shorten the horizon",
+            )
+        object.__setattr__(self, "clock", _enum(ClockMode, "clock", self.clock))
+        object.__setattr__(self, "blend", _enum(BlendLaw, "blend", self.blend))
+        if self.settle_after is not None:
+            object.__setattr__(self, "settle_after", v.nonnegative("settle_after", self.settle_after))
+
+    @property
+    def n_steps(self) -> int:
+        return int(math.ceil(self.t_final / self.dt - 1e-9))
+
+    @property
+    def control_period(self) -> float:
+        return self.control_every * self.dt
+
+
+@dataclass(frozen=True, kw_only=True)
+class Problem:
+    """A batch of B scenarios that share plant, controller, set and switch.
+
+    Per-scenario data (batched): ``reference`` (B), ``joystick`` (B), initial
+    state ``eta0``, ``V0`` (B, 3) in (m, m, rad) and (m/s, m/s, rad/s).
+    """
+
+    controller: Any
+    polytope: Polytope
+    switch: SwitchParams
+    reference: Reference
+    joystick: Joystick
+    eta0: np.ndarray
+    V0: np.ndarray
+    plant: VesselParams = CYBERSHIP2
+    joystick_gain: np.ndarray = field(default_factory=lambda: DEFAULT_GAIN.copy())
+    disturbance: Disturbance = NO_DISTURBANCE
+    names: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        eta0 = v.finite_array("eta0", np.atleast_2d(self.eta0))
+        V0 = v.finite_array("V0", np.atleast_2d(self.V0))
+        if eta0.ndim != 2 or eta0.shape[1] != 3:
+            raise InvalidParameter("eta0", eta0.shape, "must have shape (3,) or (B, 3)")
+        B = eta0.shape[0]
+        if V0.shape != (B, 3):
+            raise InvalidParameter("V0", V0.shape, f"must have shape ({B}, 3) like eta0")
+        for name, n in (("reference", self.reference.batch), ("joystick", self.joystick.batch)):
+            if n not in (1, B):
+                raise InvalidParameter(name, f"batch {n}", f"must have batch 1 or {B} (the batch of eta0)")
+        object.__setattr__(self, "eta0", eta0)
+        object.__setattr__(self, "V0", V0)
+        object.__setattr__(self, "joystick_gain", v.finite_array("joystick_gain", self.joystick_gain, (3,)))
+        names = tuple(self.names) or tuple(f"scenario-{i}" for i in range(B))
+        if len(names) != B:
+            raise InvalidParameter("names", names, f"must name each of the {B} scenarios")
+        object.__setattr__(self, "names", names)
+
+    @property
+    def batch(self) -> int:
+        return self.eta0.shape[0]
+
+
+@dataclass(frozen=True)
+class Summary:
+    """Running per-scenario summaries, each array of length B (units of the quantity).
+
+    ``min_margin`` signed margin to P_a (m or rad, positive inside) minimum
+    over all plant steps; ``max_abs_error_after_settling`` max over DOF and
+    control samples with ``t >= settle_after`` of ``|e_eta|``; ``funnel_violations``
+    control samples with some ``|e_i| >= psi_i`` while the autonomy is engaged;
+    ``handovers`` changes of ``k``; ``peak_tau``/``peak_u_s`` (B, 3) max
+    ``|tau|``/``|u_s|`` per DOF (tau only while engaged); ``autonomy_time``
+    seconds with ``k = 0``; ``first_exit_time`` first plant time outside P_a
+    (NaN if never); ``max_abs_z_eta``/``max_abs_z_V`` while engaged.
+    """
+
+    min_margin: np.ndarray
+    t_min_margin: np.ndarray
+    max_abs_error_after_settling: np.ndarray
+    funnel_violations: np.ndarray
+    handovers: np.ndarray
+    peak_tau: np.ndarray
+    peak_u_s: np.ndarray
+    autonomy_time: np.ndarray
+    first_exit_time: np.ndarray
+    max_abs_z_eta: np.ndarray
+    max_abs_z_V: np.ndarray
+    final_eta: np.ndarray
+    final_V: np.ndarray
+
+
+@dataclass(frozen=True)
+class Series:
+    """Time series at the recorded control samples: ``t`` (N,), others (N, B, ...)."""
+
+    t: np.ndarray
+    eta: np.ndarray
+    V: np.ndarray
+    eta_d: np.ndarray
+    tau: np.ndarray
+    u_h: np.ndarray
+    u_s: np.ndarray
+    k: np.ndarray
+    psi_eta: np.ndarray
+    psi_V: np.ndarray
+    e_eta: np.ndarray
+    e_V: np.ndarray
+    z_eta: np.ndarray
+    z_V: np.ndarray
+    margin: np.ndarray
+    engaged: np.ndarray
+
+
+@dataclass(frozen=True)
+class SimResult:
+    """Everything a simulation produced. Analyses and reports only read it."""
+
+    names: tuple[str, ...]
+    mode: Mode
+    options: SimOptions
+    status: tuple[Status, ...]
+    t_stop: np.ndarray
+    messages: tuple[str, ...]
+    settling_time: float
+    summary: Summary
+    series: Series | None
+
+    def scenario_summary(self, i: int) -> dict[str, Any]:
+        """The JSON summary of scenario ``i`` (keys documented in the README)."""
+        s = self.summary
+
+        def f(x):
+            x = float(x)
+            return x if math.isfinite(x) else None
+
+        return {
+            "scenario": self.names[i],
+            "mode": self.mode.value,
+            "status": self.status[i].value,
+            "message": self.messages[i],
+            "t_final": self.options.t_final,
+            "t_stop": f(self.t_stop[i]),
+            "dt": self.options.dt,
+            "control_period": self.options.control_period,
+            "clock": self.options.clock.value,
+            "blend": self.options.blend.value,
+            "settling_time": f(self.settling_time),
+            "max_abs_error_after_settling": f(s.max_abs_error_after_settling[i]),
+            "funnel_violations": int(s.funnel_violations[i]),
+            "min_constraint_margin": f(s.min_margin[i]),
+            "t_min_constraint_margin": f(s.t_min_margin[i]),
+            "first_exit_time": f(s.first_exit_time[i]),
+            "handovers": int(s.handovers[i]),
+            "autonomy_time": f(s.autonomy_time[i]),
+            "peak_tau": [f(x) for x in s.peak_tau[i]],
+            "peak_u_s": [f(x) for x in s.peak_u_s[i]],
+            "max_abs_z_eta": f(s.max_abs_z_eta[i]),
+            "max_abs_z_V": f(s.max_abs_z_V[i]),
+        }
+
+
+def rk4_step(eta, V, u, dt, t, plant: VesselParams, disturbance: Disturbance):
+    """One classical RK4 step of eq. 2 with the input ``u`` held over the step."""
+    if disturbance.is_zero:
+        d0 = dh = d1 = None
+    else:
+        d0, dh, d1 = (disturbance.evaluate(t + c * dt) for c in (0.0, 0.5, 1.0))
+    k1e, k1v = derivatives(eta, V, u, plant, d0)
+    k2e, k2v = derivatives(eta + 0.5 * dt * k1e, V + 0.5 * dt * k1v, u, plant, dh)
+    k3e, k3v = derivatives(eta + 0.5 * dt * k2e, V + 0.5 * dt * k2v, u, plant, dh)
+    k4e, k4v = derivatives(eta + dt * k3e, V + dt * k3v, u, plant, d1)
+    c = dt / 6.0
+    return eta + c * (k1e + 2.0 * (k2e + k3e) + k4e), V + c * (k1v + 2.0 * (k2v + k3v) + k4v)
+
+
+def _describe_failure(out, controller, rows) -> list[str]:
+    """One-line reasons for the rows whose controller output is invalid."""
+    g = getattr(controller, "gains", None)
+    msgs = []
+    for i in np.flatnonzero(rows):
+        if g is None:
+            msgs.append("non-finite control output")
+            continue
+        ze, zv = np.abs(out.z_eta[i]), np.abs(out.z_V[i])
+        if not np.all(np.isfinite(ze)) or np.any(ze >= g.k_eta):
+            j = int(np.nanargmax(np.where(np.isfinite(ze), ze, np.inf)))
+            msgs.append(
+                f"|z_eta[{'x y phi'.split()[j]}]| = {ze[j]:.4g} >= k_eta = {g.k_eta:g} "
+                f"(|e| = {abs(out.e_eta[i, j]):.4g}, psi = {out.psi_eta[i, j]:.4g})"
+            )
+        elif not np.all(np.isfinite(zv)) or np.any(zv >= g.k_V):
+            j = int(np.nanargmax(np.where(np.isfinite(zv), zv, np.inf)))
+            msgs.append(
+                f"|z_V[{'u v r'.split()[j]}]| = {zv[j]:.4g} >= k_V = {g.k_V:g} "
+                f"(|e_V| = {abs(out.e_V[i, j]):.4g}, psi_V = {out.psi_V[i, j]:.4g})"
+            )
+        else:
+            msgs.append("non-finite control output")
+    return msgs
+
+
+def simulate(problem: Problem, mode: Mode | str, options: SimOptions) -> SimResult:
+    """Simulate every scenario of ``problem`` in ``mode``; see the module docstring."""
+    mode = _enum(Mode, "mode", mode)
+    ctrl = problem.controller
+    B = problem.batch
+    dt, h = options.dt, options.control_period
+    n_steps = options.n_steps
+    settle_after = ctrl.settling_time if options.settle_after is None else options.settle_after
+    groups = constraint_groups(problem.polytope)
+
+    eta, V = problem.eta0.copy(), problem.V0.copy()
+    cstate = ctrl.initial_state(B)
+    alive = np.ones(B, dtype=bool)
+    status = np.array([Status.OK] * B, dtype=object)
+    messages = [""] * B
+    t_stop = np.full(B, np.nan)
+    engaged = np.zeros(B, dtype=bool)
+    k_groups = np.ones((B, groups.n_groups))
+    k_agg = np.ones(B)
+
+    # summaries
+    margin0 = problem.polytope.signed_margin(eta)
+    min_margin, t_min_margin = margin0.copy(), np.zeros(B)
+    first_exit = np.where(margin0 < 0, 0.0, np.nan)
+    max_err = np.full(B, np.nan)
+    funnel_viol = np.zeros(B, dtype=np.int64)
+    handovers = np.zeros(B, dtype=np.int64)
+    peak_tau = np.zeros((B, 3))
+    peak_u = np.zeros((B, 3))
+    autonomy_time = np.zeros(B)
+    max_z_eta = np.zeros(B)
+    max_z_V = np.zeros(B)
+
+    n_samples = n_steps // options.control_every + 1
+    rec = [] if options.keep_series else None
+    sample_idx = 0
+    nan3 = np.full((B, 3), np.nan)
+
+    def stop(rows, new_status, t, reasons):
+        for i, msg in zip(np.flatnonzero(rows), reasons):
+            status[i] = new_status
+            messages[i] = f"{new_status.value} at t = {t:.4f} s: {msg}"
+            t_stop[i] = t
+        alive[rows] = False
+
+    u_s = np.zeros((B, 3))
+    for n in range(n_steps + 1):
+        t = n * dt
+        if n % options.control_every == 0:
+            eta_d, eta_d_dot = problem.reference.evaluate(t)
+            eta_d = np.broadcast_to(eta_d, (B, 3))
+            eta_d_dot = np.broadcast_to(eta_d_dot, (B, 3))
+            u_h = np.broadcast_to(joystick_force(problem.joystick.evaluate(t), problem.joystick_gain), (B, 3))
+            just_engaged = np.zeros(B, dtype=bool)
+            if mode is Mode.SHARED:
+                cls = classify(groups.x(eta), groups.x_dot(eta[:, 2], V), problem.switch)
+                k_new = np.where(alive[:, None], update_switch(k_groups, cls), k_groups)
+                k_new_agg = k_new.min(axis=1)
+                handovers += (k_new_agg != k_agg) & alive
+                just_engaged = (k_new_agg == 0.0) & ~engaged & alive
+                engaged = (k_new_agg == 0.0) & alive
+                k_groups, k_agg = k_new, k_new_agg
+            elif mode is Mode.AUTO:
+                just_engaged = alive & ~engaged if n == 0 else np.zeros(B, dtype=bool)
+                engaged = alive.copy()
+                k_agg = np.zeros(B)
+                k_groups = np.zeros_like(k_groups)
+            elif mode is Mode.HUMAN:
+                engaged = np.zeros(B, dtype=bool)
+                k_agg = np.ones(B)
+            else:
+                raise InvalidParameter("mode", mode, f"must be one of {[m.value for m in Mode]}")
+
+            if just_engaged.any():
+                cstate = ctrl.engage(
+                    cstate, just_engaged, t, eta, V, eta_d, eta_d_dot,
+                    restart_clock=(mode is Mode.SHARED and options.clock is ClockMode.RESTART),
+                    init=FilterInit.ALPHA if mode is Mode.AUTO else FilterInit.VELOCITY,
+                )
+            tau = np.zeros((B, 3))
+            out = None
+            if mode is not Mode.HUMAN:
+                out = ctrl.output(t, eta, V, eta_d, eta_d_dot, cstate)
+                bad = engaged & alive & ~out.valid
+                if bad.any():
+                    pre = bad & just_engaged
+                    if pre.any():
+                        stop(pre, Status.PRECONDITION_FAILED, t, _describe_failure(out, ctrl, pre))
+                    brk = bad & ~just_engaged
+                    if brk.any():
+                        nonfinite = brk & ~np.isfinite(out.tau).all(axis=1) & out.barrier_ok
+                        if nonfinite.any():
+                            stop(nonfinite, Status.DIVERGED, t, _describe_failure(out, ctrl, nonfinite))
+                        brk &= ~nonfinite
+                        stop(brk, Status.BARRIER_BREACHED, t, _describe_failure(out, ctrl, brk))
+                    funnel_viol += (bad & ~np.all(np.abs(out.e_eta) < out.psi_eta, axis=1))
+                    engaged &= alive
+                tau = np.where(engaged[:, None], out.tau, 0.0)
+                funnel_viol += engaged & ~np.all(np.abs(out.e_eta) < out.psi_eta, axis=1)
+                cstate = ctrl.advance(cstate, out, h, engaged)
+                zeabs = np.abs(out.z_eta).max(axis=1)
+                zvabs = np.abs(out.z_V).max(axis=1)
+                max_z_eta = np.where(engaged, np.fmax(max_z_eta, zeabs), max_z_eta)
+                max_z_V = np.where(engaged, np.fmax(max_z_V, zvabs), max_z_V)
+            if mode is Mode.AUTO:
+                u_s = tau
+            elif mode is Mode.HUMAN:
+                u_s = u_h.copy()
+            else:
+                u_s, _ = blend(k_groups, u_h, tau, options.blend)
+            u_s = np.where(alive[:, None], u_s, 0.0)
+            peak_tau = np.where(engaged[:, None], np.fmax(peak_tau, np.abs(tau)), peak_tau)
+            peak_u = np.where(alive[:, None], np.fmax(peak_u, np.abs(u_s)), peak_u)
+            autonomy_time += np.where(alive & (k_agg == 0.0), h, 0.0) if n < n_steps else 0.0
+            e_eta = tracking_error(eta, eta_d)
+            if t >= settle_after - 1e-12:
+                max_err = np.where(alive, np.fmax(max_err, np.abs(e_eta).max(axis=1)), max_err)
+
+            if rec is not None and sample_idx % options.record_every == 0:
+                live3 = alive[:, None]
+                rec.append((
+                    t, np.where(live3, eta, np.nan), np.where(live3, V, np.nan),
+                    eta_d.copy(), np.where(live3, tau, np.nan), u_h.copy(),
+                    np.where(live3, u_s, np.nan), np.where(alive, k_agg, np.nan),
+                    out.psi_eta if out is not None else nan3, out.psi_V if out is not None else nan3,
+                    np.where(live3, e_eta, np.nan),
+                    out.e_V if out is not None else nan3,
+                    np.where(engaged[:, None], out.z_eta, np.nan) if out is not None else nan3,
+                    np.where(engaged[:, None], out.z_V, np.nan) if out is not None else nan3,
+                    np.where(alive, problem.polytope.signed_margin(eta), np.nan), engaged.copy(),
+                ))
+            sample_idx += 1
+
+        if n == n_steps:
+            break
+        with np.errstate(over="ignore", invalid="ignore"):
+            eta_new, V_new = rk4_step(eta, V, u_s, dt, t, problem.plant, problem.disturbance)
+        finite = np.isfinite(eta_new).all(axis=1) & np.isfinite(V_new).all(axis=1)
+        div = alive & ~finite
+        if div.any():  # keep the last finite state; the status says why it stopped
+            stop(div, Status.DIVERGED, t + dt, ["non-finite plant state"] * int(div.sum()))
+        eta = np.where(alive[:, None], eta_new, eta)
+        V = np.where(alive[:, None], V_new, V)
+        m = problem.polytope.signed_margin(eta)
+        newmin = alive & (m < min_margin)
+        min_margin = np.where(newmin, m, min_margin)
+        t_min_margin = np.where(newmin, t + dt, t_min_margin)
+        first_exit = np.where(alive & (m < 0) & np.isnan(first_exit), t + dt, first_exit)
+
+    summary = Summary(
+        min_margin=min_margin,
+        t_min_margin=t_min_margin,
+        max_abs_error_after_settling=max_err,
+        funnel_violations=funnel_viol,
+        handovers=handovers,
+        peak_tau=peak_tau,
+        peak_u_s=peak_u,
+        autonomy_time=autonomy_time,
+        first_exit_time=first_exit,
+        max_abs_z_eta=max_z_eta,
+        max_abs_z_V=max_z_V,
+        final_eta=eta,
+        final_V=V,
+    )
+    series = None
+    if rec is not None:
+        cols = list(zip(*rec))
+        series = Series(*(np.asarray(c) for c in cols))
+    del n_samples
+    return SimResult(
+        names=problem.names,
+        mode=mode,
+        options=options,
+        status=tuple(status),
+        t_stop=t_stop,
+        messages=tuple(m or "completed" for m in messages),
+        settling_time=float(settle_after),
+        summary=summary,
+        series=series,
+    )
