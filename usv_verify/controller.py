@@ -206,47 +206,61 @@ class FtppcDesign:
         pv, pv_dot = self.env_V.value_rate(tloc, state.psi0_V)
         return pe, pe_dot, pv, pv_dot
 
+    def _levels(self, t, eta, V, eta_d, state):
+        """Both barrier levels in one pass: columns 0-2 position (eq. 31), 3-5 velocity (eq. 36).
+
+        Returns ``(e6, psi6, z6, inside6, bt, common)`` where ``common`` is
+        ``-xi^-1 phi - T1 - T2 - T3a - T3b``, the part eq. 31 and eq. 36 share.
+        """
+        g = self.gains
+        pe, pe_dot, pv, pv_dot = self.envelopes(t, state)
+        e6 = np.concatenate([tracking_error(eta, eta_d), V - state.alpha_c], axis=1)
+        psi6 = np.concatenate([pe, pv], axis=1)
+        psi_dot6 = np.concatenate([pe_dot, pv_dot], axis=1)
+        z6, inside6 = _transform(e6, psi6)
+        bt = barrier_terms(z6, psi6, psi_dot6, self._k6, self._l6, g.form, g.sigma)
+        common = psi_dot6 * _TWO_OVER_PI * np.arctan(z6) - bt.T1 - bt.T2 - bt.T3a - bt.T3b
+        return e6, psi6, z6, inside6, bt, common
+
+    @property
+    def _k6(self):
+        """Barrier bounds per column of the fused levels (a scalar when equal: faster)."""
+        g = self.gains
+        return g.k_eta if g.k_eta == g.k_V else np.repeat([g.k_eta, g.k_V], 3)
+
+    @property
+    def _l6(self):
+        g = self.gains
+        return g.l_eta if g.l_eta == g.l_V else np.repeat([g.l_eta, g.l_V], 3)
+
+    @staticmethod
+    def _alpha(eta, eta_d_dot, z6, bt, common):
+        """Eq. 31: ``alpha = J^T (eta_d_dot - xi^-1 phi - v z - T1 - T2 - T3a - T3b)``."""
+        J_alpha = eta_d_dot + common[:, :3] - bt.v[:, :3] * z6[:, :3]
+        return earth_to_body(eta[..., 2], J_alpha)
+
     def virtual_control(self, t, eta, eta_d, eta_d_dot, state):
         """Step 1, eq. 31: ``(alpha, z_eta, e_eta, psi_eta, inside_eta)``."""
-        g = self.gains
-        pe, pe_dot, _, _ = self.envelopes(t, state)
-        e = tracking_error(eta, eta_d)
-        z, inside = _transform(e, pe)
-        bt = barrier_terms(z, pe, pe_dot, g.k_eta, g.l_eta, g.form, g.sigma)
-        J_alpha = (
-            eta_d_dot + pe_dot * _TWO_OVER_PI * np.arctan(z) - bt.v * z
-            - bt.T1 - bt.T2 - bt.T3a - bt.T3b
-        )
-        alpha = earth_to_body(eta[..., 2], J_alpha)
-        return alpha, z, e, pe, inside
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            e6, psi6, z6, inside6, bt, common = self._levels(t, eta, eta, eta_d, state)
+            alpha = self._alpha(eta, eta_d_dot, z6, bt, common)
+        return alpha, z6[:, :3], e6[:, :3], psi6[:, :3], inside6[:, :3]
 
     def output(self, t, eta, V, eta_d, eta_d_dot, state: "ControllerState") -> "FtppcOutput":
         """The control ``tau`` of eq. 36 and the state derivatives of eq. 21, 22, 37."""
         g = self.gains
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-            alpha, z_eta, e_eta, psi_eta, inside_eta = self.virtual_control(
-                t, eta, eta_d, eta_d_dot, state
-            )
-            _, _, pv, pv_dot = self.envelopes(t, state)
+            e6, psi6, z6, inside6, bt, common = self._levels(t, eta, V, eta_d, state)
+            alpha = self._alpha(eta, eta_d_dot, z6, bt, common)
             omega = state.alpha_c - alpha
             alpha_c_dot, kappa_dot = filter_derivatives(omega, state.kappa_hat, self.filt)
-            e_V = V - state.alpha_c
-            z_V, inside_V = _transform(e_V, pv)
-            bt = barrier_terms(z_V, pv, pv_dot, g.k_V, g.l_V, g.form, g.sigma)
-            T4 = _ev2_over_2vz(z_V, pv, bt.v, g.form, g.sigma)
+            z_V, v_V, psi_V = z6[:, 3:], bt.v[:, 3:], psi6[:, 3:]
+            T4 = _ev2_over_2vz(z_V, psi_V, v_V, g.form, g.sigma)
             w = coriolis_times(V, self.model) + V @ self.model.D.T
             Mhat_w = np.einsum("bij,bj->bi", state.Mhat, w)
-            bracket = (
-                -bt.T1 - bt.T2 - bt.T3a - bt.T3b + pv_dot * _TWO_OVER_PI * np.arctan(z_V)
-                - T4 + Mhat_w + alpha_c_dot
-            )
-            tau = bracket @ self.model.M.T
-            vz = bt.v * z_V
-            Mhat_dot = -g.rho * state.Mhat - g.delta * vz[:, :, None] * w[:, None, :]
-            barrier_ok = (
-                inside_eta.all(axis=1) & inside_V.all(axis=1)
-                & (np.abs(z_eta) < g.k_eta).all(axis=1) & (np.abs(z_V) < g.k_V).all(axis=1)
-            )
+            tau = (common[:, 3:] - T4 + Mhat_w + alpha_c_dot) @ self.model.M.T
+            Mhat_dot = -g.rho * state.Mhat - g.delta * (v_V * z_V)[:, :, None] * w[:, None, :]
+            barrier_ok = (inside6 & (np.abs(z6) < self._k6)).all(axis=1)
             finite = np.isfinite(tau).all(axis=1)
         valid = barrier_ok & finite
         return FtppcOutput(
@@ -255,12 +269,12 @@ class FtppcDesign:
             alpha_c_dot=alpha_c_dot,
             kappa_dot=kappa_dot,
             Mhat_dot=Mhat_dot,
-            z_eta=z_eta,
+            z_eta=z6[:, :3],
             z_V=z_V,
-            e_eta=e_eta,
-            e_V=e_V,
-            psi_eta=psi_eta,
-            psi_V=pv,
+            e_eta=e6[:, :3],
+            e_V=e6[:, 3:],
+            psi_eta=psi6[:, :3],
+            psi_V=psi_V,
             barrier_ok=barrier_ok,
             valid=valid,
         )
@@ -339,38 +353,43 @@ def _transform(e, psi):
     """``z = eps = tan(pi e / (2 psi))`` and the inside-funnel mask (NaN outside)."""
     ratio = e / psi
     inside = np.abs(ratio) < 1.0
-    z = np.where(inside, np.tan(0.5 * np.pi * np.where(inside, ratio, 0.0)), np.nan)
+    z = np.tan((0.5 * np.pi) * ratio)
+    if not inside.all():
+        z[~inside] = np.nan
     return z, inside
 
 
-def _sin_theta_over_z(z, c):
-    """``sin(c z^2)/z = c z sinc(c z^2/pi)``: exact, finite at 0 and for subnormal z."""
-    return c * z * np.sinc(c * z * z / np.pi)
-
-
 def barrier_terms(z, psi, psi_dot, k, l, form: TermForm, sigma: float) -> BarrierTerms:
-    """Evaluate ``v, T1, T2, T3a, T3b`` (see module docstring) elementwise."""
+    """Evaluate ``v, T1, T2, T3a, T3b`` (see module docstring) elementwise.
+
+    Everything is written in ``t = tan(theta)`` alone, using ``sec^2 = 1 + t^2``,
+    ``sin cos = t/(1 + t^2)`` and ``sin^2 = t^2/(1 + t^2)`` on ``theta`` in
+    ``[0, pi/2)``: one transcendental instead of three (numpy's ``sin`` is
+    about five times slower than its ``tan`` here), same values. With
+    ``q = xi psi = pi (1 + z^2)/2``: ``k^2/(xi psi) = k^2/q``,
+    ``l/xi = l psi/q`` and ``psi^2 xi^2 = q^2``.
+    """
     k2 = k * k
     c = np.pi / (2.0 * k2)
-    theta = c * z * z
-    s, co = np.sin(theta), np.cos(theta)
-    tn = s / co
-    xi = np.pi * (1.0 + z * z) / (2.0 * psi)
-    v = 1.0 / (co * co) - (k2 / (xi * psi)) * tn
-    a3 = k2 * psi_dot / (2.0 * v * psi * psi * xi * xi)
+    z2 = z * z
+    theta = c * z2
+    tn = np.tan(theta)
+    sec2 = 1.0 + tn * tn
+    q = (0.5 * np.pi) * (1.0 + z2)
+    xi = q / psi
+    v = sec2 - (k2 / q) * tn
+    a3 = (0.5 * k2) * psi_dot / (v * q * q)
     if form is TermForm.LIMIT_STABLE:
-        soz = _sin_theta_over_z(z, c)
-        T1 = (l / xi) * soz * co
-        T2 = (l * k2 / (v * xi * xi * psi)) * s * soz
-        T3a = a3 * soz / co
+        # tan(theta)/z = c z tan(theta)/theta, with the limit 1 where theta underflows to 0
+        toz = c * z * np.divide(tn, theta, out=np.ones_like(tn), where=theta > 0.0)
     elif form is TermForm.SIGMA_GUARD:
         active = np.abs(z) >= sigma
-        zs = np.where(active, z, 1.0)
-        T1 = np.where(active, (l / (zs * xi)) * s * co, 0.0)
-        T2 = np.where(active, (l * k2 / (v * zs * xi * xi * psi)) * s * s, 0.0)
-        T3a = np.where(active, a3 * tn / zs, 0.0)
+        toz = np.where(active, tn / np.where(active, z, 1.0), 0.0)
     else:
         raise InvalidParameter("form", form, f"must be one of {[f.value for f in TermForm]}")
+    T1 = (l * psi) * toz / (q * sec2)  # l/(z xi) sin cos
+    T2 = T1 * (k2 * tn) / (v * q)  # l k^2/(v z xi^2 psi) sin^2
+    T3a = a3 * toz  # k^2 psi_dot/(2 v z psi^2 xi^2) tan
     T3b = a3 * z * tn
     return BarrierTerms(xi=xi, v=v, T1=T1, T2=T2, T3a=T3a, T3b=T3b)
 

@@ -105,9 +105,11 @@ class FixedTimeEnvelope:
         return np.asarray(psi0, dtype=float) ** self.a / (self.a * self.lam)
 
     def _base(self, t: np.ndarray, psi0) -> tuple[np.ndarray, np.ndarray]:
+        """``max(psi0^a - a lam t, 0)`` and ``t < T`` (the same as ``base > 0``)."""
         p0 = self.psi0 if psi0 is None else np.asarray(psi0, dtype=float)
-        base = np.maximum(p0**self.a - self.a * self.lam * t, 0.0)
-        return base, t < self.settling_time_for(p0)
+        base = p0**self.a - self.a * self.lam * t
+        before = base > 0.0
+        return np.where(before, base, 0.0), before
 
     def value(self, t, psi0=None) -> np.ndarray:
         """``psi(t)``; ``psi0`` (optional) broadcasts against ``t``."""
@@ -123,9 +125,9 @@ class FixedTimeEnvelope:
         """``(psi(t), psi_dot(t))`` in one pass, for ``t >= 0`` (not re-validated)."""
         base, before = self._base(t, psi0)
         with np.errstate(divide="ignore", invalid="ignore"):
-            core = np.where(before, base ** (1.0 / self.a), 0.0)
-            rate = np.where(before, -self.lam * base ** ((1.0 - self.a) / self.a), 0.0)
-        return core + self.psi_inf, rate
+            # base^(1/a) = base * base^((1-a)/a): one power instead of two
+            r = np.where(before, base ** ((1.0 - self.a) / self.a), 0.0)
+        return base * r + self.psi_inf, -self.lam * r
 
     def initial_psi0_for(self, width) -> np.ndarray:
         """The ``psi0`` whose initial width ``psi0 + psi_inf`` equals ``width``."""

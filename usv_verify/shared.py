@@ -31,6 +31,8 @@ __all__ = [
     "in_dangerous_set",
     "in_hysteresis_set",
     "update_switch",
+    "row_conditions",
+    "switch_update_rows",
     "BlendLaw",
     "blend",
     "n_autonomy_groups",
@@ -179,8 +181,28 @@ def classify(x, x_dot, params: SwitchParams) -> Classification:
             raise InvalidParameter(
                 name, bad[:3].tolist(), f"all entries must be finite ({bad.size} are not)"
             )
+    row_safe, row_dangerous = row_conditions(x, x_dot, params)
+    dangerous = np.any(row_dangerous, axis=-1)
+    safe = np.all(row_safe, axis=-1) & ~dangerous
+    return Classification(safe=safe, dangerous=dangerous, hysteresis=~(safe | dangerous))
+
+
+def row_conditions(x, x_dot, params: SwitchParams) -> tuple[np.ndarray, np.ndarray]:
+    """The per-constraint conditions of eq. 20, elementwise.
+
+    ``row_safe``: ``x_j < -b2`` or ``x_dot_j <= g_b2(x_j)``; ``row_dangerous``:
+    ``x_dot_j >= g_b1(x_j)`` inside the band of ``params.dangerous_reading``.
+    A group is safe when all its rows are safe and none is dangerous, and
+    dangerous when any of its rows is. Since the conditions depend on the row
+    only, they can be computed once per constraint (shape (..., m)) and
+    gathered into groups (:func:`switch_update_rows`), which is what the
+    simulator does.
+    """
     b1, b2 = params.b1, params.b2
-    safe = np.all((x < -b2) | (x_dot <= g_b(x, b2)), axis=-1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        g2 = np.where(x > -b2, 1.0 / (x + b2) - 1.0 / b2, np.inf)
+        g1 = np.where(x > -b1, 1.0 / (x + b1) - 1.0 / b1, np.inf)
+    row_safe = (x < -b2) | (x_dot <= g2)
     reading = params.dangerous_reading
     if reading is DangerousReading.CONSISTENT:
         band = x >= -b1
@@ -188,9 +210,20 @@ def classify(x, x_dot, params: SwitchParams) -> Classification:
         band = (x >= -b1) & (x < 0.0)
     else:
         raise UnknownName("dangerous reading", reading, [m.value for m in DangerousReading])
-    dangerous = np.any(band & (x_dot >= g_b(x, b1)), axis=-1)
-    safe = safe & ~dangerous
-    return Classification(safe=safe, dangerous=dangerous, hysteresis=~(safe | dangerous))
+    return row_safe, band & (x_dot >= g1)
+
+
+def switch_update_rows(k_prev: np.ndarray, row_safe, row_dangerous, rows: np.ndarray) -> np.ndarray:
+    """Hot-path equivalent of ``update_switch(k_prev, classify(...))``.
+
+    ``row_safe``/``row_dangerous`` (B, m) from :func:`row_conditions` on the
+    polytope's rows; ``rows`` (N_c, n) the group row indices
+    (:attr:`GroupSet.rows`). Returns ``k`` (B, N_c). No validation: the
+    simulator guarantees finite, 0/1 inputs.
+    """
+    dangerous = row_dangerous[:, rows].any(axis=-1)
+    safe = row_safe[:, rows].all(axis=-1)
+    return np.where(dangerous, 0.0, np.where(safe, 1.0, k_prev))
 
 
 def in_safe_set(cls: Classification) -> np.ndarray:

@@ -30,9 +30,9 @@ from .controller import FilterInit, tracking_error
 from .disturbance import NO_DISTURBANCE, Disturbance
 from .errors import InvalidParameter
 from .human import DEFAULT_GAIN, Joystick, joystick_force
-from .plant import CYBERSHIP2, VesselParams, derivatives
+from .plant import CYBERSHIP2, VesselParams, body_to_earth, derivatives
 from .reference import Reference
-from .shared import BlendLaw, SwitchParams, blend, classify, update_switch
+from .shared import BlendLaw, SwitchParams, blend, row_conditions, switch_update_rows
 
 __all__ = [
     "Mode",
@@ -319,6 +319,7 @@ def simulate(problem: Problem, mode: Mode | str, options: SimOptions) -> SimResu
     n_steps = options.n_steps
     settle_after = ctrl.settling_time if options.settle_after is None else options.settle_after
     groups = constraint_groups(problem.polytope)
+    S_T = problem.polytope.S.T  # x_dot = S J(phi) V, per row (eq. 19)
 
     eta, V = problem.eta0.copy(), problem.V0.copy()
     cstate = ctrl.initial_state(B)
@@ -365,8 +366,11 @@ def simulate(problem: Problem, mode: Mode | str, options: SimOptions) -> SimResu
             u_h = np.broadcast_to(joystick_force(problem.joystick.evaluate(t), problem.joystick_gain), (B, 3))
             just_engaged = np.zeros(B, dtype=bool)
             if mode is Mode.SHARED:
-                cls = classify(groups.x(eta), groups.x_dot(eta[:, 2], V), problem.switch)
-                k_new = np.where(alive[:, None], update_switch(k_groups, cls), k_groups)
+                row_safe, row_dangerous = row_conditions(
+                    problem.polytope.values(eta), body_to_earth(eta[:, 2], V) @ S_T, problem.switch
+                )
+                k_new = switch_update_rows(k_groups, row_safe, row_dangerous, groups.rows)
+                k_new = np.where(alive[:, None], k_new, k_groups)
                 k_new_agg = k_new.min(axis=1)
                 handovers += (k_new_agg != k_agg) & alive
                 just_engaged = (k_new_agg == 0.0) & ~engaged & alive
@@ -400,33 +404,42 @@ def simulate(problem: Problem, mode: Mode | str, options: SimOptions) -> SimResu
                         stop(pre, Status.PRECONDITION_FAILED, t, _describe_failure(out, ctrl, pre))
                     brk = bad & ~just_engaged
                     if brk.any():
-                        nonfinite = brk & ~np.isfinite(out.tau).all(axis=1) & out.barrier_ok
+                        nonfinite = brk & out.barrier_ok  # inside the barrier, yet tau not finite
                         if nonfinite.any():
                             stop(nonfinite, Status.DIVERGED, t, _describe_failure(out, ctrl, nonfinite))
                         brk &= ~nonfinite
                         stop(brk, Status.BARRIER_BREACHED, t, _describe_failure(out, ctrl, brk))
-                    funnel_viol += (bad & ~np.all(np.abs(out.e_eta) < out.psi_eta, axis=1))
+                    # |z| < k implies |e| < psi, so only rows that just failed can be outside
+                    funnel_viol += bad & ~np.all(np.abs(out.e_eta) < out.psi_eta, axis=1)
                     engaged &= alive
-                tau = np.where(engaged[:, None], out.tau, 0.0)
-                funnel_viol += engaged & ~np.all(np.abs(out.e_eta) < out.psi_eta, axis=1)
+                tau = out.tau if engaged.all() else np.where(engaged[:, None], out.tau, 0.0)
                 cstate = ctrl.advance(cstate, out, h, engaged)
                 zeabs = np.abs(out.z_eta).max(axis=1)
                 zvabs = np.abs(out.z_V).max(axis=1)
-                max_z_eta = np.where(engaged, np.fmax(max_z_eta, zeabs), max_z_eta)
-                max_z_V = np.where(engaged, np.fmax(max_z_V, zvabs), max_z_V)
+                if engaged.all():
+                    max_z_eta = np.fmax(max_z_eta, zeabs)
+                    max_z_V = np.fmax(max_z_V, zvabs)
+                elif engaged.any():
+                    max_z_eta = np.where(engaged, np.fmax(max_z_eta, zeabs), max_z_eta)
+                    max_z_V = np.where(engaged, np.fmax(max_z_V, zvabs), max_z_V)
             if mode is Mode.AUTO:
                 u_s = tau
             elif mode is Mode.HUMAN:
                 u_s = u_h.copy()
             else:
                 u_s, _ = blend(k_groups, u_h, tau, options.blend)
-            u_s = np.where(alive[:, None], u_s, 0.0)
-            peak_tau = np.where(engaged[:, None], np.fmax(peak_tau, np.abs(tau)), peak_tau)
-            peak_u = np.where(alive[:, None], np.fmax(peak_u, np.abs(u_s)), peak_u)
-            autonomy_time += np.where(alive & (k_agg == 0.0), h, 0.0) if n < n_steps else 0.0
-            e_eta = tracking_error(eta, eta_d)
+            all_alive = alive.all()
+            if not all_alive:
+                u_s = np.where(alive[:, None], u_s, 0.0)
+            # tau is 0 where not engaged and u_s 0 where stopped: no masks needed
+            peak_tau = np.fmax(peak_tau, np.abs(tau))
+            peak_u = np.fmax(peak_u, np.abs(u_s))
+            if n < n_steps:
+                autonomy_time += h * (alive & (k_agg == 0.0))
+            e_eta = tracking_error(eta, eta_d) if out is None else out.e_eta
             if t >= settle_after - 1e-12:
-                max_err = np.where(alive, np.fmax(max_err, np.abs(e_eta).max(axis=1)), max_err)
+                err = np.abs(e_eta).max(axis=1)
+                max_err = np.fmax(max_err, err) if all_alive else np.where(alive, np.fmax(max_err, err), max_err)
 
             if rec is not None and sample_idx % options.record_every == 0:
                 live3 = alive[:, None]
@@ -451,13 +464,19 @@ def simulate(problem: Problem, mode: Mode | str, options: SimOptions) -> SimResu
         div = alive & ~finite
         if div.any():  # keep the last finite state; the status says why it stopped
             stop(div, Status.DIVERGED, t + dt, ["non-finite plant state"] * int(div.sum()))
-        eta = np.where(alive[:, None], eta_new, eta)
-        V = np.where(alive[:, None], V_new, V)
+        if alive.all():
+            eta, V = eta_new, V_new
+        else:
+            eta = np.where(alive[:, None], eta_new, eta)
+            V = np.where(alive[:, None], V_new, V)
         m = problem.polytope.signed_margin(eta)
         newmin = alive & (m < min_margin)
-        min_margin = np.where(newmin, m, min_margin)
-        t_min_margin = np.where(newmin, t + dt, t_min_margin)
-        first_exit = np.where(alive & (m < 0) & np.isnan(first_exit), t + dt, first_exit)
+        if newmin.any():
+            min_margin = np.where(newmin, m, min_margin)
+            t_min_margin = np.where(newmin, t + dt, t_min_margin)
+            exits = newmin & (m < 0) & np.isnan(first_exit)
+            if exits.any():
+                first_exit = np.where(exits, t + dt, first_exit)
 
     summary = Summary(
         min_margin=min_margin,

@@ -1,0 +1,214 @@
+"""Command-line interface: ``usv-verify scenarios | simulate``.
+
+Exit codes: 0 success, 2 bad input or usage (one line on stderr naming the
+value and what is allowed), 1 an internal error (one line; set
+``USV_VERIFY_DEBUG=1`` for the traceback), 130 interrupted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import tempfile
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from . import __version__
+from .controller import FtppcGains, TermForm
+from .errors import InvalidParameter, UsvVerifyError
+from .scenarios import PAPER_SCENARIOS, get_scenario, scenario_names
+from .shared import BlendLaw
+from .simulator import ClockMode, Mode, SimOptions, simulate
+
+__all__ = ["main"]
+
+
+class UsageError(UsvVerifyError, ValueError):
+    """Bad command-line usage (exit code 2)."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str):  # one line, exit 2, no usage dump
+        where = self.prog.removeprefix("usv-verify").strip()
+        raise UsageError(f"{where}: {message}" if where else message)
+
+
+def _choices(enum_cls) -> list[str]:
+    return [m.value for m in enum_cls]
+
+
+def _positive_float(name: str):
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name}={text!r} is not a number") from None
+        if not (math.isfinite(value) and value > 0):
+            raise argparse.ArgumentTypeError(f"{name}={text!r} must be a finite number > 0")
+        return value
+    return parse
+
+
+def _positive_int(name: str):
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name}={text!r} is not an integer") from None
+        if value < 1:
+            raise argparse.ArgumentTypeError(f"{name}={text!r} must be an integer >= 1")
+        return value
+    return parse
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="usv-verify", description="Verification suite for FTPPC shared control of USVs.")
+    p.add_argument("--version", action="version", version=f"usv-verify {__version__}")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub.required = True
+
+    sc = sub.add_parser("scenarios", help="list the shipped scenarios")
+    sc.add_argument("--json", action="store_true", help="one JSON object per scenario")
+
+    sim = sub.add_parser("simulate", help="simulate one scenario in one mode")
+    sim.add_argument("--scenario", required=True, metavar="NAME", help="see `usv-verify scenarios`")
+    sim.add_argument("--mode", required=True, metavar="MODE", help="auto | human | shared")
+    sim.add_argument("--t-final", type=_positive_float("--t-final"), metavar="S",
+                     help="horizon in seconds (default: the scenario's)")
+    sim.add_argument("--dt", type=_positive_float("--dt"), default=0.0025, metavar="S",
+                     help="plant step in seconds (default 0.0025)")
+    sim.add_argument("--control-every", type=_positive_int("--control-every"), default=1, metavar="N",
+                     help="plant steps per controller sample (default 1)")
+    sim.add_argument("--clock", default=ClockMode.RESTART.value, metavar="CLOCK",
+                     help="envelope clock at handover: restart (default) | global (paper-literal)")
+    sim.add_argument("--blend", default=BlendLaw.CONSISTENT.value, metavar="LAW",
+                     help="shared law: consistent (default) | printed-eq46")
+    sim.add_argument("--form", default=TermForm.LIMIT_STABLE.value, metavar="FORM",
+                     help="Remark 7 terms: limit-stable (default) | sigma-guard")
+    sim.add_argument("--json", action="store_true", help="print one JSON object")
+    sim.add_argument("--out", type=Path, metavar="FILE",
+                     help="write the summary and the time series as JSON to FILE")
+    sim.add_argument("--record-every", type=_positive_int("--record-every"), default=1, metavar="N",
+                     help="keep every N-th control sample in --out (default 1)")
+    return p
+
+
+def _pick(kind: str, value: str, enum_cls):
+    try:
+        return enum_cls(value)
+    except ValueError:
+        raise UsageError(f"unknown {kind} {value!r}; valid: {', '.join(_choices(enum_cls))}") from None
+
+
+def _cmd_scenarios(args) -> int:
+    for name, s in PAPER_SCENARIOS.items():
+        if args.json:
+            print(json.dumps({"name": name, "figure": s.figure, "set": s.polytope.name,
+                              "t_final": s.t_final, "description": s.description}))
+        else:
+            print(f"{name:16s} {s.figure:7s} {s.polytope.name:6s} {s.description}")
+    return 0
+
+
+def _series_json(result) -> dict:
+    se = result.series
+    def arr(a):
+        return np.where(np.isfinite(a), a, np.nan).astype(float).round(10).tolist()
+    names = ("t", "eta", "V", "eta_d", "tau", "u_h", "u_s", "k", "psi_eta", "psi_V",
+             "e_eta", "e_V", "z_eta", "z_V", "margin")
+    out = {}
+    for n in names:
+        a = getattr(se, n)
+        out[n] = arr(a if n == "t" else a[:, 0])
+    return out
+
+
+def _write_atomic(path: Path, text: str) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w") as fh:
+            fh.write(text)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp creates 0600; give the file the usual mode
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def _fmt(x, unit="", digits=4):
+    return "n/a" if x is None else f"{x:.{digits}g}{unit}"
+
+
+def _cmd_simulate(args) -> int:
+    if args.scenario not in PAPER_SCENARIOS:
+        raise UsageError(f"unknown scenario {args.scenario!r}; valid: {', '.join(scenario_names())}")
+    mode = _pick("mode", args.mode, Mode)
+    clock = _pick("clock", args.clock, ClockMode)
+    law = _pick("blend law", args.blend, BlendLaw)
+    form = _pick("form", args.form, TermForm)
+    sc = get_scenario(args.scenario)
+    controller = sc.controller
+    if form is not controller.gains.form:
+        from dataclasses import replace
+        controller = replace(controller, gains=replace(controller.gains, form=form))
+    opts = SimOptions(
+        t_final=args.t_final or sc.t_final, dt=args.dt, control_every=args.control_every,
+        clock=clock, blend=law, keep_series=args.out is not None, record_every=args.record_every,
+    )
+    result = simulate(sc.problem(controller=controller), mode, opts)
+    summary = result.scenario_summary(0)
+    summary["form"] = form.value
+    if args.out is not None:
+        _write_atomic(args.out, json.dumps({"summary": summary, "series": _series_json(result)}))
+    if args.json:
+        print(json.dumps(summary))
+        return 0
+    s = summary
+    print(f"{s['scenario']} [{s['mode']}] status: {s['status']} ({s['message']})")
+    print(f"  horizon {s['t_final']:g} s, dt {s['dt']:g} s, control period {s['control_period']:g} s, "
+          f"clock {s['clock']}, blend {s['blend']}, form {s['form']}")
+    print(f"  settling time T = {_fmt(s['settling_time'], ' s')}; "
+          f"max |e| after T = {_fmt(s['max_abs_error_after_settling'], ' m/rad')}; "
+          f"funnel violations: {s['funnel_violations']}")
+    print(f"  min signed margin to {sc.polytope.name} = {_fmt(s['min_constraint_margin'], ' m/rad')} "
+          f"(first exit: {_fmt(s['first_exit_time'], ' s')})")
+    print(f"  handovers: {s['handovers']}, time under autonomy {_fmt(s['autonomy_time'], ' s')}")
+    print(f"  peak |tau| = ({', '.join(_fmt(x, '', 4) for x in s['peak_tau'])}) N, N, N m")
+    if args.out is not None:
+        print(f"  series written to {args.out}")
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+        if args.command == "scenarios":
+            return _cmd_scenarios(args)
+        if args.command == "simulate":
+            return _cmd_simulate(args)
+        raise UsageError(f"unknown command {args.command!r}")
+    except (UsageError, InvalidParameter, UsvVerifyError) as err:
+        print(f"usv-verify: error: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("usv-verify: interrupted", file=sys.stderr)
+        return 130
+    except Exception as err:  # never a traceback for users; USV_VERIFY_DEBUG shows it
+        if os.environ.get("USV_VERIFY_DEBUG"):
+            raise
+        print(f"usv-verify: internal error: {type(err).__name__}: {err} "
+              f"(set USV_VERIFY_DEBUG=1 for the traceback)", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
