@@ -219,3 +219,17 @@ def test_scenario_summary_has_the_documented_keys():
     assert isinstance(summary["funnel_violations"], int) and isinstance(summary["handovers"], int)
     assert len(summary["peak_tau"]) == 3 and all(isinstance(x, float) for x in summary["peak_tau"])
     assert json.loads(json.dumps(summary, allow_nan=False)) == summary
+
+
+@pytest.mark.slow
+def test_reference_reproduces_a_sampled_data_barrier_breach():
+    # h = 0.01 s is too slow a control period for this funnel near T: both integrators
+    # see |z_eta| reach k at the same sample, so the breach is the sampling, not RK4.
+    opts = SimOptions(t_final=9.5, control_every=4)
+    sim = simulate(PROBLEM, "auto", opts)
+    ref = simulate_reference(PROBLEM, "auto", opts)
+    assert sim.status[0] == ref.status == Status.BARRIER_BREACHED
+    n = ref.t.size
+    assert sim.t_stop[0] == pytest.approx(ref.t[-1] + opts.control_period)
+    assert np.all(np.isnan(sim.series.eta[n:]))
+    np.testing.assert_allclose(sim.series.eta[:n, 0], ref.eta, rtol=0, atol=1e-6)

@@ -76,8 +76,8 @@ def build_parser() -> argparse.ArgumentParser:
     sc.add_argument("--json", action="store_true", help="one JSON object per scenario")
 
     sim = sub.add_parser("simulate", help="simulate one scenario in one mode")
-    sim.add_argument("--scenario", required=True, metavar="NAME", help="see `usv-verify scenarios`")
-    sim.add_argument("--mode", required=True, metavar="MODE", help="auto | human | shared")
+    sim.add_argument("--scenario", required=True, metavar="NAME", help="see `usv-verify scenarios`, or all")
+    sim.add_argument("--mode", required=True, metavar="MODE", help="auto | human | shared | all")
     sim.add_argument("--t-final", type=_positive_float("--t-final"), metavar="S",
                      help="horizon in seconds (default: the scenario's)")
     sim.add_argument("--dt", type=_positive_float("--dt"), default=0.0025, metavar="S",
@@ -98,11 +98,51 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def _pick(kind: str, value: str, enum_cls):
+def _pick(kind: str, value: str, enum_cls, extra: tuple[str, ...] = ()):
     try:
         return enum_cls(value)
     except ValueError:
-        raise UsageError(f"unknown {kind} {value!r}; valid: {', '.join(_choices(enum_cls))}") from None
+        valid = ", ".join(_choices(enum_cls) + list(extra))
+        raise UsageError(f"unknown {kind} {value!r}; valid: {valid}") from None
+
+
+def _simulate_table(args) -> int:
+    """Every requested scenario x mode, one line (or one JSON object) each."""
+    if args.out is not None:
+        raise UsageError("--out needs one --scenario and one --mode (not 'all')")
+    names = scenario_names() if args.scenario == "all" else [args.scenario]
+    modes = list(Mode) if args.mode == "all" else [_pick("mode", args.mode, Mode, ("all",))]
+    clock = _pick("clock", args.clock, ClockMode)
+    law = _pick("blend law", args.blend, BlendLaw)
+    form = _pick("form", args.form, TermForm)
+    if not args.json:
+        print(f"{'scenario':16s} {'mode':6s} {'status':20s} {'max|e| after T':>14s} "
+              f"{'min margin':>11s} {'handovers':>9s} {'peak |tau| (N, N, N m)':>26s}")
+    for name in names:
+        sc = get_scenario(name)
+        controller = _with_form(sc.controller, form)
+        for mode in modes:
+            opts = SimOptions(t_final=args.t_final or sc.t_final, dt=args.dt,
+                              control_every=args.control_every, clock=clock, blend=law,
+                              keep_series=False)
+            s = simulate(sc.problem(controller=controller), mode, opts).scenario_summary(0)
+            s["form"] = form.value
+            if args.json:
+                print(json.dumps(s), flush=True)
+                continue
+            peak = ", ".join(_fmt(x, "", 3) for x in s["peak_tau"])
+            print(f"{name:16s} {mode.value:6s} {s['status']:20s} "
+                  f"{_fmt(s['max_abs_error_after_settling']):>14s} "
+                  f"{_fmt(s['min_constraint_margin']):>11s} {s['handovers']:>9d} {peak:>26s}",
+                  flush=True)
+    return 0
+
+
+def _with_form(controller, form: TermForm):
+    if form is controller.gains.form:
+        return controller
+    from dataclasses import replace
+    return replace(controller, gains=replace(controller.gains, form=form))
 
 
 def _cmd_scenarios(args) -> int:
@@ -148,17 +188,20 @@ def _fmt(x, unit="", digits=4):
 
 
 def _cmd_simulate(args) -> int:
-    if args.scenario not in PAPER_SCENARIOS:
-        raise UsageError(f"unknown scenario {args.scenario!r}; valid: {', '.join(scenario_names())}")
+    if args.scenario != "all" and args.scenario not in PAPER_SCENARIOS:
+        raise UsageError(
+            f"unknown scenario {args.scenario!r}; valid: {', '.join(scenario_names())}, all"
+        )
+    if args.mode != "all":
+        _pick("mode", args.mode, Mode)
+    if args.scenario == "all" or args.mode == "all":
+        return _simulate_table(args)
     mode = _pick("mode", args.mode, Mode)
     clock = _pick("clock", args.clock, ClockMode)
     law = _pick("blend law", args.blend, BlendLaw)
     form = _pick("form", args.form, TermForm)
     sc = get_scenario(args.scenario)
-    controller = sc.controller
-    if form is not controller.gains.form:
-        from dataclasses import replace
-        controller = replace(controller, gains=replace(controller.gains, form=form))
+    controller = _with_form(sc.controller, form)
     opts = SimOptions(
         t_final=args.t_final or sc.t_final, dt=args.dt, control_every=args.control_every,
         clock=clock, blend=law, keep_series=args.out is not None, record_every=args.record_every,
