@@ -198,11 +198,8 @@ def test_wrap_angle_range_and_equivalence(rng):
     assert wrap_angle(0.5) == 0.5
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="plant.wrap_angle: (a + pi) % 2pi rounds to 2pi for a just below -pi, returning +pi",
-)
 def test_wrap_angle_just_below_minus_pi_stays_in_range():
+    """Regression: (a + pi) % 2pi rounded to 2pi for a just below -pi and returned +pi."""
     w = wrap_angle(np.nextafter(-np.pi, -np.inf))
     assert -np.pi <= w < np.pi
 

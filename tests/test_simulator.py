@@ -129,7 +129,7 @@ def test_shared_mode_with_global_clock_reports_failed_precondition():
     res = simulate(PROBLEM, "shared", SimOptions(t_final=T_FINAL, clock="global"))
     assert res.status == (Status.PRECONDITION_FAILED,)
     msg = res.messages[0]
-    assert msg.startswith("precondition_failed at t = ") and "k_eta" in msg
+    assert msg.startswith("precondition_failed at t = ") and "outside the funnel" in msg and "psi_eta" in msg
     t_stop = res.t_stop[0]
     assert SCENARIO.controller.settling_time < t_stop < T_FINAL  # after T the funnel is 0.02 m wide
     assert np.all(np.isnan(res.series.eta[res.series.t >= t_stop]))

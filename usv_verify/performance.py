@@ -224,7 +224,7 @@ def eps_from_e(e, psi) -> np.ndarray:
     """``eps = tan(pi e / (2 psi))`` (Remark 2); raises outside the funnel."""
     eps, inside = eps_from_e_masked(e, psi)
     if not np.all(inside):
-        bad = np.asarray(e, dtype=float)[~inside] if np.ndim(e) else e
+        bad = np.broadcast_to(np.asarray(e, dtype=float), inside.shape)[~inside] if inside.ndim else e
         raise InvalidParameter("e", bad, "the transformation needs |e| < psi (inside the funnel)")
     return eps
 

@@ -101,7 +101,9 @@ CYBERSHIP2 = VesselParams()
 
 def wrap_angle(a):
     """Wrap angles to [-pi, pi)."""
-    return (np.asarray(a, dtype=float) + np.pi) % (2.0 * np.pi) - np.pi
+    w = (np.asarray(a, dtype=float) + np.pi) % (2.0 * np.pi) - np.pi
+    # the float remainder of a tiny negative number rounds up to 2 pi: map that +pi back
+    return np.where(w >= np.pi, w - 2.0 * np.pi, w)
 
 
 def rotation(phi) -> np.ndarray:

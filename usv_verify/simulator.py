@@ -9,7 +9,8 @@
   ``barrier_breached`` (``|z| >= k`` while the autonomy is engaged) or
   ``precondition_failed`` (``|z| >= k`` at the moment the autonomy engages,
   Remark 6). A scenario that stops is frozen from then on and its series are
-  NaN after ``t_stop``; the status and ``message`` say why. Nothing crashes.
+  NaN after ``t_stop`` (they end early when every scenario has stopped); the
+  status and ``message`` say why. Nothing crashes.
 * Running summaries (:class:`Summary`) are always kept; full series
   (:class:`Series`) only when ``keep_series`` is set, so a sweep's memory stays
   flat in B apart from O(B) summaries.
@@ -289,25 +290,26 @@ def _describe_failure(out, controller, rows) -> list[str]:
     g = getattr(controller, "gains", None)
     msgs = []
     for i in np.flatnonzero(rows):
-        if g is None:
-            msgs.append("non-finite control output")
-            continue
-        ze, zv = np.abs(out.z_eta[i]), np.abs(out.z_V[i])
-        if not np.all(np.isfinite(ze)) or np.any(ze >= g.k_eta):
-            j = int(np.nanargmax(np.where(np.isfinite(ze), ze, np.inf)))
-            msgs.append(
-                f"|z_eta[{'x y phi'.split()[j]}]| = {ze[j]:.4g} >= k_eta = {g.k_eta:g} "
-                f"(|e| = {abs(out.e_eta[i, j]):.4g}, psi = {out.psi_eta[i, j]:.4g})"
-            )
-        elif not np.all(np.isfinite(zv)) or np.any(zv >= g.k_V):
-            j = int(np.nanargmax(np.where(np.isfinite(zv), zv, np.inf)))
-            msgs.append(
-                f"|z_V[{'u v r'.split()[j]}]| = {zv[j]:.4g} >= k_V = {g.k_V:g} "
-                f"(|e_V| = {abs(out.e_V[i, j]):.4g}, psi_V = {out.psi_V[i, j]:.4g})"
-            )
-        else:
-            msgs.append("non-finite control output")
+        msgs.append(_failure_reason(out, g, i) if g is not None else "non-finite control output")
     return msgs
+
+
+def _failure_reason(out, g, i: int) -> str:
+    dof = {"eta": "x y phi".split(), "V": "u v r".split()}
+    for level, e, psi in (("eta", out.e_eta[i], out.psi_eta[i]), ("V", out.e_V[i], out.psi_V[i])):
+        outside = np.flatnonzero(~(np.abs(e) < psi))
+        if outside.size:
+            j = int(outside[0])
+            return (f"outside the funnel: |e_{level}[{dof[level][j]}]| = {abs(e[j]):.4g} "
+                    f">= psi_{level} = {psi[j]:.4g}")
+    for level, z, k, e, psi in (("eta", out.z_eta[i], g.k_eta, out.e_eta[i], out.psi_eta[i]),
+                                ("V", out.z_V[i], g.k_V, out.e_V[i], out.psi_V[i])):
+        over = np.flatnonzero(np.abs(z) >= k)
+        if over.size:
+            j = int(over[np.argmax(np.abs(z[over]))])
+            return (f"|z_{level}[{dof[level][j]}]| = {abs(z[j]):.4g} >= k_{level} = {k:g} "
+                    f"(|e| = {abs(e[j]):.4g}, psi = {psi[j]:.4g})")
+    return "non-finite control output"
 
 
 def simulate(problem: Problem, mode: Mode | str, options: SimOptions) -> SimResult:
@@ -344,7 +346,6 @@ def simulate(problem: Problem, mode: Mode | str, options: SimOptions) -> SimResu
     max_z_eta = np.zeros(B)
     max_z_V = np.zeros(B)
 
-    n_samples = n_steps // options.control_every + 1
     rec = [] if options.keep_series else None
     sample_idx = 0
     nan3 = np.full((B, 3), np.nan)
@@ -458,6 +459,8 @@ def simulate(problem: Problem, mode: Mode | str, options: SimOptions) -> SimResu
 
         if n == n_steps:
             break
+        if not alive.any():  # every scenario has stopped: nothing left to integrate
+            break
         with np.errstate(over="ignore", invalid="ignore"):
             eta_new, V_new = rk4_step(eta, V, u_s, dt, t, problem.plant, problem.disturbance)
         finite = np.isfinite(eta_new).all(axis=1) & np.isfinite(V_new).all(axis=1)
@@ -497,7 +500,6 @@ def simulate(problem: Problem, mode: Mode | str, options: SimOptions) -> SimResu
     if rec is not None:
         cols = list(zip(*rec))
         series = Series(*(np.asarray(c) for c in cols))
-    del n_samples
     return SimResult(
         names=problem.names,
         mode=mode,
