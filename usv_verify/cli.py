@@ -1,4 +1,4 @@
-"""Command-line interface: ``usv-verify scenarios | simulate``.
+"""Command-line interface: ``usv-verify scenarios | simulate | claims | replay``.
 
 Exit codes: 0 success, 2 bad input or usage (one line on stderr naming the
 value and what is allowed), 1 an internal error (one line; set
@@ -95,6 +95,18 @@ def build_parser() -> argparse.ArgumentParser:
                      help="write the summary and the time series as JSON to FILE")
     sim.add_argument("--record-every", type=_positive_int("--record-every"), default=1, metavar="N",
                      help="keep every N-th control sample in --out (default 1)")
+    cl = sub.add_parser("claims", help="run the claims registry and print a verdict table")
+    cl.add_argument("--profile", default=None, metavar="P",
+                    help="ci (default, or $HYPOTHESIS_PROFILE) | dev | thorough")
+    cl.add_argument("--only", default=None, metavar="PREFIX",
+                    help="only claims whose id starts with PREFIX (comma-separated list allowed)")
+    cl.add_argument("--json", action="store_true", help="one JSON document with every claim")
+    cl.add_argument("--witness-dir", type=Path, metavar="DIR",
+                    help="write each falsifying witness to DIR/<claim id>.json")
+    cl.add_argument("--list", action="store_true", help="list the claims without running them")
+
+    rp = sub.add_parser("replay", help="replay a witness file written by `claims --witness-dir`")
+    rp.add_argument("file", type=Path, metavar="FILE")
     return p
 
 
@@ -230,6 +242,81 @@ def _cmd_simulate(args) -> int:
     return 0
 
 
+def _select_claims(only: str | None) -> list[str]:
+    from .claims import claim_ids
+    ids = claim_ids()
+    if only is None:
+        return ids
+    prefixes = [p.strip() for p in only.split(",") if p.strip()]
+    chosen = [i for i in ids if any(i.startswith(p) for p in prefixes)]
+    if not chosen:
+        raise UsageError(f"--only {only!r} matches no claim; ids start with: "
+                         f"{', '.join(sorted({i.split('.')[0] for i in ids}))}")
+    return chosen
+
+
+def _progress(k: int, n: int, cid: str) -> None:
+    if sys.stderr.isatty():
+        end = "\n" if k == n else ""
+        print(f"\r[{k}/{n}] {cid:<60s}", end=end, file=sys.stderr, flush=True)
+
+
+def _cmd_claims(args) -> int:
+    from .claims import get_claim, run_claims
+    from .profiles import get_budget
+    ids = _select_claims(args.only)
+    if args.list:
+        for cid in ids:
+            c = get_claim(cid)
+            print(f"{cid:44s} {c.method.value:16s} {c.source:28s} {c.statement}")
+        return 0
+    budget = get_budget(args.profile)
+    runs = run_claims(ids, budget, progress=None if args.json else _progress)
+    if args.witness_dir is not None:
+        for r in runs:
+            if r.result.witness is not None:
+                _write_atomic(args.witness_dir / f"{r.claim.id}.json",
+                              json.dumps({"claim_id": r.claim.id, "witness": r.result.witness}, indent=2))
+    if args.json:
+        counts: dict[str, int] = {}
+        for r in runs:
+            counts[r.result.verdict.value] = counts.get(r.result.verdict.value, 0) + 1
+        print(json.dumps({"schema": "usv-verify.claims/1", "profile": budget.name, "counts": counts,
+                          "claims": [r.to_json() for r in runs]}))
+        return 0
+    print(f"{'claim':44s} {'verdict':13s} {'expected':13s} summary")
+    for r in runs:
+        mark = "" if r.matches_expected else "  <- differs from expected"
+        print(f"{r.claim.id:44s} {r.result.verdict.value:13s} {r.claim.expected.value:13s} "
+              f"{r.result.summary}{mark}")
+    counts = {}
+    for r in runs:
+        counts[r.result.verdict.value] = counts.get(r.result.verdict.value, 0) + 1
+    print(f"profile {budget.name}: " + ", ".join(f"{v} {k}" for k, v in sorted(counts.items())))
+    return 0
+
+
+def _cmd_replay(args) -> int:
+    from .claims import get_claim
+    try:
+        doc = json.loads(args.file.read_text())
+    except OSError as err:
+        raise UsageError(f"cannot read witness file {str(args.file)!r}: {err.strerror}") from None
+    except json.JSONDecodeError as err:
+        raise UsageError(f"witness file {str(args.file)!r} is not JSON: {err.msg} at line {err.lineno}") from None
+    if not isinstance(doc, dict) or "claim_id" not in doc or "witness" not in doc:
+        raise UsageError(f"witness file {str(args.file)!r} needs the keys 'claim_id' and 'witness'")
+    c = get_claim(doc["claim_id"])
+    if c.replay is None:
+        raise UsageError(f"claim {c.id!r} has no replay (its witness is the evidence itself)")
+    try:
+        result = c.replay(doc["witness"])
+    except (KeyError, TypeError, ValueError) as err:
+        raise UsageError(f"witness for {c.id!r} is malformed: {type(err).__name__}: {err}") from None
+    print(f"{c.id}: {result.verdict.value}: {result.summary}")
+    return 0 if result.verdict.value == "falsified" else 1
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     try:
@@ -238,6 +325,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _cmd_scenarios(args)
         if args.command == "simulate":
             return _cmd_simulate(args)
+        if args.command == "claims":
+            return _cmd_claims(args)
+        if args.command == "replay":
+            return _cmd_replay(args)
         raise UsageError(f"unknown command {args.command!r}")
     except (UsageError, InvalidParameter, UsvVerifyError) as err:
         print(f"usv-verify: error: {err}", file=sys.stderr)

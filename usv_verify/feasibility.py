@@ -5,22 +5,20 @@ Every check takes a :class:`~usv_verify.constraints.Polytope`
 four sets or any user-supplied one -- and returns a
 :class:`~usv_verify.verdicts.CheckResult`:
 
-====================  ========================  ===================================================
-function              claim id                  claim
-====================  ========================  ===================================================
-:func:`nonempty`      ``assumption1.nonempty``  ``P_a`` is nonempty (Assumption 1)
-:func:`bounded`       ``assumption.compact``    ``P_a`` is compact (after Assumption 2)
-:func:`rank_condition` ``assumption1.rank``     ``rank(S_sel) < rank([S_sel T_sel])`` for every
-                                                choice of ``l in [n+1, m]`` rows (Assumption 1)
-:func:`max_violated`  ``lemma1.literal``        Lemma 1 as printed: at any ``eta`` at most ``n``
-                                                constraints are violated
-:func:`max_active`    ``lemma1.active``         at any point of ``P_a`` at most ``n`` constraints
-                                                are active
-:func:`max_near`      ``lemma1.near-b2``        the constraints within ``b2`` of their boundary at
-                                                one point of ``P_a`` fit in one group (eq. 20)
-:func:`groups_invertible` ``remark4.groups``    every group has an invertible ``S^i``,
-                                                ``N_c <= C(m, n)`` (Remark 4)
-====================  ========================  ===================================================
+* :func:`nonempty` -- ``assumption1.nonempty``: ``P_a`` is nonempty (Assumption 1);
+* :func:`bounded` -- ``assumption.compact``: ``P_a`` is compact (stated after
+  Assumption 2);
+* :func:`rank_condition` -- ``assumption1.rank``: ``rank(S_sel) < rank([S_sel T_sel])``
+  for every choice of ``l in [n+1, m]`` rows (Assumption 1);
+* :func:`max_violated` -- ``lemma1.literal``: Lemma 1 as printed, at any ``eta``
+  at most ``n`` constraints are violated;
+* :func:`max_active` -- ``lemma1.active``: at any point of ``P_a`` at most ``n``
+  constraints are active (the sound content of Lemma 1);
+* :func:`max_near` -- ``lemma1.near-b2``: the constraints within ``b2`` of their
+  boundary at one point of ``P_a`` fit in one group (what eq. 20 needs);
+* :func:`groups_invertible` -- ``remark4.groups``: every group has an invertible
+  ``S^i`` and ``N_c <= C(m, n)`` (Remark 4);
+* :func:`check_all` -- all of them, in this order.
 
 How a verdict is earned
 -----------------------
@@ -46,8 +44,10 @@ Tolerances (explicit, module constants)
   of the row value; "active" means ``|s_j x + t_j| <= tol_j``.
 * Literal Lemma 1: a set ``R`` of rows counts as simultaneously violable when
   ``max delta s.t. s_j eta + t_j >= delta ||s_j|| (j in R)`` exceeds
-  ``VIOLATION_EPS = 1e-6`` (a distance); an optimum in ``[-eps, eps]`` is
-  ambiguous and makes a would-be ``proved`` ``inconclusive``.
+  ``VIOLATION_EPS = 1e-6`` (a distance, units of eta), and as impossible when
+  the LP dual certifies ``delta <= 0``; anything else (an optimum in
+  ``(0, eps]``, or in ``[-eps, 0]`` without a certificate) is ambiguous and
+  turns a would-be ``proved`` into ``inconclusive``.
 * Ranks: ``numpy.linalg.matrix_rank`` on row-normalised ``[S T]`` with
   ``tol = RANK_RTOL * max(1, sigma_max)``.
 
@@ -175,7 +175,8 @@ def _value(var: cp.Expression | cp.Constraint, what: str) -> np.ndarray:
 def _check_polytope(P) -> Polytope:
     if not isinstance(P, Polytope):
         raise InvalidParameter(
-            "P", type(P).__name__, "must be a usv_verify.constraints.Polytope (build one with Polytope(S=..., T=...))"
+            "P", type(P).__name__,
+            "must be a usv_verify.constraints.Polytope (build one with Polytope(S=..., T=...))",
         )
     return P
 
@@ -512,9 +513,9 @@ def rank_condition(P: Polytope, rtol: float = RANK_RTOL, max_subsets: int = MAX_
     docstring). Rows of ``[S T]`` are normalised by ``||s_j||`` (rank-preserving)
     before ``numpy.linalg.matrix_rank`` with ``tol = rtol * max(1, sigma_max)``.
 
-    The evidence also gives, per subset, the distance of ``-T_R`` from
-    ``range(S_R)`` (0 iff the hyperplanes meet) and its minimum over all
-    subsets, ``min_inconsistency``: how close the set is to failing. A pass
+    The evidence also gives ``min_inconsistency``, the minimum over subsets of
+    the distance of ``-T_R`` from ``range(S_R)`` (0 iff the hyperplanes meet):
+    how close the set is to failing. A pass
     with ``min_inconsistency <= 100 tol`` is ``inconclusive`` (numerically
     borderline). Exhaustive enumeration makes a pass ``proved``; a failure is
     ``falsified`` with the subset and its common point.
@@ -547,11 +548,10 @@ def rank_condition(P: Polytope, rtol: float = RANK_RTOL, max_subsets: int = MAX_
         idx = np.array(list(itertools.combinations(range(m), n + 1)), dtype=int)
         Hs = H[idx]  # (K, n+1, n+1)
         Ss, Ts = Hs[:, :, :n], Hs[:, :, n]
-        sv_H = np.linalg.svd(Hs, compute_uv=False)
-        U, sv_S, _ = np.linalg.svd(Ss, full_matrices=True)
-        tol = rtol * np.maximum(1.0, sv_H[:, 0])
-        rank_S = np.sum(sv_S > tol[:, None], axis=1)
-        rank_H = np.sum(sv_H > tol[:, None], axis=1)
+        tol = rtol * np.maximum(1.0, np.linalg.norm(Hs, ord=2, axis=(1, 2)))
+        rank_S = np.linalg.matrix_rank(Ss, tol=tol)  # stacked: one rank per subset
+        rank_H = np.linalg.matrix_rank(Hs, tol=tol)
+        U = np.linalg.svd(Ss, full_matrices=True)[0]
         # distance of -T_R from range(S_R): components of U^T T_R beyond rank(S_R)
         coef = np.einsum("kij,ki->kj", U, Ts)
         beyond = np.arange(n + 1)[None, :] >= rank_S[:, None]
@@ -694,8 +694,8 @@ class _ViolationLP:
             vals = P.values(x)
             if not np.all(vals[list(R)] > 0.0):
                 raise _CheckFailed(
-                    f"LP says rows {list(R)} are violable with margin {d_star:.3g}, but at its point "
-                    f"{x.tolist()} the row values are {vals[list(R)].tolist()}"
+                    f"LP says rows {list(R)} are violable with margin {d_star:.3g}, but its point "
+                    f"{x.tolist()} fails re-verification: row values {vals[list(R)].tolist()}"
                 )
             return "in", _Member(R, d_star, x)
         if d_star > 0.0:
@@ -907,6 +907,11 @@ def max_near(P: Polytope, b2: float, max_lps: int = MAX_LPS) -> CheckResult:
     (invertible ``S^i``); it fails when two parallel rows (a narrow strip) or
     ``n+1`` rows can be near together.
 
+    Because the rows are not normalised, the answer depends on how each row
+    is scaled: multiplying ``(s_j, t_j)`` by ``c > 0`` leaves ``P_a`` unchanged
+    but multiplies that row's ``x_j`` by ``c``; a row scaled small enough is
+    "near" everywhere. For unit-normal rows ``b2`` is a distance (m or rad).
+
     Near sets are enumerated level-wise up to size ``n+1`` (enough to decide).
     The evidence adds ``critical_b2``: the smallest ``b2`` at which the claim
     fails, ``min`` over minimal bad row sets of their LP value (LP values, not
@@ -953,8 +958,8 @@ def max_near(P: Polytope, b2: float, max_lps: int = MAX_LPS) -> CheckResult:
                     crit, crit_rows, crit_point = w_star, list(R), x
         crit = max(crit, 0.0) + 0.0  # LP round-off below 0 (and -0.0) reads as 0
         ev = {"b2": b2, "critical_b2": crit, "critical_rows": crit_rows, "critical_point": crit_point,
-              "critical_b2_complete": crit_complete, "n_minimal_bad_sets": n_minimal_bad, "n_groups": len(groups), "group_error": group_err,
-              **en.evidence()}
+              "critical_b2_complete": crit_complete, "n_minimal_bad_sets": n_minimal_bad,
+              "n_groups": len(groups), "group_error": group_err, **en.evidence()}
         bad = [mb for R, mb in en.members.items() if not good(R)]
         best = en.largest()
         ev["max_near"] = 0 if best is None else len(best.rows)

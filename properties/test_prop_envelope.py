@@ -1,0 +1,10 @@
+"""Definition 1-2, Remark 2, eq. 15-16: the envelope and the error transformation."""
+
+import pytest
+
+from _ids import claim_params
+
+
+@pytest.mark.parametrize("claim_id", claim_params("def1.", "def2.", "rem2.", "eq16.", "sec4."))
+def test_claim(claim_id, claim_check):
+    claim_check(claim_id)

@@ -1,0 +1,12 @@
+"""Every claim of the paper as a registered check with a verdict.
+
+Importing this package imports every check module, which registers its claims
+in :data:`REGISTRY` (ids are stable; ``usv-verify claims`` lists them).
+"""
+
+from .registry import REGISTRY, Claim, ClaimRun, Method, claim, claim_ids, get_claim, run_claim, run_claims
+from . import envelope, symbolic_claims  # noqa: F401  (registration side effects)
+
+__all__ = [
+    "REGISTRY", "Claim", "ClaimRun", "Method", "claim", "claim_ids", "get_claim", "run_claim", "run_claims",
+]

@@ -1,0 +1,87 @@
+"""Check budgets: Hypothesis settings profiles and simulation budgets, chosen by name.
+
+Three profiles, registered once with Hypothesis and selected by the
+``HYPOTHESIS_PROFILE`` environment variable (pytest) or ``--profile`` (CLI):
+
+* ``ci``       -- derandomized (a fixed seed per test), small budgets, no example
+                  database: the same verdicts on every run; minutes for the suite.
+* ``dev``      -- random seeds, moderate budgets, the local example database.
+* ``thorough`` -- large budgets; for a night run, not for CI.
+
+Simulation-backed checks batch their cases (``sim_batch`` scenarios per
+simulation, ``sim_batches`` simulations), so a case costs a fraction of a
+Python-level simulation.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+
+from hypothesis import HealthCheck, settings
+
+from .errors import UnknownName
+
+__all__ = ["Budget", "PROFILES", "get_budget", "active_profile_name", "register_hypothesis_profiles"]
+
+
+@dataclass(frozen=True, kw_only=True)
+class Budget:
+    """What one check may spend.
+
+    ``max_examples`` Hypothesis examples per property; ``sim_batch`` scenarios
+    per batched simulation; ``sim_batches`` batched simulations per
+    simulation-backed property; ``deadline_ms`` per Hypothesis example
+    (None: none, for simulation-backed examples whose cost is known);
+    ``derandomize`` fixed seeds; ``seed`` the base seed of numpy samplers.
+    """
+
+    name: str
+    max_examples: int
+    sim_batch: int
+    sim_batches: int
+    deadline_ms: int | None
+    derandomize: bool
+    seed: int = 20261213
+
+    def hypothesis_settings(self, *, simulation: bool = False, **overrides) -> settings:
+        base = dict(
+            max_examples=max(1, self.sim_batches) if simulation else self.max_examples,
+            deadline=None if simulation else self.deadline_ms,
+            derandomize=self.derandomize,
+            database=None if self.derandomize else settings.default.database,
+            suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
+            print_blob=True,
+        )
+        base.update(overrides)
+        return settings(**base)
+
+
+PROFILES: dict[str, Budget] = {
+    "ci": Budget(name="ci", max_examples=60, sim_batch=32, sim_batches=2, deadline_ms=2000, derandomize=True),
+    "dev": Budget(name="dev", max_examples=300, sim_batch=64, sim_batches=4, deadline_ms=5000, derandomize=False),
+    "thorough": Budget(name="thorough", max_examples=3000, sim_batch=256, sim_batches=16, deadline_ms=None,
+                       derandomize=False),
+}
+#: the report's profile names map onto these
+ALIASES = {"quick": "ci", "standard": "dev"}
+
+
+def get_budget(name: str | None = None) -> Budget:
+    """The named budget (default: ``HYPOTHESIS_PROFILE`` or ``ci``)."""
+    name = name or active_profile_name()
+    name = ALIASES.get(name, name)
+    try:
+        return PROFILES[name]
+    except KeyError as err:
+        raise UnknownName("profile", name, list(PROFILES) + list(ALIASES)) from err
+
+
+def active_profile_name() -> str:
+    return os.environ.get("HYPOTHESIS_PROFILE", "ci")
+
+
+def register_hypothesis_profiles() -> None:
+    """Register ``ci``, ``dev``, ``thorough`` with Hypothesis (idempotent)."""
+    for name, budget in PROFILES.items():
+        settings.register_profile(name, budget.hypothesis_settings())
