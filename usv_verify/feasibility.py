@@ -75,7 +75,10 @@ raised or printed: they are part of the result a reader must see.
 
 from __future__ import annotations
 
+import contextlib
 import itertools
+import os
+import sys
 import math
 import warnings
 from collections.abc import Callable
@@ -144,6 +147,26 @@ class _Ctx:
     solver_warnings: list[str] = field(default_factory=list)
 
 
+@contextlib.contextmanager
+def _c_stdout_silenced():
+    """HiGHS prints a licence banner on C-level stdout once per process; keep it out of
+    our stdout (which may be a JSON document)."""
+    try:
+        fd = sys.stdout.fileno()
+    except (AttributeError, OSError, ValueError):  # captured stdout (pytest): nothing to protect
+        yield
+        return
+    sys.stdout.flush()
+    saved = os.dup(fd)
+    try:
+        with open(os.devnull, "w") as devnull:
+            os.dup2(devnull.fileno(), fd)
+            yield
+    finally:
+        os.dup2(saved, fd)
+        os.close(saved)
+
+
 def _solve(problem: cp.Problem, ctx: _Ctx) -> str:
     """Solve ``problem`` with :data:`LP_SOLVER`; returns the cvxpy status.
 
@@ -152,7 +175,7 @@ def _solve(problem: cp.Problem, ctx: _Ctx) -> str:
     the answer is usable, so a warning alone neither raises nor is lost.
     """
     ctx.n_lps += 1
-    with warnings.catch_warnings(record=True) as caught:
+    with warnings.catch_warnings(record=True) as caught, _c_stdout_silenced():
         warnings.simplefilter("always")
         problem.solve(solver=LP_SOLVER)
     for w in caught:

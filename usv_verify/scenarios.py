@@ -10,7 +10,11 @@ in the paper is our choice, recorded here and in ``docs/interpretations.md``:
 * initial state: the reference at t = 0 offset by (0.01 m, -0.01 m, 0.01 rad),
   moving with the reference (``V0 = J^T eta_d_dot(0)``), so that Remark 6
   holds at both levels (``|z_eta(0)|, |z_V(0)| < k``);
-* ``b1 = 0.3``, ``b2 = 0.5`` (see the note on eq. 20 units in the ledger);
+* ``b1``, ``b2`` per set, with ``b2`` below half the set's narrowest width so
+  that the constraints within ``b2`` of the vessel always fit in one group
+  (``lemma1.near-b2``): ``b1 = 0.3``, ``b2 = 0.45`` for P_a1 (1 m wide),
+  ``0.3``/``0.5`` for the quadrants P_a2 and P_a4, ``0.1``/``0.15`` for P_a3
+  (0.35 m wide); see the note on eq. 20 units in the ledger (I-26);
 * a constant full-deflection joystick that drives the vessel out of the set
   (the red lines of Fig. 3-4).
 """
@@ -75,10 +79,10 @@ def _start_on(reference: Reference) -> tuple[np.ndarray, np.ndarray]:
     return eta0, V0
 
 
-def _make(name, description, figure, polytope, reference, lever) -> Scenario:
+def _make(name, description, figure, polytope, reference, lever, switch=PAPER_SWITCH) -> Scenario:
     eta0, V0 = _start_on(reference)
     return Scenario(
-        name=name, description=description, figure=figure, polytope=polytope,
+        name=name, description=description, figure=figure, polytope=polytope, switch=switch,
         reference=reference, joystick=Joystick(kind="constant", level=lever), eta0=eta0, V0=V0,
     )
 
@@ -94,6 +98,7 @@ PAPER_SCENARIOS: dict[str, Scenario] = {
             PA1,
             Reference.line((-1.75, -2.0), 1.3, 0.05),
             (1.0, 0.0, 0.0),
+            SwitchParams(b1=0.3, b2=0.45),
         ),
         _make(
             "paper-fig3-pa2",
@@ -112,6 +117,7 @@ PAPER_SCENARIOS: dict[str, Scenario] = {
             PA3,
             Reference(c0=[-1.925, -1.2, 1.2], c1=[0.0, 0.05, 0.0], A=[0.05, 0.0, 0.2], w=[0.2, 0.0, 0.15]),
             (1.0, 0.0, 0.0),
+            SwitchParams(b1=0.1, b2=0.15),
         ),
         _make(
             "paper-fig4-pa4",

@@ -134,6 +134,9 @@ class Problem:
 
     Per-scenario data (batched): ``reference`` (B), ``joystick`` (B), initial
     state ``eta0``, ``V0`` (B, 3) in (m, m, rad) and (m/s, m/s, rad/s).
+    ``actuator_limits`` (N, N, N m): if given, the applied input ``u_s`` is
+    clipped to ``[-limit, limit]`` per DOF (thruster saturation); the
+    controller does not know about it.
     """
 
     controller: Any
@@ -146,6 +149,7 @@ class Problem:
     plant: VesselParams = CYBERSHIP2
     joystick_gain: np.ndarray = field(default_factory=lambda: DEFAULT_GAIN.copy())
     disturbance: Disturbance = NO_DISTURBANCE
+    actuator_limits: np.ndarray | None = None
     names: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
@@ -162,6 +166,11 @@ class Problem:
         object.__setattr__(self, "eta0", eta0)
         object.__setattr__(self, "V0", V0)
         object.__setattr__(self, "joystick_gain", v.finite_array("joystick_gain", self.joystick_gain, (3,)))
+        if self.actuator_limits is not None:
+            lim = v.finite_array("actuator_limits", self.actuator_limits, (3,))
+            if not np.all(lim > 0):
+                raise InvalidParameter("actuator_limits", lim.tolist(), "every limit must be > 0 (N, N, N m)")
+            object.__setattr__(self, "actuator_limits", lim)
         names = tuple(self.names) or tuple(f"scenario-{i}" for i in range(B))
         if len(names) != B:
             raise InvalidParameter("names", names, f"must name each of the {B} scenarios")
@@ -183,7 +192,9 @@ class Summary:
     ``handovers`` changes of ``k``; ``peak_tau``/``peak_u_s`` (B, 3) max
     ``|tau|``/``|u_s|`` per DOF (tau only while engaged); ``autonomy_time``
     seconds with ``k = 0``; ``first_exit_time`` first plant time outside P_a
-    (NaN if never); ``max_abs_z_eta``/``max_abs_z_V`` while engaged.
+    (NaN if never); ``max_abs_z_eta``/``max_abs_z_V`` while engaged;
+    ``min_dwell`` shortest time between two consecutive switches of ``k``
+    (NaN with fewer than two); ``last_switch_time``.
     """
 
     min_margin: np.ndarray
@@ -197,6 +208,8 @@ class Summary:
     first_exit_time: np.ndarray
     max_abs_z_eta: np.ndarray
     max_abs_z_V: np.ndarray
+    min_dwell: np.ndarray
+    last_switch_time: np.ndarray
     final_eta: np.ndarray
     final_V: np.ndarray
 
@@ -268,6 +281,7 @@ class SimResult:
             "peak_u_s": [f(x) for x in s.peak_u_s[i]],
             "max_abs_z_eta": f(s.max_abs_z_eta[i]),
             "max_abs_z_V": f(s.max_abs_z_V[i]),
+            "min_dwell": f(s.min_dwell[i]),
         }
 
 
@@ -345,6 +359,8 @@ def simulate(problem: Problem, mode: Mode | str, options: SimOptions) -> SimResu
     autonomy_time = np.zeros(B)
     max_z_eta = np.zeros(B)
     max_z_V = np.zeros(B)
+    last_switch = np.full(B, np.nan)
+    min_dwell = np.full(B, np.nan)
 
     rec = [] if options.keep_series else None
     sample_idx = 0
@@ -373,7 +389,12 @@ def simulate(problem: Problem, mode: Mode | str, options: SimOptions) -> SimResu
                 k_new = switch_update_rows(k_groups, row_safe, row_dangerous, groups.rows)
                 k_new = np.where(alive[:, None], k_new, k_groups)
                 k_new_agg = k_new.min(axis=1)
-                handovers += (k_new_agg != k_agg) & alive
+                switched = (k_new_agg != k_agg) & alive
+                if switched.any():
+                    handovers += switched
+                    dwell = t - last_switch
+                    min_dwell = np.where(switched, np.fmin(min_dwell, dwell), min_dwell)
+                    last_switch = np.where(switched, t, last_switch)
                 just_engaged = (k_new_agg == 0.0) & ~engaged & alive
                 engaged = (k_new_agg == 0.0) & alive
                 k_groups, k_agg = k_new, k_new_agg
@@ -429,6 +450,8 @@ def simulate(problem: Problem, mode: Mode | str, options: SimOptions) -> SimResu
                 u_s = u_h.copy()
             else:
                 u_s, _ = blend(k_groups, u_h, tau, options.blend)
+            if problem.actuator_limits is not None:
+                u_s = np.clip(u_s, -problem.actuator_limits, problem.actuator_limits)
             all_alive = alive.all()
             if not all_alive:
                 u_s = np.where(alive[:, None], u_s, 0.0)
@@ -493,6 +516,8 @@ def simulate(problem: Problem, mode: Mode | str, options: SimOptions) -> SimResu
         first_exit_time=first_exit,
         max_abs_z_eta=max_z_eta,
         max_abs_z_V=max_z_V,
+        min_dwell=min_dwell,
+        last_switch_time=last_switch,
         final_eta=eta,
         final_V=V,
     )

@@ -5,7 +5,7 @@ in :data:`REGISTRY` (ids are stable; ``usv-verify claims`` lists them).
 """
 
 from .registry import REGISTRY, Claim, ClaimRun, Method, claim, claim_ids, get_claim, run_claim, run_claims
-from . import envelope, symbolic_claims  # noqa: F401  (registration side effects)
+from . import envelope, feasibility_claims, symbolic_claims  # noqa: F401  (registration side effects)
 
 __all__ = [
     "REGISTRY", "Claim", "ClaimRun", "Method", "claim", "claim_ids", "get_claim", "run_claim", "run_claims",
