@@ -170,7 +170,7 @@ class FtppcDesign:
     ) -> "ControllerState":
         """Hand the ``rows`` (bool mask, shape (B,)) to the controller at time ``t``.
 
-        ``restart_clock`` starts the envelopes afresh at ``t`` with an initial
+        ``restart_clock`` (bool, or bool per row) starts the envelopes afresh at ``t`` with an initial
         width large enough that ``|z_eta| <= k_eta / 2`` (never smaller than the
         design's); otherwise the envelopes keep the global clock from ``t = 0``
         (the paper-literal reading). The filter state is set per ``init``;
@@ -179,15 +179,16 @@ class FtppcDesign:
         rows = np.asarray(rows, dtype=bool)
         if not rows.any():
             return state
-        t0 = np.where(rows, t if restart_clock else 0.0, state.t0)
+        restart = rows & np.broadcast_to(np.asarray(restart_clock, dtype=bool), rows.shape)
+        t0 = np.where(restart, t, np.where(rows, 0.0, state.t0))
         psi0_eta = state.psi0_eta
         psi0_V = state.psi0_V
-        if restart_clock:
+        if restart.any():
             e = np.abs(tracking_error(eta, eta_d))
             need = np.pi * e / (2.0 * np.arctan(0.5 * self.gains.k_eta))
             width = np.maximum(self.env_eta.initial_value, need)
-            psi0_eta = np.where(rows[:, None], self.env_eta.initial_psi0_for(width), psi0_eta)
-            psi0_V = np.where(rows[:, None], self.env_V.psi0, psi0_V)
+            psi0_eta = np.where(restart[:, None], self.env_eta.initial_psi0_for(width), psi0_eta)
+            psi0_V = np.where(restart[:, None], self.env_V.psi0, psi0_V)
         staged = replace(state, t0=t0, psi0_eta=psi0_eta, psi0_V=psi0_V)
         if init is FilterInit.VELOCITY:
             alpha_c = V

@@ -194,7 +194,9 @@ class Summary:
     seconds with ``k = 0``; ``first_exit_time`` first plant time outside P_a
     (NaN if never); ``max_abs_z_eta``/``max_abs_z_V`` while engaged;
     ``min_dwell`` shortest time between two consecutive switches of ``k``
-    (NaN with fewer than two); ``last_switch_time``.
+    (NaN with fewer than two); ``last_switch_time``; ``max_speed`` max of
+    ``||V||`` over the plant steps (bounds the motion between steps:
+    ``dt * max_speed``).
     """
 
     min_margin: np.ndarray
@@ -210,6 +212,7 @@ class Summary:
     max_abs_z_V: np.ndarray
     min_dwell: np.ndarray
     last_switch_time: np.ndarray
+    max_speed: np.ndarray
     final_eta: np.ndarray
     final_V: np.ndarray
 
@@ -241,7 +244,9 @@ class SimResult:
     """Everything a simulation produced. Analyses and reports only read it."""
 
     names: tuple[str, ...]
-    mode: Mode
+    modes: tuple[Mode, ...]
+    clocks: tuple[ClockMode, ...]
+    blends: tuple[BlendLaw, ...]
     options: SimOptions
     status: tuple[Status, ...]
     t_stop: np.ndarray
@@ -249,6 +254,13 @@ class SimResult:
     settling_time: float
     summary: Summary
     series: Series | None
+
+    @property
+    def mode(self) -> Mode:
+        """The batch's mode (all scenarios share it; see ``modes`` otherwise)."""
+        if any(m is not self.modes[0] for m in self.modes):
+            raise InvalidParameter("mode", [m.value for m in self.modes], "differs between scenarios; use modes")
+        return self.modes[0]
 
     def scenario_summary(self, i: int) -> dict[str, Any]:
         """The JSON summary of scenario ``i`` (keys documented in the README)."""
@@ -260,15 +272,15 @@ class SimResult:
 
         return {
             "scenario": self.names[i],
-            "mode": self.mode.value,
+            "mode": self.modes[i].value,
             "status": self.status[i].value,
             "message": self.messages[i],
             "t_final": self.options.t_final,
             "t_stop": f(self.t_stop[i]),
             "dt": self.options.dt,
             "control_period": self.options.control_period,
-            "clock": self.options.clock.value,
-            "blend": self.options.blend.value,
+            "clock": self.clocks[i].value,
+            "blend": self.blends[i].value,
             "settling_time": f(self.settling_time),
             "max_abs_error_after_settling": f(s.max_abs_error_after_settling[i]),
             "funnel_violations": int(s.funnel_violations[i]),
@@ -326,11 +338,39 @@ def _failure_reason(out, g, i: int) -> str:
     return "non-finite control output"
 
 
-def simulate(problem: Problem, mode: Mode | str, options: SimOptions) -> SimResult:
-    """Simulate every scenario of ``problem`` in ``mode``; see the module docstring."""
-    mode = _enum(Mode, "mode", mode)
+def _per_row(name: str, cls, value, B: int) -> np.ndarray:
+    if isinstance(value, (str, cls)):
+        return np.array([_enum(cls, name, value)] * B, dtype=object)
+    vals = [_enum(cls, name, x) for x in value]
+    if len(vals) != B:
+        raise InvalidParameter(name, f"{len(vals)} values", f"needs one per scenario ({B})")
+    return np.array(vals, dtype=object)
+
+
+def simulate(problem: Problem, mode, options: SimOptions, *, clocks=None, blends=None) -> SimResult:
+    """Simulate every scenario of ``problem``; see the module docstring.
+
+    ``mode`` is one :class:`Mode` for the whole batch or one per scenario;
+    ``clocks``/``blends`` (optional, one per scenario) override
+    ``options.clock``/``options.blend`` row by row, so that several readings
+    of the shared law run in one batched simulation.
+    """
     ctrl = problem.controller
     B = problem.batch
+    modes = _per_row("mode", Mode, mode, B)
+    row_clocks = _per_row("clock", ClockMode, options.clock if clocks is None else clocks, B)
+    row_blends = _per_row("blend", BlendLaw, options.blend if blends is None else blends, B)
+    def rows_where(values, member):  # (numpy compares str-enums as plain strings: test identity)
+        return np.array([x is member for x in values], dtype=bool)
+
+    shared_rows = rows_where(modes, Mode.SHARED)
+    auto_rows = rows_where(modes, Mode.AUTO)
+    human_rows = rows_where(modes, Mode.HUMAN)
+    any_shared, any_auto, all_human = bool(shared_rows.any()), bool(auto_rows.any()), bool(human_rows.all())
+    uniform_mode = modes[0] if all(m is modes[0] for m in modes) else None
+    restart_rows = shared_rows & rows_where(row_clocks, ClockMode.RESTART)
+    printed_rows = rows_where(row_blends, BlendLaw.PRINTED_EQ46)
+    any_printed, any_consistent = bool((printed_rows & shared_rows).any()), bool((~printed_rows).any())
     dt, h = options.dt, options.control_period
     n_steps = options.n_steps
     settle_after = ctrl.settling_time if options.settle_after is None else options.settle_after
@@ -360,6 +400,7 @@ def simulate(problem: Problem, mode: Mode | str, options: SimOptions) -> SimResu
     max_z_eta = np.zeros(B)
     max_z_V = np.zeros(B)
     last_switch = np.full(B, np.nan)
+    max_speed = np.linalg.norm(V, axis=1)
     min_dwell = np.full(B, np.nan)
 
     rec = [] if options.keep_series else None
@@ -382,42 +423,41 @@ def simulate(problem: Problem, mode: Mode | str, options: SimOptions) -> SimResu
             eta_d_dot = np.broadcast_to(eta_d_dot, (B, 3))
             u_h = np.broadcast_to(joystick_force(problem.joystick.evaluate(t), problem.joystick_gain), (B, 3))
             just_engaged = np.zeros(B, dtype=bool)
-            if mode is Mode.SHARED:
+            engaged_now = np.zeros(B, dtype=bool)
+            if any_shared:
                 row_safe, row_dangerous = row_conditions(
                     problem.polytope.values(eta), body_to_earth(eta[:, 2], V) @ S_T, problem.switch
                 )
                 k_new = switch_update_rows(k_groups, row_safe, row_dangerous, groups.rows)
-                k_new = np.where(alive[:, None], k_new, k_groups)
+                k_new = np.where((alive & shared_rows)[:, None], k_new, k_groups)
                 k_new_agg = k_new.min(axis=1)
-                switched = (k_new_agg != k_agg) & alive
+                switched = (k_new_agg != k_agg) & alive & shared_rows
                 if switched.any():
                     handovers += switched
                     dwell = t - last_switch
                     min_dwell = np.where(switched, np.fmin(min_dwell, dwell), min_dwell)
                     last_switch = np.where(switched, t, last_switch)
-                just_engaged = (k_new_agg == 0.0) & ~engaged & alive
-                engaged = (k_new_agg == 0.0) & alive
+                on = (k_new_agg == 0.0) & alive & shared_rows
+                just_engaged = on & ~engaged
+                engaged_now = on
                 k_groups, k_agg = k_new, k_new_agg
-            elif mode is Mode.AUTO:
-                just_engaged = alive & ~engaged if n == 0 else np.zeros(B, dtype=bool)
-                engaged = alive.copy()
-                k_agg = np.zeros(B)
-                k_groups = np.zeros_like(k_groups)
-            elif mode is Mode.HUMAN:
-                engaged = np.zeros(B, dtype=bool)
-                k_agg = np.ones(B)
-            else:
-                raise InvalidParameter("mode", mode, f"must be one of {[m.value for m in Mode]}")
+            if any_auto:
+                if n == 0:
+                    just_engaged = just_engaged | (alive & auto_rows)
+                engaged_now = engaged_now | (alive & auto_rows)
+                k_agg = np.where(auto_rows, 0.0, k_agg)
+                k_groups = np.where(auto_rows[:, None], 0.0, k_groups)
+            engaged = engaged_now
 
             if just_engaged.any():
-                cstate = ctrl.engage(
-                    cstate, just_engaged, t, eta, V, eta_d, eta_d_dot,
-                    restart_clock=(mode is Mode.SHARED and options.clock is ClockMode.RESTART),
-                    init=FilterInit.ALPHA if mode is Mode.AUTO else FilterInit.VELOCITY,
-                )
+                for rows, init, restart in ((just_engaged & auto_rows, FilterInit.ALPHA, False),
+                                            (just_engaged & shared_rows, FilterInit.VELOCITY, restart_rows)):
+                    if rows.any():
+                        cstate = ctrl.engage(cstate, rows, t, eta, V, eta_d, eta_d_dot,
+                                             restart_clock=restart, init=init)
             tau = np.zeros((B, 3))
             out = None
-            if mode is not Mode.HUMAN:
+            if not all_human:
                 out = ctrl.output(t, eta, V, eta_d, eta_d_dot, cstate)
                 bad = engaged & alive & ~out.valid
                 if bad.any():
@@ -444,12 +484,17 @@ def simulate(problem: Problem, mode: Mode | str, options: SimOptions) -> SimResu
                 elif engaged.any():
                     max_z_eta = np.where(engaged, np.fmax(max_z_eta, zeabs), max_z_eta)
                     max_z_V = np.where(engaged, np.fmax(max_z_V, zvabs), max_z_V)
-            if mode is Mode.AUTO:
+            if uniform_mode is Mode.AUTO:
                 u_s = tau
-            elif mode is Mode.HUMAN:
+            elif uniform_mode is Mode.HUMAN:
                 u_s = u_h.copy()
             else:
-                u_s, _ = blend(k_groups, u_h, tau, options.blend)
+                u_s = blend(k_groups, u_h, tau, BlendLaw.CONSISTENT)[0] if any_consistent else None
+                if any_printed:
+                    printed = blend(k_groups, u_h, tau, BlendLaw.PRINTED_EQ46)[0]
+                    u_s = printed if u_s is None else np.where(printed_rows[:, None], printed, u_s)
+                if uniform_mode is None:
+                    u_s = np.where(auto_rows[:, None], tau, np.where(human_rows[:, None], u_h, u_s))
             if problem.actuator_limits is not None:
                 u_s = np.clip(u_s, -problem.actuator_limits, problem.actuator_limits)
             all_alive = alive.all()
@@ -496,6 +541,7 @@ def simulate(problem: Problem, mode: Mode | str, options: SimOptions) -> SimResu
             eta = np.where(alive[:, None], eta_new, eta)
             V = np.where(alive[:, None], V_new, V)
         m = problem.polytope.signed_margin(eta)
+        max_speed = np.fmax(max_speed, np.sqrt(np.einsum("bi,bi->b", V, V)))
         newmin = alive & (m < min_margin)
         if newmin.any():
             min_margin = np.where(newmin, m, min_margin)
@@ -518,6 +564,7 @@ def simulate(problem: Problem, mode: Mode | str, options: SimOptions) -> SimResu
         max_abs_z_V=max_z_V,
         min_dwell=min_dwell,
         last_switch_time=last_switch,
+        max_speed=max_speed,
         final_eta=eta,
         final_V=V,
     )
@@ -527,7 +574,9 @@ def simulate(problem: Problem, mode: Mode | str, options: SimOptions) -> SimResu
         series = Series(*(np.asarray(c) for c in cols))
     return SimResult(
         names=problem.names,
-        mode=mode,
+        modes=tuple(modes),
+        clocks=tuple(row_clocks),
+        blends=tuple(row_blends),
         options=options,
         status=tuple(status),
         t_stop=t_stop,

@@ -1,0 +1,371 @@
+"""Forward invariance of P_a under the shared switch (Theorem 3.1) against an adversarial human.
+
+The quantitative robustness of one closed-loop run is the minimum over time of
+the signed margin to P_a (:meth:`Polytope.signed_margin`, positive inside).
+A run *refutes* invariance when that minimum is negative, or when the shared
+closed loop stops being defined (status other than ``ok``: the autonomy's
+precondition fails at a handover, its barrier is breached, or the state
+diverges).
+
+Three searches, all batched (one simulation advances a whole batch):
+
+1. uniform random joystick sequences and initial states in R_s;
+2. Hypothesis over the same domain, steered by ``hypothesis.target`` towards
+   the smallest margin of each batch;
+3. scipy's ``differential_evolution`` with ``vectorized=True``: each
+   generation's population is one batched simulation.
+
+Sound handling of the switch. The margin is evaluated after every plant step
+(``dt = 2.5 ms`` by default); between steps the vessel moves at most
+``dt * max|V|``, which is reported as the inter-step slack. A verdict is
+confirmed by re-simulating the decisive run with the plant step halved and the
+controller period kept: a counterexample that does not survive halving is
+``inconclusive``, and a smallest margin that changes sign is re-decided on the
+finer run.
+
+The domain: piecewise-constant joystick sequences of ``n_segments`` equal
+segments (dwell ``horizon / n_segments``), levers in ``[-1, 1]^3``; initial
+states ``eta0 = eta_d(0) + delta`` with ``|delta_i| <= init_offset`` and
+``|V0_i| <= init_speed``, kept only when inside P_a and in R_s (every group
+safe, eq. 20) -- the premise of Theorem 2.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field, replace
+from typing import Any, Callable
+
+import numpy as np
+
+from . import _validate as v
+from .constraints import constraint_groups
+from .errors import InvalidParameter
+from .human import Joystick
+from .scenarios import Scenario
+from .shared import BlendLaw, row_conditions
+from .simulator import ClockMode, Mode, Problem, SimOptions, SimResult, Status, simulate
+from .plant import body_to_earth
+
+__all__ = [
+    "AdversaryDomain",
+    "Variant",
+    "Candidates",
+    "RunOutcome",
+    "SearchReport",
+    "sample_candidates",
+    "paper_case",
+    "evaluate",
+    "falsify",
+    "replay_witness",
+]
+
+
+@dataclass(frozen=True, kw_only=True)
+class AdversaryDomain:
+    """What the adversarial human may do (units: s, m, rad, m/s, rad/s)."""
+
+    horizon: float = 15.0
+    n_segments: int = 5
+    init_offset: tuple[float, float, float] = (0.1, 0.1, 0.1)
+    init_speed: tuple[float, float, float] = (0.05, 0.05, 0.05)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "horizon", v.positive("horizon", self.horizon))
+        if not isinstance(self.n_segments, int) or self.n_segments < 1:
+            raise InvalidParameter("n_segments", self.n_segments, "must be an integer >= 1")
+        for key in ("init_offset", "init_speed"):
+            arr = v.finite_array(key, getattr(self, key), (3,))
+            if np.any(arr < 0):
+                raise InvalidParameter(key, arr.tolist(), "entries must be >= 0")
+            object.__setattr__(self, key, tuple(float(x) for x in arr))
+
+    @property
+    def dwell(self) -> float:
+        return self.horizon / self.n_segments
+
+    @property
+    def times(self) -> np.ndarray:
+        return np.arange(self.n_segments) * self.dwell
+
+    def describe(self) -> str:
+        return (f"piecewise-constant joystick, {self.n_segments} segments of {self.dwell:g} s, levers in "
+                f"[-1, 1]^3, horizon {self.horizon:g} s; eta0 = eta_d(0) + delta, |delta| <= "
+                f"{list(self.init_offset)}, |V0| <= {list(self.init_speed)}, eta0 in P_a and in R_s")
+
+    @property
+    def dimension(self) -> int:
+        return 3 * self.n_segments + 6
+
+
+@dataclass(frozen=True, kw_only=True)
+class Variant:
+    """Which reading of the shared law is under test, and robustness modifications."""
+
+    name: str = "consistent"
+    mode: Mode = Mode.SHARED
+    clock: ClockMode = ClockMode.RESTART
+    blend: BlendLaw = BlendLaw.CONSISTENT
+    dt: float = 0.0025
+    control_every: int = 1
+    patch: Callable[[Scenario], Scenario] | None = None
+
+    def options(self, horizon: float, *, refine: int = 1) -> SimOptions:
+        return SimOptions(t_final=horizon, dt=self.dt / refine, control_every=self.control_every * refine,
+                          clock=self.clock, blend=self.blend, keep_series=False)
+
+    def scenario(self, sc: Scenario) -> Scenario:
+        return sc if self.patch is None else self.patch(sc)
+
+
+@dataclass(frozen=True)
+class Candidates:
+    """A batch of adversarial cases: ``eta0``, ``V0`` (B, 3) and lever values (B, K, 3)."""
+
+    eta0: np.ndarray
+    V0: np.ndarray
+    levers: np.ndarray
+
+    @property
+    def batch(self) -> int:
+        return self.eta0.shape[0]
+
+    def take(self, rows) -> "Candidates":
+        return Candidates(self.eta0[rows], self.V0[rows], self.levers[rows])
+
+    def row(self, i: int) -> dict[str, Any]:
+        return {"eta0": self.eta0[i].tolist(), "V0": self.V0[i].tolist(), "levers": self.levers[i].tolist()}
+
+
+def in_safe_set(sc: Scenario, eta: np.ndarray, V: np.ndarray) -> np.ndarray:
+    """``(eta, V) in R_s`` (every group safe, eq. 20) and ``eta`` in P_a, shape (B,)."""
+    P = sc.polytope
+    groups = constraint_groups(P)
+    rs, rd = row_conditions(P.values(eta), body_to_earth(eta[:, 2], V) @ P.S.T, sc.switch)
+    safe = rs[:, groups.rows].all(axis=-1).all(axis=-1) & ~rd[:, groups.rows].any(axis=-1).any(axis=-1)
+    return safe & (P.signed_margin(eta) > 0)
+
+
+def decode(sc: Scenario, domain: AdversaryDomain, x: np.ndarray) -> Candidates:
+    """Map points of the unit box ``[-1, 1]^D`` (rows of ``x``) to candidates."""
+    x = np.atleast_2d(np.asarray(x, dtype=float))
+    K = domain.n_segments
+    levers = np.clip(x[:, : 3 * K].reshape(-1, K, 3), -1.0, 1.0)
+    delta = x[:, 3 * K: 3 * K + 3] * np.asarray(domain.init_offset)
+    vel = x[:, 3 * K + 3: 3 * K + 6] * np.asarray(domain.init_speed)
+    eta_d0, _ = sc.reference.evaluate(0.0)
+    return Candidates(eta0=eta_d0[0] + delta, V0=vel, levers=levers)
+
+
+def paper_case(sc: Scenario, domain: AdversaryDomain) -> Candidates:
+    """The scenario's own initial state and joystick, sampled onto the segment grid."""
+    levers = np.stack([sc.joystick.evaluate(float(t))[0] for t in domain.times])[None]
+    return Candidates(eta0=sc.eta0[None], V0=sc.V0[None], levers=levers)
+
+
+def sample_candidates(sc: Scenario, domain: AdversaryDomain, n: int, rng: np.random.Generator,
+                      max_tries: int = 50) -> Candidates:
+    """``n`` uniform candidates whose initial state is in P_a and in R_s (rejection sampling)."""
+    chunks, have = [], 0
+    for _ in range(max_tries):
+        cand = decode(sc, domain, rng.uniform(-1.0, 1.0, (max(2 * n, 8), domain.dimension)))
+        ok = in_safe_set(sc, cand.eta0, cand.V0)
+        if ok.any():
+            chunks.append(cand.take(np.flatnonzero(ok)))
+            have += int(ok.sum())
+        if have >= n:
+            break
+    if have < n:
+        raise InvalidParameter("init_offset", domain.init_offset,
+                               f"only {have} of {n} sampled initial states are in R_s; shrink the domain")
+    return Candidates(*(np.concatenate([getattr(c, f) for c in chunks])[:n] for f in ("eta0", "V0", "levers")))
+
+
+@dataclass(frozen=True)
+class RunOutcome:
+    """Per-candidate outcome of one batched simulation."""
+
+    robustness: np.ndarray  # min signed margin over time (m or rad); -inf-like for a broken loop
+    min_margin: np.ndarray
+    status: tuple[Status, ...]
+    messages: tuple[str, ...]
+    t_min: np.ndarray
+    max_speed: np.ndarray
+    handovers: np.ndarray
+
+    @property
+    def refuted(self) -> np.ndarray:
+        return (self.min_margin < 0) | np.array([s is not Status.OK for s in self.status])
+
+
+def _problem(sc: Scenario, domain: AdversaryDomain, cand: Candidates, names=None) -> Problem:
+    joystick = Joystick(kind="piecewise", times=domain.times, values=cand.levers)
+    B = cand.batch
+    return sc.problem(eta0=cand.eta0, V0=cand.V0, joystick=joystick,
+                      names=names or tuple(f"{sc.name}#{i}" for i in range(B)))
+
+
+def evaluate(sc: Scenario, domain: AdversaryDomain, variant: Variant, cand: Candidates,
+             refine: int = 1) -> RunOutcome:
+    """Simulate every candidate (one batch) and return its robustness."""
+    sc = variant.scenario(sc)
+    res: SimResult = simulate(_problem(sc, domain, cand), variant.mode, variant.options(domain.horizon, refine=refine))
+    s = res.summary
+    broken = np.array([st is not Status.OK for st in res.status])
+    # a broken closed loop counts as a violation of depth 1 (m): it is ranked first
+    rob = np.where(broken, np.minimum(s.min_margin, -1.0), s.min_margin)
+    return RunOutcome(robustness=rob, min_margin=s.min_margin, status=res.status, messages=res.messages,
+                      t_min=s.t_min_margin, max_speed=s.max_speed, handovers=s.handovers)
+
+
+@dataclass
+class SearchReport:
+    """Everything a falsification campaign saw (the claim turns it into a verdict)."""
+
+    n_trajectories: int = 0
+    n_simulations: int = 0
+    best_robustness: float = math.inf
+    best_case: dict[str, Any] | None = None
+    best_phase: str = ""
+    first_violation_at: int | None = None  # trajectories simulated until the first violation
+    margins: list[float] = field(default_factory=list)  # min margin of every trajectory (for histograms)
+    phases: dict[str, int] = field(default_factory=dict)
+    seconds: float = 0.0
+
+    def absorb(self, phase: str, cand: Candidates, out: RunOutcome) -> None:
+        self.n_simulations += 1
+        self.phases[phase] = self.phases.get(phase, 0) + cand.batch
+        i = int(np.argmin(out.robustness))
+        if self.first_violation_at is None and out.refuted.any():
+            self.first_violation_at = self.n_trajectories + int(np.flatnonzero(out.refuted)[0]) + 1
+        self.n_trajectories += cand.batch
+        self.margins.extend(float(m) for m in out.min_margin)
+        if out.robustness[i] < self.best_robustness:
+            self.best_robustness = float(out.robustness[i])
+            self.best_phase = phase
+            self.best_case = {**cand.row(i), "min_margin": float(out.min_margin[i]),
+                              "t_min_margin": float(out.t_min[i]), "status": out.status[i].value,
+                              "message": out.messages[i], "handovers": int(out.handovers[i])}
+
+    @property
+    def violated(self) -> bool:
+        return self.best_robustness < 0
+
+
+def falsify(sc: Scenario, domain: AdversaryDomain, variant: Variant, *, n_random: int, batch: int,
+            hypothesis_batches: int, de_generations: int, seed: int,
+            stop_at_first: bool = True, progress: Callable[[str], None] | None = None) -> SearchReport:
+    """Run the three searches in turn (stopping at the first violation if asked)."""
+    t0 = time.perf_counter()
+    rep = SearchReport()
+    rng = np.random.default_rng(seed)
+
+    def note(msg):
+        if progress is not None:
+            progress(msg)
+
+    # 0. the scenario's own case (the paper's human input, e.g. Fig. 3's red line)
+    own = paper_case(sc, domain)
+    rep.absorb("paper", own, evaluate(sc, domain, variant, own))
+    if stop_at_first and rep.violated:
+        rep.seconds = time.perf_counter() - t0
+        return rep
+
+    # 1. uniform random
+    done = 0
+    while done < n_random:
+        cand = sample_candidates(sc, domain, min(batch, n_random - done), rng)
+        rep.absorb("random", cand, evaluate(sc, domain, variant, cand))
+        done += cand.batch
+        note(f"random {done}/{n_random}, best margin {rep.best_robustness:.3g}")
+        if stop_at_first and rep.violated:
+            rep.seconds = time.perf_counter() - t0
+            return rep
+
+    # 2. Hypothesis, targeted at the smallest margin of each batch
+    if hypothesis_batches > 0:
+        _hypothesis_search(sc, domain, variant, rep, batch, hypothesis_batches, seed, stop_at_first)
+        note(f"hypothesis, best margin {rep.best_robustness:.3g}")
+        if stop_at_first and rep.violated:
+            rep.seconds = time.perf_counter() - t0
+            return rep
+
+    # 3. differential evolution, vectorized: one batched simulation per generation
+    if de_generations > 0:
+        _de_search(sc, domain, variant, rep, batch, de_generations, seed, stop_at_first)
+        note(f"differential evolution, best margin {rep.best_robustness:.3g}")
+    rep.seconds = time.perf_counter() - t0
+    return rep
+
+
+class _Found(Exception):
+    pass
+
+
+def _hypothesis_search(sc, domain, variant, rep, batch, n_batches, seed, stop_at_first):
+    from hypothesis import HealthCheck, Phase, given, settings, target
+    from hypothesis import seed as hseed
+    from hypothesis import strategies as st
+
+    D = domain.dimension
+    unit = st.floats(-1.0, 1.0, allow_nan=False)
+    rows = st.lists(st.lists(unit, min_size=D, max_size=D), min_size=batch, max_size=batch)
+
+    @settings(max_examples=n_batches, deadline=None, database=None, derandomize=False,
+              phases=[Phase.generate, Phase.target],
+              suppress_health_check=list(HealthCheck))
+    @hseed(seed)
+    @given(rows)
+    def search(x):
+        cand = decode(sc, domain, np.asarray(x))
+        ok = in_safe_set(sc, cand.eta0, cand.V0)
+        if not ok.any():
+            return
+        cand = cand.take(np.flatnonzero(ok))
+        out = evaluate(sc, domain, variant, cand)
+        rep.absorb("hypothesis", cand, out)
+        target(-float(np.min(out.robustness)), label="minus min margin")
+        if stop_at_first and out.refuted.any():
+            raise _Found
+
+    try:
+        search()
+    except _Found:
+        pass
+
+
+def _de_search(sc, domain, variant, rep, batch, generations, seed, stop_at_first):
+    from scipy.optimize import differential_evolution
+
+    D = domain.dimension
+
+    def cost(xT):  # vectorized: xT has shape (D, S)
+        cand = decode(sc, domain, xT.T)
+        ok = in_safe_set(sc, cand.eta0, cand.V0)
+        values = np.full(cand.batch, 10.0)  # outside R_s at t = 0: not a valid case
+        if ok.any():
+            idx = np.flatnonzero(ok)
+            sub = cand.take(idx)
+            out = evaluate(sc, domain, variant, sub)
+            rep.absorb("differential-evolution", sub, out)
+            values[idx] = out.robustness
+            if stop_at_first and out.refuted.any():
+                raise _Found
+        return values
+
+    popsize = max(1, batch // D)
+    try:
+        differential_evolution(cost, bounds=[(-1.0, 1.0)] * D, vectorized=True, updating="deferred",
+                               popsize=popsize, maxiter=generations, seed=seed, polish=False, tol=0.0,
+                               init="latinhypercube")
+    except _Found:
+        pass
+
+
+def replay_witness(sc: Scenario, domain: AdversaryDomain, variant: Variant, case: dict,
+                   refine: int = 1) -> RunOutcome:
+    """Re-simulate one witness case (batch of one), optionally with the plant step refined."""
+    cand = Candidates(eta0=np.atleast_2d(case["eta0"]), V0=np.atleast_2d(case["V0"]),
+                      levers=np.asarray(case["levers"], dtype=float)[None])
+    return evaluate(sc, domain, variant, cand, refine=refine)
