@@ -99,6 +99,9 @@ class FtppcGains:
     def __post_init__(self) -> None:
         for key in ("k_eta", "k_V", "l_eta", "l_V", "delta", "rho", "sigma"):
             object.__setattr__(self, key, v.positive(key, getattr(self, key)))
+        for key in ("k_eta", "k_V"):  # k^2 must not underflow (the barrier angle divides by it)
+            if getattr(self, key) < 1e-150:
+                raise InvalidParameter(key, getattr(self, key), "must be >= 1e-150 (k^2 underflows below)")
         try:
             object.__setattr__(self, "form", TermForm(self.form))
         except ValueError as err:

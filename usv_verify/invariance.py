@@ -58,6 +58,8 @@ __all__ = [
     "paper_case",
     "evaluate",
     "falsify",
+    "campaign",
+    "evaluate_variants",
     "replay_witness",
 ]
 
@@ -209,14 +211,39 @@ def _problem(sc: Scenario, domain: AdversaryDomain, cand: Candidates, names=None
 def evaluate(sc: Scenario, domain: AdversaryDomain, variant: Variant, cand: Candidates,
              refine: int = 1) -> RunOutcome:
     """Simulate every candidate (one batch) and return its robustness."""
-    sc = variant.scenario(sc)
-    res: SimResult = simulate(_problem(sc, domain, cand), variant.mode, variant.options(domain.horizon, refine=refine))
+    return evaluate_variants(sc, domain, [variant], cand, refine=refine)[0]
+
+
+def batchable(variants: list[Variant]) -> bool:
+    """Variants that differ only in mode, clock and blend law run in one batched simulation."""
+    v0 = variants[0]
+    return all(v.patch is None and v.dt == v0.dt and v.control_every == v0.control_every for v in variants)
+
+
+def evaluate_variants(sc: Scenario, domain: AdversaryDomain, variants: list[Variant], cand: Candidates,
+                      refine: int = 1) -> list[RunOutcome]:
+    """Every candidate under every variant; one batched simulation when :func:`batchable`."""
+    if len(variants) > 1 and not batchable(variants):
+        return [evaluate_variants(sc, domain, [v], cand, refine)[0] for v in variants]
+    v0 = variants[0]
+    scv = v0.scenario(sc)
+    nv, B = len(variants), cand.batch
+    tiled = Candidates(np.tile(cand.eta0, (nv, 1)), np.tile(cand.V0, (nv, 1)), np.tile(cand.levers, (nv, 1, 1)))
+    res: SimResult = simulate(
+        _problem(scv, domain, tiled), [v.mode for v in variants for _ in range(B)],
+        v0.options(domain.horizon, refine=refine),
+        clocks=[v.clock for v in variants for _ in range(B)], blends=[v.blend for v in variants for _ in range(B)])
     s = res.summary
     broken = np.array([st is not Status.OK for st in res.status])
     # a broken closed loop counts as a violation of depth 1 (m): it is ranked first
     rob = np.where(broken, np.minimum(s.min_margin, -1.0), s.min_margin)
-    return RunOutcome(robustness=rob, min_margin=s.min_margin, status=res.status, messages=res.messages,
-                      t_min=s.t_min_margin, max_speed=s.max_speed, handovers=s.handovers)
+    outs = []
+    for k in range(nv):
+        r = slice(k * B, (k + 1) * B)
+        outs.append(RunOutcome(robustness=rob[r], min_margin=s.min_margin[r], status=res.status[r],
+                               messages=res.messages[r], t_min=s.t_min_margin[r], max_speed=s.max_speed[r],
+                               handovers=s.handovers[r]))
+    return outs
 
 
 @dataclass
@@ -297,6 +324,43 @@ def falsify(sc: Scenario, domain: AdversaryDomain, variant: Variant, *, n_random
         note(f"differential evolution, best margin {rep.best_robustness:.3g}")
     rep.seconds = time.perf_counter() - t0
     return rep
+
+
+def campaign(sc: Scenario, domain: AdversaryDomain, variants: list[Variant], *, n_random: int, batch: int,
+             hypothesis_batches: int, de_generations: int, seed: int) -> dict[str, SearchReport]:
+    """:func:`falsify` for several variants at once.
+
+    The paper case and the uniform random candidates are the same for every
+    variant and run in one batched simulation (rows = variants x candidates);
+    the adaptive searches (Hypothesis, differential evolution) then run for
+    each variant that is still unrefuted. Each report is what :func:`falsify`
+    with ``stop_at_first=True`` would give for that variant on the same seed,
+    except that the random phase is not cut short at the first violation.
+    """
+    t0 = time.perf_counter()
+    reports = {v.name: SearchReport() for v in variants}
+    rng = np.random.default_rng(seed)
+    chunks = [paper_case(sc, domain)]
+    done = 0
+    while done < n_random:
+        chunks.append(sample_candidates(sc, domain, min(batch, n_random - done), rng))
+        done += chunks[-1].batch
+    groups = [variants] if batchable(variants) else [[v] for v in variants]
+    for cand, phase in zip(chunks, ["paper"] + ["random"] * (len(chunks) - 1)):
+        for group in groups:
+            live = [v for v in group if not reports[v.name].violated]
+            if not live:
+                continue
+            for v, out in zip(live, evaluate_variants(sc, domain, live, cand)):
+                reports[v.name].absorb(phase, cand, out)
+    for v in variants:
+        rep = reports[v.name]
+        if not rep.violated and hypothesis_batches > 0:
+            _hypothesis_search(sc, domain, v, rep, batch, hypothesis_batches, seed, True)
+        if not rep.violated and de_generations > 0:
+            _de_search(sc, domain, v, rep, batch, de_generations, seed, True)
+        rep.seconds = time.perf_counter() - t0
+    return reports
 
 
 class _Found(Exception):

@@ -3,7 +3,8 @@
 Three profiles, registered once with Hypothesis and selected by the
 ``HYPOTHESIS_PROFILE`` environment variable (pytest) or ``--profile`` (CLI):
 
-* ``ci``       -- derandomized (a fixed seed per test), small budgets, no example
+* ``quick``    -- the report's fastest profile: tiny budgets, derandomized.
+* ``ci``       -- (alias ``standard``) derandomized (a fixed seed per test), small budgets, no example
                   database: the same verdicts on every run; minutes for the suite.
 * ``dev``      -- random seeds, moderate budgets, the local example database.
 * ``thorough`` -- large budgets; for a night run, not for CI.
@@ -52,19 +53,21 @@ class Budget:
             database=None if self.derandomize else settings.default.database,
             suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
             print_blob=True,
+            report_multiple_bugs=False,  # one shrunk witness, even when a fault trips several checks
         )
         base.update(overrides)
         return settings(**base)
 
 
 PROFILES: dict[str, Budget] = {
+    "quick": Budget(name="quick", max_examples=20, sim_batch=8, sim_batches=1, deadline_ms=2000, derandomize=True),
     "ci": Budget(name="ci", max_examples=60, sim_batch=32, sim_batches=2, deadline_ms=2000, derandomize=True),
     "dev": Budget(name="dev", max_examples=300, sim_batch=64, sim_batches=4, deadline_ms=5000, derandomize=False),
     "thorough": Budget(name="thorough", max_examples=3000, sim_batch=256, sim_batches=16, deadline_ms=None,
                        derandomize=False),
 }
 #: the report's profile names map onto these
-ALIASES = {"quick": "ci", "standard": "dev"}
+ALIASES = {"standard": "ci"}
 
 
 def get_budget(name: str | None = None) -> Budget:

@@ -5,7 +5,9 @@ in :data:`REGISTRY` (ids are stable; ``usv-verify claims`` lists them).
 """
 
 from .registry import REGISTRY, Claim, ClaimRun, Method, claim, claim_ids, get_claim, run_claim, run_claims
-from . import envelope, feasibility_claims, symbolic_claims  # noqa: F401  (registration side effects)
+from . import closed_loop, envelope, feasibility_claims, symbolic_claims  # noqa: F401  (registration side effects)
+from . import invariance_claims  # noqa: F401
+from . import controller_claims, plant_claims  # noqa: F401  (registration side effects)
 
 __all__ = [
     "REGISTRY", "Claim", "ClaimRun", "Method", "claim", "claim_ids", "get_claim", "run_claim", "run_claims",

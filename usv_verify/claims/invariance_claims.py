@@ -22,7 +22,7 @@ import numpy as np
 from hypothesis import strategies as st
 
 from ..disturbance import Disturbance
-from ..invariance import AdversaryDomain, SearchReport, Variant, falsify, replay_witness
+from ..invariance import AdversaryDomain, SearchReport, Variant, campaign, falsify, replay_witness
 from ..scenarios import PAPER_SCENARIOS, Scenario
 from ..shared import BlendLaw, blend, classify, update_switch
 from ..simulator import ClockMode, Mode, SimOptions, simulate
@@ -37,9 +37,28 @@ THRUST_LIMITS = np.array([2.0, 1.5, 1.5])
 
 
 def _search(sc: Scenario, variant: Variant, budget, domain: AdversaryDomain = DOMAIN) -> SearchReport:
-    return falsify(sc, domain, variant, n_random=budget.sim_batch * budget.sim_batches, batch=budget.sim_batch,
-                   hypothesis_batches=budget.sim_batches, de_generations=budget.sim_batches,
+    return falsify(sc, domain, variant, n_random=budget.sim_batch, batch=budget.sim_batch,
+                   hypothesis_batches=budget.sim_batches - 1, de_generations=budget.sim_batches - 1,
                    seed=budget.seed, stop_at_first=True)
+
+
+_CAMPAIGNS: dict = {}
+
+
+def scenario_campaign(sc: Scenario, budget, domain: AdversaryDomain = DOMAIN) -> dict[str, SearchReport]:
+    """The four readings of one scenario searched together (memoised per scenario object and budget)."""
+    key = (id(sc), sc.name, budget, domain)
+    if key not in _CAMPAIGNS:
+        _CAMPAIGNS.clear()  # keep one scenario's campaign at a time
+        _CAMPAIGNS[key] = campaign(
+            sc, domain, [v for _, v, *_ in _VARIANTS],
+            n_random=budget.sim_batch, batch=budget.sim_batch, hypothesis_batches=budget.sim_batches - 1,
+            de_generations=budget.sim_batches - 1, seed=budget.seed)
+    return _CAMPAIGNS[key]
+
+
+def paper_campaign(scenario_name: str, budget, domain: AdversaryDomain = DOMAIN) -> dict[str, SearchReport]:
+    return scenario_campaign(PAPER_SCENARIOS[scenario_name], budget, domain)
 
 
 def _variant_doc(variant: Variant) -> dict:
@@ -48,9 +67,10 @@ def _variant_doc(variant: Variant) -> dict:
 
 
 def invariance_verdict(claim_id: str, sc: Scenario, variant: Variant, budget,
-                       domain: AdversaryDomain = DOMAIN) -> CheckResult:
-    """Search, then confirm the decisive run with the plant step halved (controller period kept)."""
-    rep = _search(sc, variant, budget, domain)
+                       domain: AdversaryDomain = DOMAIN, report: SearchReport | None = None) -> CheckResult:
+    """Search (or take ``report``), then confirm the decisive run with the plant step halved
+    (controller period kept)."""
+    rep = _search(sc, variant, budget, domain) if report is None else report
     case = rep.best_case
     fine = replay_witness(sc, domain, variant, case, refine=2)
     fine_margin = float(fine.min_margin[0])
@@ -97,9 +117,9 @@ def invariance_verdict(claim_id: str, sc: Scenario, variant: Variant, budget,
         evidence=evidence)
 
 
-def _replay_for(variant: Variant):
+def _replay_for(variant: Variant, scenario: Scenario | None = None):
     def replay(witness: dict) -> CheckResult:
-        sc = PAPER_SCENARIOS[witness["scenario"]]
+        sc = scenario if scenario is not None else PAPER_SCENARIOS[witness["scenario"]]
         domain = AdversaryDomain(**{k: val for k, val in witness["domain"].items() if k != "__type__"})
         refine = int(witness.get("refine", 1))
         out = replay_witness(sc, domain, variant, witness["case"], refine=refine)
@@ -122,6 +142,8 @@ _EXPECTED = {
     # measured with the ci profile; see the claims table for the evidence
     ("consistent", "P_a1"): Verdict.NOT_REFUTED, ("consistent", "P_a2"): Verdict.NOT_REFUTED,
     ("consistent", "P_a3"): Verdict.FALSIFIED, ("consistent", "P_a4"): Verdict.NOT_REFUTED,
+    ("printed-eq46", "P_a1"): Verdict.NOT_REFUTED, ("printed-eq46", "P_a2"): Verdict.NOT_REFUTED,
+    ("printed-eq46", "P_a3"): Verdict.FALSIFIED, ("printed-eq46", "P_a4"): Verdict.NOT_REFUTED,
 }
 
 _VARIANTS = [
@@ -135,8 +157,41 @@ _VARIANTS = [
 
 def _make_inv(claim_id: str, scenario_name: str, variant: Variant):
     def check(budget):
-        return invariance_verdict(claim_id, PAPER_SCENARIOS[scenario_name], variant, budget)
+        report = paper_campaign(scenario_name, budget)[variant.name]
+        return invariance_verdict(claim_id, PAPER_SCENARIOS[scenario_name], variant, budget, report=report)
     return check
+
+
+FAMILIES = {base: (var, gated, src, rd) for base, var, gated, src, rd in _VARIANTS}
+
+
+def scenario_claims(sc: Scenario, families: list[str], expected: dict[str, Verdict] | None = None) -> list:
+    """Invariance claims of ``families`` (e.g. ``"thm3.invariance"``) for a user scenario.
+
+    They are not registered (ids ``<family>/<scenario name>``); ``expected``
+    maps a family to the verdict the user expects (the gate compares them).
+    """
+    from .registry import Claim
+
+    out = []
+    for fam in families:
+        if fam not in FAMILIES:
+            raise KeyError(fam)
+        var, gated, src, rd = FAMILIES[fam]
+        cid = f"{fam}/{sc.name}"
+
+        def check(budget, _cid=cid, _var=var):
+            report = scenario_campaign(sc, budget)[_var.name]
+            return invariance_verdict(_cid, sc, _var, budget, report=report)
+
+        stmt = (f"{sc.name}: the human alone drives the vessel out of P_a" if var is HUMAN_ONLY else
+                f"{sc.name}: eta(t) stays in {sc.polytope.name or 'P_a'} for all t under the shared switch "
+                f"({var.name}), for every joystick sequence and initial state in R_s")
+        exp = (expected or {}).get(fam, Verdict.FALSIFIED if var is HUMAN_ONLY else Verdict.NOT_REFUTED)
+        out.append(Claim(id=cid, source=src, statement=stmt, method=Method.SIMULATION, check=check,
+                         expected=Verdict(exp), reading=rd, gated=True, replay=_replay_for(var, sc),
+                         tags=("invariance", sc.name, var.name)))
+    return out
 
 
 for _scn, _sc in PAPER_SCENARIOS.items():
@@ -189,7 +244,7 @@ def _make_robust(claim_id: str, key: str):
 
     def check(budget):
         sc = PAPER_SCENARIOS["paper-fig3-pa1"]
-        small = replace(budget, sim_batches=1)
+        small = replace(budget, sim_batch=max(8, budget.sim_batch // 2), sim_batches=1)
         ladder, first_fail, decisive = [], None, None
         for lvl in levels:
             res = invariance_verdict(claim_id, sc, make(lvl), small)

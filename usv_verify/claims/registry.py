@@ -22,7 +22,7 @@ from ..errors import UnknownName
 from ..profiles import Budget, get_budget
 from ..verdicts import CheckResult, Verdict
 
-__all__ = ["Method", "Claim", "claim", "REGISTRY", "get_claim", "claim_ids", "run_claim", "run_claims"]
+__all__ = ["Method", "Claim", "claim", "REGISTRY", "get_claim", "claim_ids", "run_claim", "run_claims", "execute"]
 
 
 class Method(str, enum.Enum):
@@ -116,8 +116,12 @@ class ClaimRun:
 
 
 def run_claim(claim_id: str, budget: Budget | str | None = None) -> ClaimRun:
-    """Run one claim's check; a check that raises gives verdict ``error``, never a crash."""
-    c = get_claim(claim_id)
+    """Run one registered claim's check; a check that raises gives verdict ``error``, never a crash."""
+    return execute(get_claim(claim_id), budget)
+
+
+def execute(c: Claim, budget: Budget | str | None = None) -> ClaimRun:
+    """Run ``c``'s check (registered or not); exceptions become verdict ``error``."""
     b = budget if isinstance(budget, Budget) else get_budget(budget)
     t0 = time.perf_counter()
     try:
@@ -133,14 +137,15 @@ def run_claim(claim_id: str, budget: Budget | str | None = None) -> ClaimRun:
     return ClaimRun(c, result, time.perf_counter() - t0)
 
 
-def run_claims(ids: list[str] | None = None, budget: Budget | str | None = None,
+def run_claims(ids: list | None = None, budget: Budget | str | None = None,
                progress: Callable[[int, int, str], None] | None = None) -> list[ClaimRun]:
-    ids = claim_ids() if ids is None else ids
+    """Run claims given by id or as :class:`Claim` objects, in order."""
+    items = [get_claim(i) if isinstance(i, str) else i for i in (claim_ids() if ids is None else ids)]
     runs = []
-    for k, cid in enumerate(ids):
+    for k, c in enumerate(items):
         if progress is not None:
-            progress(k, len(ids), cid)
-        runs.append(run_claim(cid, budget))
+            progress(k, len(items), c.id)
+        runs.append(execute(c, budget))
     if progress is not None:
         progress(len(ids), len(ids), "")
     return runs

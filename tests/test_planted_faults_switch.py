@@ -1,0 +1,65 @@
+"""Planted faults in the shared switch must turn the invariance verdicts (issue: safety analyses)."""
+
+import numpy as np
+import pytest
+
+from usv_verify import simulator
+from usv_verify.claims import invariance_claims, run_claim
+from usv_verify.profiles import get_budget
+from usv_verify.verdicts import Verdict
+
+
+@pytest.fixture(autouse=True)
+def fresh_campaigns():
+    invariance_claims._CAMPAIGNS.clear()
+    yield
+    invariance_claims._CAMPAIGNS.clear()
+
+
+def _ignore_dangerous(k_prev, row_safe, row_dangerous, rows):
+    """Fault: k_sf ignores the dangerous set (never hands control to the autonomy)."""
+    safe = row_safe[:, rows].all(axis=-1)
+    return np.where(safe, 1.0, k_prev)
+
+
+def _never_release(k_prev, row_safe, row_dangerous, rows):
+    """Fault: once the autonomy has the vessel it keeps it, and it takes it from t = 0."""
+    return np.zeros_like(k_prev)
+
+
+@pytest.mark.slow
+def test_switch_ignoring_the_dangerous_set_is_caught_within_the_ci_budget(monkeypatch):
+    monkeypatch.setattr(simulator, "switch_update_rows", _ignore_dangerous)
+    run = run_claim("thm3.invariance/P_a1", get_budget("ci"))
+    assert run.result.verdict is Verdict.FALSIFIED, run.result.summary
+    w = run.result.witness
+    assert w["case"]["min_margin"] < 0 and w["case"]["handovers"] == 0
+    assert w["scenario"] == "paper-fig3-pa1"
+
+
+@pytest.mark.slow
+def test_the_same_claim_holds_without_the_fault():
+    run = run_claim("thm3.invariance/P_a1", get_budget("ci"))
+    assert run.result.verdict is Verdict.NOT_REFUTED, run.result.summary
+    assert run.result.evidence["n_cases"] >= 33 and run.result.evidence["smallest_margin"] > 0
+
+
+def test_transparency_catches_a_blend_that_leaks_tau(monkeypatch):
+    from usv_verify.claims import invariance_claims as ic
+
+    def leaky(k_groups, u_h, tau, law=None):
+        k = np.min(k_groups, axis=-1)
+        return k[..., None] * u_h + 1e-9 * tau, k
+
+    monkeypatch.setattr(ic, "blend", leaky)
+    assert run_claim("thm3.transparency", get_budget("ci")).result.verdict is Verdict.FALSIFIED
+
+
+def test_latch_claim_catches_a_switch_without_memory(monkeypatch):
+    from usv_verify.claims import invariance_claims as ic
+
+    def forgetful(k_prev, cls):
+        return np.where(cls.dangerous, 0.0, 1.0)  # hysteresis treated as safe
+
+    monkeypatch.setattr(ic, "update_switch", forgetful)
+    assert run_claim("eq48.latch", get_budget("ci")).result.verdict is Verdict.FALSIFIED
