@@ -1,4 +1,4 @@
-"""Command-line interface: ``usv-verify scenarios | simulate | claims | replay``.
+"""Command-line interface: ``usv-verify scenarios | simulate | claims | replay | report | check``.
 
 Exit codes: 0 success, 2 bad input or usage (one line on stderr naming the
 value and what is allowed), 1 an internal error (one line; set
@@ -74,6 +74,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     sc = sub.add_parser("scenarios", help="list the shipped scenarios")
     sc.add_argument("--json", action="store_true", help="one JSON object per scenario")
+    sc.add_argument("--show", metavar="NAME", help="print the scenario file of NAME (a starting point)")
 
     sim = sub.add_parser("simulate", help="simulate one scenario in one mode")
     sim.add_argument("--scenario", required=True, metavar="NAME", help="see `usv-verify scenarios`, or all")
@@ -107,6 +108,19 @@ def build_parser() -> argparse.ArgumentParser:
 
     rp = sub.add_parser("replay", help="replay a witness file written by `claims --witness-dir`")
     rp.add_argument("file", type=Path, metavar="FILE")
+
+    for cmd, helptext in (("report", "run the claims and write safety-report.html and results.json"),
+                          ("check", "the CI gate: run the gated claims, exit 1 on any unexpected verdict")):
+        r = sub.add_parser(cmd, help=helptext)
+        r.add_argument("--config", type=Path, action="append", default=[], metavar="FILE",
+                       help="a scenario file (repeatable; default: the paper's four scenarios)")
+        r.add_argument("--profile", default="quick" if cmd == "report" else "ci", metavar="P",
+                       help="quick | standard | thorough (or ci | dev)")
+        if cmd == "report":
+            r.add_argument("--out", type=Path, default=Path("reports"), metavar="DIR",
+                           help="output folder (default: reports/)")
+        else:
+            r.add_argument("--json", action="store_true", help="print the gate result as JSON")
     return p
 
 
@@ -158,6 +172,12 @@ def _with_form(controller, form: TermForm):
 
 
 def _cmd_scenarios(args) -> int:
+    if args.show is not None:
+        from .scenarios import scenario_text
+        if args.show not in PAPER_SCENARIOS:
+            raise UsageError(f"unknown scenario {args.show!r}; valid: {', '.join(scenario_names())}")
+        print(scenario_text(args.show), end="")
+        return 0
     for name, s in PAPER_SCENARIOS.items():
         if args.json:
             print(json.dumps({"name": name, "figure": s.figure, "set": s.polytope.name,
@@ -317,6 +337,72 @@ def _cmd_replay(args) -> int:
     return 0 if result.verdict.value == "falsified" else 1
 
 
+def _load_configs(paths: list[Path]):
+    from .config import load_scenario
+    configs = [load_scenario(p) for p in paths]
+    names = [c.scenario.name for c in configs]
+    dup = sorted({n for n in names if names.count(n) > 1})
+    if dup:
+        raise UsageError(f"--config: scenario name(s) {', '.join(map(repr, dup))} appear more than once")
+    return configs
+
+
+def _bar(k: int, n: int, cid: str) -> None:
+    """A progress bar on stderr (only on a terminal, so logs stay clean)."""
+    if not sys.stderr.isatty():
+        return
+    width = 30
+    done = int(width * k / max(n, 1))
+    end = "\n" if k == n else ""
+    print(f"\r[{'#' * done}{'.' * (width - done)}] {k}/{n} {cid[:48]:<48s}", end=end, file=sys.stderr,
+          flush=True)
+
+
+def _cmd_report(args) -> int:
+    from .profiles import get_budget
+    from .report import build_report
+    configs = _load_configs(args.config)
+    get_budget(args.profile)  # validate before any work
+    out = build_report(configs, args.profile, args.out, progress=_bar)
+    c = out.counts
+    print(f"wrote {out.html_path} and {out.json_path} in {out.wall_time:.1f} s")
+    print("verdicts: " + ", ".join(f"{c.get(v, 0)} {v}" for v in
+                                   ("proved", "not-refuted", "falsified", "inconclusive", "error")))
+    print(f"gate: {'pass' if out.gate.passed else 'FAIL'} ({out.gate.checked} gated claims, "
+          f"{len(out.gate.mismatches)} mismatches)")
+    return 0
+
+
+def _cmd_check(args) -> int:
+    from .claims import REGISTRY
+    from .claims.registry import run_claims
+    from .profiles import get_budget
+    from .report import gate_outcome, user_claims
+    configs = _load_configs(args.config)
+    budget = get_budget(args.profile)
+    if configs:
+        claims = [c for c in user_claims(configs) if c.gated]
+    else:
+        claims = [c for c in REGISTRY.values() if c.gated]
+    runs = run_claims(claims, budget, progress=None if args.json else _bar)
+    gate = gate_outcome(runs)
+    if args.json:
+        print(json.dumps({"schema": "usv-verify.gate/1", "profile": budget.name, **gate.to_json(),
+                          "claims": [{"id": r.claim.id, "expected": r.claim.expected.value,
+                                      "verdict": r.result.verdict.value, "summary": r.result.summary}
+                                     for r in runs]}))
+    else:
+        for r in runs:
+            mark = "ok      " if r.matches_expected else "MISMATCH"
+            print(f"{mark} {r.claim.id:44s} expected {r.claim.expected.value:12s} got "
+                  f"{r.result.verdict.value:12s} {r.result.summary}")
+        for m in gate.mismatches:
+            print(f"  replay {m['id']}: {m['command']}")
+        print(f"gate: {'pass' if gate.passed else 'FAIL'}: {gate.checked} gated claims, "
+              f"{len(gate.mismatches)} mismatches (profile {budget.name})")
+    return 0 if gate.passed else 1
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     try:
@@ -329,6 +415,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _cmd_claims(args)
         if args.command == "replay":
             return _cmd_replay(args)
+        if args.command == "report":
+            return _cmd_report(args)
+        if args.command == "check":
+            return _cmd_check(args)
         raise UsageError(f"unknown command {args.command!r}")
     except (UsageError, InvalidParameter, UsvVerifyError) as err:
         print(f"usv-verify: error: {err}", file=sys.stderr)

@@ -1,0 +1,774 @@
+"""Scenario files: TOML (schema ``usv-verify.scenario/1``) read strictly into a :class:`Scenario`.
+
+A scenario file states everything one case needs -- plant, envelopes,
+controller, admissible set, switch, reference, initial state, human input,
+simulation horizon, disturbance, actuator limits -- plus which readings the
+invariance analysis should check (``[variants]``) and which verdicts a run is
+gated on (``[[gate]]``). Tables left out take the paper's values (section IV)
+and CyberShip II; ``[set]``, ``[reference]`` and ``[human]`` are required.
+The four shipped files ``usv_verify/scenario_files/*.toml`` are the paper's
+cases (:data:`usv_verify.scenarios.PAPER_SCENARIOS` is loaded from them).
+
+Validation is strict and total: every problem raises :class:`ConfigError`
+with a one-line message naming the file, the key path (``set.S[2][1]``,
+``controller.filter.tau_f``, ``gate[0].expected``), the value and what is
+allowed. Unknown keys are errors (the message lists the valid keys of that
+table), booleans are not numbers, NaN is never a number and ``inf`` only
+where it means "no bound" (``set.lower``/``set.upper``). Beyond the types,
+the loader checks what makes a scenario meaningful:
+
+* every parameter against the library's own validators (``p`` odd, ``d >= p``,
+  ``b2 > b1 > 0``, ``dt > 0``, the simulator's step limit, ...);
+* the set is nonempty (a linear program, scipy's HiGHS) and has at least one
+  invertible constraint group (Remark 4);
+* the initial state lies in the set;
+* Remark 6 at ``t = 0``: the controller engaged at the initial state has
+  ``|z_eta(0)| < k_eta`` and ``|z_V(0)| < k_V``.
+
+Schema summary (units as in the library: m, rad, s, N)::
+
+    schema = "usv-verify.scenario/1"       # required
+    name = "my-case"                       # required, [A-Za-z0-9][A-Za-z0-9._-]*
+    description = "..."; figure = "..."    # optional
+    [plant]            m11 ... d33, name   (VesselParams; default CyberShip II)
+    [envelope.eta]     kind = "fixed-time" (psi0, psi_inf, lam, p, d) | "exponential" (psi0, psi_inf, rate_l)
+    [envelope.V]       same
+    [controller]       k_eta, k_V, l_eta, l_V, delta, rho, sigma, form = "limit-stable" | "sigma-guard"
+    [controller.filter] tau_f, m, b, b_bar, kappa0
+    [controller.model] VesselParams of the controller's nominal model (default: the plant's)
+    [set]              name; S (m x 3) + T (m) | lower + upper (3 each, inf/-inf omit a side)
+    [switch]           b1, b2, dangerous_reading = "consistent" | "printed"
+    [reference]        c0 (+ c1, A, w, phase) | line = { start = [x, y], heading = h, speed = s }
+    [initial]          eta0 + V0 | offset (relative to eta_d(0), V0 = J(phi0)^T eta_d_dot(0))
+    [human]            kind = constant | step | ramp | sinusoid | piecewise, its fields, gain
+    [simulation]       t_final, dt, control_every
+    [disturbance]      constant, amplitude, omega, phase
+    [actuators]        limits (3 entries > 0)
+    [variants]         clock = ["restart", "global"], blend = ["consistent", "printed-eq46"]
+    [[gate]]           claim = "thm3.invariance" | ".global-clock" | ".printed-eq46" | ".human-only",
+                       expected = "proved" | "falsified" | "not-refuted" | "inconclusive"
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import hashlib
+import math
+import os
+import re
+import tomllib
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Callable
+
+import numpy as np
+
+from .constraints import Polytope, constraint_groups
+from .controller import FilterInit, FtppcDesign, FtppcGains, TermForm
+from .disturbance import Disturbance
+from .errors import InvalidParameter
+from .filter import FilterParams
+from .human import DEFAULT_GAIN, Joystick, JoystickKind
+from .performance import PAPER_ENVELOPE, ExponentialEnvelope, FixedTimeEnvelope
+from .plant import CYBERSHIP2, VesselParams, earth_to_body
+from .reference import Reference
+from .shared import BlendLaw, DangerousReading, SwitchParams
+from .simulator import MAX_STEPS, ClockMode, SimOptions
+from .verdicts import Verdict
+
+if TYPE_CHECKING:  # scenarios imports this module at its end: no import at module level
+    from .scenarios import Scenario
+
+__all__ = [
+    "SCHEMA",
+    "GATE_CLAIMS",
+    "ConfigError",
+    "Variants",
+    "Gate",
+    "ScenarioConfig",
+    "load_scenario",
+]
+
+SCHEMA = "usv-verify.scenario/1"
+
+#: claim families a ``[[gate]]`` may name (``usv_verify.claims.invariance_claims``)
+GATE_CLAIMS = (
+    "thm3.invariance",
+    "thm3.invariance.global-clock",
+    "thm3.invariance.printed-eq46",
+    "thm3.invariance.human-only",
+)
+_GATE_VERDICTS = tuple(v.value for v in Verdict if v is not Verdict.ERROR)
+
+_NAME_RE = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,63}")
+_MISSING = object()
+_MAX_SHOW = 120
+
+
+# --------------------------------------------------------------------------------------
+# Errors and results
+# --------------------------------------------------------------------------------------
+
+
+def _show(value: object) -> str:
+    """A one-line, bounded repr of a value from the file."""
+    if isinstance(value, np.ndarray):
+        value = value.tolist()
+    text = repr(value).replace("\n", "\\n").replace("\r", "\\r")
+    return text if len(text) <= _MAX_SHOW else text[: _MAX_SHOW - 3] + "..."
+
+
+def _one_line(text: str) -> str:
+    return " ".join(str(text).split())
+
+
+class ConfigError(InvalidParameter):
+    """A scenario file that cannot be used; the message is one line.
+
+    Attributes
+    ----------
+    source : str
+        The file (or ``"<file>"`` for text).
+    path : str
+        Key path inside the file (``"set.S[2][1]"``; ``""`` for the file itself).
+    value : object
+        The offending value (``None`` for a missing key).
+    allowed : str
+        What would have been accepted.
+    """
+
+    def __init__(self, source: str, path: str, value: object, allowed: str, *, show_value: bool = True) -> None:
+        self.source = source
+        self.path = path
+        self.name = path
+        self.value = value
+        self.allowed = _one_line(allowed)
+        parts = [source]
+        if path:
+            parts.append(f"{path} = {_show(value)}" if show_value else path)
+        elif show_value:
+            parts.append(f"value {_show(value)}")
+        parts.append(self.allowed)
+        Exception.__init__(self, _one_line(": ".join(parts)))
+
+    def __str__(self) -> str:
+        return self.args[0]
+
+
+@dataclass(frozen=True, kw_only=True)
+class Variants:
+    """Which readings the invariance analysis checks for this scenario (``[variants]``)."""
+
+    clock: tuple[ClockMode, ...] = (ClockMode.RESTART, ClockMode.GLOBAL)
+    blend: tuple[BlendLaw, ...] = (BlendLaw.CONSISTENT, BlendLaw.PRINTED_EQ46)
+
+
+@dataclass(frozen=True, kw_only=True)
+class Gate:
+    """One ``[[gate]]``: the verdict the claim family ``claim`` must reach on this scenario."""
+
+    claim: str
+    expected: Verdict
+
+
+DEFAULT_GATES = (
+    Gate(claim="thm3.invariance", expected=Verdict.NOT_REFUTED),
+    Gate(claim="thm3.invariance.human-only", expected=Verdict.FALSIFIED),
+)
+
+
+@dataclass(frozen=True, kw_only=True)
+class ScenarioConfig:
+    """A validated scenario file.
+
+    ``scenario`` the case itself; ``variants`` and ``gates`` what to check on
+    it; ``source`` the file name; ``sha256`` the hex digest of the file's
+    bytes (UTF-8 of the text when given text); ``text`` the file's text.
+    """
+
+    scenario: "Scenario"
+    variants: Variants
+    gates: tuple[Gate, ...]
+    source: str
+    sha256: str
+    text: str
+
+
+# --------------------------------------------------------------------------------------
+# Typed reading of the TOML document
+# --------------------------------------------------------------------------------------
+
+
+def _toml_type(value: object) -> str:
+    if isinstance(value, bool):
+        return "a boolean"
+    if isinstance(value, int):
+        return "an integer"
+    if isinstance(value, float):
+        return "a float"
+    if isinstance(value, str):
+        return "a string"
+    if isinstance(value, list):
+        return "an array"
+    if isinstance(value, dict):
+        return "a table"
+    return f"a {type(value).__name__}"  # dates and times
+
+
+class _Ctx:
+    """The file being read: raises :class:`ConfigError` with its name."""
+
+    def __init__(self, source: str) -> None:
+        self.source = source
+
+    def fail(self, path: str, value: object, allowed: str, *, show_value: bool = True):
+        raise ConfigError(self.source, path, value, allowed, show_value=show_value)
+
+    def wrong_type(self, path: str, value: object, wanted: str):
+        self.fail(path, value, f"must be {wanted}, got {_toml_type(value)}")
+
+    def missing(self, path: str, hint: str = ""):
+        self.fail(path, None, "required key is missing" + (f" ({hint})" if hint else ""), show_value=False)
+
+    # -- scalars ------------------------------------------------------------------
+    def number(self, path: str, value: object, *, allow_inf: bool = False) -> float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            self.wrong_type(path, value, "a number")
+        try:
+            x = float(value)
+        except OverflowError:
+            self.fail(path, value, "the integer is too large for a float")
+        if math.isnan(x):
+            self.fail(path, value, "must be a number (NaN is not allowed)")
+        if math.isinf(x) and not allow_inf:
+            self.fail(path, value, "must be finite")
+        return x
+
+    def nonnegative(self, path: str, value: object) -> float:
+        x = self.number(path, value)
+        if not x >= 0.0:
+            self.fail(path, value, "must be >= 0")
+        return x
+
+    def integer(self, path: str, value: object) -> int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            self.wrong_type(path, value, "an integer")
+        return value
+
+    def string(self, path: str, value: object) -> str:
+        if not isinstance(value, str):
+            self.wrong_type(path, value, "a string")
+        return value
+
+    def choice(self, path: str, value: object, choices: tuple[str, ...]) -> str:
+        s = self.string(path, value)
+        if s not in choices:
+            self.fail(path, value, f"must be one of {', '.join(repr(c) for c in choices)}"
+                      + _did_you_mean(s, choices))
+        return s
+
+    # -- arrays -------------------------------------------------------------------
+    def array(self, path: str, value: object) -> list:
+        if not isinstance(value, list):
+            self.wrong_type(path, value, "an array")
+        return value
+
+    def vector(self, path: str, value: object, n: int | None = 3, *, allow_inf: bool = False) -> np.ndarray:
+        items = self.array(path, value)
+        if n is not None and len(items) != n:
+            self.fail(path, value, f"must have {n} entries, got {len(items)}")
+        return np.array([self.number(f"{path}[{i}]", x, allow_inf=allow_inf) for i, x in enumerate(items)],
+                        dtype=float)
+
+    # -- tables -------------------------------------------------------------------
+    def table(self, path: str, value: object, allowed) -> "_Table":
+        if not isinstance(value, dict):
+            self.wrong_type(path, value, "a table")
+        return _Table(self, path, value, tuple(allowed))
+
+
+def _did_you_mean(word: str, options) -> str:
+    close = difflib.get_close_matches(word, list(options), n=1, cutoff=0.7)
+    return f"; did you mean {close[0]!r}?" if close else ""
+
+
+class _Table:
+    """One TOML table whose keys are checked against ``allowed`` on construction."""
+
+    def __init__(self, ctx: _Ctx, path: str, data: dict, allowed: tuple[str, ...]) -> None:
+        self.ctx, self.path, self.data, self.allowed = ctx, path, data, allowed
+        for key in data:
+            if key not in allowed:
+                where = path or "the top level"
+                ctx.fail(self.key(key), data[key],
+                         f"unknown key; valid keys at {where}: {', '.join(allowed)}" + _did_you_mean(key, allowed))
+
+    def key(self, k: str) -> str:
+        return f"{self.path}.{k}" if self.path else k
+
+    def __contains__(self, k: str) -> bool:
+        return k in self.data
+
+    def get(self, k: str, conv: Callable[[str, Any], Any], default: Any = _MISSING, hint: str = "") -> Any:
+        """``conv(path, value)`` of key ``k``; ``default`` when absent (required if not given)."""
+        if k not in self.data:
+            if default is _MISSING:
+                self.ctx.missing(self.key(k), hint)
+            return default
+        return conv(self.key(k), self.data[k])
+
+    def sub(self, k: str, allowed) -> "_Table | None":
+        """The sub-table ``k`` (None when absent)."""
+        if k not in self.data:
+            return None
+        return self.ctx.table(self.key(k), self.data[k], allowed)
+
+
+def _build(ctx: _Ctx, path: str, keys, ctor: Callable[..., Any], **kwargs) -> Any:
+    """``ctor(**kwargs)``, with the library's :class:`InvalidParameter` mapped to the key path.
+
+    ``keys`` are the parameter names that are keys of the table at ``path``: an
+    error on one of them (or an entry ``name[i]`` of it) names ``path.name``,
+    anything else names ``path``.
+    """
+    try:
+        with np.errstate(all="ignore"):
+            return ctor(**kwargs)
+    except ConfigError:
+        raise
+    except InvalidParameter as err:
+        name = str(getattr(err, "name", ""))
+        base = name.split("[", 1)[0]
+        where = f"{path}.{name}" if base in keys and path else (name if base in keys else path)
+        ctx.fail(where, getattr(err, "value", None), getattr(err, "allowed", str(err)))
+    except (ValueError, TypeError, ArithmeticError) as err:
+        ctx.fail(path, {k: kwargs[k] for k in kwargs if k in keys} or None, f"rejected: {err}")
+
+
+# --------------------------------------------------------------------------------------
+# Sections
+# --------------------------------------------------------------------------------------
+
+_TOP_KEYS = ("schema", "name", "description", "figure", "plant", "envelope", "controller", "set", "switch",
+             "reference", "initial", "human", "simulation", "disturbance", "actuators", "variants", "gate")
+
+_VESSEL_FLOATS = tuple(f.name for f in dataclasses.fields(VesselParams) if f.init and f.name != "name")
+_VESSEL_KEYS = _VESSEL_FLOATS + ("name",)
+_GAIN_KEYS = ("k_eta", "k_V", "l_eta", "l_V", "delta", "rho", "sigma")
+_FILTER_KEYS = tuple(f.name for f in dataclasses.fields(FilterParams) if f.init)
+_FIXED_TIME_KEYS = ("psi0", "psi_inf", "lam", "p", "d")
+_EXPONENTIAL_KEYS = ("psi0", "psi_inf", "rate_l")
+
+#: per joystick kind: (required keys, optional keys); ``gain`` is allowed for every kind
+_JOYSTICK_KEYS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
+    JoystickKind.CONSTANT.value: (("level",), ()),
+    JoystickKind.STEP.value: (("level", "level2", "t_switch"), ()),
+    JoystickKind.RAMP.value: (("level", "level2", "t_switch"), ("t_start",)),
+    JoystickKind.SINUSOID.value: (("amplitude", "omega"), ("level", "phase")),
+    JoystickKind.PIECEWISE.value: (("times", "values"), ()),
+}
+
+
+def _vessel(ctx: _Ctx, path: str, value: object, default: VesselParams) -> VesselParams:
+    t = ctx.table(path, value, _VESSEL_KEYS)
+    kwargs: dict[str, Any] = {k: t.get(k, ctx.number) for k in _VESSEL_FLOATS if k in t}
+    named = "name" in t
+    if named:
+        kwargs["name"] = t.get("name", ctx.string)
+    if not kwargs:
+        return default
+    vessel = _build(ctx, path, _VESSEL_KEYS, lambda **kw: dataclasses.replace(default, **kw), **kwargs)
+    if not named and vessel != default:  # a changed vessel must not carry the default's name
+        vessel = dataclasses.replace(vessel, name=f"{default.name} (modified)")
+    return vessel
+
+
+def _envelope(ctx: _Ctx, path: str, value: object):
+    if not isinstance(value, dict):
+        ctx.wrong_type(path, value, "a table")
+    kind = ctx.table(path, value, ("kind",) + _FIXED_TIME_KEYS + _EXPONENTIAL_KEYS).get(
+        "kind", lambda p, x: ctx.choice(p, x, ("fixed-time", "exponential")))
+    if kind == "fixed-time":
+        t = ctx.table(path, value, ("kind",) + _FIXED_TIME_KEYS)
+        d = PAPER_ENVELOPE
+        kw = dict(psi0=t.get("psi0", ctx.number, d.psi0), psi_inf=t.get("psi_inf", ctx.number, d.psi_inf),
+                  lam=t.get("lam", ctx.number, d.lam), p=t.get("p", ctx.integer, d.p),
+                  d=t.get("d", ctx.integer, d.d))
+        return _build(ctx, path, _FIXED_TIME_KEYS, FixedTimeEnvelope, **kw)
+    t = ctx.table(path, value, ("kind",) + _EXPONENTIAL_KEYS)
+    kw = {k: t.get(k, ctx.number) for k in _EXPONENTIAL_KEYS}
+    return _build(ctx, path, _EXPONENTIAL_KEYS, ExponentialEnvelope, **kw)
+
+
+def _controller(ctx: _Ctx, top: _Table, plant: VesselParams) -> FtppcDesign:
+    env_eta = env_V = PAPER_ENVELOPE
+    env = top.sub("envelope", ("eta", "V"))
+    if env is not None:
+        env_eta = env.get("eta", lambda p, x: _envelope(ctx, p, x), PAPER_ENVELOPE)
+        env_V = env.get("V", lambda p, x: _envelope(ctx, p, x), PAPER_ENVELOPE)
+    gains, filt, model = FtppcGains(), FilterParams(), plant
+    c = top.sub("controller", _GAIN_KEYS + ("form", "filter", "model"))
+    if c is not None:
+        kw: dict[str, Any] = {k: c.get(k, ctx.number) for k in _GAIN_KEYS if k in c}
+        if "form" in c:
+            kw["form"] = TermForm(c.get("form", lambda p, x: ctx.choice(p, x, tuple(f.value for f in TermForm))))
+        gains = _build(ctx, "controller", _GAIN_KEYS + ("form",), FtppcGains, **kw)
+        f = c.sub("filter", _FILTER_KEYS)
+        if f is not None:
+            filt = _build(ctx, "controller.filter", _FILTER_KEYS, FilterParams,
+                          **{k: f.get(k, ctx.number) for k in _FILTER_KEYS if k in f})
+        if "model" in c:
+            model = _vessel(ctx, "controller.model", c.data["model"], plant)
+    return _build(ctx, "controller", (), FtppcDesign, gains=gains, env_eta=env_eta, env_V=env_V, filt=filt,
+                  model=model)
+
+
+def _polytope(ctx: _Ctx, top: _Table) -> Polytope:
+    s = top.get("set", lambda p, x: ctx.table(p, x, ("name", "S", "T", "lower", "upper")))
+    name = s.get("name", ctx.string, "P_a")
+    matrix_form = "S" in s or "T" in s
+    box_form = "lower" in s or "upper" in s
+    if matrix_form and box_form:
+        ctx.fail("set", sorted(s.data), "give either S + T or lower + upper, not both")
+    if box_form:
+        lower = s.get("lower", lambda p, x: ctx.vector(p, x, allow_inf=True), hint="lower + upper go together")
+        upper = s.get("upper", lambda p, x: ctx.vector(p, x, allow_inf=True), hint="lower + upper go together")
+        return _build(ctx, "set", ("lower", "upper"), Polytope.box, lower=lower, upper=upper, name=name)
+    if not matrix_form:
+        ctx.missing("set.S", "give S + T (S eta + T <= 0) or lower + upper")
+    rows = s.get("S", ctx.array, hint="S + T go together")
+    if not rows:
+        ctx.fail("set.S", rows, "must have at least one row")
+    S = np.array([ctx.vector(f"set.S[{j}]", r) for j, r in enumerate(rows)])
+    T = s.get("T", lambda p, x: ctx.vector(p, x, None), hint="S + T go together")
+    if T.size != S.shape[0]:
+        ctx.fail("set.T", s.data["T"], f"must have one entry per row of S ({S.shape[0]}), got {T.size}")
+    return _build(ctx, "set", ("S", "T"), Polytope, S=S, T=T, name=name)
+
+
+def _check_set(ctx: _Ctx, P: Polytope, form_key: str) -> None:
+    """Nonempty (one LP) and with at least one invertible constraint group (Remark 4)."""
+    from scipy.optimize import linprog
+
+    with warnings.catch_warnings(), np.errstate(all="ignore"):
+        warnings.simplefilter("ignore")
+        res = linprog(np.zeros(P.n), A_ub=P.S, b_ub=-P.T, bounds=[(None, None)] * P.n, method="highs")
+    if res.status == 2:
+        ctx.fail("set", P.name, "the set {eta : S eta + T <= 0} is empty (the linear program is infeasible); "
+                 "its constraints contradict each other", show_value=False)
+    ok = False
+    if res.status == 0 and res.x is not None and np.all(np.isfinite(res.x)):
+        x = np.asarray(res.x)
+        scale = np.abs(P.S) @ np.abs(x) + np.abs(P.T) + 1.0
+        ok = bool(np.all(P.S @ x + P.T <= 1e-9 * scale))
+    if not ok:
+        ctx.fail("set", P.name, f"cannot decide whether the set is nonempty (linprog status {res.status}: "
+                 f"{res.message}); rescale S and T", show_value=False)
+    try:
+        with np.errstate(all="ignore"):
+            constraint_groups(P)
+    except InvalidParameter as err:
+        ctx.fail(form_key, P.S.tolist(), err.allowed)
+    except (ValueError, ArithmeticError) as err:  # numpy's LinAlgError is a ValueError
+        ctx.fail(form_key, P.S.tolist(), f"the constraint groups cannot be formed ({err}); rescale S and T")
+
+
+def _switch(ctx: _Ctx, top: _Table, default: SwitchParams) -> SwitchParams:
+    s = top.sub("switch", ("b1", "b2", "dangerous_reading"))
+    if s is None:
+        return default
+    kw = dict(b1=s.get("b1", ctx.number, default.b1), b2=s.get("b2", ctx.number, default.b2),
+              dangerous_reading=s.get("dangerous_reading",
+                                      lambda p, x: ctx.choice(p, x, tuple(d.value for d in DangerousReading)),
+                                      default.dangerous_reading))
+    return _build(ctx, "switch", ("b1", "b2", "dangerous_reading"), SwitchParams, **kw)
+
+
+def _reference(ctx: _Ctx, top: _Table) -> Reference:
+    keys = ("c0", "c1", "A", "w", "phase")
+    r = top.get("reference", lambda p, x: ctx.table(p, x, keys + ("line",)))
+    if "line" in r:
+        clash = [k for k in keys if k in r]
+        if clash:
+            ctx.fail("reference", sorted(r.data), "give either line or c0 (+ c1, A, w, phase), not both")
+        line = r.sub("line", ("start", "heading", "speed"))
+        kw = dict(start=tuple(line.get("start", lambda p, x: ctx.vector(p, x, 2))),
+                  heading=line.get("heading", ctx.number), speed=line.get("speed", ctx.number))
+        return _build(ctx, "reference.line", ("start", "heading", "speed"), Reference.line, **kw)
+    kw = {"c0": r.get("c0", ctx.vector, hint="or give reference.line")}
+    kw.update({k: r.get(k, ctx.vector) for k in keys[1:] if k in r})
+    return _build(ctx, "reference", keys, Reference, **kw)
+
+
+def _initial(ctx: _Ctx, top: _Table, reference: Reference, default_offset) -> tuple[np.ndarray, np.ndarray, str, Any]:
+    """``(eta0, V0, key, value)``: ``key`` and ``value`` say where the state came from (for later errors)."""
+    with np.errstate(all="ignore"):
+        eta_d, eta_d_dot = (a[0] for a in reference.evaluate(0.0))
+    if not (np.all(np.isfinite(eta_d)) and np.all(np.isfinite(eta_d_dot))):
+        ctx.fail("reference", {"eta_d(0)": eta_d.tolist(), "eta_d_dot(0)": eta_d_dot.tolist()},
+                 "the reference and its rate at t = 0 must be finite")
+    i = top.sub("initial", ("eta0", "V0", "offset"))
+    if i is not None and "offset" in i:
+        if "eta0" in i or "V0" in i:
+            ctx.fail("initial", sorted(i.data), "give either offset or eta0 + V0, not both")
+        offset, key = i.get("offset", ctx.vector), "initial.offset"
+    elif i is not None:
+        eta0 = i.get("eta0", ctx.vector, hint="give eta0 + V0, or offset")
+        V0 = i.get("V0", ctx.vector, hint="give eta0 + V0, or offset")
+        return eta0, V0, "initial.eta0", eta0.tolist()
+    else:
+        offset, key = np.asarray(default_offset, dtype=float), "initial"
+    with np.errstate(all="ignore"):
+        eta0 = eta_d + offset
+        V0 = earth_to_body(eta0[2], eta_d_dot)
+    if not (np.all(np.isfinite(eta0)) and np.all(np.isfinite(V0))):
+        ctx.fail(key, offset.tolist(), "eta_d(0) + offset and the matching velocity must be finite")
+    return eta0, V0, key, offset.tolist()
+
+
+def _joystick(ctx: _Ctx, top: _Table) -> tuple[Joystick, np.ndarray]:
+    h_raw = top.get("human", lambda p, x: x)
+    if not isinstance(h_raw, dict):
+        ctx.wrong_type("human", h_raw, "a table")
+    if "kind" not in h_raw:
+        ctx.missing("human.kind", f"one of {', '.join(_JOYSTICK_KEYS)}")
+    kind = ctx.choice("human.kind", h_raw["kind"], tuple(_JOYSTICK_KEYS))
+    required, optional = _JOYSTICK_KEYS[kind]
+    h = ctx.table("human", h_raw, ("kind",) + required + optional + ("gain",))
+    kw: dict[str, Any] = {"kind": kind}
+    for k in required + optional:
+        if k not in h and k not in required:
+            continue
+        if k in ("level", "level2", "amplitude"):
+            kw[k] = h.get(k, ctx.vector)
+        elif k in ("t_start", "t_switch"):
+            kw[k] = h.get(k, ctx.nonnegative)
+        elif k in ("omega", "phase"):
+            kw[k] = h.get(k, ctx.number)
+        elif k == "times":
+            kw[k] = h.get(k, lambda p, x: ctx.vector(p, x, None))
+            if kw[k].size == 0:
+                ctx.fail("human.times", [], "must have at least one entry (starting at 0)")
+        elif k == "values":
+            rows = h.get(k, ctx.array)
+            n = kw["times"].size
+            if len(rows) != n:
+                ctx.fail("human.values", rows, f"must have one row per entry of human.times ({n}), got {len(rows)}")
+            kw[k] = np.array([ctx.vector(f"human.values[{j}]", r) for j, r in enumerate(rows)])
+        else:  # every key of _JOYSTICK_KEYS is handled above
+            raise AssertionError(f"unhandled joystick key {k!r}")
+    joystick = _build(ctx, "human", required + optional, Joystick, **kw)
+    gain = h.get("gain", ctx.vector, DEFAULT_GAIN.copy())
+    return joystick, gain
+
+
+def _simulation(ctx: _Ctx, top: _Table) -> SimOptions:
+    s = top.sub("simulation", ("t_final", "dt", "control_every"))
+    d = SimOptions(t_final=30.0, keep_series=False)
+    if s is None:
+        return d
+    kw = dict(t_final=s.get("t_final", ctx.number, d.t_final), dt=s.get("dt", ctx.number, d.dt),
+              control_every=s.get("control_every", ctx.integer, d.control_every))
+    opts = _build(ctx, "simulation", tuple(kw), SimOptions, keep_series=False, **kw)
+    if opts.control_every > max(1, min(opts.n_steps, MAX_STEPS)):
+        ctx.fail("simulation.control_every", opts.control_every,
+                 f"must be <= t_final/dt = {opts.n_steps} (a controller period within the horizon)")
+    return opts
+
+
+def _disturbance(ctx: _Ctx, top: _Table) -> Disturbance | None:
+    keys = ("constant", "amplitude", "omega", "phase")
+    d = top.sub("disturbance", keys)
+    if d is None:
+        return None
+    kw = {k: d.get(k, ctx.vector if k in ("constant", "amplitude") else ctx.number) for k in keys if k in d}
+    return _build(ctx, "disturbance", keys, Disturbance, **kw)
+
+
+def _actuators(ctx: _Ctx, top: _Table) -> np.ndarray | None:
+    a = top.sub("actuators", ("limits",))
+    if a is None:
+        return None
+    lim = a.get("limits", ctx.vector)
+    for j in np.flatnonzero(~(lim > 0)):
+        ctx.fail(f"actuators.limits[{j}]", float(lim[j]), "every limit must be > 0 (N, N, N m)")
+    return lim
+
+
+def _variants(ctx: _Ctx, top: _Table) -> Variants:
+    v = top.sub("variants", ("clock", "blend"))
+    if v is None:
+        return Variants()
+
+    def members(path, value, enum_cls):
+        items = ctx.array(path, value)
+        if not items:
+            ctx.fail(path, value, "must name at least one reading")
+        out = []
+        for i, x in enumerate(items):
+            m = enum_cls(ctx.choice(f"{path}[{i}]", x, tuple(e.value for e in enum_cls)))
+            if m in out:
+                ctx.fail(f"{path}[{i}]", x, "is listed twice")
+            out.append(m)
+        return tuple(out)
+
+    d = Variants()
+    return Variants(clock=v.get("clock", lambda p, x: members(p, x, ClockMode), d.clock),
+                    blend=v.get("blend", lambda p, x: members(p, x, BlendLaw), d.blend))
+
+
+def _gates(ctx: _Ctx, top: _Table) -> tuple[Gate, ...]:
+    if "gate" not in top:
+        return DEFAULT_GATES
+    items = top.data["gate"]
+    if not isinstance(items, list):
+        ctx.wrong_type("gate", items, "an array of tables ([[gate]])")
+    gates: list[Gate] = []
+    for i, item in enumerate(items):
+        g = ctx.table(f"gate[{i}]", item, ("claim", "expected"))
+        claim = g.get("claim", lambda p, x: ctx.choice(p, x, GATE_CLAIMS))
+        expected = Verdict(g.get("expected", lambda p, x: ctx.choice(p, x, _GATE_VERDICTS)))
+        for j, prev in enumerate(gates):
+            if prev.claim == claim:
+                ctx.fail(f"gate[{i}].claim", claim, f"is already gated by gate[{j}]; one gate per claim")
+        gates.append(Gate(claim=claim, expected=expected))
+    return tuple(gates)
+
+
+def _check_initial(ctx: _Ctx, key: str, shown: Any, P: Polytope, design: FtppcDesign, reference: Reference,
+                   eta0: np.ndarray, V0: np.ndarray) -> None:
+    """The initial state lies in P_a, and Remark 6 holds at t = 0 (``|z| < k`` at both levels)."""
+    with np.errstate(all="ignore"):
+        values = P.values(eta0)
+    scale = P.row_norms
+    if not np.all(values <= 0.0):
+        j = int(np.argmax(values / scale))
+        ctx.fail(key, shown, f"the initial state eta0 = {_show(eta0.tolist())} lies outside the set {P.name}: "
+                 f"row {j} gives S[{j}] . eta0 + T[{j}] = {values[j]:.6g} > 0")
+    with np.errstate(all="ignore"):
+        eta_d, eta_d_dot = reference.evaluate(0.0)
+        e, v = eta0[None, :], V0[None, :]
+        state = design.engage(design.initial_state(1), np.array([True]), 0.0, e, v, eta_d, eta_d_dot,
+                              restart_clock=False, init=FilterInit.ALPHA)
+        out = design.output(0.0, e, v, eta_d, eta_d_dot, state)
+    g = design.gains
+    dofs = {"eta": ("x", "y", "phi"), "V": ("u", "v", "r")}
+    for level, z, k, err, psi in (("eta", out.z_eta[0], g.k_eta, out.e_eta[0], out.psi_eta[0]),
+                                  ("V", out.z_V[0], g.k_V, out.e_V[0], out.psi_V[0])):
+        bad = np.flatnonzero(~(np.abs(z) < k))
+        if bad.size:
+            j = int(bad[0])
+            zj = "undefined (|e| >= psi, outside the funnel)" if not np.isfinite(z[j]) else f"{abs(z[j]):.6g}"
+            if key == "initial.eta0" and level == "V":
+                key, shown = "initial.V0", V0.tolist()
+            ctx.fail(key, shown,
+                     f"Remark 6 fails at t = 0: |z_{level}[{dofs[level][j]}]| = {zj} >= k_{level} = {k:g} "
+                     f"(|e_{level}| = {abs(err[j]):.6g}, psi_{level}(0) = {psi[j]:.6g}); start closer to the "
+                     f"reference or raise controller.k_{level}")
+    if not bool(out.valid[0]):
+        ctx.fail(key, shown, "the controller output at t = 0 is not finite")
+
+
+def _scenario_config(ctx: _Ctx, data: dict, text: str, sha256: str) -> ScenarioConfig:
+    from .scenarios import INITIAL_OFFSET, PAPER_SWITCH, Scenario  # cycle: scenarios loads its files here
+
+    if "schema" not in data:
+        ctx.missing("schema", f"must be {SCHEMA!r}")
+    schema = ctx.string("schema", data["schema"])
+    if schema != SCHEMA:
+        ctx.fail("schema", schema, f"must be {SCHEMA!r} (this version of usv-verify reads only that schema)")
+    top = _Table(ctx, "", data, _TOP_KEYS)
+    name = top.get("name", ctx.string)
+    if not _NAME_RE.fullmatch(name):
+        ctx.fail("name", name, "must be 1-64 characters of letters, digits, '.', '_', '-', starting with a "
+                 "letter or digit")
+    description = top.get("description", ctx.string, "")
+    figure = top.get("figure", ctx.string, "")
+
+    plant = top.get("plant", lambda p, x: _vessel(ctx, p, x, CYBERSHIP2), CYBERSHIP2)
+    design = _controller(ctx, top, plant)
+    P = _polytope(ctx, top)
+    _check_set(ctx, P, "set.S" if "S" in top.data["set"] else "set")
+    switch = _switch(ctx, top, PAPER_SWITCH)
+    reference = _reference(ctx, top)
+    eta0, V0, init_key, init_value = _initial(ctx, top, reference, INITIAL_OFFSET)
+    joystick, gain = _joystick(ctx, top)
+    sim = _simulation(ctx, top)
+    disturbance = _disturbance(ctx, top)
+    limits = _actuators(ctx, top)
+    variants = _variants(ctx, top)
+    gates = _gates(ctx, top)
+    _check_initial(ctx, init_key, init_value, P, design, reference, eta0, V0)
+
+    fields = dict(name=name, description=description, figure=figure, polytope=P, reference=reference,
+                  joystick=joystick, eta0=eta0, V0=V0, t_final=sim.t_final, dt=sim.dt,
+                  control_every=sim.control_every, switch=switch, controller=design, plant=plant,
+                  joystick_gain=gain, actuator_limits=limits)
+    if disturbance is not None:
+        fields["disturbance"] = disturbance
+    scenario = Scenario(**fields)
+    _build(ctx, "", (), scenario.problem)  # the simulator's own consistency checks
+    return ScenarioConfig(scenario=scenario, variants=variants, gates=gates, source=ctx.source,
+                          sha256=sha256, text=text)
+
+
+# --------------------------------------------------------------------------------------
+# Entry point
+# --------------------------------------------------------------------------------------
+
+
+def _is_path(x: object) -> bool:
+    if isinstance(x, os.PathLike):
+        return True
+    # a scenario needs several key/value pairs, and TOML puts each on its own line: one line is a path
+    return isinstance(x, str) and "\n" not in x
+
+
+def load_scenario(path_or_text: str | os.PathLike, *, source: str = "<file>") -> ScenarioConfig:
+    """Read and validate one scenario file.
+
+    Parameters
+    ----------
+    path_or_text : str or os.PathLike
+        A path (any ``os.PathLike``, or a string without a newline) or the
+        TOML text itself (a string with newlines; a valid scenario always has some).
+    source : str
+        Name used in error messages; for a path, the path itself unless given.
+
+    Returns
+    -------
+    ScenarioConfig
+
+    Raises
+    ------
+    ConfigError
+        For every problem (unreadable file, TOML syntax, unknown or missing key,
+        wrong type, value out of range, empty set, initial state outside the
+        set, Remark 6 at t = 0), with a one-line message.
+    """
+    if _is_path(path_or_text):
+        path = Path(path_or_text)
+        src = str(path) if source == "<file>" else source
+        try:
+            raw = path.read_bytes()
+        except OSError as err:
+            raise ConfigError(src, "", None, f"cannot read the file: {err.strerror or err}",
+                              show_value=False) from err
+        try:
+            text = raw.decode("utf-8")
+        except UnicodeDecodeError as err:
+            raise ConfigError(src, "", None, f"the file is not UTF-8 ({err.reason} at byte {err.start})",
+                              show_value=False) from err
+    elif isinstance(path_or_text, str):
+        src, text = source, path_or_text
+        raw = text.encode("utf-8", errors="surrogatepass")
+    else:
+        raise ConfigError(source, "", path_or_text, "load_scenario needs a path or the TOML text (a str)")
+    ctx = _Ctx(src)
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        raise ConfigError(src, "", None, f"TOML syntax error: {err}", show_value=False) from err
+    return _scenario_config(ctx, data, text, hashlib.sha256(raw).hexdigest())

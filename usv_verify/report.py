@@ -1,0 +1,386 @@
+"""The safety report: run the claims, draw the figures, write ``safety-report.html`` and ``results.json``.
+
+The report only reads results: claim runs (:mod:`usv_verify.claims`) and
+simulation series (:mod:`usv_verify.simulator`). Both files are written
+atomically (a temporary file renamed into place), so an interrupted run leaves
+the previous report intact.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import hashlib
+import html
+import json
+import os
+import platform
+import re
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import dataclass, field
+from importlib import metadata, resources
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from . import __version__, figures
+from .claims import claim_ids, get_claim
+from .claims.registry import Claim, ClaimRun, Method, run_claims
+from .profiles import Budget, get_budget
+from .scenarios import PAPER_SCENARIOS, Scenario
+from .simulator import Mode, SimOptions, simulate
+from .verdicts import Verdict
+
+__all__ = ["SCHEMA", "GateOutcome", "ReportOutcome", "gate_outcome", "build_report", "write_atomic",
+           "results_document", "user_claims"]
+
+SCHEMA = "usv-verify.results/1"
+VERDICT_ORDER = [v.value for v in Verdict]
+PACKAGES = ["numpy", "scipy", "cvxpy", "hypothesis", "control", "sympy", "jinja2", "matplotlib"]
+
+
+@dataclass(frozen=True)
+class GateOutcome:
+    """Gated claims compared with their expected verdicts (a strict comparison both ways)."""
+
+    checked: int
+    mismatches: tuple[dict, ...]
+
+    @property
+    def passed(self) -> bool:
+        return not self.mismatches
+
+    def to_json(self) -> dict:
+        return {"passed": self.passed, "checked": self.checked, "mismatches": list(self.mismatches)}
+
+
+@dataclass(frozen=True)
+class ReportOutcome:
+    html_path: Path
+    json_path: Path
+    gate: GateOutcome
+    counts: dict[str, int]
+    wall_time: float
+    results: dict = field(repr=False)
+
+
+def write_atomic(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` through a temporary file in the same folder and a rename."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(text)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def replay_command(claim_id: str) -> str:
+    safe = re.sub(r"[^A-Za-z0-9_.-]+", "_", claim_id)
+    return (f"usv-verify claims --only {claim_id} --witness-dir witnesses && "
+            f"usv-verify replay witnesses/{safe}.json")
+
+
+def gate_outcome(runs: list[ClaimRun]) -> GateOutcome:
+    mismatches = []
+    gated = [r for r in runs if r.claim.gated]
+    for r in gated:
+        if r.result.verdict is not r.claim.expected:
+            mismatches.append({"id": r.claim.id, "anchor": _anchor(r.claim.id), "expected": r.claim.expected.value,
+                               "verdict": r.result.verdict.value, "summary": r.result.summary,
+                               "command": replay_command(r.claim.id)})
+    return GateOutcome(checked=len(gated), mismatches=tuple(mismatches))
+
+
+def _anchor(claim_id: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_-]+", "-", claim_id)
+
+
+# -- claims for user scenario files ---------------------------------------------------------
+
+def user_claims(configs) -> list[Claim]:
+    """Claims for user scenario files: Assumption 1 / Lemma 1 on their sets, and the invariance
+    families they gate (plus the consistent reading and the human-only baseline)."""
+    from dataclasses import replace as _replace
+
+    from . import feasibility
+    from .claims.invariance_claims import scenario_claims
+
+    out: list[Claim] = []
+    for cfg in configs:
+        sc = cfg.scenario
+        checks = [("assumption1.nonempty", feasibility.nonempty), ("assumption1.rank", feasibility.rank_condition),
+                  ("lemma1.active", feasibility.max_active), ("remark4.groups", feasibility.groups_invertible),
+                  ("lemma1.near-b2", lambda P, _b2=sc.switch.b2: feasibility.max_near(P, _b2))]
+        for base, fn in checks:
+            cid = f"{base}/{sc.name}"
+
+            def check(budget, _fn=fn, _cid=cid, _P=sc.polytope):
+                return _replace(_fn(_P), claim_id=_cid)
+
+            out.append(Claim(id=cid, source="Assumption 1 / Lemma 1 / Remark 4", method=Method.CERTIFICATE,
+                             statement=f"{sc.name}: {feasibility.CLAIM_IDS[base]}", check=check,
+                             expected=Verdict.PROVED, tags=(sc.name,)))
+        gates = {g.claim: g.expected for g in cfg.gates}
+        families = list(dict.fromkeys(["thm3.invariance", "thm3.invariance.human-only"] + list(gates)))
+        claims = scenario_claims(sc, families, {k: Verdict(v) for k, v in gates.items()})
+        # only the families the file gates are gated; the others are reported
+        out.extend(c if c.id.split("/")[0] in gates else _replace(c, gated=False) for c in claims)
+    return out
+
+
+# -- figures -------------------------------------------------------------------------------
+
+def _scenario_figures(sc: Scenario, horizon: float) -> list[dict]:
+    """Human-only, shared and autonomy runs of one scenario in one batched simulation."""
+    B = 3
+    prob = sc.problem(eta0=np.tile(sc.eta0, (B, 1)), V0=np.tile(sc.V0, (B, 1)),
+                      names=(f"{sc.name} human", f"{sc.name} shared", f"{sc.name} auto"))
+    res = simulate(prob, [Mode.HUMAN, Mode.SHARED, Mode.AUTO], SimOptions(t_final=horizon, record_every=8))
+    se = res.series
+    t = se.t
+    name = sc.name
+    out = [
+        {"id": f"{_anchor(name)}-xy", "caption": f"{name}: x-y paths over the section of "
+                                                 f"{sc.polytope.name or 'P_a'} (shaded), human only vs shared control.",
+         "svg": figures.trajectory_xy(sc.polytope, f"{name}: trajectories",
+                                      {"human only": (se.eta[:, 0], figures.HUMAN),
+                                       "shared": (se.eta[:, 1], figures.SHARED)}, reference=se.eta_d[:, 0])},
+        {"id": f"{_anchor(name)}-margin", "caption": f"{name}: signed margin to P_a over time (negative: outside).",
+         "svg": figures.margin_over_time({"human only": (t, se.margin[:, 0], figures.HUMAN),
+                                          "shared": (t, se.margin[:, 1], figures.SHARED)},
+                                         f"{name}: signed margin to P_a")},
+        {"id": f"{_anchor(name)}-k", "caption": f"{name}: the switch k_sf in shared mode "
+                                                f"({int(res.summary.handovers[1])} switches).",
+         "svg": figures.switch_signal(t, se.k[:, 1], f"{name}: k_sf (shared)")},
+    ]
+    k = getattr(getattr(sc.controller, "gains", None), "k_eta", None)
+    if k is not None:
+        out.append({"id": f"{_anchor(name)}-err", "caption": f"{name}: autonomy-mode tracking error against the "
+                                                             f"envelope psi(t) and the barrier's guarantee.",
+                    "svg": figures.error_vs_envelope(t, se.e_eta[:, 2], se.psi_eta[:, 2], k,
+                                                     f"{name}: |e| vs psi (autonomy)")})
+    return out
+
+
+def _claim_figures(runs: list[ClaimRun]) -> list[dict]:
+    out = []
+    margins = {r.claim.id: r.result.evidence.get("margins_sample", []) for r in runs
+               if r.result.evidence.get("margins_sample") and "human-only" not in r.claim.id}
+    if margins:
+        out.append({"id": "closest-approach", "caption": "Distribution of the closest approach (smallest margin) of "
+                                                         "every adversarial trajectory, per invariance claim.",
+                    "svg": figures.closest_approach_hist(margins, "closest approach across the invariance sweeps")})
+    bars = []
+    for r in runs:
+        if r.claim.id.startswith("margins."):
+            for ch in r.result.evidence.get("channels", []) or []:
+                if isinstance(ch, dict) and "phase_margin_deg" in ch:
+                    bars.append((f"{r.claim.id} {ch.get('channel', '')}", float(ch["phase_margin_deg"])))
+    if bars:
+        out.append({"id": "phase-margins", "caption": "Loop-at-a-time phase margins (30 deg dashed).",
+                    "svg": figures.bar_chart([b[0] for b in bars], [b[1] for b in bars], "phase margins", "deg",
+                                             threshold=30.0)})
+    try:  # the loop's frequency response, when the margins module can provide it
+        from . import margins as _m
+        bode = getattr(_m, "report_bode", None)
+        if bode is not None:
+            w, curves = bode()
+            out.append({"id": "bode", "caption": "Loop transfer at the plant input, loop-at-a-time (settled line).",
+                        "svg": figures.bode_plot(w, curves, "Bode: loop broken at the plant input")})
+    except Exception as err:  # a figure that cannot be drawn is reported, never fatal
+        out.append({"id": "bode", "caption": f"Bode plot not available: {type(err).__name__}: {err}", "svg": ""})
+    return out
+
+
+# -- rendering -----------------------------------------------------------------------------
+
+def _ledger_html() -> str:
+    path = Path(__file__).resolve().parents[1] / "docs" / "interpretations.md"
+    if not path.exists():
+        return "<p>The ledger (docs/interpretations.md) is not part of this installation.</p>"
+    out, para = [], []
+
+    def inline(text: str) -> str:
+        t = html.escape(text)
+        t = re.sub(r"\*\*(.+?)\*\*", r"<b>\1</b>", t)
+        return re.sub(r"`([^`]+)`", r"<code>\1</code>", t)
+
+    def flush():
+        if para:
+            text = " ".join(para)
+            m = re.match(r"\*\*(I-\d+)", text)
+            anchor = f' id="ledger-{m.group(1)}"' if m else ""
+            out.append(f"<p{anchor}>{inline(text)}</p>")
+            para.clear()
+
+    for line in path.read_text(encoding="utf-8").splitlines():
+        if line.startswith("#"):
+            flush()
+            level = min(len(line) - len(line.lstrip("#")) + 2, 6)
+            out.append(f"<h{level}>{inline(line.lstrip('#').strip())}</h{level}>")
+        elif not line.strip():
+            flush()
+        else:
+            para.append(line.strip())
+    flush()
+    return "\n".join(out)
+
+
+def _git_commit() -> str | None:
+    try:
+        root = Path(__file__).resolve().parents[1]
+        out = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True,
+                             timeout=5)
+        return out.stdout.strip() or None if out.returncode == 0 else None
+    except (OSError, subprocess.SubprocessError):
+        return None
+
+
+def environment() -> dict[str, Any]:
+    pkgs = {}
+    for p in PACKAGES:
+        try:
+            pkgs[p] = metadata.version(p)
+        except metadata.PackageNotFoundError:
+            pkgs[p] = None
+    return {"usv_verify": __version__, "python": sys.version.split()[0], "platform": platform.platform(),
+            "packages": pkgs, "git_commit": _git_commit()}
+
+
+def _evidence_rows(evidence: dict) -> list[tuple[str, str]]:
+    rows = []
+    for k, val in evidence.items():
+        if k in ("margins_sample", "traceback"):
+            continue
+        text = json.dumps(val, default=str)
+        rows.append((k, text if len(text) <= 600 else text[:600] + " ..."))
+    return rows
+
+
+def results_document(runs, gate, *, budget: Budget, configs, scenarios, wall_time: float,
+                     figure_ids: list[str]) -> dict:
+    counts: dict[str, int] = {}
+    for r in runs:
+        counts[r.result.verdict.value] = counts.get(r.result.verdict.value, 0) + 1
+    claims = []
+    for r in runs:
+        doc = r.to_json()
+        doc["summary"] = r.result.summary
+        claims.append({k: doc[k] for k in ("id", "source", "statement", "reading", "method", "verdict", "gated",
+                                           "expected", "summary", "evidence", "witness", "seconds")})
+    return {
+        "schema": SCHEMA,
+        "generated_at": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+        "environment": environment(),
+        "profile": budget.name,
+        "seed": budget.seed,
+        "config": [{"name": c["name"], "source": c["source"], "sha256": c["sha256"]} for c in configs],
+        "scenarios": [s.name for s in scenarios],
+        "wall_time_s": round(wall_time, 2),
+        "counts": counts,
+        "gate": gate.to_json(),
+        "figures": figure_ids,
+        "claims": claims,
+    }
+
+
+def _json_safe(x):
+    if isinstance(x, dict):
+        return {k: _json_safe(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_json_safe(v) for v in x]
+    if isinstance(x, float) and not np.isfinite(x):
+        return repr(x)
+    if isinstance(x, (np.floating,)):
+        return _json_safe(float(x))
+    if isinstance(x, (np.integer,)):
+        return int(x)
+    return x
+
+
+def _render(doc: dict, runs, figs: list[dict], scenarios) -> str:
+    import jinja2
+
+    env = jinja2.Environment(loader=jinja2.PackageLoader("usv_verify", "templates"),
+                             autoescape=jinja2.select_autoescape(default=True, default_for_string=True))
+    claims = []
+    findings = []
+    for r in runs:
+        ev = r.result.evidence
+        cov = None
+        if "n_cases" in ev:
+            cov = f"{ev['n_cases']} cases" + (f" over {ev['domain']}" if ev.get("domain") else "")
+        entry = {
+            "id": r.claim.id, "anchor": _anchor(r.claim.id), "source": r.claim.source, "statement": r.claim.statement,
+            "reading": r.claim.reading, "method": r.claim.method.value, "verdict": r.result.verdict.value,
+            "expected": r.claim.expected.value, "matches": r.matches_expected, "gated": r.claim.gated,
+            "summary": r.result.summary, "seconds": f"{r.seconds:.2f}", "coverage": cov,
+            "evidence_rows": _evidence_rows(ev),
+            "witness": json.dumps(_json_safe(r.result.witness), indent=1)[:6000] if r.result.witness else None,
+            "replay_command": replay_command(r.claim.id),
+        }
+        claims.append(entry)
+        if r.result.verdict is Verdict.FALSIFIED and "human-only" not in r.claim.id:
+            findings.append(entry)
+    g = doc["gate"]
+    repro = [("usv-verify", doc["environment"]["usv_verify"]), ("python", doc["environment"]["python"]),
+             ("platform", doc["environment"]["platform"]),
+             *[(k, v) for k, v in doc["environment"]["packages"].items()],
+             ("git commit", doc["environment"]["git_commit"] or "not available"),
+             ("profile", doc["profile"]), ("seed", doc["seed"]),
+             *[(f"config {c['name']}", f"{c['source']} sha256={c['sha256']}") for c in doc["config"]],
+             ("wall time", f"{doc['wall_time_s']} s"), ("generated", doc["generated_at"])]
+    return env.get_template("report.html.j2").render(
+        profile=doc["profile"], generated_at=doc["generated_at"], scenarios=[s.name for s in scenarios],
+        verdict_order=VERDICT_ORDER, counts=doc["counts"],
+        gate={"passed": g["passed"], "checked": g["checked"], "mismatches": g["mismatches"]},
+        claims=claims, figures=figs, findings=findings, ledger_html=_ledger_html(), repro=repro)
+
+
+def build_report(configs=None, profile: str | None = None, out_dir: Path | str = "reports",
+                 progress: Callable[[int, int, str], None] | None = None) -> ReportOutcome:
+    """Run the claims (the registry for the paper scenarios, or the scenario files' own claims),
+    draw the figures and write both files into ``out_dir``."""
+    t0 = time.perf_counter()
+    budget = get_budget(profile)
+    configs = list(configs or [])
+    if configs:
+        scenarios = [c.scenario for c in configs]
+        claims: list = user_claims(configs)
+        cfg_docs = [{"name": c.scenario.name, "source": str(c.source), "sha256": c.sha256} for c in configs]
+    else:
+        scenarios = list(PAPER_SCENARIOS.values())
+        claims = claim_ids()
+        cfg_docs = []
+        for name in PAPER_SCENARIOS:
+            text = resources.files("usv_verify").joinpath("scenario_files", f"{name}.toml").read_bytes()
+            cfg_docs.append({"name": name, "source": f"embedded:{name}.toml",
+                             "sha256": hashlib.sha256(text).hexdigest()})
+    runs = run_claims(claims, budget, progress=progress)
+    gate = gate_outcome(runs)
+    figs = []
+    horizon = min(15.0, min(s.t_final for s in scenarios)) if budget.name in ("quick", "ci") else None
+    for sc in scenarios:
+        figs.extend(_scenario_figures(sc, horizon or sc.t_final))
+    figs.extend(_claim_figures(runs))
+    wall = time.perf_counter() - t0
+    doc = results_document(runs, gate, budget=budget, configs=cfg_docs, scenarios=scenarios, wall_time=wall,
+                           figure_ids=[f["id"] for f in figs])
+    doc = _json_safe(doc)
+    out = Path(out_dir)
+    html_text = _render(doc, runs, figs, scenarios)
+    json_path, html_path = out / "results.json", out / "safety-report.html"
+    write_atomic(json_path, json.dumps(doc, indent=1, sort_keys=False, allow_nan=False))
+    write_atomic(html_path, html_text)
+    return ReportOutcome(html_path=html_path, json_path=json_path, gate=gate, counts=doc["counts"],
+                         wall_time=wall, results=doc)
