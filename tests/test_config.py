@@ -136,8 +136,10 @@ def test_paper_file_loads_from_its_path(name):
     assert cfg.sha256 == hashlib.sha256(path.read_bytes()).hexdigest()
     assert cfg.variants == Variants(clock=(ClockMode.RESTART, ClockMode.GLOBAL),
                                     blend=(BlendLaw.CONSISTENT, BlendLaw.PRINTED_EQ46))
+    # gated: the readings whose verdict is found by the paper's own case under every profile
+    # (printed-eq46 on P_a3 needs the ci budget's random search, so it is reported, not gated)
     assert [g.claim for g in cfg.gates] == ["thm3.invariance", "thm3.invariance.global-clock",
-                                            "thm3.invariance.printed-eq46", "thm3.invariance.human-only"]
+                                            "thm3.invariance.human-only"]
 
 
 def test_paper_file_defaults_are_the_library_defaults():

@@ -295,7 +295,8 @@ def _cmd_claims(args) -> int:
     if args.witness_dir is not None:
         for r in runs:
             if r.result.witness is not None:
-                _write_atomic(args.witness_dir / f"{r.claim.id}.json",
+                from .report import witness_file_name
+                _write_atomic(args.witness_dir / witness_file_name(r.claim.id),
                               json.dumps({"claim_id": r.claim.id, "witness": r.result.witness}, indent=2))
     if args.json:
         counts: dict[str, int] = {}

@@ -28,7 +28,7 @@ the loader checks what makes a scenario meaningful:
 Schema summary (units as in the library: m, rad, s, N)::
 
     schema = "usv-verify.scenario/1"       # required
-    name = "my-case"                       # required, [A-Za-z0-9][A-Za-z0-9._-]*
+    name = "my-case"                       # required, 1-100 printable characters
     description = "..."; figure = "..."    # optional
     [plant]            m11 ... d33, name   (VesselParams; default CyberShip II)
     [envelope.eta]     kind = "fixed-time" (psi0, psi_inf, lam, p, d) | "exponential" (psi0, psi_inf, rate_l)
@@ -102,7 +102,7 @@ GATE_CLAIMS = (
 )
 _GATE_VERDICTS = tuple(v.value for v in Verdict if v is not Verdict.ERROR)
 
-_NAME_RE = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,63}")
+_NAME_RE = re.compile(r"[^\x00-\x1f\x7f]{1,100}")  # printable (file names derived from it are sanitised)
 _MISSING = object()
 _MAX_SHOW = 120
 
@@ -682,8 +682,7 @@ def _scenario_config(ctx: _Ctx, data: dict, text: str, sha256: str) -> ScenarioC
     top = _Table(ctx, "", data, _TOP_KEYS)
     name = top.get("name", ctx.string)
     if not _NAME_RE.fullmatch(name):
-        ctx.fail("name", name, "must be 1-64 characters of letters, digits, '.', '_', '-', starting with a "
-                 "letter or digit")
+        ctx.fail("name", name, "must be 1-100 printable characters (no control characters or newlines)")
     description = top.get("description", ctx.string, "")
     figure = top.get("figure", ctx.string, "")
 

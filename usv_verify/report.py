@@ -84,10 +84,15 @@ def write_atomic(path: Path, text: str) -> None:
         raise
 
 
+def witness_file_name(claim_id: str) -> str:
+    """The file ``claims --witness-dir`` writes a claim's witness to (ids may contain '/')."""
+    return re.sub(r"[^A-Za-z0-9_.-]+", "_", claim_id) + ".json"
+
+
 def replay_command(claim_id: str) -> str:
-    safe = re.sub(r"[^A-Za-z0-9_.-]+", "_", claim_id)
-    return (f"usv-verify claims --only {claim_id} --witness-dir witnesses && "
-            f"usv-verify replay witnesses/{safe}.json")
+    import shlex
+    return (f"usv-verify claims --only {shlex.quote(claim_id)} --witness-dir witnesses && "
+            f"usv-verify replay witnesses/{witness_file_name(claim_id)}")
 
 
 def gate_outcome(runs: list[ClaimRun]) -> GateOutcome:
@@ -344,7 +349,10 @@ def _render(doc: dict, runs, figs: list[dict], scenarios) -> str:
         profile=doc["profile"], generated_at=doc["generated_at"], scenarios=[s.name for s in scenarios],
         verdict_order=VERDICT_ORDER, counts=doc["counts"],
         gate={"passed": g["passed"], "checked": g["checked"], "mismatches": g["mismatches"]},
-        claims=claims, figures=figs, findings=findings, ledger_html=_ledger_html(), repro=repro)
+        claims=claims, figures=figs, findings=findings, ledger_html=_ledger_html(), repro=repro,
+        scenario_rows=[{"name": s.name, "figure": s.figure, "set": s.polytope.name,
+                        "switch": f"{s.switch.b1:g}, {s.switch.b2:g}", "t_final": f"{s.t_final:g}",
+                        "description": s.description} for s in scenarios])
 
 
 def build_report(configs=None, profile: str | None = None, out_dir: Path | str = "reports",

@@ -148,7 +148,7 @@ _EXPECTED = {
 
 _VARIANTS = [
     ("thm3.invariance", CONSISTENT, True, "Theorem 3.1 (consistent reading)", ("I-21", "I-26", "I-28")),
-    ("thm3.invariance.global-clock", GLOBAL_CLOCK, False, "Theorem 3.1 with the paper-literal envelope clock",
+    ("thm3.invariance.global-clock", GLOBAL_CLOCK, True, "Theorem 3.1 with the paper-literal envelope clock",
      ("I-21",)),
     ("thm3.invariance.printed-eq46", PRINTED_EQ46, False, "Theorem 3.1 with the printed eq. 46", ("I-28",)),
     ("thm3.invariance.human-only", HUMAN_ONLY, True, "Fig. 3-4 red line (human only)", ("I-30",)),

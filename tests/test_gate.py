@@ -1,0 +1,56 @@
+"""The CI gate: exit 0 on expected verdicts, 1 on any mismatch (both ways), 2 on bad input."""
+
+import json
+import re
+
+import pytest
+
+from usv_verify.cli import main
+from usv_verify.scenarios import scenario_text
+
+
+def _config(tmp_path, gates: str) -> str:
+    text = scenario_text("paper-fig4-pa3")
+    text = re.sub(r"\[\[gate\]\].*", "", text, flags=re.S) + gates
+    path = tmp_path / "case.toml"
+    path.write_text(text)
+    return str(path)
+
+
+@pytest.mark.slow
+def test_gate_fails_when_a_gated_claim_is_set_up_to_fail(tmp_path, capsys):
+    cfg = _config(tmp_path, '\n[[gate]]\nclaim = "thm3.invariance.human-only"\nexpected = "not-refuted"\n')
+    rc = main(["check", "--config", cfg, "--profile", "quick", "--json"])
+    doc = json.loads(capsys.readouterr().out)
+    assert rc == 1
+    assert not doc["passed"] and doc["mismatches"][0]["verdict"] == "falsified"
+    assert "usv-verify replay" in doc["mismatches"][0]["command"]
+
+
+@pytest.mark.slow
+def test_gate_passes_when_verdicts_match(tmp_path, capsys):
+    cfg = _config(tmp_path, '\n[[gate]]\nclaim = "thm3.invariance.human-only"\nexpected = "falsified"\n'
+                            '\n[[gate]]\nclaim = "thm3.invariance.global-clock"\nexpected = "falsified"\n')
+    rc = main(["check", "--config", cfg, "--profile", "quick"])
+    out = capsys.readouterr().out
+    assert rc == 0, out
+    assert "gate: pass" in out
+
+
+def test_gate_exits_2_with_one_line_on_a_malformed_file(tmp_path, capsys):
+    bad = tmp_path / "bad.toml"
+    bad.write_text(scenario_text("paper-fig3-pa1").replace("[switch]", "[switch]\nb3 = 1.0", 1))
+    rc = main(["check", "--config", str(bad)])
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert len(err.strip().splitlines()) == 1 and "switch.b3" in err
+
+
+def test_gate_exits_2_on_a_missing_file(tmp_path, capsys):
+    rc = main(["check", "--config", str(tmp_path / "nope.toml")])
+    assert rc == 2 and "nope.toml" in capsys.readouterr().err
+
+
+def test_report_rejects_an_unknown_profile(capsys, tmp_path):
+    rc = main(["report", "--profile", "enormous", "--out", str(tmp_path)])
+    assert rc == 2 and "enormous" in capsys.readouterr().err

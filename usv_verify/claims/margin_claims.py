@@ -1,0 +1,633 @@
+"""Linearized robustness margins of the FTPPC autonomy loop (:mod:`usv_verify.margins`).
+
+The paper states no margins; these claims measure the classical ones on the
+scenario with a time-invariant settled motion, paper-fig3-pa1 (straight line
+at constant heading, 0.05 m/s), and say what they find:
+
+* ``margins.settled-stable`` -- the loop linearized about the settled motion
+  is stable (a Lyapunov certificate whose robustness radius exceeds the
+  estimated central-difference error: ``proved``);
+* ``margins.settled`` -- loop-at-a-time at the plant input the classical
+  targets hold: gain factors in [1/2, 2] (6 dB both ways) and 30 deg of
+  phase margin in every channel (``falsified`` with a replayable witness when
+  a target is missed);
+* ``margins.frozen-time`` -- the frozen-time linearizations along the
+  transient (psi, psi_dot held) are stable;
+* ``margins.sampled`` -- the sampled loop the simulator runs (ZOH plant,
+  Euler controller) is stable at h = 2.5, 5, 10 ms, with the margins it keeps;
+* ``margins.crosscheck`` -- every gain and delay margin agrees with
+  closed-loop eigenvalues within the stated tolerance.
+
+These are computations at points, not samples of a distribution: ``proved``
+only with a certificate, ``falsified`` with a witness that replays by
+recomputing eigenvalues, ``not-refuted`` (``n_cases`` = the points or checks
+computed) otherwise. Every check takes the design under test as a keyword
+argument, so tests can inject a destabilized design.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from .. import margins as mg
+from .. import scenarios as _scenarios
+from ..controller import PAPER_DESIGN, FtppcDesign
+from ..simulator import Mode, SimOptions, simulate
+from ..verdicts import CheckResult, Verdict
+from .registry import Method, claim
+from .runner import jsonable
+
+__all__ = [
+    "SCENARIO", "SETTLED_T", "PERIODS", "FROZEN_TIMES", "FROZEN_SCAN", "GAIN_TARGET", "PHASE_TARGET_DEG",
+    "SettledStudy", "FrozenStudy", "FrozenRow", "settled_study", "frozen_study", "clear_cache",
+    "check_settled_stable", "check_settled_targets", "check_frozen_time", "check_sampled", "check_crosscheck",
+]
+
+SCENARIO = "paper-fig3-pa1"
+#: the settled operating time (s): well after T = 9.18 s, where psi = psi_T and the line is straight
+SETTLED_T = 30.0
+#: sampling periods (s): the implementation's 2.5 ms and the two the prototype tried (I-19)
+PERIODS = (0.0025, 0.005, 0.01)
+#: frozen times with full margins, and the scan of frozen-time stability (s)
+FROZEN_TIMES = (0.0, 3.0, 6.0, 9.0)
+FROZEN_SCAN = tuple(float(t) for t in np.round(np.arange(0.0, 10.0, 0.25), 2))
+#: the classical targets: gain factors in [1/GAIN_TARGET, GAIN_TARGET] (6 dB) and 30 deg of phase
+GAIN_TARGET = 2.0
+PHASE_TARGET_DEG = 30.0
+#: horizon (s) of the simulations that accompany the sampled loops
+SIM_T_FINAL = 15.0
+READING = ("I-08", "I-11", "I-14", "I-15", "I-19", "I-32")
+
+
+# -- the studies, computed once per design ---------------------------------------------------
+
+
+@dataclass(frozen=True, kw_only=True)
+class SettledStudy:
+    """Everything about the settled operating point: continuous and sampled loops."""
+
+    point: mg.OperatingPoint
+    linearization: mg.Linearization
+    continuous: mg.LoopModel
+    continuous_margins: mg.LoopMargins
+    continuous_check: mg.CrossCheck | None
+    certificate: mg.LyapunovCertificate
+    sampled: tuple[mg.LoopModel, ...]
+    sampled_margins: tuple[mg.LoopMargins, ...]
+    sampled_checks: tuple[mg.CrossCheck | None, ...]
+    sampled_certificates: tuple[mg.LyapunovCertificate, ...]
+
+
+@dataclass(frozen=True, kw_only=True)
+class FrozenRow:
+    """Stability of the frozen-time loops at one trajectory point.
+
+    Measures as :func:`usv_verify.margins.stability_measure` (continuous: max
+    Re lambda, 1/s; sampled: max |z| - 1); ``*_kappa_frozen``: the continuous
+    loop with the adaptation of eq. 22 switched off (``kappa_hat`` rows reduced
+    to ``-b_bar kappa_hat``), which attributes an instability to it.
+    """
+
+    t: float
+    continuous: float
+    sampled: float
+    continuous_kappa_frozen: float
+    stable_continuous: bool
+    stable_sampled: bool
+    stable_kappa_frozen: bool
+    worst_pole: complex
+
+
+@dataclass(frozen=True, kw_only=True)
+class FrozenStudy:
+    """Frozen-time linearizations along the autonomy-mode transient (h = 2.5 ms)."""
+
+    points: tuple[mg.OperatingPoint, ...]
+    rows: tuple[FrozenRow, ...]
+    margins: tuple[tuple[mg.LoopMargins, mg.LoopMargins], ...]  # at FROZEN_TIMES: continuous, sampled 2.5 ms
+    checks: tuple[tuple[mg.CrossCheck | None, mg.CrossCheck | None], ...]
+
+
+_CACHE: dict = {}
+
+
+def clear_cache() -> None:
+    """Forget the studies computed so far (tests that change a design call this)."""
+    _CACHE.clear()
+
+
+def _cached(kind, design, build):
+    try:
+        key = (kind, design)
+        hash(key)
+    except TypeError:  # an unhashable design (Mhat0 given as an array): compute afresh
+        return build()
+    if key not in _CACHE:
+        _CACHE[key] = build()
+    return _CACHE[key]
+
+
+def _scenario():
+    return _scenarios.get_scenario(SCENARIO)
+
+
+def settled_study(design: FtppcDesign = PAPER_DESIGN) -> SettledStudy:
+    """Linearize paper-fig3-pa1 at its settled motion and compute every margin (cached per design)."""
+
+    def build():
+        sc = _scenario()
+        point = mg.equilibrium_point(sc, SETTLED_T, design=design)
+        lin = mg.linearize(point)
+        cont = mg.continuous_loop(lin)
+        cm = mg.loop_margins(cont)
+        samp = tuple(mg.sampled_loop(lin, h) for h in PERIODS)
+        sm = tuple(mg.loop_margins(s) for s in samp)
+        return SettledStudy(
+            point=point, linearization=lin, continuous=cont, continuous_margins=cm,
+            continuous_check=mg.crosscheck(cont, cm) if cm.stable else None,
+            certificate=mg.lyapunov_certificate(cont), sampled=samp, sampled_margins=sm,
+            sampled_checks=tuple(mg.crosscheck(s, m) if m.stable else None for s, m in zip(samp, sm)),
+            sampled_certificates=tuple(mg.lyapunov_certificate(s) for s in samp),
+        )
+
+    return _cached("settled", design, build)
+
+
+def _kappa_frozen(A: np.ndarray, b_bar: float) -> np.ndarray:
+    """``A`` with the adaptation of eq. 22 switched off (kappa rows: ``-b_bar kappa`` only)."""
+    A = A.copy()
+    A[9:12, :] = 0.0
+    A[9:12, 9:12] = -b_bar * np.eye(3)
+    return A
+
+
+def frozen_study(design: FtppcDesign = PAPER_DESIGN) -> FrozenStudy:
+    """Frozen-time linearizations on the paper-fig3-pa1 transient (cached per design)."""
+
+    def build():
+        sc = _scenario()
+        times = sorted(set(FROZEN_SCAN) | set(FROZEN_TIMES))
+        pts = mg.trajectory_points(sc, times, design=design)
+        rows, margins, checks = [], [], []
+        for p in pts:
+            lin = mg.linearize(p)
+            A = lin.closed_loop
+            ev = np.linalg.eigvals(A)
+            samp = mg.sampled_loop(lin, PERIODS[0])
+            Ak = _kappa_frozen(A, design.filt.b_bar)
+            rows.append(FrozenRow(
+                t=p.t, continuous=float(ev.real.max()), sampled=mg.stability_measure(samp.closed_loop(), samp.dt),
+                continuous_kappa_frozen=mg.stability_measure(Ak, 0.0), stable_continuous=mg.is_stable(A, 0.0),
+                stable_sampled=mg.is_stable(samp.closed_loop(), samp.dt), stable_kappa_frozen=mg.is_stable(Ak, 0.0),
+                worst_pole=complex(ev[int(np.argmax(ev.real))])))
+            if any(abs(p.t - t) < 1e-9 for t in FROZEN_TIMES):
+                cont = mg.continuous_loop(lin)
+                pair = (mg.loop_margins(cont, multiloop=False), mg.loop_margins(samp, multiloop=False))
+                margins.append(pair)
+                checks.append(tuple(mg.crosscheck(mod, m) if m.stable else None
+                                    for mod, m in zip((cont, samp), pair)))
+        return FrozenStudy(points=tuple(pts), rows=tuple(rows), margins=tuple(margins), checks=tuple(checks))
+
+    return _cached("frozen", design, build)
+
+
+# -- JSON helpers ----------------------------------------------------------------------------
+
+
+def _point_json(p: mg.OperatingPoint) -> dict:
+    return jsonable({
+        "label": p.label, "kind": p.kind.value, "t": p.t, "e_eta": p.e_eta, "V": p.V,
+        "e_V": p.V - p.alpha_c, "kappa_hat": p.kappa_hat, "Mhat_max_abs": float(np.abs(p.Mhat).max()),
+        "tau": p.tau, "psi_eta": p.psi_eta, "psi_eta_dot": p.psi_eta_dot, "psi_V": p.psi_V,
+        "residual": p.residual, "notes": list(p.notes),
+    })
+
+
+def _pole(z: complex) -> list[float]:
+    return [float(z.real), float(z.imag)]
+
+
+def _margin_row(m: mg.LoopMargins) -> dict:
+    """The per-channel numbers a reader wants first."""
+    return {
+        "loop": m.label, "stable": m.stable, "stability_measure": m.stability_measure,
+        "min_damping": m.min_damping, "w_min_damping": m.w_min_damping,
+        "channels": {c.channel: {
+            "gain_margin": mg._num(c.gain_margin), "gain_margin_low": mg._num(c.gain_margin_low),
+            "gain_margin_low_db": mg._num(c.gain_margin_low_db), "phase_margin_deg": mg._num(c.phase_margin_deg),
+            "w_gain_cross": c.w_gain_cross, "w_phase_cross_low": c.w_phase_cross_low,
+            "delay_margin_ms": mg._num(c.delay_margin_s * 1e3), "delay_margin_samples": mg._num(c.delay_margin_samples),
+            "disk_alpha": c.disk_margin_alpha, "disk_gain_range": [mg._num(g) for g in c.disk_gain_range],
+            "disk_phase_deg": mg._num(c.disk_phase_deg),
+        } for c in m.channels},
+        "multiloop_disk_alpha": None if m.multiloop_disk is None else
+        [m.multiloop_disk.alpha_lower, m.multiloop_disk.alpha_upper],
+    }
+
+
+def _result(claim_id: str, verdict: Verdict, summary: str, evidence: dict, witness: dict | None = None) -> CheckResult:
+    """A CheckResult whose evidence and witness are plain JSON (numpy scalars, inf and tuples converted)."""
+    return CheckResult(claim_id=claim_id, verdict=verdict, summary=summary, evidence=jsonable(evidence),
+                       witness=None if witness is None else jsonable(witness))
+
+
+def _witness(claim_id: str, inp: dict, message: str) -> dict:
+    return {"claim_id": claim_id, "input": jsonable(inp), "message": message,
+            "replay": f"usv-verify replay WITNESS.json  # claim {claim_id}"}
+
+
+# -- margins.settled-stable ------------------------------------------------------------------
+
+
+def check_settled_stable(budget=None, *, design: FtppcDesign = PAPER_DESIGN, trajectory: bool = True) -> CheckResult:
+    cid = "margins.settled-stable"
+    st = settled_study(design)
+    cm, cert = st.continuous_margins, st.certificate
+    poles = mg._sorted_poles(cm.closed_loop_poles)
+    ev = {
+        "operating_point": _point_json(st.point),
+        "closed_loop_poles": [_pole(z) for z in poles],
+        "spectral_abscissa": cm.stability_measure, "min_damping": cm.min_damping,
+        "w_min_damping": cm.w_min_damping, "certificate": cert.to_json(),
+        "jacobian_step_rel": st.linearization.step, "n_cases": 1,
+        "domain": f"{SCENARIO}, relative equilibrium at t = {SETTLED_T:g} s (psi = psi_T), 21 states",
+    }
+    if trajectory:
+        ev["trajectory_check"] = _cached("trajectory", design, lambda: _trajectory_distance(design, st.point))
+    if not cm.stable:
+        z = poles[0]
+        return _result(cid, Verdict.FALSIFIED,
+            summary=f"the settled linearized loop is unstable: eigenvalue {z.real:+.4g} {z.imag:+.4g}j 1/s",
+            evidence=ev, witness=_witness(cid, {"design": design.name, "t": SETTLED_T, "eigenvalue": _pole(z)},
+                                          "closed-loop eigenvalue in the closed right half plane"))
+    summary = (f"stable: spectral abscissa {cm.stability_measure:.4f} 1/s, least damping "
+               f"{cm.min_damping:.3f} at {cm.w_min_damping:.2f} rad/s; Lyapunov radius {cert.radius:.2e} vs "
+               f"estimated Jacobian error {cert.jacobian_error:.1e}")
+    if cert.certified:
+        return _result(cid, Verdict.PROVED, summary=summary, evidence=ev)
+    return _result(cid, Verdict.INCONCLUSIVE,
+                       summary=summary + " (radius not above the safety factor: not certified)", evidence=ev)
+
+
+def _trajectory_distance(design: FtppcDesign, point: mg.OperatingPoint) -> dict:
+    """How far the simulated trajectory (h = 2.5 ms) is from the equilibrium at SETTLED_T."""
+    sc = _scenario()
+    res = simulate(sc.problem(controller=design), Mode.AUTO, SimOptions(t_final=SETTLED_T, keep_series=False))
+    if res.status[0].value != "ok":
+        return {"status": res.status[0].value, "message": res.messages[0]}
+    eta, V = res.summary.final_eta[0], res.summary.final_V[0]
+    e_sim = eta - point.eta_d
+    e_sim[2] = (e_sim[2] + np.pi) % (2 * np.pi) - np.pi
+    return jsonable({
+        "status": "ok", "t": SETTLED_T, "e_eta_simulated": e_sim, "e_eta_equilibrium": point.e_eta,
+        "max_abs_difference_over_psi": float(np.max(np.abs(e_sim - point.e_eta) / point.psi_eta)),
+        "V_difference_max": float(np.max(np.abs(V - point.V))),
+        "note": "the simulated error decays towards the equilibrium at the slowest closed-loop rate "
+                "(spectral abscissa); it is not there yet, only close relative to psi_T",
+    })
+
+
+@claim(id="margins.settled-stable", source="Theorem 1 (linearized about the settled motion of paper-fig3-pa1)",
+       statement="the closed loop of plant and FTPPC controller (21 states), linearized about the settled "
+                 "straight-line motion of paper-fig3-pa1 (t = 30 s > T, psi = psi_T), is asymptotically "
+                 "stable; a Lyapunov certificate covers every matrix within its radius of the computed Jacobian",
+       method=Method.LINEARIZATION, expected=Verdict.PROVED, reading=READING)
+def _settled_stable(budget):
+    return check_settled_stable(budget)
+
+
+# -- margins.settled --------------------------------------------------------------------------
+
+
+def _replay_gain(witness: dict) -> CheckResult:
+    """Recompute the closed-loop eigenvalues with one channel's loop gain scaled (paper design)."""
+    inp = witness["input"]
+    st = settled_study(PAPER_DESIGN)
+    ch = st.continuous.channel(mg.CHANNELS.index(inp["channel"]))
+    k = float(inp["gain_factor"])
+    A = ch.closed_loop(k)
+    meas = mg.stability_measure(A, 0.0)
+    cid = witness["claim_id"]
+    if mg.is_stable(A, 0.0):
+        return CheckResult(claim_id=cid, verdict=Verdict.NOT_REFUTED, evidence={"n_cases": 1, "measure": meas},
+                           summary=f"replayed: gain factor {k:g} on {inp['channel']} keeps the loop stable")
+    return CheckResult(claim_id=cid, verdict=Verdict.FALSIFIED, witness=witness, evidence={"measure": meas},
+                       summary=f"replayed: gain factor {k:g} on {inp['channel']}: spectral abscissa {meas:+.4g} 1/s")
+
+
+def check_settled_targets(budget=None, *, design: FtppcDesign = PAPER_DESIGN) -> CheckResult:
+    cid = "margins.settled"
+    st = settled_study(design)
+    cm = st.continuous_margins
+    ev = {
+        "targets": {"gain_factor_range": [1.0 / GAIN_TARGET, GAIN_TARGET], "gain_margin_db": 20 * math.log10(GAIN_TARGET),
+                    "phase_margin_deg": PHASE_TARGET_DEG,
+                    "reading": "6 dB both ways (the cut channels of sway and yaw, and surge with its integrator, are "
+                               "conditionally stable, so a gain drop matters as much as a rise)"},
+        "convention": "loop broken at the plant input, L = K P, negative feedback u = -y = tau; loop-at-a-time",
+        "continuous": cm.to_json(), "summary_table": _margin_row(cm),
+        "n_cases": 3, "domain": f"{SCENARIO} settled at t = {SETTLED_T:g} s, 3 channels (surge, sway, yaw)",
+    }
+    if not cm.stable:
+        return _result(cid, Verdict.FALSIFIED, evidence=ev,
+                           summary="the nominal settled loop is unstable: no margin at all",
+                           witness=_witness(cid, {"channel": mg.CHANNELS[0], "gain_factor": 1.0},
+                                            "nominal loop unstable"))
+    misses = []
+    for c in cm.channels:
+        if c.gain_margin_low > 1.0 / GAIN_TARGET:
+            misses.append((c.gain_margin_low * GAIN_TARGET, c, "low", 1.0 / GAIN_TARGET))
+        if c.gain_margin < GAIN_TARGET:
+            misses.append((GAIN_TARGET / c.gain_margin, c, "high", GAIN_TARGET))
+        if c.phase_margin_deg < PHASE_TARGET_DEG:
+            misses.append((math.inf, c, "phase", None))
+    table = "; ".join(f"{c.channel}: GM [{c.gain_margin_low:.3f}, {c.gain_margin:.3g}] "
+                      f"({c.gain_margin_low_db:+.2f} dB), PM {c.phase_margin_deg:.1f} deg, "
+                      f"disk {c.disk_gain_range[0]:.3f}..{c.disk_gain_range[1]:.3f} / {c.disk_phase_deg:.1f} deg"
+                      for c in cm.channels)
+    if not misses:
+        return _result(cid, Verdict.NOT_REFUTED, evidence=ev,
+                           summary=f"targets met in every channel: {table}")
+    _, worst, kind, k = max(misses, key=lambda m: m[0])
+    if kind == "phase":
+        return _result(cid, Verdict.FALSIFIED, evidence=ev,
+                           summary=f"phase margin below {PHASE_TARGET_DEG:g} deg: {table}",
+                           witness=_witness(cid, {"channel": worst.channel, "phase_margin_deg": worst.phase_margin_deg},
+                                            "phase margin below target"))
+    ch = st.continuous.channel(mg.CHANNELS.index(worst.channel))
+    A = ch.closed_loop(k)
+    z = mg._sorted_poles(np.linalg.eigvals(A))[0]
+    ev["witness_eigenvalue"] = _pole(z)
+    return _result(cid, Verdict.FALSIFIED, evidence=ev,
+        summary=(f"a gain factor of {k:g} in the {worst.channel} channel alone destabilizes the settled loop "
+                 f"(eigenvalue {z.real:+.3g} {z.imag:+.3g}j); lower gain margins "
+                 + ", ".join(f"{c.channel} {c.gain_margin_low:.3f} ({c.gain_margin_low_db:+.2f} dB)" for c in cm.channels)
+                 + f"; {table}"),
+        witness=_witness(cid, {"channel": worst.channel, "gain_factor": k, "design": design.name},
+                         f"closed-loop eigenvalue {z.real:+.4g} {z.imag:+.4g}j at gain factor {k:g}"))
+
+
+@claim(id="margins.settled", source="not in the paper (classical engineering targets; Skogestad & Postlethwaite 2.4)",
+       statement="loop-at-a-time at the plant input, the settled continuous loop of paper-fig3-pa1 tolerates gain "
+                 "factors in [1/2, 2] (6 dB both ways) and has at least 30 deg of phase margin in every channel",
+       method=Method.LINEARIZATION, expected=Verdict.FALSIFIED, reading=READING, replay=_replay_gain)
+def _settled_targets(budget):
+    return check_settled_targets(budget)
+
+
+# -- margins.frozen-time ----------------------------------------------------------------------
+
+
+def _replay_frozen(witness: dict) -> CheckResult:
+    inp = witness["input"]
+    cid = witness["claim_id"]
+    p, = mg.trajectory_points(_scenario(), [float(inp["t"])])
+    lin = mg.linearize(p)
+    dt = float(inp["dt"])
+    A = lin.closed_loop if dt == 0 else mg.sampled_loop(lin, dt).closed_loop()
+    meas = mg.stability_measure(A, dt)
+    if mg.is_stable(A, dt):
+        return CheckResult(claim_id=cid, verdict=Verdict.NOT_REFUTED, evidence={"n_cases": 1, "measure": meas},
+                           summary=f"replayed: the frozen loop at t = {p.t:g} s is stable")
+    return CheckResult(claim_id=cid, verdict=Verdict.FALSIFIED, witness=witness, evidence={"measure": meas},
+                       summary=f"replayed: the frozen loop at t = {p.t:g} s (dt = {dt:g}) has measure {meas:+.4g}")
+
+
+def check_frozen_time(budget=None, *, design: FtppcDesign = PAPER_DESIGN) -> CheckResult:
+    cid = "margins.frozen-time"
+    fs = frozen_study(design)
+    rows = []
+    for p, r in zip(fs.points, fs.rows):
+        rows.append({"t": r.t, "psi_eta": float(p.psi_eta[0]),
+                     "max_abs_z_eta": float(np.max(np.abs(np.tan(0.5 * np.pi * p.e_eta / p.psi_eta)))),
+                     "continuous_abscissa": r.continuous, "sampled_2p5ms_measure": r.sampled,
+                     "continuous_abscissa_kappa_frozen": r.continuous_kappa_frozen,
+                     "stable": [r.stable_continuous, r.stable_sampled, r.stable_kappa_frozen],
+                     "worst_pole": _pole(r.worst_pole), "residual": p.residual})
+    bad_c = [row for row, r in zip(rows, fs.rows) if not r.stable_continuous]
+    bad_s = [row for row, r in zip(rows, fs.rows) if not r.stable_sampled]
+    bad_k = [row for row, r in zip(rows, fs.rows) if not r.stable_kappa_frozen]
+    at_times = [{"t": m_c.operating_point.t, "continuous": _margin_row(m_c), "sampled_2p5ms": _margin_row(m_s),
+                 "crosscheck_agrees": [None if c is None else c.agrees for c in chk]}
+                for (m_c, m_s), chk in zip(fs.margins, fs.checks)]
+    n = len(rows)
+    ev = {
+        "n_cases": 2 * n, "domain": f"{SCENARIO} autonomy-mode trajectory (h = 2.5 ms), frozen times "
+                                    f"{FROZEN_SCAN[0]:g}..{FROZEN_SCAN[-1]:g} s every 0.25 s; continuous and sampled",
+        "scan": rows, "margins_at": at_times,
+        "unstable_continuous_times": [r["t"] for r in bad_c],
+        "unstable_sampled_times": [r["t"] for r in bad_s],
+        "unstable_with_kappa_adaptation_frozen": [r["t"] for r in bad_k],
+        "caveat": "frozen-time stability neither implies nor is implied by stability of the time-varying, "
+                  "nonlinear loop; the simulated trajectory itself stays inside the funnel at 2.5 ms",
+    }
+    if not bad_c and not bad_s:
+        return _result(cid, Verdict.NOT_REFUTED, evidence=ev,
+                           summary=f"every frozen-time loop stable at {n} times (continuous and 2.5 ms)")
+    first = (bad_c or bad_s)[0]
+    dt = 0.0 if bad_c else PERIODS[0]
+    z = first["worst_pole"]
+    return _result(cid, Verdict.FALSIFIED, evidence=ev,
+        summary=(f"frozen-time loops unstable at {len(bad_c)}/{n} times (continuous: "
+                 f"{_span(bad_c)}) and {len(bad_s)}/{n} (2.5 ms: {_span(bad_s)}); first at t = {first['t']:g} s, "
+                 f"eigenvalue {z[0]:+.3g} {z[1]:+.3g}j; with the kappa adaptation of eq. 22 frozen "
+                 f"{len(bad_k)} unstable. Not a contradiction of Theorem 1 (time-varying loop), but no frozen-time "
+                 f"argument backs the transient"),
+        witness=_witness(cid, {"t": first["t"], "dt": dt, "design": design.name},
+                         f"frozen-time linearization unstable at t = {first['t']:g} s"))
+
+
+def _span(rows) -> str:
+    if not rows:
+        return "none"
+    return ", ".join(f"{r['t']:g}" for r in rows) + " s"
+
+
+@claim(id="margins.frozen-time", source="Theorem 1 (frozen-time linearizations on the shrinking envelope)",
+       statement="along the autonomy-mode transient of paper-fig3-pa1 (h = 2.5 ms), the loop linearized at "
+                 "frozen times (psi, psi_dot held; every 0.25 s on [0, 9.75] s) is stable, continuous and "
+                 "sampled; margins at t = 0, 3, 6, 9 s are in the evidence",
+       method=Method.LINEARIZATION, expected=Verdict.FALSIFIED, reading=READING + ("I-06",),
+       replay=_replay_frozen)
+def _frozen_time(budget):
+    return check_frozen_time(budget)
+
+
+# -- margins.sampled --------------------------------------------------------------------------
+
+
+def _critical_period(lin: mg.Linearization, lo: float, hi: float) -> float | None:
+    """The sampling period at which the settled sampled loop loses stability (bisection), None if above ``hi``."""
+    def stable(h):
+        return mg.is_stable(mg.sampled_loop(lin, h).closed_loop(), h)
+
+    if not stable(lo):
+        return lo
+    if stable(hi):
+        return None
+    while hi - lo > 1e-7:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if stable(mid) else (lo, mid)
+    return 0.5 * (lo + hi)
+
+
+def _costs(cont: mg.LoopMargins, samp: mg.LoopMargins) -> dict:
+    out = {}
+    for c, s in zip(cont.channels, samp.channels):
+        out[c.channel] = {
+            "phase_margin_lost_deg": c.phase_margin_deg - s.phase_margin_deg,
+            "gain_margin_low_change": s.gain_margin_low - c.gain_margin_low,
+            "gain_margin_high": [mg._num(c.gain_margin), mg._num(s.gain_margin)],
+            "delay_margin_lost_ms": (c.delay_margin_s - s.delay_margin_s) * 1e3,
+            "disk_alpha_lost": c.disk_margin_alpha - s.disk_margin_alpha,
+        }
+    out["spectral_abscissa_equivalent"] = [cont.stability_measure,
+                                           math.log1p(samp.stability_measure) / samp.dt]
+    return out
+
+
+def check_sampled(budget=None, *, design: FtppcDesign = PAPER_DESIGN, simulations: bool = True) -> CheckResult:
+    cid = "margins.sampled"
+    st = settled_study(design)
+    per = []
+    for h, m, cert in zip(PERIODS, st.sampled_margins, st.sampled_certificates):
+        per.append({"h_ms": h * 1e3, "stable": m.stable, "certificate": cert.to_json(), "margins": _margin_row(m),
+                    "cost_vs_continuous": _costs(st.continuous_margins, m)})
+    h_crit = _critical_period(st.linearization, PERIODS[-1], 0.1)
+    ev = {"n_cases": len(PERIODS), "domain": f"{SCENARIO} settled at t = {SETTLED_T:g} s, h in "
+                                             f"{[h * 1e3 for h in PERIODS]} ms",
+          "loop": "ZOH plant (exact exp(A_p h)), controller states Euler-updated, tau from the sampled state "
+                  "without computational delay (the simulator's loop)",
+          "continuous": _margin_row(st.continuous_margins), "sampled": per,
+          "critical_period_ms": None if h_crit is None else h_crit * 1e3}
+    if simulations:
+        ev["simulations"] = _cached("simulations", design, lambda: _simulations(design))
+        ev["frozen_near_T_at_5ms"] = _cached("frozen-5ms", design, lambda: _frozen_near_T(design))
+    bad = [p for p in per if not p["stable"]]
+    if bad:
+        h = bad[0]["h_ms"] * 1e-3
+        m = st.sampled_margins[PERIODS.index(h)]
+        z = mg._sorted_poles(m.closed_loop_poles)[0]
+        return _result(cid, Verdict.FALSIFIED, evidence=ev,
+                           summary=f"the settled sampled loop is unstable at h = {h * 1e3:g} ms (|z| = {abs(z):.6f})",
+                           witness=_witness(cid, {"h": h, "design": design.name}, "sampled loop unstable"))
+    c0 = st.continuous_margins.channels
+    s0 = st.sampled_margins[0].channels
+    sims = ev.get("simulations", {})
+    sim_txt = "; simulator: " + ", ".join(f"{k} {v['status']}" + (f" at {v['t_stop']:.3f} s" if v.get("t_stop") else "")
+                                          for k, v in sims.items()) if sims else ""
+    summary = (f"stable at h = " + ", ".join(f"{h * 1e3:g}" for h in PERIODS) + " ms (critical period "
+               + ("> 100 ms" if h_crit is None else f"{h_crit * 1e3:.2f} ms") + "); at 2.5 ms sampling costs "
+               + ", ".join(f"{c.channel} {c.phase_margin_deg - s.phase_margin_deg:.1f} deg PM, lower GM "
+                           f"{c.gain_margin_low:.3f}->{s.gain_margin_low:.3f}" for c, s in zip(c0, s0))
+               + sim_txt)
+    certified = all(c.certified for c in st.sampled_certificates)
+    if certified:
+        return _result(cid, Verdict.PROVED, evidence=ev,
+                           summary=summary + " (linear stability of the settled loop only: the barrier breach "
+                                             "at 5/10 ms is a transient, nonlinear effect)")
+    return _result(cid, Verdict.INCONCLUSIVE, evidence=ev,
+                       summary=summary + " (a Lyapunov certificate did not clear its safety factor)")
+
+
+def _simulations(design: FtppcDesign) -> dict:
+    sc = _scenario()
+    out = {}
+    for h in PERIODS:
+        every = int(round(h / 0.0025))
+        r = simulate(sc.problem(controller=design), Mode.AUTO,
+                     SimOptions(t_final=SIM_T_FINAL, dt=0.0025, control_every=every, keep_series=False))
+        t_stop = float(r.t_stop[0])
+        out[f"{h * 1e3:g} ms"] = jsonable({
+            "status": r.status[0].value, "message": r.messages[0],
+            "t_stop": t_stop if math.isfinite(t_stop) else None,
+            "max_abs_z_eta": float(r.summary.max_abs_z_eta[0]),
+        })
+    return out
+
+
+def _frozen_near_T(design: FtppcDesign) -> dict:
+    """Frozen-time stability on the 5 ms trajectory just before its breach (I-19: 9.645 s)."""
+    sc = _scenario()
+    times = [round(t, 2) for t in np.arange(8.8, 9.61, 0.1)]
+    try:
+        pts = mg.trajectory_points(sc, times, design=design,
+                                   options=SimOptions(t_final=times[-1], control_every=2))
+    except Exception as err:  # the trajectory may stop earlier for another design: report, do not fail
+        return {"error": f"{type(err).__name__}: {err}"}
+    rows = []
+    for p in pts:
+        lin = mg.linearize(p)
+        s5 = mg.sampled_loop(lin, 0.005)
+        rows.append({"t": p.t, "max_e_over_psi": float(np.max(np.abs(p.e_eta / p.psi_eta))),
+                     "continuous_abscissa": mg.stability_measure(lin.closed_loop, 0.0),
+                     "sampled_5ms_measure": mg.stability_measure(s5.closed_loop(), 0.005)})
+    return {"rows": rows, "note": "frozen-time linearizations about the 5 ms trajectory near T; "
+                                  "positive measures: the local loop is unstable where |e|/psi grows"}
+
+
+@claim(id="margins.sampled", source="implementation (I-19: sampled at 2.5 ms, ZOH, Euler)",
+       statement="the loop the simulator runs (ZOH plant, Euler-updated controller), linearized about the settled "
+                 "straight line of paper-fig3-pa1, is stable at h = 2.5, 5 and 10 ms; the evidence gives its "
+                 "margins and what sampling costs against the continuous loop",
+       method=Method.LINEARIZATION, expected=Verdict.PROVED, reading=READING)
+def _sampled(budget):
+    return check_sampled(budget)
+
+
+# -- margins.crosscheck -----------------------------------------------------------------------
+
+
+def check_crosscheck(budget=None, *, design: FtppcDesign = PAPER_DESIGN, frozen: bool = True) -> CheckResult:
+    cid = "margins.crosscheck"
+    st = settled_study(design)
+    checks = [st.continuous_check, *st.sampled_checks]
+    if frozen:
+        fs = frozen_study(design)
+        checks += [c for pair in fs.checks for c in pair]
+    done = [c for c in checks if c is not None]
+    skipped = len(checks) - len(done)
+    flat = [(c, k) for c in done for k in c.checks]
+    bad = [(c, k) for c, k in flat if not k.agrees]
+    ev = {
+        "n_cases": len(flat), "domain": f"{len(done)} stable loops x 3 channels x (upper gain, lower gain, delay); "
+                                        f"{skipped} nominally unstable loops skipped",
+        "tolerance": {"gain": mg.GAIN_TOL, "delay_continuous": mg.DELAY_TOL, "delay_sampled": "one sample",
+                      "pade_order": mg.PADE_ORDER, "gain_scan_limit": mg.GAIN_SCAN_LIMIT,
+                      "stability": "eigenvalues more than 1e3 eps ||A||_F inside the boundary"},
+        "max_relative_gain_disagreement": max((abs(k.eigen_value - k.value) / k.value for _, k in flat
+                                               if k.quantity.startswith("gain") and 0 < k.value < math.inf
+                                               and math.isfinite(k.eigen_value)), default=0.0),
+        "max_relative_delay_disagreement": max((abs(k.eigen_value - k.value) / k.value for c, k in flat
+                                                if k.quantity == "delay_margin" and c.dt == 0
+                                                and math.isfinite(k.value)), default=0.0),
+        "max_pade_phase_error_rad": max((c.pade_phase_error for c in done if c.pade_phase_error is not None),
+                                        default=None),
+        "loops": [{"label": c.label, "agrees": c.agrees} for c in done],
+    }
+    if bad:
+        c, k = bad[0]
+        ev["disagreements"] = [dict(loop=c.label, **k.to_json()) for c, k in bad]
+        return _result(cid, Verdict.FALSIFIED, evidence=ev,
+                           summary=f"{len(bad)}/{len(flat)} margins disagree with eigenvalues; first: {c.label}, "
+                                   f"{k.channel} {k.quantity}: {k.detail}",
+                           witness=_witness(cid, {"loop": c.label, "channel": k.channel, "quantity": k.quantity,
+                                                  "value": k.value, "eigen_value": k.eigen_value}, k.detail))
+    return _result(cid, Verdict.NOT_REFUTED, evidence=ev,
+        summary=(f"all {len(flat)} margins of {len(done)} loops agree with closed-loop eigenvalues (gain probes "
+                 f"x(1 -+ {mg.GAIN_TOL:g}), delays x(1 -+ {mg.DELAY_TOL:g}) with Pade({mg.PADE_ORDER}) or +-1 "
+                 f"sample); eigenvalue-only boundaries within {ev['max_relative_gain_disagreement']:.1e} (gain), "
+                 f"{ev['max_relative_delay_disagreement']:.1e} (delay)"))
+
+
+@claim(id="margins.crosscheck", source="consistency of usv_verify.margins (no paper statement)",
+       statement="every loop-at-a-time gain and delay margin computed from the frequency response (settled "
+                 "continuous and sampled loops, stable frozen-time loops) agrees with closed-loop eigenvalues: "
+                 "stable just inside the margin, on or over the boundary just outside, and the eigenvalue-only "
+                 "boundary within the stated tolerance",
+       method=Method.LINEARIZATION, expected=Verdict.NOT_REFUTED, reading=())
+def _crosscheck(budget):
+    return check_crosscheck(budget)
