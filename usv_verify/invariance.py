@@ -60,6 +60,7 @@ __all__ = [
     "falsify",
     "campaign",
     "evaluate_variants",
+    "evaluate_pairs",
     "replay_witness",
 ]
 
@@ -225,14 +226,30 @@ def evaluate_variants(sc: Scenario, domain: AdversaryDomain, variants: list[Vari
     """Every candidate under every variant; one batched simulation when :func:`batchable`."""
     if len(variants) > 1 and not batchable(variants):
         return [evaluate_variants(sc, domain, [v], cand, refine)[0] for v in variants]
-    v0 = variants[0]
-    scv = v0.scenario(sc)
-    nv, B = len(variants), cand.batch
+    nv = len(variants)
     tiled = Candidates(np.tile(cand.eta0, (nv, 1)), np.tile(cand.V0, (nv, 1)), np.tile(cand.levers, (nv, 1, 1)))
+    return _run_rows(sc, domain, [v for v in variants for _ in range(cand.batch)], tiled, refine, nv)
+
+
+def evaluate_pairs(sc: Scenario, domain: AdversaryDomain, variants: list[Variant], cases: list[dict],
+                   refine: int = 1) -> list[RunOutcome]:
+    """Case ``k`` under variant ``k`` (one row each), batched when :func:`batchable`."""
+    if not batchable(variants):
+        return [replay_witness(sc, domain, v, c, refine) for v, c in zip(variants, cases)]
+    cand = Candidates(eta0=np.array([c["eta0"] for c in cases], dtype=float),
+                      V0=np.array([c["V0"] for c in cases], dtype=float),
+                      levers=np.array([c["levers"] for c in cases], dtype=float))
+    return _run_rows(sc, domain, list(variants), cand, refine, len(variants))
+
+
+def _run_rows(sc, domain, row_variants: list[Variant], cand: Candidates, refine: int, n_out: int):
+    """One simulation with a variant per row; the outcome split into ``n_out`` equal blocks."""
+    v0 = row_variants[0]
     res: SimResult = simulate(
-        _problem(scv, domain, tiled), [v.mode for v in variants for _ in range(B)],
+        _problem(v0.scenario(sc), domain, cand), [v.mode for v in row_variants],
         v0.options(domain.horizon, refine=refine),
-        clocks=[v.clock for v in variants for _ in range(B)], blends=[v.blend for v in variants for _ in range(B)])
+        clocks=[v.clock for v in row_variants], blends=[v.blend for v in row_variants])
+    nv, B = n_out, cand.batch // n_out
     s = res.summary
     broken = np.array([st is not Status.OK for st in res.status])
     # a broken closed loop counts as a violation of depth 1 (m): it is ranked first
@@ -259,6 +276,7 @@ class SearchReport:
     margins: list[float] = field(default_factory=list)  # min margin of every trajectory (for histograms)
     phases: dict[str, int] = field(default_factory=dict)
     seconds: float = 0.0
+    refined: "RunOutcome | None" = None  # the decisive case re-run with the plant step halved
 
     def absorb(self, phase: str, cand: Candidates, out: RunOutcome) -> None:
         self.n_simulations += 1
@@ -326,6 +344,12 @@ def falsify(sc: Scenario, domain: AdversaryDomain, variant: Variant, *, n_random
     return rep
 
 
+def _slice_outcome(out: RunOutcome, r: slice) -> RunOutcome:
+    return RunOutcome(robustness=out.robustness[r], min_margin=out.min_margin[r], status=out.status[r],
+                      messages=out.messages[r], t_min=out.t_min[r], max_speed=out.max_speed[r],
+                      handovers=out.handovers[r])
+
+
 def campaign(sc: Scenario, domain: AdversaryDomain, variants: list[Variant], *, n_random: int, batch: int,
              hypothesis_batches: int, de_generations: int, seed: int) -> dict[str, SearchReport]:
     """:func:`falsify` for several variants at once.
@@ -340,26 +364,43 @@ def campaign(sc: Scenario, domain: AdversaryDomain, variants: list[Variant], *, 
     t0 = time.perf_counter()
     reports = {v.name: SearchReport() for v in variants}
     rng = np.random.default_rng(seed)
-    chunks = [paper_case(sc, domain)]
+    own = paper_case(sc, domain)
+    chunks = []
     done = 0
     while done < n_random:
         chunks.append(sample_candidates(sc, domain, min(batch, n_random - done), rng))
         done += chunks[-1].batch
     groups = [variants] if batchable(variants) else [[v] for v in variants]
-    for cand, phase in zip(chunks, ["paper"] + ["random"] * (len(chunks) - 1)):
+    for k, cand in enumerate(chunks or [None]):
+        # the paper's own case rides along with the first random chunk (one simulation)
+        lead = own if k == 0 else None
+        both = cand if lead is None else (lead if cand is None else Candidates(
+            np.concatenate([lead.eta0, cand.eta0]), np.concatenate([lead.V0, cand.V0]),
+            np.concatenate([lead.levers, cand.levers])))
         for group in groups:
             live = [v for v in group if not reports[v.name].violated]
             if not live:
                 continue
-            for v, out in zip(live, evaluate_variants(sc, domain, live, cand)):
-                reports[v.name].absorb(phase, cand, out)
+            for v, out in zip(live, evaluate_variants(sc, domain, live, both)):
+                if lead is not None:  # keep the phases apart in the report
+                    n0 = lead.batch
+                    reports[v.name].absorb("paper", lead, _slice_outcome(out, slice(0, n0)))
+                    if both.batch > n0:
+                        reports[v.name].absorb("random", cand, _slice_outcome(out, slice(n0, None)))
+                else:
+                    reports[v.name].absorb("random", cand, out)
     for v in variants:
         rep = reports[v.name]
         if not rep.violated and hypothesis_batches > 0:
             _hypothesis_search(sc, domain, v, rep, batch, hypothesis_batches, seed, True)
         if not rep.violated and de_generations > 0:
             _de_search(sc, domain, v, rep, batch, de_generations, seed, True)
-        rep.seconds = time.perf_counter() - t0
+    # confirm every decisive case with the plant step halved, in one batched simulation
+    for v, out in zip(variants, evaluate_pairs(sc, domain, variants, [reports[v.name].best_case for v in variants],
+                                               refine=2)):
+        reports[v.name].refined = out
+    for v in variants:
+        reports[v.name].seconds = time.perf_counter() - t0
     return reports
 
 

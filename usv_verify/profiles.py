@@ -44,6 +44,11 @@ class Budget:
     deadline_ms: int | None
     derandomize: bool
     seed: int = 20261213
+    skip: tuple[str, ...] = ()
+
+    def skips(self, claim_id: str, gated: bool) -> bool:
+        """Claims this profile does not run (never a gated one): their verdict is ``inconclusive``."""
+        return not gated and claim_id.startswith(self.skip)
 
     def hypothesis_settings(self, *, simulation: bool = False, **overrides) -> settings:
         base = dict(
@@ -59,8 +64,14 @@ class Budget:
         return settings(**base)
 
 
+#: the simulation sweeps the quick profile leaves out (reported inconclusive, "not run in this profile")
+QUICK_SKIPS = ("thm3.invariance.saturation", "thm3.invariance.disturbance", "thm3.invariance.mismatch",
+               "thm3.invariance.period", "thm3.switching", "thm3.transparency.closed-loop", "fig5.",
+               "rem7.guard-effect", "thm1.autonomy", "margins.frozen-time", "margins.crosscheck")
+
 PROFILES: dict[str, Budget] = {
-    "quick": Budget(name="quick", max_examples=20, sim_batch=8, sim_batches=1, deadline_ms=2000, derandomize=True),
+    "quick": Budget(name="quick", max_examples=20, sim_batch=8, sim_batches=1, deadline_ms=2000, derandomize=True,
+                    skip=QUICK_SKIPS),
     "ci": Budget(name="ci", max_examples=60, sim_batch=32, sim_batches=2, deadline_ms=2000, derandomize=True),
     "dev": Budget(name="dev", max_examples=300, sim_batch=64, sim_batches=4, deadline_ms=5000, derandomize=False),
     "thorough": Budget(name="thorough", max_examples=3000, sim_batch=256, sim_batches=16, deadline_ms=None,

@@ -356,7 +356,8 @@ def _render(doc: dict, runs, figs: list[dict], scenarios) -> str:
 
 
 def build_report(configs=None, profile: str | None = None, out_dir: Path | str = "reports",
-                 progress: Callable[[int, int, str], None] | None = None) -> ReportOutcome:
+                 progress: Callable[[int, int, str], None] | None = None,
+                 workers: int | None = None) -> ReportOutcome:
     """Run the claims (the registry for the paper scenarios, or the scenario files' own claims),
     draw the figures and write both files into ``out_dir``."""
     t0 = time.perf_counter()
@@ -374,12 +375,17 @@ def build_report(configs=None, profile: str | None = None, out_dir: Path | str =
             text = resources.files("usv_verify").joinpath("scenario_files", f"{name}.toml").read_bytes()
             cfg_docs.append({"name": name, "source": f"embedded:{name}.toml",
                              "sha256": hashlib.sha256(text).hexdigest()})
-    runs = run_claims(claims, budget, progress=progress)
-    gate = gate_outcome(runs)
-    figs = []
     horizon = min(15.0, min(s.t_final for s in scenarios)) if budget.name in ("quick", "ci") else None
-    for sc in scenarios:
-        figs.extend(_scenario_figures(sc, horizon or sc.t_final))
+    fig_tasks = [(_scenario_figures, sc, horizon or sc.t_final) for sc in scenarios]
+    if configs:  # user claims are closures: they run in this process
+        runs = run_claims(claims, budget, progress=progress)
+        scenario_figs = [fn(*args) for fn, *args in fig_tasks]
+    else:
+        from .executor import run_claims_parallel
+        runs, scenario_figs = run_claims_parallel(claims, budget, workers=workers, progress=progress,
+                                                  extra=fig_tasks)
+    gate = gate_outcome(runs)
+    figs = [f for group in scenario_figs for f in group]
     figs.extend(_claim_figures(runs))
     wall = time.perf_counter() - t0
     doc = results_document(runs, gate, budget=budget, configs=cfg_docs, scenarios=scenarios, wall_time=wall,

@@ -72,7 +72,7 @@ def invariance_verdict(claim_id: str, sc: Scenario, variant: Variant, budget,
     (controller period kept)."""
     rep = _search(sc, variant, budget, domain) if report is None else report
     case = rep.best_case
-    fine = replay_witness(sc, domain, variant, case, refine=2)
+    fine = rep.refined if rep.refined is not None else replay_witness(sc, domain, variant, case, refine=2)
     fine_margin = float(fine.min_margin[0])
     fine_refuted = bool(fine.refuted[0])
     slack = variant.dt * float(np.max(fine.max_speed))

@@ -124,6 +124,11 @@ def execute(c: Claim, budget: Budget | str | None = None) -> ClaimRun:
     """Run ``c``'s check (registered or not); exceptions become verdict ``error``."""
     b = budget if isinstance(budget, Budget) else get_budget(budget)
     t0 = time.perf_counter()
+    if b.skips(c.id, c.gated):
+        return ClaimRun(c, CheckResult(
+            claim_id=c.id, verdict=Verdict.INCONCLUSIVE,
+            summary=f"not run in the {b.name} profile (an expensive sweep); run with --profile standard",
+            evidence={"skipped_by_profile": b.name}), 0.0)
     try:
         result = c.check(b)
         if not isinstance(result, CheckResult) or result.claim_id != c.id:
