@@ -120,12 +120,24 @@ def test_discrete_first_order_loop_has_the_analytic_nyquist_gain_margin():
     m = mg.siso_margins(ch)
     gm = (1 + a) / (k * (1 - a))
     assert rel_err(m.gain_margin, gm) < 1e-10 and rel_err(m.w_phase_cross, math.pi / h) < 1e-12
-    gm_pc, pm_pc, *_ = ct.stability_margins(ct.tf([k * (1 - a)], [1.0, -a], h), method="poly")
-    assert rel_err(m.gain_margin, gm_pc) < 1e-8 and rel_err(m.phase_margin_deg, pm_pc) < 1e-8
+    _, pm_pc, *_ = ct.stability_margins(ct.tf([k * (1 - a)], [1.0, -a], h), method="poly")
+    assert rel_err(m.phase_margin_deg, pm_pc) < 1e-8
+    assert any("Nyquist" in n for n in m.notes)  # python-control's miss is recorded (see the xfail below)
     checks, _ = mg.siso_crosscheck(ch, m)
     assert all(c.agrees for c in checks), [c.detail for c in checks]
     delay = next(c for c in checks if c.quantity == "delay_margin")
     assert delay.probe_outside == math.ceil(m.delay_margin_samples)  # exact integer-sample delay
+
+
+@pytest.mark.xfail(strict=True, raises=AssertionError,
+                   reason="python-control 0.10.2 stability_margins leaves out the real-axis "
+                          "crossing at z = -1 (the Nyquist frequency) in every method")
+@pytest.mark.parametrize("method", ["poly", "frd"])
+def test_python_control_finds_the_nyquist_gain_margin(method):
+    h, k = 0.1, 2.0
+    a = math.exp(-h)
+    gm, *_ = ct.stability_margins(ct.tf([k * (1 - a)], [1.0, -a], h), method=method)
+    assert rel_err(gm, (1 + a) / (k * (1 - a))) < 1e-6
 
 
 def test_crosscheck_flags_a_wrong_margin():
@@ -159,7 +171,8 @@ def settled():
     pytest.param(lambda st: mg.sampled_loop(st.linearization, math.nan), id="period-nan"),
     pytest.param(lambda st: st.continuous.channel(3), id="channel-3"),
     pytest.param(lambda st: mg.pade_delay(0.0), id="pade-zero-delay"),
-    pytest.param(lambda st: mg.equilibrium_point(scenarios.get_scenario("paper-fig4-pa3"), 30.0), id="curved-reference"),
+    pytest.param(lambda st: mg.equilibrium_point(scenarios.get_scenario("paper-fig4-pa3"), 30.0),
+                 id="curved-reference"),
     pytest.param(lambda st: mg.trajectory_points(SCENARIO, [-1.0]), id="negative-time"),
 ])
 def test_invalid_inputs_raise_invalid_parameter(settled, call):
@@ -315,6 +328,9 @@ def test_underestimated_inertia_is_flagged_by_the_stability_claim():
     assert r.witness["input"]["eigenvalue"][0] > 0
     targets = mc.check_settled_targets(None, design=MISMATCHED)
     assert targets.verdict is Verdict.FALSIFIED
+    assert mc.check_sampled(None, design=MISMATCHED, simulations=False).verdict is Verdict.FALSIFIED
+    # nothing stable to cross-check: that must not read as "holds"
+    assert mc.check_crosscheck(None, design=MISMATCHED, frozen=False).verdict is Verdict.INCONCLUSIVE
 
 
 def test_underestimated_inertia_breaches_the_barrier_in_the_nonlinear_loop():

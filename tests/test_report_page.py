@@ -89,3 +89,17 @@ def test_page_renders_in_headless_chromium(report, tmp_path):
     assert len(rows) >= 8  # header + the user scenario's claims
     assert dom.count("<svg") >= 4  # x-y paths, margin, k_sf, error vs envelope
     assert "<script>alert" not in dom and "&lt;script&gt;alert(1)&lt;/script&gt;" in dom
+
+
+@pytest.mark.slow
+def test_two_runs_with_the_same_seed_give_the_same_verdicts_and_figures(report, tmp_path):
+    cfg = load_scenario(_evil_config(tmp_path))
+    again = build_report([cfg], "quick", tmp_path / "again")
+    a, b = json.loads(report.json_path.read_text()), json.loads(again.json_path.read_text())
+    assert [(c["id"], c["verdict"], c["summary"]) for c in a["claims"]] == \
+           [(c["id"], c["verdict"], c["summary"]) for c in b["claims"]]
+
+    def svgs(path):
+        return re.findall(r"<svg.*?</svg>", path.read_text(), flags=re.S)
+
+    assert svgs(report.html_path) == svgs(again.html_path)

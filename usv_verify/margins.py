@@ -239,6 +239,9 @@ def _design_and_plant(scenario: Scenario, design, plant):
     if not scenario.disturbance.is_zero:
         raise InvalidParameter("scenario.disturbance", scenario.disturbance,
                                "the linearization assumes an undisturbed plant (eq. 2 without d)")
+    if scenario.actuator_limits is not None:
+        raise InvalidParameter("scenario.actuator_limits", scenario.actuator_limits.tolist(),
+                               "the linearization assumes no saturation; use a scenario without limits")
     return design, plant
 
 
@@ -476,8 +479,9 @@ def linearize(point: OperatingPoint, *, step: float = FD_STEP) -> Linearization:
     """
     design, plant = point.design, point.plant
     notes = []
-    omega0 = point.alpha_c - design.virtual_control(point.t, point.eta[None], point.eta_d[None],
-                                                    point.eta_d_dot[None], point.controller_state(point.state[None]))[0][0]
+    alpha0 = design.virtual_control(point.t, point.eta[None], point.eta_d[None], point.eta_d_dot[None],
+                                    point.controller_state(point.state[None]))[0][0]
+    omega0 = point.alpha_c - alpha0
     if np.any(omega0 == 0.0):
         notes.append("omega = 0 in some channel: eq. 22 has its kink there; the kappa rows use the mean slope "
                      "(sign(0) = 0)" + ("; kappa_hat = 0 too, so the choice does not matter"
@@ -623,7 +627,7 @@ def _stab_tol(A: np.ndarray) -> float:
 
 def is_stable(A: np.ndarray, dt: float) -> bool:
     """Every eigenvalue inside the stability region by more than the rounding tolerance."""
-    return stability_measure(A, dt) < -_stab_tol(A)
+    return bool(stability_measure(A, dt) < -_stab_tol(A))
 
 
 # -- margins ------------------------------------------------------------------------------
@@ -904,6 +908,12 @@ def siso_margins(ch: ChannelLoop, omega: np.ndarray | None = None, *, name: str 
     alpha = float(DM[k])
     g_lo, g_hi = _disk_range(alpha)
     disk_phase = _disk_phase(alpha)
+    if ch.dt > 0:
+        pc_gms = np.asarray(gms, dtype=float)
+        for k_, w_ in crit:
+            if w_ == math.pi / ch.dt and not np.any(np.abs(pc_gms - k_) <= 1e-3 * k_):
+                notes.append(f"python-control's stability_margins reports no crossing at the Nyquist frequency "
+                             f"(it leaves out z = -1); found here: gain factor {k_:.6g} at {w_:.6g} rad/s")
     n_unstable = int(np.sum(_outside(np.linalg.eigvals(ch.A), ch.dt)))
     if n_unstable:
         notes.append(f"the cut channel is open-loop unstable ({n_unstable} poles): the lower gain margin matters")

@@ -28,7 +28,7 @@ argument, so tests can inject a destabilized design.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -260,16 +260,17 @@ def check_settled_stable(budget=None, *, design: FtppcDesign = PAPER_DESIGN, tra
     if not cm.stable:
         z = poles[0]
         return _result(cid, Verdict.FALSIFIED,
-            summary=f"the settled linearized loop is unstable: eigenvalue {z.real:+.4g} {z.imag:+.4g}j 1/s",
-            evidence=ev, witness=_witness(cid, {"design": design.name, "t": SETTLED_T, "eigenvalue": _pole(z)},
-                                          "closed-loop eigenvalue in the closed right half plane"))
+                       summary=f"the settled linearized loop is unstable: eigenvalue {z.real:+.4g} {z.imag:+.4g}j 1/s",
+                       evidence=ev,
+                       witness=_witness(cid, {"design": design.name, "t": SETTLED_T, "eigenvalue": _pole(z)},
+                                        "closed-loop eigenvalue in the closed right half plane"))
     summary = (f"stable: spectral abscissa {cm.stability_measure:.4f} 1/s, least damping "
                f"{cm.min_damping:.3f} at {cm.w_min_damping:.2f} rad/s; Lyapunov radius {cert.radius:.2e} vs "
                f"estimated Jacobian error {cert.jacobian_error:.1e}")
     if cert.certified:
         return _result(cid, Verdict.PROVED, summary=summary, evidence=ev)
     return _result(cid, Verdict.INCONCLUSIVE,
-                       summary=summary + " (radius not above the safety factor: not certified)", evidence=ev)
+                   summary=summary + " (radius not above the safety factor: not certified)", evidence=ev)
 
 
 def _trajectory_distance(design: FtppcDesign, point: mg.OperatingPoint) -> dict:
@@ -323,7 +324,8 @@ def check_settled_targets(budget=None, *, design: FtppcDesign = PAPER_DESIGN) ->
     st = settled_study(design)
     cm = st.continuous_margins
     ev = {
-        "targets": {"gain_factor_range": [1.0 / GAIN_TARGET, GAIN_TARGET], "gain_margin_db": 20 * math.log10(GAIN_TARGET),
+        "targets": {"gain_factor_range": [1.0 / GAIN_TARGET, GAIN_TARGET],
+                    "gain_margin_db": 20 * math.log10(GAIN_TARGET),
                     "phase_margin_deg": PHASE_TARGET_DEG,
                     "reading": "6 dB both ways (the cut channels of sway and yaw, and surge with its integrator, are "
                                "conditionally stable, so a gain drop matters as much as a rise)"},
@@ -333,9 +335,9 @@ def check_settled_targets(budget=None, *, design: FtppcDesign = PAPER_DESIGN) ->
     }
     if not cm.stable:
         return _result(cid, Verdict.FALSIFIED, evidence=ev,
-                           summary="the nominal settled loop is unstable: no margin at all",
-                           witness=_witness(cid, {"channel": mg.CHANNELS[0], "gain_factor": 1.0},
-                                            "nominal loop unstable"))
+                       summary="the nominal settled loop is unstable: no margin at all",
+                       witness=_witness(cid, {"channel": mg.CHANNELS[0], "gain_factor": 1.0},
+                                        "nominal loop unstable"))
     misses = []
     for c in cm.channels:
         if c.gain_margin_low > 1.0 / GAIN_TARGET:
@@ -350,24 +352,23 @@ def check_settled_targets(budget=None, *, design: FtppcDesign = PAPER_DESIGN) ->
                       for c in cm.channels)
     if not misses:
         return _result(cid, Verdict.NOT_REFUTED, evidence=ev,
-                           summary=f"targets met in every channel: {table}")
+                       summary=f"targets met in every channel: {table}")
     _, worst, kind, k = max(misses, key=lambda m: m[0])
     if kind == "phase":
         return _result(cid, Verdict.FALSIFIED, evidence=ev,
-                           summary=f"phase margin below {PHASE_TARGET_DEG:g} deg: {table}",
-                           witness=_witness(cid, {"channel": worst.channel, "phase_margin_deg": worst.phase_margin_deg},
-                                            "phase margin below target"))
+                       summary=f"phase margin below {PHASE_TARGET_DEG:g} deg: {table}",
+                       witness=_witness(cid, {"channel": worst.channel, "phase_margin_deg": worst.phase_margin_deg},
+                                        "phase margin below target"))
     ch = st.continuous.channel(mg.CHANNELS.index(worst.channel))
     A = ch.closed_loop(k)
     z = mg._sorted_poles(np.linalg.eigvals(A))[0]
     ev["witness_eigenvalue"] = _pole(z)
-    return _result(cid, Verdict.FALSIFIED, evidence=ev,
-        summary=(f"a gain factor of {k:g} in the {worst.channel} channel alone destabilizes the settled loop "
-                 f"(eigenvalue {z.real:+.3g} {z.imag:+.3g}j); lower gain margins "
-                 + ", ".join(f"{c.channel} {c.gain_margin_low:.3f} ({c.gain_margin_low_db:+.2f} dB)" for c in cm.channels)
-                 + f"; {table}"),
-        witness=_witness(cid, {"channel": worst.channel, "gain_factor": k, "design": design.name},
-                         f"closed-loop eigenvalue {z.real:+.4g} {z.imag:+.4g}j at gain factor {k:g}"))
+    lows = ", ".join(f"{c.channel} {c.gain_margin_low:.3f} ({c.gain_margin_low_db:+.2f} dB)" for c in cm.channels)
+    summary = (f"a gain factor of {k:g} in the {worst.channel} channel alone destabilizes the settled loop "
+               f"(eigenvalue {z.real:+.3g} {z.imag:+.3g}j); lower gain margins {lows}; {table}")
+    return _result(cid, Verdict.FALSIFIED, summary, ev,
+                   _witness(cid, {"channel": worst.channel, "gain_factor": k, "design": design.name},
+                            f"closed-loop eigenvalue {z.real:+.4g} {z.imag:+.4g}j at gain factor {k:g}"))
 
 
 @claim(id="margins.settled", source="not in the paper (classical engineering targets; Skogestad & Postlethwaite 2.4)",
@@ -426,18 +427,17 @@ def check_frozen_time(budget=None, *, design: FtppcDesign = PAPER_DESIGN) -> Che
     }
     if not bad_c and not bad_s:
         return _result(cid, Verdict.NOT_REFUTED, evidence=ev,
-                           summary=f"every frozen-time loop stable at {n} times (continuous and 2.5 ms)")
+                       summary=f"every frozen-time loop stable at {n} times (continuous and 2.5 ms)")
     first = (bad_c or bad_s)[0]
     dt = 0.0 if bad_c else PERIODS[0]
     z = first["worst_pole"]
-    return _result(cid, Verdict.FALSIFIED, evidence=ev,
-        summary=(f"frozen-time loops unstable at {len(bad_c)}/{n} times (continuous: "
-                 f"{_span(bad_c)}) and {len(bad_s)}/{n} (2.5 ms: {_span(bad_s)}); first at t = {first['t']:g} s, "
-                 f"eigenvalue {z[0]:+.3g} {z[1]:+.3g}j; with the kappa adaptation of eq. 22 frozen "
-                 f"{len(bad_k)} unstable. Not a contradiction of Theorem 1 (time-varying loop), but no frozen-time "
-                 f"argument backs the transient"),
-        witness=_witness(cid, {"t": first["t"], "dt": dt, "design": design.name},
-                         f"frozen-time linearization unstable at t = {first['t']:g} s"))
+    summary = (f"frozen-time loops unstable at {len(bad_c)}/{n} times (continuous: {_span(bad_c)}) and "
+               f"{len(bad_s)}/{n} (2.5 ms: {_span(bad_s)}); first at t = {first['t']:g} s, eigenvalue "
+               f"{z[0]:+.3g} {z[1]:+.3g}j; with the kappa adaptation of eq. 22 frozen {len(bad_k)} unstable. "
+               f"Not a contradiction of Theorem 1 (time-varying loop), but no frozen-time argument backs the transient")
+    return _result(cid, Verdict.FALSIFIED, summary, ev,
+                   _witness(cid, {"t": first["t"], "dt": dt, "design": design.name},
+                            f"frozen-time linearization unstable at t = {first['t']:g} s"))
 
 
 def _span(rows) -> str:
@@ -506,14 +506,14 @@ def check_sampled(budget=None, *, design: FtppcDesign = PAPER_DESIGN, simulation
     if simulations:
         ev["simulations"] = _cached("simulations", design, lambda: _simulations(design))
         ev["frozen_near_T_at_5ms"] = _cached("frozen-5ms", design, lambda: _frozen_near_T(design))
-    bad = [p for p in per if not p["stable"]]
+    bad = [i for i, p in enumerate(per) if not p["stable"]]
     if bad:
-        h = bad[0]["h_ms"] * 1e-3
-        m = st.sampled_margins[PERIODS.index(h)]
-        z = mg._sorted_poles(m.closed_loop_poles)[0]
+        h, m = PERIODS[bad[0]], st.sampled_margins[bad[0]]
+        z = m.closed_loop_poles[int(np.argmax(np.abs(m.closed_loop_poles)))]
         return _result(cid, Verdict.FALSIFIED, evidence=ev,
-                           summary=f"the settled sampled loop is unstable at h = {h * 1e3:g} ms (|z| = {abs(z):.6f})",
-                           witness=_witness(cid, {"h": h, "design": design.name}, "sampled loop unstable"))
+                       summary=f"the settled sampled loop is unstable at h = {h * 1e3:g} ms (|z| = {abs(z):.6f})",
+                       witness=_witness(cid, {"h": h, "design": design.name, "pole": _pole(z)},
+                                        "sampled loop unstable"))
     c0 = st.continuous_margins.channels
     s0 = st.sampled_margins[0].channels
     sims = ev.get("simulations", {})
@@ -527,10 +527,10 @@ def check_sampled(budget=None, *, design: FtppcDesign = PAPER_DESIGN, simulation
     certified = all(c.certified for c in st.sampled_certificates)
     if certified:
         return _result(cid, Verdict.PROVED, evidence=ev,
-                           summary=summary + " (linear stability of the settled loop only: the barrier breach "
-                                             "at 5/10 ms is a transient, nonlinear effect)")
+                       summary=summary + " (linear stability of the settled loop only: the barrier breach "
+                                         "at 5/10 ms is a transient, nonlinear effect)")
     return _result(cid, Verdict.INCONCLUSIVE, evidence=ev,
-                       summary=summary + " (a Lyapunov certificate did not clear its safety factor)")
+                   summary=summary + " (a Lyapunov certificate did not clear its safety factor)")
 
 
 def _simulations(design: FtppcDesign) -> dict:
@@ -608,19 +608,21 @@ def check_crosscheck(budget=None, *, design: FtppcDesign = PAPER_DESIGN, frozen:
                                         default=None),
         "loops": [{"label": c.label, "agrees": c.agrees} for c in done],
     }
+    if not flat:
+        return _result(cid, Verdict.INCONCLUSIVE, "no nominally stable loop: no margin to cross-check", ev)
     if bad:
         c, k = bad[0]
         ev["disagreements"] = [dict(loop=c.label, **k.to_json()) for c, k in bad]
-        return _result(cid, Verdict.FALSIFIED, evidence=ev,
-                           summary=f"{len(bad)}/{len(flat)} margins disagree with eigenvalues; first: {c.label}, "
-                                   f"{k.channel} {k.quantity}: {k.detail}",
-                           witness=_witness(cid, {"loop": c.label, "channel": k.channel, "quantity": k.quantity,
-                                                  "value": k.value, "eigen_value": k.eigen_value}, k.detail))
-    return _result(cid, Verdict.NOT_REFUTED, evidence=ev,
-        summary=(f"all {len(flat)} margins of {len(done)} loops agree with closed-loop eigenvalues (gain probes "
-                 f"x(1 -+ {mg.GAIN_TOL:g}), delays x(1 -+ {mg.DELAY_TOL:g}) with Pade({mg.PADE_ORDER}) or +-1 "
-                 f"sample); eigenvalue-only boundaries within {ev['max_relative_gain_disagreement']:.1e} (gain), "
-                 f"{ev['max_relative_delay_disagreement']:.1e} (delay)"))
+        summary = (f"{len(bad)}/{len(flat)} margins disagree with eigenvalues; first: {c.label}, "
+                   f"{k.channel} {k.quantity}: {k.detail}")
+        inp = {"loop": c.label, "channel": k.channel, "quantity": k.quantity, "value": k.value,
+               "eigen_value": k.eigen_value}
+        return _result(cid, Verdict.FALSIFIED, summary, ev, _witness(cid, inp, k.detail))
+    summary = (f"all {len(flat)} margins of {len(done)} loops agree with closed-loop eigenvalues (gain probes "
+               f"x(1 -+ {mg.GAIN_TOL:g}), delays x(1 -+ {mg.DELAY_TOL:g}) with Pade({mg.PADE_ORDER}) or +-1 "
+               f"sample); eigenvalue-only boundaries within {ev['max_relative_gain_disagreement']:.1e} (gain), "
+               f"{ev['max_relative_delay_disagreement']:.1e} (delay)")
+    return _result(cid, Verdict.NOT_REFUTED, summary, ev)
 
 
 @claim(id="margins.crosscheck", source="consistency of usv_verify.margins (no paper statement)",

@@ -42,6 +42,8 @@ def jsonable(x: Any) -> Any:
         return f if np.isfinite(f) else repr(f)
     if isinstance(x, (np.integer,)):
         return int(x)
+    if isinstance(x, (complex, np.complexfloating)):
+        return [jsonable(float(x.real)), jsonable(float(x.imag))]
     if isinstance(x, (np.bool_,)):
         return bool(x)
     if hasattr(x, "value") and isinstance(getattr(x, "value"), str):

@@ -1,0 +1,10 @@
+"""Linearized robustness margins of the FTPPC loop (usv_verify.margins): settled, frozen-time, sampled."""
+
+import pytest
+
+from _ids import claim_params
+
+
+@pytest.mark.parametrize("claim_id", claim_params("margins."))
+def test_claim(claim_id, claim_check):
+    claim_check(claim_id)
