@@ -2,7 +2,7 @@
 
 Usage::
 
-    python benchmarks/bench_sweep.py [--batch 1000] [--t-final 30] [--mode shared] [--repeat 1]
+    python benchmarks/bench_sweep.py [--batch 1000] [--t-final 30] [--mode shared] [--repeat 1] [--workers 1]
 
 Prints wall time per run (median when repeated), throughput in simulated
 scenario-seconds per wall second, and the peak resident memory of the process.
@@ -42,19 +42,25 @@ def main(argv=None) -> int:
     ap.add_argument("--t-final", type=float, default=30.0)
     ap.add_argument("--mode", default="shared", choices=["auto", "human", "shared"])
     ap.add_argument("--repeat", type=int, default=1)
+    ap.add_argument("--workers", type=int, default=1, help="processes (the batch is split across them)")
     args = ap.parse_args(argv)
     problem = build(args.batch)
     opts = SimOptions(t_final=args.t_final, keep_series=False)
     times = []
     for _ in range(args.repeat):
         t0 = time.perf_counter()
-        result = simulate(problem, args.mode, opts)
+        if args.workers > 1:
+            from usv_verify.executor import simulate_split
+            result = simulate_split(problem, args.mode, opts, workers=args.workers)
+        else:
+            result = simulate(problem, args.mode, opts)
         times.append(time.perf_counter() - t0)
     wall = statistics.median(times)
-    peak_mib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    peak_mib = max(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss,
+                   resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss) / 1024.0
     statuses = Counter(s.value for s in result.status)
     print(f"mode={args.mode} batch={args.batch} t_final={args.t_final:g} s dt={opts.dt:g} s "
-          f"steps={opts.n_steps}")
+          f"steps={opts.n_steps} workers={args.workers}")
     print(f"wall time (median of {args.repeat}): {wall:.2f} s   "
           f"throughput: {args.batch * args.t_final / wall:,.0f} scenario-seconds/s")
     print(f"peak RSS: {peak_mib:.0f} MiB   statuses: {dict(statuses)}")

@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ._fast import lastmin
 from . import _validate as v
 from .errors import InvalidParameter
 from .plant import body_to_earth
@@ -166,7 +167,7 @@ class Polytope:
         bound on the distance to ``P_a`` that is exact when the nearest point of
         ``P_a`` lies on a single face.
         """
-        return np.min(self.row_margins(eta), axis=-1)
+        return lastmin(self.row_margins(eta))
 
     def contains(self, eta, tol: float = 0.0) -> np.ndarray:
         """``eta in P_a``, shape ``(...,)`` bool.

@@ -41,6 +41,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from ._fast import lastall
 from . import _validate as v
 from .errors import InvalidParameter
 from .filter import PAPER_FILTER, FilterParams, filter_derivatives
@@ -264,8 +265,8 @@ class FtppcDesign:
             Mhat_w = np.einsum("bij,bj->bi", state.Mhat, w)
             tau = (common[:, 3:] - T4 + Mhat_w + alpha_c_dot) @ self.model.M.T
             Mhat_dot = -g.rho * state.Mhat - g.delta * (v_V * z_V)[:, :, None] * w[:, None, :]
-            barrier_ok = (inside6 & (np.abs(z6) < self._k6)).all(axis=1)
-            finite = np.isfinite(tau).all(axis=1)
+            barrier_ok = lastall(inside6 & (np.abs(z6) < self._k6))
+            finite = lastall(np.isfinite(tau))
         valid = barrier_ok & finite
         return FtppcOutput(
             tau=np.where(valid[:, None], tau, 0.0),

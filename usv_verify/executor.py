@@ -1,4 +1,4 @@
-"""Run registered claims on several processes (both cores of the machine by default).
+"""Run claims and simulations on several processes (both cores of the machine by default).
 
 Claims are grouped so that those sharing one adversarial campaign (the
 invariance readings of one scenario) run in the same process and share its
@@ -17,7 +17,7 @@ from typing import Callable
 
 from .profiles import Budget
 
-__all__ = ["default_workers", "make_pool", "run_claims_parallel", "group_claims"]
+__all__ = ["default_workers", "make_pool", "run_claims_parallel", "group_claims", "simulate_split"]
 
 #: rough relative cost of a claim, by id prefix, for load balancing (measured in the quick profile)
 _COST = (("thm3.invariance", 10.0), ("margins.", 6.0), ("thm3.", 5.0), ("fig5.", 8.0), ("thm1.", 6.0),
@@ -99,3 +99,46 @@ def run_claims_parallel(ids: list[str], budget: Budget, *, workers: int | None =
         if own:
             pool.shutdown(wait=True, cancel_futures=True)
     return [ClaimRun(get_claim(cid), *done[cid]) for cid in ids], extras
+
+
+def _simulate_rows(problem, rows, mode, options, clocks, blends):
+    from .simulator import simulate
+    from dataclasses import replace as _replace
+
+    sub = _replace(problem, reference=problem.reference.take(rows) if problem.reference.batch > 1 else problem.reference,
+                   joystick=problem.joystick.take(rows) if problem.joystick.batch > 1 else problem.joystick,
+                   eta0=problem.eta0[rows], V0=problem.V0[rows], names=tuple(problem.names[i] for i in rows))
+    pick = (lambda x: x if x is None or isinstance(x, str) or not hasattr(x, "__len__")
+            else [x[i] for i in rows])
+    return simulate(sub, pick(mode), options, clocks=pick(clocks), blends=pick(blends))
+
+
+def simulate_split(problem, mode, options, *, workers: int | None = None, clocks=None, blends=None):
+    """:func:`usv_verify.simulator.simulate` with the batch split across ``workers`` processes.
+
+    Summaries only (``options.keep_series`` must be False); the result is the
+    same as one batched call (every scenario is independent), merged in order.
+    """
+    import numpy as np
+
+    from .errors import InvalidParameter
+    from .simulator import SimResult, Summary, simulate
+
+    if options.keep_series:
+        raise InvalidParameter("keep_series", True, "simulate_split keeps summaries only (keep_series=False)")
+    workers = default_workers() if workers is None else workers
+    B = problem.batch
+    if workers <= 1 or B < 2:
+        return simulate(problem, mode, options, clocks=clocks, blends=blends)
+    chunks = [c.tolist() for c in np.array_split(np.arange(B), workers) if c.size]
+    with make_pool(workers) as pool:
+        parts = list(pool.map(_simulate_rows, [problem] * len(chunks), chunks, [mode] * len(chunks),
+                              [options] * len(chunks), [clocks] * len(chunks), [blends] * len(chunks)))
+    summary = Summary(*(np.concatenate([getattr(p.summary, f) for p in parts])
+                        for f in Summary.__dataclass_fields__))
+    return SimResult(
+        names=sum((p.names for p in parts), ()), modes=sum((p.modes for p in parts), ()),
+        clocks=sum((p.clocks for p in parts), ()), blends=sum((p.blends for p in parts), ()),
+        options=options, status=sum((p.status for p in parts), ()),
+        t_stop=np.concatenate([p.t_stop for p in parts]), messages=sum((p.messages for p in parts), ()),
+        settling_time=parts[0].settling_time, summary=summary, series=None)

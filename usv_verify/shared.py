@@ -18,6 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ._fast import lastall, lastany, lastmin
 from . import _validate as v
 from .errors import InvalidParameter, UnknownName
 
@@ -221,8 +222,8 @@ def switch_update_rows(k_prev: np.ndarray, row_safe, row_dangerous, rows: np.nda
     (:attr:`GroupSet.rows`). Returns ``k`` (B, N_c). No validation: the
     simulator guarantees finite, 0/1 inputs.
     """
-    dangerous = row_dangerous[:, rows].any(axis=-1)
-    safe = row_safe[:, rows].all(axis=-1)
+    dangerous = lastany(row_dangerous[:, rows])
+    safe = lastall(row_safe[:, rows])
     return np.where(dangerous, 0.0, np.where(safe, 1.0, k_prev))
 
 
@@ -302,7 +303,7 @@ def blend(k_groups, u_h, tau, law: BlendLaw = BlendLaw.CONSISTENT) -> tuple[np.n
     law = _member("blend law", BlendLaw, law)
     k_groups = np.asarray(k_groups, dtype=float)
     u_h, tau = np.asarray(u_h, dtype=float), np.asarray(tau, dtype=float)
-    k = np.min(k_groups, axis=-1)
+    k = lastmin(np.asarray(k_groups, dtype=float))
     if law is BlendLaw.CONSISTENT:
         weight = 1.0 - k
     elif law is BlendLaw.PRINTED_EQ46:

@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from ._fast import lastall, lastmax, lastmin
 from . import _validate as v
 from .constraints import Polytope, constraint_groups
 from .controller import FilterInit, tracking_error
@@ -430,7 +431,7 @@ def simulate(problem: Problem, mode, options: SimOptions, *, clocks=None, blends
                 )
                 k_new = switch_update_rows(k_groups, row_safe, row_dangerous, groups.rows)
                 k_new = np.where((alive & shared_rows)[:, None], k_new, k_groups)
-                k_new_agg = k_new.min(axis=1)
+                k_new_agg = lastmin(k_new)
                 switched = (k_new_agg != k_agg) & alive & shared_rows
                 if switched.any():
                     handovers += switched
@@ -476,8 +477,8 @@ def simulate(problem: Problem, mode, options: SimOptions, *, clocks=None, blends
                     engaged &= alive
                 tau = out.tau if engaged.all() else np.where(engaged[:, None], out.tau, 0.0)
                 cstate = ctrl.advance(cstate, out, h, engaged)
-                zeabs = np.abs(out.z_eta).max(axis=1)
-                zvabs = np.abs(out.z_V).max(axis=1)
+                zeabs = lastmax(np.abs(out.z_eta))
+                zvabs = lastmax(np.abs(out.z_V))
                 if engaged.all():
                     max_z_eta = np.fmax(max_z_eta, zeabs)
                     max_z_V = np.fmax(max_z_V, zvabs)
@@ -507,7 +508,7 @@ def simulate(problem: Problem, mode, options: SimOptions, *, clocks=None, blends
                 autonomy_time += h * (alive & (k_agg == 0.0))
             e_eta = tracking_error(eta, eta_d) if out is None else out.e_eta
             if t >= settle_after - 1e-12:
-                err = np.abs(e_eta).max(axis=1)
+                err = lastmax(np.abs(e_eta))
                 max_err = np.fmax(max_err, err) if all_alive else np.where(alive, np.fmax(max_err, err), max_err)
 
             if rec is not None and sample_idx % options.record_every == 0:
@@ -531,7 +532,7 @@ def simulate(problem: Problem, mode, options: SimOptions, *, clocks=None, blends
             break
         with np.errstate(over="ignore", invalid="ignore"):
             eta_new, V_new = rk4_step(eta, V, u_s, dt, t, problem.plant, problem.disturbance)
-        finite = np.isfinite(eta_new).all(axis=1) & np.isfinite(V_new).all(axis=1)
+        finite = lastall(np.isfinite(eta_new)) & lastall(np.isfinite(V_new))
         div = alive & ~finite
         if div.any():  # keep the last finite state; the status says why it stopped
             stop(div, Status.DIVERGED, t + dt, ["non-finite plant state"] * int(div.sum()))
