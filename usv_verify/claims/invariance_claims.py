@@ -244,7 +244,7 @@ def _make_robust(claim_id: str, key: str):
 
     def check(budget):
         sc = PAPER_SCENARIOS["paper-fig3-pa1"]
-        small = replace(budget, sim_batch=max(8, budget.sim_batch // 2), sim_batches=1)
+        small = replace(budget, sim_batches=1)  # per level: the paper case and sim_batch random cases
         ladder, first_fail, decisive = [], None, None
         for lvl in levels:
             res = invariance_verdict(claim_id, sc, make(lvl), small)
