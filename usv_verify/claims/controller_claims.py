@@ -26,7 +26,7 @@ from ..plant import earth_to_body
 from ..reference import Reference
 from ..verdicts import CheckResult, Verdict
 from .registry import Method, claim
-from .runner import PropertyFailed, jsonable, property_check
+from .runner import PropertyFailed, jsonable, property_check, predicate_replay
 
 _EPS = np.finfo(float).eps
 #: one falsifying witness, not an ExceptionGroup (which property_check would report as verdict error)
@@ -37,19 +37,7 @@ FORMS = st.sampled_from(list(TermForm))
 
 
 def _replay(claim_id: str, predicate, decode):
-    """``replay(witness)``: rebuild the input from the JSON witness and run the predicate once."""
-
-    def replay(witness: dict) -> CheckResult:
-        x = decode(witness["input"])
-        try:
-            predicate(x)
-        except PropertyFailed as err:
-            return CheckResult(claim_id=claim_id, verdict=Verdict.FALSIFIED,
-                               summary=f"replayed: {err}", witness=witness)
-        return CheckResult(claim_id=claim_id, verdict=Verdict.NOT_REFUTED,
-                           summary="replayed: the witness no longer fails", evidence={"n_cases": 1})
-
-    return replay
+    return predicate_replay(claim_id, predicate, decode)
 
 
 def _floats(lo, hi, n):

@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 from ..performance import PAPER_ENVELOPE, FixedTimeEnvelope, Psi, e_from_eps, eps_from_e, phi_of, xi_of
 from ..verdicts import CheckResult, Verdict
 from .registry import Method, claim
-from .runner import PropertyFailed, property_check
+from .runner import PropertyFailed, property_check, predicate_replay
 
 # -- strategies over the validated domain of eq. 7 ------------------------------------
 
@@ -61,16 +61,7 @@ def _env_from(w: dict) -> FixedTimeEnvelope:
 
 
 def _replay(claim_id: str, predicate, decode=_env_from):
-    def replay(witness: dict) -> CheckResult:
-        x = decode(witness["input"])
-        try:
-            predicate(x)
-        except PropertyFailed as err:
-            return CheckResult(claim_id=claim_id, verdict=Verdict.FALSIFIED,
-                               summary=f"replayed: {err}", witness=witness)
-        return CheckResult(claim_id=claim_id, verdict=Verdict.NOT_REFUTED,
-                           summary="replayed: the witness no longer fails", evidence={"n_cases": 1})
-    return replay
+    return predicate_replay(claim_id, predicate, decode)
 
 
 @claim(id="def1.psi-bounds", source="Definition 1, eq. 7",

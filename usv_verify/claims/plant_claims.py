@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 from .. import plant as _plant
 from ..verdicts import CheckResult, Verdict
 from .registry import Method, claim
-from .runner import PropertyFailed, property_check
+from .runner import PropertyFailed, property_check, predicate_replay
 
 _EPS = np.finfo(float).eps
 #: one falsifying witness, not an ExceptionGroup (which property_check would report as verdict error)
@@ -22,19 +22,7 @@ _ONE_BUG = dict(report_multiple_bugs=False)
 
 
 def _replay(claim_id: str, predicate, decode):
-    """``replay(witness)``: rebuild the input from the JSON witness and run the predicate once."""
-
-    def replay(witness: dict) -> CheckResult:
-        x = decode(witness["input"])
-        try:
-            predicate(x)
-        except PropertyFailed as err:
-            return CheckResult(claim_id=claim_id, verdict=Verdict.FALSIFIED,
-                               summary=f"replayed: {err}", witness=witness)
-        return CheckResult(claim_id=claim_id, verdict=Verdict.NOT_REFUTED,
-                           summary="replayed: the witness no longer fails", evidence={"n_cases": 1})
-
-    return replay
+    return predicate_replay(claim_id, predicate, decode)
 
 
 def _vec3(w) -> np.ndarray:

@@ -22,7 +22,7 @@ from hypothesis.errors import HypothesisException
 from ..profiles import Budget
 from ..verdicts import CheckResult, Verdict
 
-__all__ = ["PropertyFailed", "property_check", "jsonable"]
+__all__ = ["PropertyFailed", "property_check", "jsonable", "predicate_replay"]
 
 
 class PropertyFailed(AssertionError):
@@ -120,3 +120,20 @@ def property_check(
         summary=summary_ok or f"no counterexample in {n} cases over {domain}",
         evidence={"n_cases": n, "domain": domain, "profile": budget.name, **jsonable(extra)},
     )
+
+
+def predicate_replay(claim_id: str, predicate: Callable[[Any], None], decode: Callable[[Any], Any]):
+    """``replay(witness)`` for a property claim: rebuild the input from the JSON witness with
+    ``decode`` and run the predicate once."""
+
+    def replay(witness: dict) -> CheckResult:
+        x = decode(witness["input"])
+        try:
+            predicate(x)
+        except PropertyFailed as err:
+            return CheckResult(claim_id=claim_id, verdict=Verdict.FALSIFIED,
+                               summary=f"replayed: {err}", witness=witness)
+        return CheckResult(claim_id=claim_id, verdict=Verdict.NOT_REFUTED,
+                           summary="replayed: the witness no longer fails", evidence={"n_cases": 1})
+
+    return replay
