@@ -12,7 +12,6 @@ import json
 import math
 import os
 import sys
-import tempfile
 from pathlib import Path
 from typing import Sequence
 
@@ -20,6 +19,7 @@ import numpy as np
 
 from . import __version__
 from .controller import FtppcGains, TermForm
+from ._io import write_atomic
 from .errors import InvalidParameter, UsvVerifyError
 from .scenarios import PAPER_SCENARIOS, get_scenario, scenario_names
 from .shared import BlendLaw
@@ -81,10 +81,10 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--mode", required=True, metavar="MODE", help="auto | human | shared | all")
     sim.add_argument("--t-final", type=_positive_float("--t-final"), metavar="S",
                      help="horizon in seconds (default: the scenario's)")
-    sim.add_argument("--dt", type=_positive_float("--dt"), default=0.0025, metavar="S",
-                     help="plant step in seconds (default 0.0025)")
-    sim.add_argument("--control-every", type=_positive_int("--control-every"), default=1, metavar="N",
-                     help="plant steps per controller sample (default 1)")
+    sim.add_argument("--dt", type=_positive_float("--dt"), default=None, metavar="S",
+                     help="plant step in seconds (default: the scenario's, 0.0025 for the paper's)")
+    sim.add_argument("--control-every", type=_positive_int("--control-every"), default=None, metavar="N",
+                     help="plant steps per controller sample (default: the scenario's, 1)")
     sim.add_argument("--clock", default=ClockMode.RESTART.value, metavar="CLOCK",
                      help="envelope clock at handover: restart (default) | global (paper-literal)")
     sim.add_argument("--blend", default=BlendLaw.CONSISTENT.value, metavar="LAW",
@@ -148,9 +148,7 @@ def _simulate_table(args) -> int:
         sc = get_scenario(name)
         controller = _with_form(sc.controller, form)
         for mode in modes:
-            opts = SimOptions(t_final=args.t_final or sc.t_final, dt=args.dt,
-                              control_every=args.control_every, clock=clock, blend=law,
-                              keep_series=False)
+            opts = _sim_options(sc, args, clock=clock, blend=law, keep_series=False)
             s = simulate(sc.problem(controller=controller), mode, opts).scenario_summary(0)
             s["form"] = form.value
             if args.json:
@@ -162,6 +160,13 @@ def _simulate_table(args) -> int:
                   f"{_fmt(s['min_constraint_margin']):>11s} {s['handovers']:>9d} {peak:>26s}",
                   flush=True)
     return 0
+
+
+def _sim_options(sc, args, **kw) -> SimOptions:
+    """The scenario's horizon, step and controller period, overridden by the command line."""
+    given = {k: val for k, val in (("t_final", args.t_final), ("dt", args.dt),
+                                   ("control_every", args.control_every)) if val is not None}
+    return sc.sim_options(**given, **kw)
 
 
 def _with_form(controller, form: TermForm):
@@ -200,21 +205,6 @@ def _series_json(result) -> dict:
     return out
 
 
-def _write_atomic(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(text)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp creates 0600; give the file the usual mode
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def _fmt(x, unit="", digits=4):
     return "n/a" if x is None else f"{x:.{digits}g}{unit}"
 
@@ -234,15 +224,13 @@ def _cmd_simulate(args) -> int:
     form = _pick("form", args.form, TermForm)
     sc = get_scenario(args.scenario)
     controller = _with_form(sc.controller, form)
-    opts = SimOptions(
-        t_final=args.t_final or sc.t_final, dt=args.dt, control_every=args.control_every,
-        clock=clock, blend=law, keep_series=args.out is not None, record_every=args.record_every,
-    )
+    opts = _sim_options(sc, args, clock=clock, blend=law, keep_series=args.out is not None,
+                        record_every=args.record_every)
     result = simulate(sc.problem(controller=controller), mode, opts)
     summary = result.scenario_summary(0)
     summary["form"] = form.value
     if args.out is not None:
-        _write_atomic(args.out, json.dumps({"summary": summary, "series": _series_json(result)}))
+        write_atomic(args.out, json.dumps({"summary": summary, "series": _series_json(result)}))
     if args.json:
         print(json.dumps(summary))
         return 0
@@ -296,7 +284,7 @@ def _cmd_claims(args) -> int:
         for r in runs:
             if r.result.witness is not None:
                 from .report import witness_file_name
-                _write_atomic(args.witness_dir / witness_file_name(r.claim.id),
+                write_atomic(args.witness_dir / witness_file_name(r.claim.id),
                               json.dumps({"claim_id": r.claim.id, "witness": r.result.witness}, indent=2))
     if args.json:
         counts: dict[str, int] = {}

@@ -17,7 +17,6 @@ import platform
 import re
 import subprocess
 import sys
-import tempfile
 import time
 from dataclasses import dataclass, field
 from importlib import metadata, resources
@@ -27,6 +26,7 @@ from typing import Any, Callable
 import numpy as np
 
 from . import __version__, figures
+from ._io import write_atomic
 from .claims import claim_ids, get_claim
 from .claims.registry import Claim, ClaimRun, Method, run_claims
 from .profiles import Budget, get_budget
@@ -65,23 +65,6 @@ class ReportOutcome:
     counts: dict[str, int]
     wall_time: float
     results: dict = field(repr=False)
-
-
-def write_atomic(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file in the same folder and a rename."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def witness_file_name(claim_id: str) -> str:
