@@ -87,7 +87,7 @@ def error_vs_envelope(t: np.ndarray, e: np.ndarray, psi: np.ndarray, k: float, t
             ax.set_title(labels[i])
             ax.set_xlabel("t (s)")
         axes[0].legend(fontsize=7, loc="lower left")
-        fig.suptitle(title, fontsize=9)
+        fig.suptitle(title, fontsize=9, y=1.06)
         return _svg(fig)
 
 
@@ -130,8 +130,10 @@ def closest_approach_hist(margins: dict[str, list[float]], title: str) -> str:
             for label, m in data.items():
                 ax.hist(np.clip(m, bins[0], bins[-1]), bins=bins, histtype="step", lw=1.2, label=label)
             ax.set_xscale("symlog", linthresh=lo)
+            ticks = [-1.0, -lo, 0.0, lo, 1e-3, 1e-2, 1e-1, 1.0]
+            ax.set_xticks(sorted(set(t for t in ticks if bins[0] <= t <= bins[-1])))
             ax.axvline(0.0, color="k", lw=0.8)
-            ax.legend(fontsize=7, ncol=2)
+            ax.legend(fontsize=6, ncol=1, loc="upper left", bbox_to_anchor=(1.01, 1.0))
         ax.set_xlabel("smallest signed margin of a trajectory (m/rad; < 0: left P_a)")
         ax.set_ylabel("trajectories")
         ax.set_title(title)
