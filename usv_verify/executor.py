@@ -1,4 +1,4 @@
-"""Run claims and simulations on several processes (both cores of the machine by default).
+"""Run claims, simulations and campaigns on several processes, or on a Dask cluster.
 
 Claims are grouped so that those sharing one adversarial campaign (the
 invariance readings of one scenario) run in the same process and share its
@@ -6,18 +6,62 @@ memoised search; groups are dealt to workers largest first. Every check is
 deterministic for a given budget, so the verdicts do not depend on the number
 of workers or on the order in which groups finish; results are returned in the
 order the ids were given.
+
+Batched simulations and random-search campaigns run through an
+:class:`Executor`: :class:`SerialExecutor` (this process),
+:class:`ProcessExecutor` (a local process pool, both cores by default) or
+:class:`DaskExecutor` (Dask distributed: a scheduler address, or a local
+cluster of two single-threaded worker processes listening on 127.0.0.1).
+:func:`get_executor` parses the spec a ``--scheduler`` option would take.
+The batch is cut into chunks of ``chunk_size`` rows (one task each) and the
+results are merged in row order, so they are bitwise the same whatever the
+chunk size, the executor and the number of workers (every scenario of a batch
+is independent; the random candidates are drawn in the parent from the seed).
+
+Usage (the lead's ``--scheduler`` value goes to :func:`get_executor`)::
+
+    from usv_verify.claims.invariance_claims import CONSISTENT, HUMAN_ONLY, invariance_verdict
+    from usv_verify.executor import get_executor, random_campaign, simulate_chunked
+    from usv_verify.invariance import AdversaryDomain
+    from usv_verify.profiles import get_budget
+    from usv_verify.scenarios import get_scenario
+    from usv_verify.simulator import SimOptions
+
+    sc = get_scenario("paper-fig3-pa1")
+    # "serial" | "processes" | "processes:4" | "local" | "tcp://10.0.0.5:8786"; None: processes, both cores
+    with get_executor("local") as ex:
+        reports = random_campaign(sc, AdversaryDomain(), [CONSISTENT, HUMAN_ONLY], n_random=512,
+                                  chunk_size=32, seed=20261213, executor=ex, include_paper=True)
+        res = simulate_chunked(sc.problem(), "shared", SimOptions(t_final=12.0, keep_series=False),
+                               executor=ex, chunk_size=64)
+    check = invariance_verdict("thm3.invariance/P_a1", sc, CONSISTENT, get_budget("quick"),
+                               report=reports["consistent"])
+
+Functions and arguments sent to a :class:`ProcessExecutor` go through
+:mod:`pickle` (module-level functions, no lambdas: a :class:`Variant` with a
+``patch`` closure cannot be sent there); Dask uses cloudpickle. Dask is an
+optional dependency: ``pip install 'usv-verify[dask]'``. The local cluster's workers are
+spawned, so a script that starts one needs the usual ``if __name__ == "__main__":`` guard
+(the console script and ``python -m`` are fine; piping a script on stdin is not).
 """
 
 from __future__ import annotations
 
+import abc
+import math
 import multiprocessing as mp
 import os
+import time
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
-from typing import Callable
+from typing import Any, Callable, Iterable
+from urllib.parse import urlsplit
 
+from .errors import InvalidParameter
 from .profiles import Budget
 
-__all__ = ["default_workers", "make_pool", "run_claims_parallel", "group_claims", "simulate_split"]
+__all__ = ["default_workers", "make_pool", "run_claims_parallel", "group_claims", "simulate_split",
+           "Executor", "SerialExecutor", "ProcessExecutor", "DaskExecutor", "get_executor",
+           "simulate_chunked", "merge_results", "random_campaign"]
 
 #: rough relative cost of a claim, by id prefix, for load balancing (measured in the quick profile)
 _COST = (("thm3.invariance", 10.0), ("margins.", 6.0), ("thm3.", 5.0), ("fig5.", 8.0), ("thm1.", 6.0),
@@ -113,6 +157,44 @@ def _simulate_rows(problem, rows, mode, options, clocks, blends):
     return simulate(sub, pick(mode), options, clocks=pick(clocks), blends=pick(blends))
 
 
+def _require_summaries(func: str, options) -> None:
+    if options.keep_series:
+        raise InvalidParameter("keep_series", True, f"{func} keeps summaries only (keep_series=False)")
+
+
+def merge_results(parts: list) -> Any:
+    """One :class:`~usv_verify.simulator.SimResult` from the results of consecutive row chunks, in order.
+
+    Summaries only (no series); ``options`` and ``settling_time`` are taken
+    from the first part (every part ran with the same options).
+    """
+    import numpy as np
+
+    from .simulator import SimResult, Summary
+
+    if not parts:
+        raise InvalidParameter("parts", parts, "needs at least one simulation result")
+    if len(parts) == 1:
+        return parts[0]
+    summary = Summary(*(np.concatenate([getattr(p.summary, f) for p in parts])
+                        for f in Summary.__dataclass_fields__))
+    return SimResult(
+        names=sum((p.names for p in parts), ()), modes=sum((p.modes for p in parts), ()),
+        clocks=sum((p.clocks for p in parts), ()), blends=sum((p.blends for p in parts), ()),
+        options=parts[0].options, status=sum((p.status for p in parts), ()),
+        t_stop=np.concatenate([p.t_stop for p in parts]), messages=sum((p.messages for p in parts), ()),
+        settling_time=parts[0].settling_time, summary=summary, series=None)
+
+
+def _simulate_row_chunks(problem, mode, options, chunks: list[list[int]], executor: "Executor",
+                         clocks=None, blends=None):
+    """Simulate each chunk of row indices as one task of ``executor``; merged in chunk order."""
+    n = len(chunks)
+    parts = executor.map(_simulate_rows, [problem] * n, chunks, [mode] * n, [options] * n,
+                         [clocks] * n, [blends] * n)
+    return merge_results(parts)
+
+
 def simulate_split(problem, mode, options, *, workers: int | None = None, clocks=None, blends=None):
     """:func:`usv_verify.simulator.simulate` with the batch split across ``workers`` processes.
 
@@ -121,24 +203,314 @@ def simulate_split(problem, mode, options, *, workers: int | None = None, clocks
     """
     import numpy as np
 
-    from .errors import InvalidParameter
-    from .simulator import SimResult, Summary, simulate
+    from .simulator import simulate
 
-    if options.keep_series:
-        raise InvalidParameter("keep_series", True, "simulate_split keeps summaries only (keep_series=False)")
+    _require_summaries("simulate_split", options)
     workers = default_workers() if workers is None else workers
     B = problem.batch
     if workers <= 1 or B < 2:
         return simulate(problem, mode, options, clocks=clocks, blends=blends)
     chunks = [c.tolist() for c in np.array_split(np.arange(B), workers) if c.size]
-    with make_pool(workers) as pool:
-        parts = list(pool.map(_simulate_rows, [problem] * len(chunks), chunks, [mode] * len(chunks),
-                              [options] * len(chunks), [clocks] * len(chunks), [blends] * len(chunks)))
-    summary = Summary(*(np.concatenate([getattr(p.summary, f) for p in parts])
-                        for f in Summary.__dataclass_fields__))
-    return SimResult(
-        names=sum((p.names for p in parts), ()), modes=sum((p.modes for p in parts), ()),
-        clocks=sum((p.clocks for p in parts), ()), blends=sum((p.blends for p in parts), ()),
-        options=options, status=sum((p.status for p in parts), ()),
-        t_stop=np.concatenate([p.t_stop for p in parts]), messages=sum((p.messages for p in parts), ()),
-        settling_time=parts[0].settling_time, summary=summary, series=None)
+    with ProcessExecutor(workers) as ex:
+        return _simulate_row_chunks(problem, mode, options, chunks, ex, clocks, blends)
+
+
+# -- executors ---------------------------------------------------------------------------------
+
+class Executor(abc.ABC):
+    """Runs independent tasks; :meth:`map` returns the results in the order of the inputs.
+
+    ``workers`` is the number of tasks it runs at once (used for default chunk
+    sizes). Executors are context managers (:meth:`close` on exit).
+    """
+
+    workers: int = 1
+
+    @abc.abstractmethod
+    def map(self, fn: Callable, *iterables: Iterable) -> list:
+        """``[fn(*args) for args in zip(*iterables)]``, possibly in parallel, in input order."""
+
+    @abc.abstractmethod
+    def close(self) -> None:
+        """Release the workers (idempotent)."""
+
+    def describe(self) -> str:
+        return f"{type(self).__name__}({self.workers} workers)"
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+class SerialExecutor(Executor):
+    """Everything in this process, one task after the other."""
+
+    workers = 1
+
+    def map(self, fn, *iterables):
+        return list(map(fn, *iterables))
+
+    def close(self) -> None:
+        pass
+
+    def describe(self) -> str:
+        return "serial"
+
+
+def _positive_int(name: str, value, allowed: str = "must be an integer >= 1") -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise InvalidParameter(name, value, allowed)
+    return value
+
+
+class ProcessExecutor(Executor):
+    """A local process pool (:func:`make_pool`: fork where available), created at the first :meth:`map`.
+
+    ``pool`` lends an existing pool instead (not shut down by :meth:`close`).
+    """
+
+    def __init__(self, workers: int | None = None, *, pool: ProcessPoolExecutor | None = None) -> None:
+        self.workers = default_workers() if workers is None else _positive_int("workers", workers)
+        self._pool = pool
+        self._own = pool is None
+
+    @property
+    def pool(self) -> ProcessPoolExecutor:
+        if self._pool is None:
+            self._pool = make_pool(self.workers)
+        return self._pool
+
+    def map(self, fn, *iterables):
+        return list(self.pool.map(fn, *iterables))
+
+    def close(self) -> None:
+        if self._own and self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+        self._pool = None
+
+    def describe(self) -> str:
+        return f"processes:{self.workers}"
+
+
+_DASK_MISSING = "needs the optional dependency dask[distributed]: pip install 'usv-verify[dask]'"
+
+
+class DaskExecutor(Executor):
+    """Tasks on a Dask distributed cluster.
+
+    ``address``: ``"local"`` starts a :class:`distributed.LocalCluster` of
+    ``n_workers`` single-threaded worker processes on 127.0.0.1 (scheduler and
+    HTTP endpoints on free ports, no dashboard), closed with the executor;
+    otherwise a scheduler address (``tcp://host:port``) to connect to within
+    ``timeout`` seconds (the cluster is left running). Arguments that are the
+    same object in every task (the problem, the scenario) are scattered once.
+    """
+
+    def __init__(self, address: str = "local", *, n_workers: int = 2, timeout: float = 10.0) -> None:
+        try:
+            from distributed import Client, LocalCluster
+        except ImportError as err:
+            raise InvalidParameter("scheduler", address, _DASK_MISSING) from err
+        self.address = address
+        self._cluster = None
+        if address == "local":
+            _positive_int("n_workers", n_workers)
+            self._cluster = LocalCluster(
+                n_workers=n_workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+                # the scheduler always serves HTTP (health routes); keep it on loopback, on a free port
+                dashboard_address="127.0.0.1:0", scheduler_kwargs={"dashboard": False},
+                worker_dashboard_address=None)
+            try:
+                self._client = Client(self._cluster, set_as_default=False)
+            except BaseException:
+                self._cluster.close()
+                raise
+        else:
+            try:
+                self._client = Client(address, timeout=timeout, set_as_default=False)
+            except OSError as err:  # includes TimeoutError
+                raise InvalidParameter("scheduler", address,
+                                       f"no Dask scheduler answered there within {timeout:g} s ({err})") from err
+
+    @property
+    def client(self):
+        return self._client
+
+    @property
+    def workers(self) -> int:  # type: ignore[override]
+        return max(1, sum(self._client.nthreads().values()))
+
+    def map(self, fn, *iterables):
+        cols = [list(it) for it in iterables]
+        n = min((len(c) for c in cols), default=0)
+        if n == 0:
+            return []
+        cols = [c[:n] for c in cols]
+        scattered = []
+        for j, col in enumerate(cols):
+            if n > 1 and all(x is col[0] for x in col) and not isinstance(col[0], (str, int, float, type(None))):
+                fut = self._client.scatter([col[0]], hash=False)[0]  # a list, so the object is one datum
+                scattered.append(fut)
+                cols[j] = [fut] * n
+        futures = self._client.map(fn, *cols, pure=False)
+        try:
+            return self._client.gather(futures)
+        except BaseException:
+            self._client.cancel(futures)
+            raise
+        finally:
+            del futures, scattered
+
+    def close(self) -> None:
+        client, self._client = getattr(self, "_client", None), None
+        if client is not None:
+            client.close()
+        cluster, self._cluster = self._cluster, None
+        if cluster is not None:
+            cluster.close()
+
+    def describe(self) -> str:
+        where = self._cluster.scheduler_address if self._cluster is not None else self.address
+        return f"dask {where} ({self.workers} threads)" if self._client is not None else f"dask {where} (closed)"
+
+
+_SPEC_ALLOWED = ("must be 'serial', 'processes', 'processes:N' (N >= 1), 'local' (a local Dask cluster) "
+                 "or a Dask scheduler address 'tcp://HOST:PORT'")
+
+
+def get_executor(spec: str | None = None) -> Executor:
+    """The executor a ``--scheduler`` value names; ``None`` is a process pool on both cores.
+
+    ``"serial"``, ``"processes"`` / ``"processes:N"``, ``"local"`` (a Dask
+    LocalCluster, 2 worker processes) or ``"tcp://HOST:PORT"`` (a running Dask
+    scheduler). Anything else is an :class:`~usv_verify.errors.InvalidParameter`.
+    """
+    if spec is None:
+        return ProcessExecutor()
+    if not isinstance(spec, str):
+        raise InvalidParameter("scheduler", spec, _SPEC_ALLOWED)
+    text = spec.strip()
+    low = text.lower()
+    if low == "serial":
+        return SerialExecutor()
+    if low == "processes":
+        return ProcessExecutor()
+    if low.startswith("processes:"):
+        n = low.split(":", 1)[1].strip()
+        if not n.isdigit() or int(n) < 1:
+            raise InvalidParameter("scheduler", spec, f"the worker count of 'processes:N' must be an integer >= 1; "
+                                                      f"{_SPEC_ALLOWED}")
+        return ProcessExecutor(int(n))
+    if low == "local":
+        return DaskExecutor("local")
+    if low.startswith("tcp://"):
+        parts = urlsplit(text)
+        try:
+            port = parts.port
+        except ValueError:
+            port = None
+        if not parts.hostname or port is None or not 0 < port < 65536 or parts.path not in ("", "/") \
+                or parts.query or parts.fragment or parts.username:
+            raise InvalidParameter("scheduler", spec, "a Dask scheduler address must look like tcp://HOST:PORT "
+                                                      "(port 1-65535)")
+        return DaskExecutor(text.rstrip("/"))
+    raise InvalidParameter("scheduler", spec, _SPEC_ALLOWED)
+
+
+def _chunk_size(chunk_size, n: int, executor: Executor) -> int:
+    if chunk_size is None:  # one chunk per worker
+        return max(1, math.ceil(n / max(1, executor.workers)))
+    return _positive_int("chunk_size", chunk_size)
+
+
+def simulate_chunked(problem, mode, options, *, executor: Executor, chunk_size: int | None, clocks=None,
+                     blends=None):
+    """:func:`usv_verify.simulator.simulate` with the batch cut into chunks of ``chunk_size`` rows.
+
+    Each chunk is one task of ``executor``; the summaries are merged in row
+    order, so the result is the same as one batched call for any chunk size
+    and worker count. Summaries only (``options.keep_series`` must be False).
+    ``chunk_size=None``: one chunk per worker of the executor.
+    """
+    _require_summaries("simulate_chunked", options)
+    B = problem.batch
+    for name, value in (("mode", mode), ("clocks", clocks), ("blends", blends)):
+        if value is not None and not isinstance(value, str) and hasattr(value, "__len__") and len(value) != B:
+            raise InvalidParameter(name, f"{len(value)} values", f"needs one per scenario ({B})")
+    size = _chunk_size(chunk_size, B, executor)
+    chunks = [list(range(i, min(i + size, B))) for i in range(0, B, size)]
+    return _simulate_row_chunks(problem, mode, options, chunks, executor, clocks, blends)
+
+
+# -- distributed random search -----------------------------------------------------------------
+
+def _evaluate_chunk(sc, domain, variants, cand):
+    from .invariance import evaluate_variants
+
+    return evaluate_variants(sc, domain, list(variants), cand)
+
+
+def _refine_cases(sc, domain, variants, cases):
+    from .invariance import evaluate_pairs
+
+    return evaluate_pairs(sc, domain, list(variants), cases, refine=2)
+
+
+def random_campaign(scenario, domain, variants, *, n_random: int, chunk_size: int | None, seed: int,
+                    executor: Executor, include_paper: bool = False, refine: bool = True) -> dict:
+    """The uniform random search of :func:`usv_verify.invariance.campaign`, chunked over ``executor``.
+
+    The ``n_random`` candidates are drawn in this process from
+    ``np.random.default_rng(seed)`` (one :func:`~usv_verify.invariance.sample_candidates`
+    call, so they do not depend on the chunking); each chunk of ``chunk_size``
+    candidates is evaluated under every variant in one task
+    (:func:`~usv_verify.invariance.evaluate_variants`), and the outcomes are
+    absorbed into one :class:`~usv_verify.invariance.SearchReport` per variant
+    in candidate order. So the smallest margin, the best case,
+    ``first_violation_at``, ``margins`` and the phases are the same for any
+    chunk size, executor and worker count (``n_simulations`` counts the chunks).
+    Unlike :func:`campaign`, the random phase of a variant is not cut short
+    once it is violated, and there is no Hypothesis / differential-evolution
+    phase (they are sequential).
+
+    ``include_paper``: the scenario's own case is absorbed first (phase
+    ``"paper"``, one more task), as :func:`campaign` does. ``refine``: the
+    decisive case of every variant is re-run with the plant step halved (one
+    more task) and stored in ``report.refined``, so that
+    :func:`~usv_verify.claims.invariance_claims.invariance_verdict` needs no
+    further simulation. Returns ``{variant.name: SearchReport}``.
+    """
+    import numpy as np
+
+    from .invariance import SearchReport, paper_case, sample_candidates
+
+    t0 = time.perf_counter()
+    variants = list(variants)
+    if not variants:
+        raise InvalidParameter("variants", variants, "needs at least one variant")
+    names = [v.name for v in variants]
+    if len(set(names)) != len(names):
+        raise InvalidParameter("variants", names, "variant names must be distinct")
+    n_random = _positive_int("n_random", n_random)
+    size = _chunk_size(chunk_size, n_random, executor)
+    cand = sample_candidates(scenario, domain, n_random, np.random.default_rng(seed))
+    chunks = [("random", cand.take(slice(i, i + size))) for i in range(0, n_random, size)]
+    if include_paper:
+        chunks.insert(0, ("paper", paper_case(scenario, domain)))
+    n = len(chunks)
+    outs = executor.map(_evaluate_chunk, [scenario] * n, [domain] * n, [variants] * n, [c for _, c in chunks])
+    reports = {v.name: SearchReport() for v in variants}
+    for (phase, c), per_variant in zip(chunks, outs):
+        for v, out in zip(variants, per_variant):
+            reports[v.name].absorb(phase, c, out)
+    if refine:
+        fine, = executor.map(_refine_cases, [scenario], [domain], [variants],
+                             [[reports[v.name].best_case for v in variants]])
+        for v, out in zip(variants, fine):
+            reports[v.name].refined = out
+    seconds = time.perf_counter() - t0
+    for rep in reports.values():
+        rep.seconds = seconds
+    return reports
