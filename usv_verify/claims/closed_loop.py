@@ -446,8 +446,9 @@ def replay_thm1(witness: dict) -> CheckResult:
 @claim(id="thm1.autonomy", source="control objectives (1)-(2), Theorem 1, Remark 6",
        statement="in autonomy mode, from every initial state with |z_eta(0)|, |z_V(0)| < k (Remark 6) and for "
                  "every admissible reference, the tracking error stays inside psi for all t (|z| < k), inside "
-                 "psi_T = 0.02 after T = 9.18 s, and all signals stay finite",
-       method=Method.SIMULATION, expected=Verdict.FALSIFIED, reading=("I-18", "I-19", "I-20"),
+                 "psi_T = 0.02 after T = 9.18 s, and all signals stay finite (checked on the implementation: "
+                 "controller sampled at 2.5 ms)",
+       method=Method.SIMULATION, expected=Verdict.FALSIFIED, reading=("I-18", "I-19", "I-20", "I-36"),
        replay=replay_thm1)
 def check_thm1(budget: Budget) -> CheckResult:
     return thm1_autonomy(budget)
