@@ -105,6 +105,8 @@ def build_parser() -> argparse.ArgumentParser:
     cl.add_argument("--witness-dir", type=Path, metavar="DIR",
                     help="write each falsifying witness to DIR/<claim id>.json")
     cl.add_argument("--list", action="store_true", help="list the claims without running them")
+    cl.add_argument("--scheduler", default=None, metavar="SPEC",
+                    help="where campaign simulations run: serial | processes[:N] | local (Dask) | tcp://HOST:PORT")
 
     rp = sub.add_parser("replay", help="replay a witness file written by `claims --witness-dir`")
     rp.add_argument("file", type=Path, metavar="FILE")
@@ -116,6 +118,9 @@ def build_parser() -> argparse.ArgumentParser:
                        help="a scenario file (repeatable; default: the paper's four scenarios)")
         r.add_argument("--profile", default="quick" if cmd == "report" else "ci", metavar="P",
                        help="quick | standard | thorough (or ci | dev)")
+        r.add_argument("--scheduler", default=None, metavar="SPEC",
+                       help="where campaign simulations run: serial | processes[:N] | local (Dask) | tcp://HOST:PORT "
+                            "(default: claims on two local processes)")
         if cmd == "report":
             r.add_argument("--out", type=Path, default=Path("reports"), metavar="DIR",
                            help="output folder (default: reports/)")
@@ -352,7 +357,8 @@ def _cmd_report(args) -> int:
     from .report import build_report
     configs = _load_configs(args.config)
     get_budget(args.profile)  # validate before any work
-    out = build_report(configs, args.profile, args.out, progress=_bar)
+    out = build_report(configs, args.profile, args.out, progress=_bar,
+                       workers=1 if args.scheduler is not None else None)
     c = out.counts
     print(f"wrote {out.html_path} and {out.json_path} in {out.wall_time:.1f} s")
     print("verdicts: " + ", ".join(f"{c.get(v, 0)} {v}" for v in
@@ -392,6 +398,19 @@ def _cmd_check(args) -> int:
     return 0 if gate.passed else 1
 
 
+def _scheduled(spec: str | None):
+    """A context in which the invariance campaigns' simulations run on ``spec`` (None: as usual)."""
+    import contextlib
+    if spec is None:
+        return contextlib.nullcontext(None)
+    from .executor import get_executor
+    from .invariance import use_executor
+    stack = contextlib.ExitStack()
+    ex = stack.enter_context(get_executor(spec))
+    stack.enter_context(use_executor(ex))
+    return stack
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     try:
@@ -400,14 +419,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _cmd_scenarios(args)
         if args.command == "simulate":
             return _cmd_simulate(args)
-        if args.command == "claims":
-            return _cmd_claims(args)
+        if args.command in ("claims", "report", "check"):
+            with _scheduled(getattr(args, "scheduler", None)):
+                return {"claims": _cmd_claims, "report": _cmd_report, "check": _cmd_check}[args.command](args)
         if args.command == "replay":
             return _cmd_replay(args)
-        if args.command == "report":
-            return _cmd_report(args)
-        if args.command == "check":
-            return _cmd_check(args)
         raise UsageError(f"unknown command {args.command!r}")
     except (UsageError, InvalidParameter, UsvVerifyError) as err:
         print(f"usv-verify: error: {err}", file=sys.stderr)

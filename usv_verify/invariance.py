@@ -32,6 +32,7 @@ safe, eq. 20) -- the premise of Theorem 2.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import time
 from dataclasses import dataclass, field, replace
@@ -61,6 +62,7 @@ __all__ = [
     "campaign",
     "evaluate_variants",
     "evaluate_pairs",
+    "use_executor",
     "replay_witness",
 ]
 
@@ -242,13 +244,37 @@ def evaluate_pairs(sc: Scenario, domain: AdversaryDomain, variants: list[Variant
     return _run_rows(sc, domain, list(variants), cand, refine, len(variants))
 
 
+_EXECUTOR = None  # set by use_executor(): batched simulations are then split over its workers
+
+
+@contextlib.contextmanager
+def use_executor(executor):
+    """Run this module's batched simulations through ``executor`` (see :mod:`usv_verify.executor`)
+    inside the ``with`` block. Results are bitwise the same as in-process: every row is
+    independent and the summaries are merged in row order."""
+    global _EXECUTOR
+    saved, _EXECUTOR = _EXECUTOR, executor
+    try:
+        yield executor
+    finally:
+        _EXECUTOR = saved
+
+
+def _simulate(problem, modes, options, clocks, blends) -> SimResult:
+    ex = _EXECUTOR
+    if ex is None or ex.workers < 2 or problem.batch < 2 * ex.workers:
+        return simulate(problem, modes, options, clocks=clocks, blends=blends)
+    from .executor import simulate_chunked
+    return simulate_chunked(problem, modes, options, executor=ex, chunk_size=None, clocks=clocks, blends=blends)
+
+
 def _run_rows(sc, domain, row_variants: list[Variant], cand: Candidates, refine: int, n_out: int):
     """One simulation with a variant per row; the outcome split into ``n_out`` equal blocks."""
     v0 = row_variants[0]
-    res: SimResult = simulate(
+    res: SimResult = _simulate(
         _problem(v0.scenario(sc), domain, cand), [v.mode for v in row_variants],
         v0.options(domain.horizon, refine=refine),
-        clocks=[v.clock for v in row_variants], blends=[v.blend for v in row_variants])
+        [v.clock for v in row_variants], [v.blend for v in row_variants])
     nv, B = n_out, cand.batch // n_out
     s = res.summary
     broken = np.array([st is not Status.OK for st in res.status])
