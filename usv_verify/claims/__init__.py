@@ -9,6 +9,7 @@ from . import closed_loop, envelope, feasibility_claims, symbolic_claims  # noqa
 from . import invariance_claims  # noqa: F401
 from . import controller_claims, plant_claims  # noqa: F401  (registration side effects)
 from . import margin_claims  # noqa: F401
+from . import continuous_claims  # noqa: F401
 
 __all__ = [
     "REGISTRY", "Claim", "ClaimRun", "Method", "claim", "claim_ids", "get_claim", "run_claim", "run_claims",
