@@ -61,8 +61,7 @@ import control  # noqa: E402
 import scipy  # noqa: E402
 from scipy.integrate import solve_ivp  # noqa: E402
 
-from usv_verify.controller import FilterInit  # noqa: E402
-from usv_verify.plant import derivatives  # noqa: E402
+from usv_verify.continuous import ClosedLoop  # noqa: E402  (the 21-state continuous loop, written once)
 from usv_verify.simulator import SimOptions, Status, simulate  # noqa: E402
 
 TARGET_BATCH, TARGET_T = 1000, 30.0  # the issue's workload: 1,000 scenarios x 30 s
@@ -84,38 +83,6 @@ def subproblem(problem, rows):
         joystick=problem.joystick.take(rows) if problem.joystick.batch > 1 else problem.joystick,
         eta0=problem.eta0[rows], V0=problem.V0[rows], names=tuple(problem.names[i] for i in rows),
     )
-
-
-class ClosedLoop:
-    """Scenario ``i`` of ``problem`` as a continuous-time ODE ``y' = f(t, y)`` with 21 states.
-
-    ``y = (eta, V, alpha_c, kappa_hat, vec(Mhat))``. The controller is engaged at
-    t = 0 like ``simulate`` does in autonomy mode (``FilterInit.ALPHA``, global clock);
-    ``invalid`` counts right-hand-side evaluations where the controller output was
-    invalid (outside the funnel or barrier): none may occur in a valid run.
-    """
-
-    def __init__(self, problem, i: int):
-        self.design, self.plant = problem.controller, problem.plant
-        self.reference = problem.reference.take([i]) if problem.reference.batch > 1 else problem.reference
-        eta0, V0 = problem.eta0[i:i + 1], problem.V0[i:i + 1]
-        eta_d, eta_d_dot = self.reference.evaluate(0.0)
-        self.state0 = self.design.engage(self.design.initial_state(1), np.array([True]), 0.0, eta0, V0,
-                                         eta_d, eta_d_dot, restart_clock=False, init=FilterInit.ALPHA)
-        s = self.state0
-        self.y0 = np.concatenate([eta0[0], V0[0], s.alpha_c[0], s.kappa_hat[0], s.Mhat[0].ravel()])
-        self.invalid = 0
-        self.last_status = None
-
-    def rhs(self, t, y):
-        s = replace(self.state0, alpha_c=y[None, 6:9], kappa_hat=y[None, 9:12], Mhat=y[12:21].reshape(1, 3, 3))
-        eta, V = y[None, 0:3], y[None, 3:6]
-        eta_d, eta_d_dot = self.reference.evaluate(t)
-        out = self.design.output(t, eta, V, eta_d, eta_d_dot, s)
-        if not out.valid[0]:
-            self.invalid += 1
-        eta_dot, V_dot = derivatives(eta, V, out.tau, self.plant)
-        return np.concatenate([eta_dot[0], V_dot[0], out.alpha_c_dot[0], out.kappa_dot[0], out.Mhat_dot[0].ravel()])
 
 
 def run_ivp(loop: ClosedLoop, t_final, t_eval, method, rtol, atol):
