@@ -18,7 +18,7 @@ from typing import Sequence
 import numpy as np
 
 from . import __version__
-from .controller import FtppcGains, TermForm
+from .controller import TermForm
 from ._io import write_atomic
 from .errors import InvalidParameter, UsvVerifyError
 from .scenarios import PAPER_SCENARIOS, get_scenario, scenario_names

@@ -46,7 +46,7 @@ from . import _validate as v
 from .errors import InvalidParameter
 from .filter import PAPER_FILTER, FilterParams, filter_derivatives
 from .performance import PAPER_ENVELOPE, Envelope
-from .plant import CYBERSHIP2, VesselParams, body_to_earth, coriolis_times, earth_to_body, wrap_angle
+from .plant import CYBERSHIP2, VesselParams, coriolis_times, earth_to_body, wrap_angle
 
 __all__ = [
     "TermForm",

@@ -35,7 +35,7 @@ from __future__ import annotations
 import contextlib
 import math
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Any, Callable
 
 import numpy as np
@@ -280,13 +280,9 @@ def _run_rows(sc, domain, row_variants: list[Variant], cand: Candidates, refine:
     broken = np.array([st is not Status.OK for st in res.status])
     # a broken closed loop counts as a violation of depth 1 (m): it is ranked first
     rob = np.where(broken, np.minimum(s.min_margin, -1.0), s.min_margin)
-    outs = []
-    for k in range(nv):
-        r = slice(k * B, (k + 1) * B)
-        outs.append(RunOutcome(robustness=rob[r], min_margin=s.min_margin[r], status=res.status[r],
-                               messages=res.messages[r], t_min=s.t_min_margin[r], max_speed=s.max_speed[r],
-                               handovers=s.handovers[r]))
-    return outs
+    whole = RunOutcome(robustness=rob, min_margin=s.min_margin, status=res.status, messages=res.messages,
+                       t_min=s.t_min_margin, max_speed=s.max_speed, handovers=s.handovers)
+    return [_slice_outcome(whole, slice(k * B, (k + 1) * B)) for k in range(nv)]
 
 
 @dataclass
@@ -404,29 +400,29 @@ def campaign(sc: Scenario, domain: AdversaryDomain, variants: list[Variant], *, 
             np.concatenate([lead.eta0, cand.eta0]), np.concatenate([lead.V0, cand.V0]),
             np.concatenate([lead.levers, cand.levers])))
         for group in groups:
-            live = [v for v in group if not reports[v.name].violated]
+            live = [var for var in group if not reports[var.name].violated]
             if not live:
                 continue
-            for v, out in zip(live, evaluate_variants(sc, domain, live, both)):
+            for var, out in zip(live, evaluate_variants(sc, domain, live, both)):
                 if lead is not None:  # keep the phases apart in the report
                     n0 = lead.batch
-                    reports[v.name].absorb("paper", lead, _slice_outcome(out, slice(0, n0)))
+                    reports[var.name].absorb("paper", lead, _slice_outcome(out, slice(0, n0)))
                     if both.batch > n0:
-                        reports[v.name].absorb("random", cand, _slice_outcome(out, slice(n0, None)))
+                        reports[var.name].absorb("random", cand, _slice_outcome(out, slice(n0, None)))
                 else:
-                    reports[v.name].absorb("random", cand, out)
-    for v in variants:
-        rep = reports[v.name]
+                    reports[var.name].absorb("random", cand, out)
+    for var in variants:
+        rep = reports[var.name]
         if not rep.violated and hypothesis_batches > 0:
-            _hypothesis_search(sc, domain, v, rep, batch, hypothesis_batches, seed, True)
+            _hypothesis_search(sc, domain, var, rep, batch, hypothesis_batches, seed, True)
         if not rep.violated and de_generations > 0:
-            _de_search(sc, domain, v, rep, batch, de_generations, seed, True)
+            _de_search(sc, domain, var, rep, batch, de_generations, seed, True)
     # confirm every decisive case with the plant step halved, in one batched simulation
-    for v, out in zip(variants, evaluate_pairs(sc, domain, variants, [reports[v.name].best_case for v in variants],
-                                               refine=2)):
-        reports[v.name].refined = out
-    for v in variants:
-        reports[v.name].seconds = time.perf_counter() - t0
+    cases = [reports[var.name].best_case for var in variants]
+    for var, out in zip(variants, evaluate_pairs(sc, domain, variants, cases, refine=2)):
+        reports[var.name].refined = out
+    for var in variants:
+        reports[var.name].seconds = time.perf_counter() - t0
     return reports
 
 

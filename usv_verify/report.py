@@ -12,7 +12,6 @@ import datetime as _dt
 import hashlib
 import html
 import json
-import os
 import platform
 import re
 import subprocess
@@ -27,7 +26,7 @@ import numpy as np
 
 from . import __version__, figures
 from ._io import write_atomic
-from .claims import claim_ids, get_claim
+from .claims import claim_ids
 from .claims.registry import Claim, ClaimRun, Method, run_claims
 from .profiles import Budget, get_budget
 from .scenarios import PAPER_SCENARIOS, Scenario

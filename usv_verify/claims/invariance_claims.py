@@ -15,7 +15,6 @@ shared law, by the adversarial search of :mod:`usv_verify.invariance`:
 
 from __future__ import annotations
 
-import math
 from dataclasses import replace
 
 import numpy as np

@@ -519,7 +519,7 @@ def check_sampled(budget=None, *, design: FtppcDesign = PAPER_DESIGN, simulation
     sims = ev.get("simulations", {})
     sim_txt = "; simulator: " + ", ".join(f"{k} {v['status']}" + (f" at {v['t_stop']:.3f} s" if v.get("t_stop") else "")
                                           for k, v in sims.items()) if sims else ""
-    summary = (f"stable at h = " + ", ".join(f"{h * 1e3:g}" for h in PERIODS) + " ms (critical period "
+    summary = ("stable at h = " + ", ".join(f"{h * 1e3:g}" for h in PERIODS) + " ms (critical period "
                + ("> 100 ms" if h_crit is None else f"{h_crit * 1e3:.2f} ms") + "); at 2.5 ms sampling costs "
                + ", ".join(f"{c.channel} {c.phase_margin_deg - s.phase_margin_deg:.1f} deg PM, lower GM "
                            f"{c.gain_margin_low:.3f}->{s.gain_margin_low:.3f}" for c, s in zip(c0, s0))

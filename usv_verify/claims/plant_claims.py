@@ -12,7 +12,7 @@ import numpy as np
 from hypothesis import strategies as st
 
 from .. import plant as _plant
-from ..verdicts import CheckResult, Verdict
+from ..verdicts import Verdict
 from .registry import Method, claim
 from .runner import PropertyFailed, property_check, predicate_replay
 

@@ -15,7 +15,7 @@ from __future__ import annotations
 import enum
 import time
 import traceback
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Callable
 
 from ..errors import UnknownName
