@@ -136,6 +136,27 @@ class Joystick:
             raise InvalidParameter("kind", k, f"must be one of {[j.value for j in JoystickKind]}")
         return np.clip(out, -1.0, 1.0)
 
+    def evaluate_at(self, times) -> np.ndarray:
+        """:meth:`evaluate` at many times at once: ``times`` (N,) s, result (N, B, 3), in [-1, 1]."""
+        ts = np.asarray(times, dtype=float).reshape(-1)
+        tt = ts[:, None, None]
+        k = self.kind
+        if k is JoystickKind.CONSTANT:
+            out = np.broadcast_to(self.level, (ts.size,) + self.level.shape)
+        elif k is JoystickKind.STEP:
+            out = np.where(tt < self.t_switch, self.level, self.level2)
+        elif k is JoystickKind.RAMP:
+            s = np.clip((tt - self.t_start) / (self.t_switch - self.t_start), 0.0, 1.0)
+            out = (1.0 - s) * self.level + s * self.level2
+        elif k is JoystickKind.SINUSOID:
+            out = self.level + self.amplitude * np.sin(self.omega * tt + self.phase)
+        elif k is JoystickKind.PIECEWISE:
+            idx = np.searchsorted(self.times, ts, side="right") - 1
+            out = self.values[:, idx, :].transpose(1, 0, 2)
+        else:
+            raise InvalidParameter("kind", k, f"must be one of {[j.value for j in JoystickKind]}")
+        return np.clip(out, -1.0, 1.0)
+
     def take(self, rows) -> "Joystick":
         """The sub-batch ``rows``."""
         def pick(a):

@@ -35,6 +35,7 @@ from .human import DEFAULT_GAIN, Joystick, joystick_force
 from .plant import CYBERSHIP2, VesselParams, body_to_earth, derivatives
 from .reference import Reference
 from .shared import BlendLaw, SwitchParams, blend, row_conditions, switch_update_rows
+from .compiled import ENGINES, choose_engine, run_summaries, snapshot_mirrored
 
 __all__ = [
     "Mode",
@@ -101,6 +102,7 @@ class SimOptions:
     keep_series: bool = True
     record_every: int = 1
     settle_after: float | None = None
+    engine: str = "auto"
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "t_final", v.positive("t_final", self.t_final))
@@ -119,6 +121,8 @@ class SimOptions:
         object.__setattr__(self, "blend", _enum(BlendLaw, "blend", self.blend))
         if self.settle_after is not None:
             object.__setattr__(self, "settle_after", v.nonnegative("settle_after", self.settle_after))
+        if self.engine not in ENGINES:
+            raise InvalidParameter("engine", self.engine, f"must be one of {list(ENGINES)}")
 
     @property
     def n_steps(self) -> int:
@@ -255,6 +259,7 @@ class SimResult:
     settling_time: float
     summary: Summary
     series: Series | None
+    engine: str = "numpy"
 
     @property
     def mode(self) -> Mode:
@@ -361,6 +366,8 @@ def simulate(problem: Problem, mode, options: SimOptions, *, clocks=None, blends
     modes = _per_row("mode", Mode, mode, B)
     row_clocks = _per_row("clock", ClockMode, options.clock if clocks is None else clocks, B)
     row_blends = _per_row("blend", BlendLaw, options.blend if blends is None else blends, B)
+    if choose_engine(problem, options)[0] == "compiled":
+        return run_summaries(problem, modes, options, row_clocks, row_blends)
     def rows_where(values, member):  # (numpy compares str-enums as plain strings: test identity)
         return np.array([x is member for x in values], dtype=bool)
 
@@ -586,3 +593,7 @@ def simulate(problem: Problem, mode, options: SimOptions, *, clocks=None, blends
         summary=summary,
         series=series,
     )
+
+
+# the compiled engine runs only while the functions it mirrors are these ones (see compiled.py)
+snapshot_mirrored()

@@ -1,0 +1,690 @@
+"""The compiled engine: the simulator's closed loop (eq. 2, 21-37, 46-48) as one numba kernel.
+
+:func:`usv_verify.simulator.simulate` is the reference implementation: vectorized numpy over the
+batch, one array operation per term. Its cost is dominated by the fixed overhead of those
+operations (about 0.3 ms per step whatever the batch), which is what a campaign of a few dozen
+trajectories pays. This module runs the *same* loop row by row in machine code, for summaries
+only (``keep_series=False``): per row and step it does exactly what the numpy loop does, in the
+same order of operations, so the two agree to rounding (``tests/test_compiled.py`` checks every
+summary, status and message on every shipped scenario, mode, clock, blend law, term form,
+envelope, disturbance and saturation).
+
+What stays in numpy, single-sourced: the exogenous signals (reference, joystick, disturbance) are
+evaluated by their own classes for a block of steps and handed to the kernel as arrays, and the
+failure messages of stopped rows are recomputed by :meth:`FtppcDesign.output`.
+
+The engine is chosen by :func:`choose_engine`: ``numpy`` whenever the compiled loop cannot
+reproduce the run -- full series asked for, a controller other than :class:`FtppcDesign`, numba
+missing, or any of the functions the kernel mirrors replaced at run time (a planted fault in a
+test monkeypatches them: the fault must reach the simulation, so such runs go to numpy).
+``USV_VERIFY_ENGINE=numpy`` forces the reference engine everywhere.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+
+import numpy as np
+
+from . import constraints as _constraints
+from . import controller as _controller
+from . import filter as _filter
+from . import plant as _plant
+from . import shared as _shared
+from .controller import FtppcDesign, TermForm
+from .errors import InvalidParameter
+from .performance import ExponentialEnvelope, FixedTimeEnvelope
+from .shared import DangerousReading
+
+__all__ = ["ENGINES", "available", "choose_engine", "unsupported_reason", "run_summaries"]
+
+ENGINES = ("auto", "numpy", "compiled")
+
+try:  # numba is a dependency; the reference engine still runs without it
+    import numba as _numba
+except ImportError:  # pragma: no cover - exercised only where numba cannot be installed
+    _numba = None
+
+
+def available() -> bool:
+    """Whether numba imported (the compiled engine can run at all)."""
+    return _numba is not None
+
+
+# -- what the kernel mirrors: if any of these is replaced, the run goes to numpy --------------------
+def _mirrored():
+    from . import simulator as _sim
+    return (
+        (_sim, "switch_update_rows"), (_sim, "row_conditions"), (_sim, "blend"), (_sim, "derivatives"),
+        (_sim, "body_to_earth"), (_sim, "rk4_step"), (_sim, "tracking_error"), (_sim, "joystick_force"),
+        (_shared, "row_conditions"), (_shared, "switch_update_rows"), (_shared, "blend"),
+        (_plant, "derivatives"), (_plant, "coriolis_times"), (_plant, "body_to_earth"),
+        (_plant, "earth_to_body"), (_plant, "wrap_angle"), (_plant, "rotation"), (_plant, "coriolis"),
+        (_controller, "barrier_terms"), (_controller, "_ev2_over_2vz"), (_controller, "_transform"),
+        (_controller, "filter_derivatives"), (_controller, "tracking_error"), (_controller, "coriolis_times"),
+        (_controller, "earth_to_body"), (_controller, "wrap_angle"),
+        (_filter, "filter_derivatives"),
+        (FtppcDesign, "output"), (FtppcDesign, "engage"), (FtppcDesign, "advance"), (FtppcDesign, "_levels"),
+        (FtppcDesign, "_alpha"), (FtppcDesign, "envelopes"), (FtppcDesign, "virtual_control"),
+        (FixedTimeEnvelope, "value_rate"), (FixedTimeEnvelope, "initial_psi0_for"),
+        (ExponentialEnvelope, "value_rate"), (ExponentialEnvelope, "initial_psi0_for"),
+        (_constraints.Polytope, "signed_margin"), (_constraints.Polytope, "row_margins"),
+        (_constraints.Polytope, "values"),
+    )
+
+
+_ORIGINALS: tuple = ()
+
+
+def _fingerprint() -> tuple:
+    return tuple(getattr(owner, name) for owner, name in _mirrored())
+
+
+def snapshot_mirrored() -> None:
+    """Record the functions the kernel mirrors (called once, when the simulator module loads)."""
+    global _ORIGINALS
+    _ORIGINALS = _fingerprint()
+
+
+def _patched() -> list[str]:
+    """Names of mirrored functions that differ from the ones recorded by :func:`snapshot_mirrored`."""
+    return [f"{getattr(o, '__name__', o)}.{n}" for (o, n), a, b in zip(_mirrored(), _ORIGINALS, _fingerprint())
+            if a is not b]
+
+
+def unsupported_reason(problem, options) -> str | None:
+    """Why the compiled engine cannot run this simulation (None: it can)."""
+    if _numba is None:
+        return "numba is not installed"
+    if options.keep_series:
+        return "full series were asked for (keep_series=True); the compiled engine keeps summaries only"
+    if type(problem.controller) is not FtppcDesign:
+        return f"controller {type(problem.controller).__name__} is not FtppcDesign"
+    ctrl = problem.controller
+    for env in (ctrl.env_eta, ctrl.env_V):
+        if type(env) not in (FixedTimeEnvelope, ExponentialEnvelope):
+            return f"envelope {type(env).__name__} is not supported"
+    if type(problem.polytope) is not _constraints.Polytope:
+        return "the constraint set is not a plain Polytope"
+    patched = _patched()
+    if patched:
+        return "functions the kernel mirrors were replaced at run time: " + ", ".join(patched)
+    return None
+
+
+def choose_engine(problem, options) -> tuple[str, str]:
+    """``(engine, why)`` for this run: ``options.engine``, overridden by ``USV_VERIFY_ENGINE``."""
+    wanted = os.environ.get("USV_VERIFY_ENGINE", "") or options.engine
+    if wanted not in ENGINES:
+        raise InvalidParameter("USV_VERIFY_ENGINE", wanted, f"must be one of {list(ENGINES)}")
+    if wanted == "numpy":
+        return "numpy", "asked for"
+    reason = unsupported_reason(problem, options)
+    if reason is None:
+        return "compiled", "supported"
+    if wanted == "compiled":
+        raise InvalidParameter("engine", "compiled", f"cannot run this simulation: {reason}")
+    return "numpy", reason
+
+
+# -- the kernel -------------------------------------------------------------------------------------
+# Functions at module level so that numba's on-disk cache (``cache=True``) can keep them between
+# processes; they compile on first call, not at import.
+if _numba is not None:
+    _njit = _numba.njit(cache=True, nogil=True, error_model="numpy")
+else:  # pragma: no cover
+    def _njit(f):
+        return f
+
+#: status codes the kernel stops a row with (mapped onto :class:`usv_verify.simulator.Status`)
+OK, DIVERGED, BREACHED, PRECONDITION, PLANT_DIVERGED = 0, 1, 2, 3, 4
+#: row modes
+AUTO, HUMAN, SHARED = 0, 1, 2
+#: controller scalars, packed into one float array: indices
+(G_KETA, G_KV, G_LETA, G_LV, G_DELTA, G_RHO, G_SIGMA, G_FORM, F_TAU, F_M, F_B, F_BBAR,
+ EE_KIND, EE_PSI0, EE_INF, EE_RATE, EE_A, EV_KIND, EV_PSI0, EV_INF, EV_RATE, EV_A, N_CTRL) = range(23)
+
+_PI = math.pi
+_TWO_OVER_PI = 2.0 / math.pi
+_INF = math.inf
+
+
+@_njit
+def _envelope(kind, psi0, psi_inf, rate, a, t):
+    """``(psi, psi_dot)``: :meth:`FixedTimeEnvelope.value_rate` (kind 0) or the exponential one (kind 1)."""
+    if kind == 0.0:
+        base = psi0 ** a - a * rate * t
+        if base > 0.0:
+            r = base ** ((1.0 - a) / a)
+        else:
+            base = 0.0
+            r = 0.0
+        return base * r + psi_inf, -rate * r
+    decay = psi0 * math.exp(-rate * t)
+    return decay + psi_inf, -rate * decay
+
+
+@_njit
+def _wrap(a):
+    """:func:`usv_verify.plant.wrap_angle` of one angle."""
+    w = (a + _PI) % (2.0 * _PI) - _PI
+    if w >= _PI:
+        w -= 2.0 * _PI
+    return w
+
+
+@_njit
+def _level(e, psi, psi_dot, k, l, form, sigma):
+    """One DOF of :meth:`FtppcDesign._levels`: ``(z, inside, v, common)`` (see controller.py)."""
+    ratio = e / psi
+    inside = abs(ratio) < 1.0
+    z = math.tan((0.5 * _PI) * ratio) if inside else np.nan
+    k2 = k * k
+    c = _PI / (2.0 * k2)
+    z2 = z * z
+    theta = c * z2
+    tn = math.tan(theta)
+    sec2 = 1.0 + tn * tn
+    q = (0.5 * _PI) * (1.0 + z2)
+    v = sec2 - (k2 / q) * tn
+    a3 = (0.5 * k2) * psi_dot / (v * q * q)
+    if form == 0.0:  # limit-stable
+        toz = c * z * (tn / theta if theta > 0.0 else 1.0)
+    else:  # sigma guard
+        toz = tn / z if abs(z) >= sigma else 0.0
+    T1 = (l * psi) * toz / (q * sec2)
+    T2 = T1 * (k2 * tn) / (v * q)
+    T3a = a3 * toz
+    T3b = a3 * z * tn
+    common = psi_dot * _TWO_OVER_PI * math.atan(z) - T1 - T2 - T3a - T3b
+    return z, inside, v, common
+
+
+@_njit
+def _ev2_over_2vz(z, psi, v, form, sigma):
+    """:func:`usv_verify.controller._ev2_over_2vz` of one DOF."""
+    if form == 0.0:
+        if abs(z) < 1e-4:
+            aoz = 1.0 - z * z / 3.0
+        else:
+            aoz = math.atan(z) / z
+        return (psi * _TWO_OVER_PI) ** 2 * z * aoz ** 2 / (2.0 * v)
+    if abs(z) >= sigma:
+        e_V = psi * _TWO_OVER_PI * math.atan(z)
+        return e_V * e_V / (2.0 * v * z)
+    return 0.0
+
+
+@_njit
+def _nan_to_num(x):
+    if math.isnan(x):
+        return 0.0
+    if x == _INF:
+        return 1.7976931348623157e308
+    if x == -_INF:
+        return -1.7976931348623157e308
+    return x
+
+
+@_njit
+def _fmax(a, b):
+    if math.isnan(a):
+        return b
+    if math.isnan(b):
+        return a
+    return a if a >= b else b
+
+
+@_njit
+def _fmin(a, b):
+    if math.isnan(a):
+        return b
+    if math.isnan(b):
+        return a
+    return a if a <= b else b
+
+
+@_njit
+def _virtual_control(g, t, t0, psi0e, eta, ed, edd, out):
+    """Eq. 31 (:meth:`FtppcDesign.virtual_control`) into ``out`` (3,)."""
+    tloc = max(t - t0, 0.0)
+    ja = np.empty(3)
+    for j in range(3):
+        pe, pe_dot = _envelope(g[EE_KIND], psi0e[j], g[EE_INF], g[EE_RATE], g[EE_A], tloc)
+        e = eta[j] - ed[j]
+        if j == 2:
+            e = _wrap(e)
+        z, inside, v, common = _level(e, pe, pe_dot, g[G_KETA], g[G_LETA], g[G_FORM], g[G_SIGMA])
+        ja[j] = edd[j] + common - v * z
+    c, s = math.cos(eta[2]), math.sin(eta[2])
+    out[0] = c * ja[0] + s * ja[1]
+    out[1] = -s * ja[0] + c * ja[1]
+    out[2] = ja[2]
+
+
+@_njit
+def _derivs(eta, V, u, d, Pm, PD, PMinv, ke, kv):
+    """Eq. 2 (:func:`usv_verify.plant.derivatives`) into ``ke``, ``kv``."""
+    a = Pm[1] * V[1] + Pm[2] * V[2]
+    b = Pm[0] * V[0]
+    f0 = u[0] - (-a * V[2]) - (V[0] * PD[0, 0] + V[1] * PD[0, 1] + V[2] * PD[0, 2]) + d[0]
+    f1 = u[1] - (b * V[2]) - (V[0] * PD[1, 0] + V[1] * PD[1, 1] + V[2] * PD[1, 2]) + d[1]
+    f2 = u[2] - (a * V[0] - b * V[1]) - (V[0] * PD[2, 0] + V[1] * PD[2, 1] + V[2] * PD[2, 2]) + d[2]
+    c, s = math.cos(eta[2]), math.sin(eta[2])
+    ke[0] = c * V[0] - s * V[1]
+    ke[1] = s * V[0] + c * V[1]
+    ke[2] = V[2]
+    for i in range(3):
+        kv[i] = f0 * PMinv[i, 0] + f1 * PMinv[i, 1] + f2 * PMinv[i, 2]
+
+
+@_njit
+def _run_block(n0, n1, n_steps, dt, ce, h, settle_after, mode, restart, printed,
+               ed_blk, edd_blk, uh_blk, d_blk, per_row_ref, per_row_joy,
+               g, Cm, CM, CD, Pm, PD, PMinv, lim, has_lim,
+               S, T, norms, groups, b1, b2, printed_band,
+               eta, V, alpha_c, kappa, Mhat, t0, psi0e, psi0v, alive, status, t_stop,
+               engaged, kg, kagg, u_s,
+               min_margin, t_min, first_exit, max_err, funnel_viol, handovers, peak_tau, peak_u,
+               autonomy_time, max_ze, max_zv, last_switch, max_speed, min_dwell):
+    """Steps ``n0 <= n < n1`` of :func:`usv_verify.simulator.simulate` for every live row, in place.
+
+    The exogenous signals of step ``n`` are ``*_blk[n - n0]``. Row by row, step by step, this is
+    the numpy loop's body: the switch (eq. 47-48), engagement (filter init, envelope clock), the
+    control law (eq. 31, 36, 21-22, 37) with its barrier checks, the blend (eq. 46), saturation,
+    the summaries, and one RK4 step of the plant with the input held.
+    """
+    B = eta.shape[0]
+    m = S.shape[0]
+    n_groups, width = groups.shape
+    rsafe = np.empty(m, dtype=np.bool_)
+    rdang = np.empty(m, dtype=np.bool_)
+    tmp = np.empty(3)
+    ze = np.empty(3)
+    zv = np.empty(3)
+    ve = np.empty(3)
+    vv = np.empty(3)
+    ce_ = np.empty(3)
+    cv_ = np.empty(3)
+    ee = np.empty(3)
+    pse = np.empty(3)
+    psv = np.empty(3)
+    tau = np.empty(3)
+    u = np.empty(3)
+    w = np.empty(3)
+    acd = np.empty(3)
+    kd = np.empty(3)
+    k1e, k1v, k2e, k2v = np.empty(3), np.empty(3), np.empty(3), np.empty(3)
+    k3e, k3v, k4e, k4v = np.empty(3), np.empty(3), np.empty(3), np.empty(3)
+    se, sv = np.empty(3), np.empty(3)
+    half = 0.5 * dt
+    c6 = dt / 6.0
+    for i in range(B):
+        if not alive[i]:
+            continue
+        ri = i if per_row_ref else 0
+        hi = i if per_row_joy else 0
+        md = mode[i]
+        for n in range(n0, n1):
+            j = n - n0
+            t = n * dt
+            if n % ce == 0:
+                ed = ed_blk[j, ri]
+                edd = edd_blk[j, ri]
+                uh = uh_blk[j, hi]
+                just = False
+                eng = False
+                if md == SHARED:  # eq. 20 per constraint row, eq. 47-48 per group
+                    c, s = math.cos(eta[i, 2]), math.sin(eta[i, 2])
+                    w0 = c * V[i, 0] - s * V[i, 1]
+                    w1 = s * V[i, 0] + c * V[i, 1]
+                    w2 = V[i, 2]
+                    for r in range(m):
+                        x = eta[i, 0] * S[r, 0] + eta[i, 1] * S[r, 1] + eta[i, 2] * S[r, 2] + T[r]
+                        xd = w0 * S[r, 0] + w1 * S[r, 1] + w2 * S[r, 2]
+                        g2 = 1.0 / (x + b2) - 1.0 / b2 if x > -b2 else _INF
+                        g1 = 1.0 / (x + b1) - 1.0 / b1 if x > -b1 else _INF
+                        rsafe[r] = (x < -b2) or (xd <= g2)
+                        band = (x >= -b1) and ((not printed_band) or x < 0.0)
+                        rdang[r] = band and (xd >= g1)
+                    kmin = _INF
+                    for q in range(n_groups):
+                        dang = False
+                        safe = True
+                        for p in range(width):
+                            dang = dang or rdang[groups[q, p]]
+                            safe = safe and rsafe[groups[q, p]]
+                        kn = 0.0 if dang else (1.0 if safe else kg[i, q])
+                        kg[i, q] = kn
+                        kmin = min(kmin, kn)
+                    if kmin != kagg[i]:
+                        handovers[i] += 1
+                        min_dwell[i] = _fmin(min_dwell[i], t - last_switch[i])
+                        last_switch[i] = t
+                    eng = kmin == 0.0
+                    just = eng and not engaged[i]
+                    kagg[i] = kmin
+                elif md == AUTO:
+                    just = n == 0
+                    eng = True
+                    kagg[i] = 0.0
+                    for q in range(n_groups):
+                        kg[i, q] = 0.0
+                engaged[i] = eng
+                if just:
+                    if md == AUTO:  # FilterInit.ALPHA on the global clock
+                        t0[i] = 0.0
+                        _virtual_control(g, t, 0.0, psi0e[i], eta[i], ed, edd, tmp)
+                        for p in range(3):
+                            alpha_c[i, p] = _nan_to_num(tmp[p])
+                    else:  # FilterInit.VELOCITY, restarted clock per row
+                        if restart[i]:
+                            t0[i] = t
+                            for p in range(3):
+                                e = eta[i, p] - ed[p]
+                                if p == 2:
+                                    e = _wrap(e)
+                                need = _PI * abs(e) / (2.0 * math.atan(0.5 * g[G_KETA]))
+                                width_p = max(g[EE_PSI0] + g[EE_INF], need)
+                                psi0e[i, p] = width_p - g[EE_INF]
+                                psi0v[i, p] = g[EV_PSI0]
+                        else:
+                            t0[i] = 0.0
+                        for p in range(3):
+                            alpha_c[i, p] = V[i, p]
+                tau[0] = tau[1] = tau[2] = 0.0
+                if eng:  # the control law, eq. 31 and 36
+                    tloc = max(t - t0[i], 0.0)
+                    ok = True
+                    for p in range(3):
+                        pe, pe_dot = _envelope(g[EE_KIND], psi0e[i, p], g[EE_INF], g[EE_RATE], g[EE_A], tloc)
+                        e = eta[i, p] - ed[p]
+                        if p == 2:
+                            e = _wrap(e)
+                        ee[p] = e
+                        pse[p] = pe
+                        z, inside, v, common = _level(e, pe, pe_dot, g[G_KETA], g[G_LETA], g[G_FORM], g[G_SIGMA])
+                        ok = ok and inside and abs(z) < g[G_KETA]
+                        ze[p], ve[p], ce_[p] = z, v, common
+                    for p in range(3):
+                        pv, pv_dot = _envelope(g[EV_KIND], psi0v[i, p], g[EV_INF], g[EV_RATE], g[EV_A], tloc)
+                        psv[p] = pv
+                        z, inside, v, common = _level(V[i, p] - alpha_c[i, p], pv, pv_dot, g[G_KV], g[G_LV],
+                                                      g[G_FORM], g[G_SIGMA])
+                        ok = ok and inside and abs(z) < g[G_KV]
+                        zv[p], vv[p], cv_[p] = z, v, common
+                    for p in range(3):
+                        tmp[p] = edd[p] + ce_[p] - ve[p] * ze[p]
+                    c, s = math.cos(eta[i, 2]), math.sin(eta[i, 2])
+                    al0 = c * tmp[0] + s * tmp[1]
+                    al1 = -s * tmp[0] + c * tmp[1]
+                    al2 = tmp[2]
+                    for p in range(3):
+                        al = al0 if p == 0 else (al1 if p == 1 else al2)
+                        om = alpha_c[i, p] - al
+                        kp = kappa[i, p]
+                        acd[p] = -(1.0 / g[F_TAU] + 0.5) * om - kp * math.tanh(kp * om / g[F_M])
+                        kd[p] = g[F_B] * abs(om) - g[F_BBAR] * kp
+                    a_ = Cm[1] * V[i, 1] + Cm[2] * V[i, 2]
+                    b_ = Cm[0] * V[i, 0]
+                    w[0] = -a_ * V[i, 2] + (V[i, 0] * CD[0, 0] + V[i, 1] * CD[0, 1] + V[i, 2] * CD[0, 2])
+                    w[1] = b_ * V[i, 2] + (V[i, 0] * CD[1, 0] + V[i, 1] * CD[1, 1] + V[i, 2] * CD[1, 2])
+                    w[2] = (a_ * V[i, 0] - b_ * V[i, 1]) + (V[i, 0] * CD[2, 0] + V[i, 1] * CD[2, 1]
+                                                             + V[i, 2] * CD[2, 2])
+                    for p in range(3):
+                        mw = Mhat[i, p, 0] * w[0] + Mhat[i, p, 1] * w[1] + Mhat[i, p, 2] * w[2]
+                        T4 = _ev2_over_2vz(zv[p], psv[p], vv[p], g[G_FORM], g[G_SIGMA])
+                        tmp[p] = cv_[p] - T4 + mw + acd[p]
+                    finite = True
+                    for p in range(3):
+                        tau[p] = tmp[0] * CM[p, 0] + tmp[1] * CM[p, 1] + tmp[2] * CM[p, 2]
+                        finite = finite and math.isfinite(tau[p])
+                    if not (ok and finite):
+                        status[i] = PRECONDITION if just else (DIVERGED if ok else BREACHED)
+                        t_stop[i] = t
+                        alive[i] = False
+                        engaged[i] = False
+                        outside = False
+                        for p in range(3):
+                            outside = outside or not (abs(ee[p]) < pse[p])
+                        if outside:
+                            funnel_viol[i] += 1
+                        break
+                    for p in range(3):  # explicit Euler over one period (FtppcDesign.advance)
+                        vz = vv[p] * zv[p]
+                        for q in range(3):
+                            Mhat[i, p, q] = Mhat[i, p, q] + h * (-g[G_RHO] * Mhat[i, p, q] - g[G_DELTA] * vz * w[q])
+                        alpha_c[i, p] = alpha_c[i, p] + h * acd[p]
+                        kappa[i, p] = kappa[i, p] + h * kd[p]
+                    max_ze[i] = _fmax(max_ze[i], max(abs(ze[0]), abs(ze[1]), abs(ze[2])))
+                    max_zv[i] = _fmax(max_zv[i], max(abs(zv[0]), abs(zv[1]), abs(zv[2])))
+                k = kagg[i]
+                if md == AUTO:
+                    for p in range(3):
+                        u[p] = tau[p]
+                elif md == HUMAN:
+                    for p in range(3):
+                        u[p] = uh[p]
+                elif printed[i]:  # eq. 46 as printed: tau times the number of autonomy groups
+                    wsum = 0.0
+                    for q in range(n_groups):
+                        wsum += 1.0 - kg[i, q]
+                    for p in range(3):
+                        u[p] = k * uh[p] + wsum * tau[p]
+                else:
+                    for p in range(3):
+                        u[p] = k * uh[p] + (1.0 - k) * tau[p]
+                for p in range(3):
+                    if has_lim:
+                        u[p] = min(max(u[p], -lim[p]), lim[p])
+                    u_s[i, p] = u[p]
+                    peak_tau[i, p] = _fmax(peak_tau[i, p], abs(tau[p]))
+                    peak_u[i, p] = _fmax(peak_u[i, p], abs(u[p]))
+                if n < n_steps and k == 0.0:
+                    autonomy_time[i] += h
+                if t >= settle_after - 1e-12:
+                    err = -_INF
+                    for p in range(3):
+                        e = eta[i, p] - ed[p]
+                        if p == 2:
+                            e = _wrap(e)
+                        err = max(err, abs(e))
+                    max_err[i] = _fmax(max_err[i], err)
+            if n == n_steps:
+                break
+            # one RK4 step of eq. 2 with u_s held (simulator.rk4_step)
+            _derivs(eta[i], V[i], u_s[i], d_blk[j, 0], Pm, PD, PMinv, k1e, k1v)
+            for p in range(3):
+                se[p] = eta[i, p] + half * k1e[p]
+                sv[p] = V[i, p] + half * k1v[p]
+            _derivs(se, sv, u_s[i], d_blk[j, 1], Pm, PD, PMinv, k2e, k2v)
+            for p in range(3):
+                se[p] = eta[i, p] + half * k2e[p]
+                sv[p] = V[i, p] + half * k2v[p]
+            _derivs(se, sv, u_s[i], d_blk[j, 1], Pm, PD, PMinv, k3e, k3v)
+            for p in range(3):
+                se[p] = eta[i, p] + dt * k3e[p]
+                sv[p] = V[i, p] + dt * k3v[p]
+            _derivs(se, sv, u_s[i], d_blk[j, 2], Pm, PD, PMinv, k4e, k4v)
+            fin = True
+            for p in range(3):
+                se[p] = eta[i, p] + c6 * (k1e[p] + 2.0 * (k2e[p] + k3e[p]) + k4e[p])
+                sv[p] = V[i, p] + c6 * (k1v[p] + 2.0 * (k2v[p] + k3v[p]) + k4v[p])
+                fin = fin and math.isfinite(se[p]) and math.isfinite(sv[p])
+            if not fin:
+                status[i] = PLANT_DIVERGED
+                t_stop[i] = t + dt
+                alive[i] = False
+                break
+            for p in range(3):
+                eta[i, p] = se[p]
+                V[i, p] = sv[p]
+            mg = _INF
+            for r in range(m):
+                x = eta[i, 0] * S[r, 0] + eta[i, 1] * S[r, 1] + eta[i, 2] * S[r, 2] + T[r]
+                mg = min(mg, -x / norms[r])
+            max_speed[i] = _fmax(max_speed[i], math.sqrt(V[i, 0] * V[i, 0] + V[i, 1] * V[i, 1] + V[i, 2] * V[i, 2]))
+            if mg < min_margin[i]:
+                min_margin[i] = mg
+                t_min[i] = t + dt
+                if mg < 0.0 and math.isnan(first_exit[i]):
+                    first_exit[i] = t + dt
+
+
+# -- the driver -------------------------------------------------------------------------------------
+def _controller_scalars(ctrl: FtppcDesign) -> np.ndarray:
+    gn, f = ctrl.gains, ctrl.filt
+    out = np.zeros(N_CTRL)
+    out[[G_KETA, G_KV, G_LETA, G_LV, G_DELTA, G_RHO, G_SIGMA]] = (
+        gn.k_eta, gn.k_V, gn.l_eta, gn.l_V, gn.delta, gn.rho, gn.sigma)
+    out[G_FORM] = 0.0 if gn.form is TermForm.LIMIT_STABLE else 1.0
+    out[[F_TAU, F_M, F_B, F_BBAR]] = (f.tau_f, f.m, f.b, f.b_bar)
+    for base, env in ((EE_KIND, ctrl.env_eta), (EV_KIND, ctrl.env_V)):
+        if isinstance(env, FixedTimeEnvelope):
+            out[base:base + 5] = (0.0, env.psi0, env.psi_inf, env.lam, env.a)
+        else:
+            out[base:base + 5] = (1.0, env.psi0, env.psi_inf, env.rate_l, 1.0)
+    return out
+
+
+def _block_length(problem) -> int:
+    """Steps per block of precomputed exogenous signals: about 8 MB per signal array."""
+    rows = max(problem.reference.batch, problem.joystick.batch, 1)
+    return int(min(4096, max(64, 350_000 // rows)))
+
+
+def _exogenous(problem, n0: int, n1: int, dt: float):
+    """Reference, joystick force and disturbance of steps ``n0 <= n < n1``, as arrays.
+
+    Evaluated by their own classes (the single source of those signals) at ``t = n dt`` for the
+    reference and the joystick, at ``t``, ``t + dt/2``, ``t + dt`` for the disturbance (as
+    :func:`usv_verify.simulator.rk4_step` does).
+    """
+    from .human import joystick_force
+
+    t = np.arange(n0, n1) * dt
+    ed, edd = problem.reference.evaluate(t[:, None, None])
+    uh = joystick_force(problem.joystick.evaluate_at(t), problem.joystick_gain)
+    d = np.zeros((t.size, 3, 3))
+    if not problem.disturbance.is_zero:
+        for c_i, c in enumerate((0.0, 0.5, 1.0)):
+            d[:, c_i] = problem.disturbance.evaluate((t + c * dt)[:, None])
+    shape = (t.size, problem.reference.batch, 3)
+    return (np.ascontiguousarray(np.broadcast_to(ed, shape)), np.ascontiguousarray(np.broadcast_to(edd, shape)),
+            np.ascontiguousarray(uh), d)
+
+
+def run_summaries(problem, modes, options, row_clocks, row_blends):
+    """The compiled counterpart of :func:`usv_verify.simulator.simulate` (summaries only).
+
+    Arguments as there, already one per row; returns the same :class:`SimResult` with
+    ``series=None`` and ``engine="compiled"``.
+    """
+    from .constraints import constraint_groups
+    from .simulator import ClockMode, Mode, SimResult, Status, Summary, _failure_reason
+    from .shared import BlendLaw
+
+    ctrl: FtppcDesign = problem.controller
+    B = problem.batch
+    dt, h, every = options.dt, options.control_period, options.control_every
+    n_steps = options.n_steps
+    settle_after = ctrl.settling_time if options.settle_after is None else options.settle_after
+    code = {Mode.AUTO: AUTO, Mode.HUMAN: HUMAN, Mode.SHARED: SHARED}
+    mode = np.array([code[m] for m in modes], dtype=np.int64)
+    restart = np.array([c is ClockMode.RESTART for c in row_clocks], dtype=np.bool_)
+    printed = np.array([b is BlendLaw.PRINTED_EQ46 for b in row_blends], dtype=np.bool_)
+    poly = problem.polytope
+    groups = constraint_groups(poly)
+    g = _controller_scalars(ctrl)
+    model, plant = ctrl.model, problem.plant
+    Cm = np.array([model.m11, model.m22, model.m23])
+    Pm = np.array([plant.m11, plant.m22, plant.m23])
+    lim = np.zeros(3) if problem.actuator_limits is None else np.asarray(problem.actuator_limits, dtype=float)
+
+    eta, V = problem.eta0.copy(), problem.V0.copy()
+    st = ctrl.initial_state(B)
+    alpha_c, kappa, Mhat = st.alpha_c.copy(), st.kappa_hat.copy(), np.ascontiguousarray(st.Mhat)
+    t0, psi0e, psi0v = st.t0.copy(), st.psi0_eta.copy(), st.psi0_V.copy()
+    alive = np.ones(B, dtype=np.bool_)
+    status = np.zeros(B, dtype=np.int64)
+    t_stop = np.full(B, np.nan)
+    engaged = np.zeros(B, dtype=np.bool_)
+    kg = np.ones((B, groups.n_groups))
+    kagg = np.ones(B)
+    u_s = np.zeros((B, 3))
+    margin0 = poly.signed_margin(eta)
+    min_margin, t_min = margin0.copy(), np.zeros(B)
+    first_exit = np.where(margin0 < 0, 0.0, np.nan)
+    max_err = np.full(B, np.nan)
+    funnel_viol = np.zeros(B, dtype=np.int64)
+    handovers = np.zeros(B, dtype=np.int64)
+    peak_tau, peak_u = np.zeros((B, 3)), np.zeros((B, 3))
+    autonomy_time = np.zeros(B)
+    max_ze, max_zv = np.zeros(B), np.zeros(B)
+    last_switch = np.full(B, np.nan)
+    max_speed = np.linalg.norm(V, axis=1)
+    min_dwell = np.full(B, np.nan)
+
+    S = np.ascontiguousarray(poly.S, dtype=float)
+    T = np.ascontiguousarray(poly.T, dtype=float)
+    norms = np.ascontiguousarray(poly.row_norms, dtype=float)
+    rows = np.ascontiguousarray(groups.rows, dtype=np.int64)
+    printed_band = problem.switch.dangerous_reading is DangerousReading.PRINTED
+    per_ref, per_joy = problem.reference.batch > 1, problem.joystick.batch > 1
+    nb = _block_length(problem)
+    with np.errstate(all="ignore"):
+        for n0 in range(0, n_steps + 1, nb):
+            if not alive.any():
+                break
+            n1 = min(n0 + nb, n_steps + 1)
+            ed, edd, uh, d = _exogenous(problem, n0, n1, dt)
+            _run_block(n0, n1, n_steps, dt, every, h, settle_after, mode, restart, printed,
+                       ed, edd, uh, d, per_ref, per_joy,
+                       g, Cm, model.M, model.D, Pm, plant.D, plant.Minv, lim, problem.actuator_limits is not None,
+                       S, T, norms, rows, float(problem.switch.b1), float(problem.switch.b2), printed_band,
+                       eta, V, alpha_c, kappa, Mhat, t0, psi0e, psi0v, alive, status, t_stop,
+                       engaged, kg, kagg, u_s,
+                       min_margin, t_min, first_exit, max_err, funnel_viol, handovers, peak_tau, peak_u,
+                       autonomy_time, max_ze, max_zv, last_switch, max_speed, min_dwell)
+
+    statuses, messages = [], []
+    names = {OK: Status.OK, DIVERGED: Status.DIVERGED, BREACHED: Status.BARRIER_BREACHED,
+             PRECONDITION: Status.PRECONDITION_FAILED, PLANT_DIVERGED: Status.DIVERGED}
+    for i in range(B):
+        s = names[int(status[i])]
+        statuses.append(s)
+        if status[i] == OK:
+            messages.append("completed")
+            continue
+        t = float(t_stop[i])
+        if status[i] == PLANT_DIVERGED:
+            reason = "non-finite plant state"
+        else:  # the reference engine's wording, from the controller's own output at the stop
+            reason = _stop_reason(problem, i, t, eta, V, alpha_c, kappa, Mhat, t0, psi0e, psi0v, _failure_reason)
+        messages.append(f"{s.value} at t = {t:.4f} s: {reason}")
+
+    summary = Summary(
+        min_margin=min_margin, t_min_margin=t_min, max_abs_error_after_settling=max_err,
+        funnel_violations=funnel_viol, handovers=handovers, peak_tau=peak_tau, peak_u_s=peak_u,
+        autonomy_time=autonomy_time, first_exit_time=first_exit, max_abs_z_eta=max_ze, max_abs_z_V=max_zv,
+        min_dwell=min_dwell, last_switch_time=last_switch, max_speed=max_speed, final_eta=eta, final_V=V,
+    )
+    return SimResult(
+        names=problem.names, modes=tuple(modes), clocks=tuple(row_clocks), blends=tuple(row_blends),
+        options=options, status=tuple(statuses), t_stop=t_stop, messages=tuple(messages),
+        settling_time=float(settle_after), summary=summary, series=None, engine="compiled",
+    )
+
+
+def _stop_reason(problem, i, t, eta, V, alpha_c, kappa, Mhat, t0, psi0e, psi0v, failure_reason) -> str:
+    from .controller import ControllerState
+
+    ctrl = problem.controller
+    ri = i if problem.reference.batch > 1 else 0
+    ed, edd = (a[ri:ri + 1] for a in problem.reference.evaluate(t))
+    sl = slice(i, i + 1)
+    state = ControllerState(alpha_c=alpha_c[sl], kappa_hat=kappa[sl], Mhat=Mhat[sl], t0=t0[sl],
+                            psi0_eta=psi0e[sl], psi0_V=psi0v[sl])
+    out = ctrl.output(t, eta[sl], V[sl], ed, edd, state)
+    return failure_reason(out, ctrl.gains, 0)
