@@ -1,0 +1,208 @@
+"""The compiled engine (usv_verify/compiled.py) against the reference numpy loop.
+
+Every summary, status and message of the compiled kernel must agree with
+:func:`usv_verify.simulator.simulate` on the numpy engine, across every reading
+and option the kernel handles: the shipped scenarios in every mode, clock and
+blend law (mixed in one batch, row by row), both term forms, both envelopes,
+model mismatch, disturbance, saturation, a slower controller, per-row
+adversarial joysticks, and runs that stop (precondition failed, barrier
+breached). Any behavioural change to one engine and not the other fails here,
+which also makes this file the mutation killer for both.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from usv_verify import compiled, simulator
+from usv_verify.baselines import classic_ppc_design
+from usv_verify.controller import FtppcGains, TermForm
+from usv_verify.disturbance import Disturbance
+from usv_verify.errors import InvalidParameter
+from usv_verify.human import Joystick
+from usv_verify.invariance import AdversaryDomain, _problem, sample_candidates
+from usv_verify.scenarios import get_scenario, scenario_names
+from usv_verify.simulator import SimOptions, Status, simulate
+
+pytestmark = pytest.mark.skipif(not compiled.available(), reason="numba is not installed")
+
+INT_FIELDS = {"funnel_violations", "handovers"}
+RTOL, ATOL = 1e-9, 1e-9
+
+
+def both(problem, mode, options, **kw):
+    a = simulate(problem, mode, dataclasses.replace(options, keep_series=False, engine="numpy"), **kw)
+    b = simulate(problem, mode, dataclasses.replace(options, keep_series=False, engine="compiled"), **kw)
+    assert a.engine == "numpy" and b.engine == "compiled"
+    return a, b
+
+
+def assert_agree(a, b):
+    assert a.status == b.status, (a.messages, b.messages)
+    assert a.messages == b.messages
+    np.testing.assert_array_equal(np.isnan(a.t_stop), np.isnan(b.t_stop))
+    np.testing.assert_allclose(a.t_stop, b.t_stop, rtol=0, atol=1e-12)
+    for f in dataclasses.fields(a.summary):
+        x = np.asarray(getattr(a.summary, f.name), dtype=float)
+        y = np.asarray(getattr(b.summary, f.name), dtype=float)
+        if f.name in INT_FIELDS:
+            np.testing.assert_array_equal(x, y, err_msg=f.name)
+        else:
+            np.testing.assert_allclose(y, x, rtol=RTOL, atol=ATOL, equal_nan=True, err_msg=f.name)
+
+
+def mixed_rows(n):
+    """Every (mode, clock, blend) combination, cycled over ``n`` rows."""
+    combos = [(m, c, bl) for m in ("auto", "human", "shared") for c in ("restart", "global")
+              for bl in ("consistent", "printed-eq46")]
+    rows = [combos[i % len(combos)] for i in range(n)]
+    return [r[0] for r in rows], [r[1] for r in rows], [r[2] for r in rows]
+
+
+def adversarial(sc, n, seed, horizon=6.0):
+    domain = AdversaryDomain(horizon=horizon)
+    cand = sample_candidates(sc, domain, n, np.random.default_rng(seed))
+    return _problem(sc, domain, cand), SimOptions(t_final=horizon, dt=sc.sim_options().dt)
+
+
+@pytest.mark.parametrize("name", scenario_names())
+def test_shipped_scenarios_every_mode_clock_and_blend(name):
+    sc = get_scenario(name)
+    problem, opts = adversarial(sc, 12, seed=1)
+    modes, clocks, blends = mixed_rows(problem.batch)
+    a, b = both(problem, modes, opts, clocks=clocks, blends=blends)
+    assert_agree(a, b)
+
+
+@pytest.mark.parametrize("name", scenario_names())
+def test_paper_case_over_the_paper_horizon(name):
+    sc = get_scenario(name)
+    for mode in ("auto", "human", "shared"):
+        assert_agree(*both(sc.problem(), mode, sc.sim_options()))
+
+
+@pytest.mark.parametrize("variant", ["sigma-guard", "exponential", "mismatch", "disturbance", "saturation",
+                                     "period", "settle"])
+def test_variants(variant):
+    sc = get_scenario("paper-fig3-pa1")
+    problem, opts = adversarial(sc, 6, seed=2)
+    if variant == "sigma-guard":
+        gains = dataclasses.replace(sc.controller.gains, form=TermForm.SIGMA_GUARD, sigma=0.05)
+        problem = dataclasses.replace(problem, controller=dataclasses.replace(sc.controller, gains=gains))
+    elif variant == "exponential":
+        problem = dataclasses.replace(problem, controller=classic_ppc_design(base=sc.controller))
+    elif variant == "mismatch":
+        problem = dataclasses.replace(problem, plant=problem.plant.scaled(mass=1.3, damping=0.7))
+    elif variant == "disturbance":
+        problem = dataclasses.replace(problem, disturbance=Disturbance(constant=[0.3, -0.2, 0.05],
+                                                                       amplitude=[0.1, 0.1, 0.0], omega=0.8))
+    elif variant == "saturation":
+        problem = dataclasses.replace(problem, actuator_limits=np.array([2.0, 1.5, 1.5]))
+    elif variant == "period":
+        opts = dataclasses.replace(opts, control_every=3)
+    elif variant == "settle":
+        opts = dataclasses.replace(opts, settle_after=1.0)
+    modes, clocks, blends = mixed_rows(problem.batch)
+    assert_agree(*both(problem, modes, opts, clocks=clocks, blends=blends))
+
+
+def test_unequal_gains_per_level():
+    sc = get_scenario("paper-fig3-pa1")
+    problem, opts = adversarial(sc, 6, seed=3)
+    gains = FtppcGains(k_eta=0.35, k_V=0.3, l_eta=2.5, l_V=1.5, delta=6.0, rho=4.0)
+    problem = dataclasses.replace(problem, controller=dataclasses.replace(sc.controller, gains=gains))
+    modes, clocks, blends = mixed_rows(problem.batch)
+    assert_agree(*both(problem, modes, opts, clocks=clocks, blends=blends))
+
+
+def test_stopped_runs_agree_with_their_messages():
+    """The global clock fails the precondition at handover; a coarse controller breaches the barrier."""
+    sc = get_scenario("paper-fig3-pa1")
+    a, b = both(sc.problem(), "shared", dataclasses.replace(sc.sim_options(), clock="global"))
+    assert a.status[0] is Status.PRECONDITION_FAILED
+    assert_agree(a, b)
+    eta0 = sc.eta0 + np.random.default_rng(0).uniform(-0.02, 0.02, (8, 3))
+    problem = sc.problem(eta0=eta0, V0=np.zeros((8, 3)), names=tuple(f"r{i}" for i in range(8)))
+    a, b = both(problem, "auto", SimOptions(t_final=11.0))
+    assert {Status.BARRIER_BREACHED, Status.PRECONDITION_FAILED} <= set(a.status), a.messages
+    assert_agree(a, b)
+
+
+def test_block_boundaries_do_not_matter(monkeypatch):
+    sc = get_scenario("paper-fig3-pa1")
+    problem, opts = adversarial(sc, 5, seed=5, horizon=2.0)
+    opts = dataclasses.replace(opts, keep_series=False, engine="compiled", control_every=2)
+    whole = simulate(problem, "shared", opts)
+    monkeypatch.setattr(compiled, "_block_length", lambda problem: 7)
+    pieces = simulate(problem, "shared", opts)
+    for f in dataclasses.fields(whole.summary):
+        np.testing.assert_array_equal(getattr(whole.summary, f.name), getattr(pieces.summary, f.name), f.name)
+
+
+def test_rows_are_independent_of_the_batch():
+    sc = get_scenario("paper-fig4-pa3")
+    problem, opts = adversarial(sc, 6, seed=6)
+    opts = dataclasses.replace(opts, keep_series=False, engine="compiled")
+    full = simulate(problem, "shared", opts)
+    one = simulate(dataclasses.replace(problem, eta0=problem.eta0[3:4], V0=problem.V0[3:4],
+                                       joystick=problem.joystick.take([3]), names=problem.names[3:4]),
+                   "shared", opts)
+    assert one.summary.min_margin[0] == full.summary.min_margin[3]
+    np.testing.assert_array_equal(one.summary.final_eta[0], full.summary.final_eta[3])
+
+
+# -- engine choice ----------------------------------------------------------------------------------
+def test_auto_uses_the_compiled_engine_for_summaries_and_numpy_for_series():
+    sc = get_scenario("paper-fig3-pa1")
+    opts = dataclasses.replace(sc.sim_options(), t_final=0.5)
+    assert simulate(sc.problem(), "shared", dataclasses.replace(opts, keep_series=False)).engine == "compiled"
+    assert simulate(sc.problem(), "shared", opts).engine == "numpy"
+
+
+def test_a_replaced_mirrored_function_sends_the_run_to_numpy(monkeypatch):
+    """A planted fault monkeypatches the numpy code: it must reach the simulation."""
+    sc = get_scenario("paper-fig3-pa1")
+    opts = SimOptions(t_final=0.5, keep_series=False)
+    monkeypatch.setattr(simulator, "switch_update_rows", lambda k, s, d, r: k)
+    engine, why = compiled.choose_engine(sc.problem(), opts)
+    assert engine == "numpy" and "switch_update_rows" in why
+    assert simulate(sc.problem(), "shared", opts).engine == "numpy"
+    with pytest.raises(InvalidParameter, match="mirrors were replaced"):
+        simulate(sc.problem(), "shared", dataclasses.replace(opts, engine="compiled"))
+
+
+def test_environment_variable_forces_the_reference_engine(monkeypatch):
+    sc = get_scenario("paper-fig3-pa1")
+    monkeypatch.setenv("USV_VERIFY_ENGINE", "numpy")
+    assert simulate(sc.problem(), "shared", SimOptions(t_final=0.2, keep_series=False)).engine == "numpy"
+    monkeypatch.setenv("USV_VERIFY_ENGINE", "fortran")
+    with pytest.raises(InvalidParameter, match="USV_VERIFY_ENGINE"):
+        simulate(sc.problem(), "shared", SimOptions(t_final=0.2, keep_series=False))
+
+
+def test_bad_engine_requests_are_clear_errors():
+    with pytest.raises(InvalidParameter, match="engine"):
+        SimOptions(t_final=1.0, engine="fast")
+    sc = get_scenario("paper-fig3-pa1")
+    with pytest.raises(InvalidParameter, match="keep_series"):
+        simulate(sc.problem(), "shared", SimOptions(t_final=0.2, engine="compiled"))
+
+
+# -- the vectorized joystick the engine reads ------------------------------------------------------
+@pytest.mark.parametrize("kind,kw", [
+    ("constant", dict(level=[0.2, -0.3, 0.1])),
+    ("step", dict(level=[0.2, 0.0, 0.1], level2=[-0.5, 0.4, 0.0], t_switch=1.0)),
+    ("ramp", dict(level=[0.2, 0.0, 0.1], level2=[-0.5, 0.4, 0.0], t_start=0.5, t_switch=1.5)),
+    ("sinusoid", dict(level=[[0.1, 0.0, 0.0], [0.0, 0.2, 0.0]], amplitude=[0.9, 0.9, 0.5], omega=2.0, phase=0.3)),
+    ("piecewise", dict(times=[0.0, 0.7, 1.4], values=np.random.default_rng(0).uniform(-1, 1, (4, 3, 3)))),
+])
+def test_joystick_evaluate_at_matches_evaluate(kind, kw):
+    joy = Joystick(kind=kind, **kw)
+    ts = np.arange(0, 900) * 0.0025
+    many = joy.evaluate_at(ts)
+    assert many.shape == (ts.size, joy.batch, 3)
+    for i in (0, 1, 279, 280, 281, 400, 560, 899):
+        np.testing.assert_allclose(many[i], joy.evaluate(ts[i]), rtol=0, atol=1e-15)
