@@ -240,25 +240,37 @@ def accuracy(problem, acc_rows, loop_rows, t_final, quick, log):
     return out, chosen["rtol"], chosen["atol"]
 
 
-def time_batched(problem, t_final):
+def time_batched(problem, t_final, engine="compiled"):
     t0 = time.perf_counter()
-    r = simulate(problem, "auto", SimOptions(t_final=t_final, keep_series=False))
+    r = simulate(problem, "auto", SimOptions(t_final=t_final, keep_series=False, engine=engine))
     return time.perf_counter() - t0, r
 
 
+def warm_up():
+    """Load (or compile) the compiled kernel before anything is timed; returns the seconds it took."""
+    t0 = time.perf_counter()
+    simulate(build(2), "auto", SimOptions(t_final=0.05, keep_series=False, engine="compiled"))
+    return time.perf_counter() - t0
+
+
 def scaling(batches, horizons, horizon_batch, short_t, repeat, log):
-    """Wall time per scenario-second of the batched simulator against B and against the horizon."""
+    """Wall time per scenario-second of the batched simulator (both engines) against B and the horizon."""
     rows = []
     for B, T in [(b, short_t) for b in batches] + [(horizon_batch, t) for t in horizons]:
         if any(r["batch"] == B and r["t_final_s"] == T for r in rows):
             continue
         problem = build(B)
-        walls = [time_batched(problem, T)[0] for _ in range(repeat)]
-        w = statistics.median(walls)
-        rows.append({"batch": B, "t_final_s": T, "wall_s": w, "repeats": repeat,
-                     "us_per_scenario_second": 1e6 * w / (B * T),
-                     "us_per_step": 1e6 * w / SimOptions(t_final=T).n_steps})
-        log(f"  B={B:5d} T={T:5g} s: {w:7.3f} s  {rows[-1]['us_per_scenario_second']:9.1f} us per scenario-second")
+        walls = {e: [] for e in ("compiled", "numpy")}
+        for _ in range(repeat):  # interleaved, so both see the same machine load
+            for e in walls:
+                walls[e].append(time_batched(problem, T, e)[0])
+        for e, ws in walls.items():
+            w = statistics.median(ws)
+            rows.append({"engine": e, "batch": B, "t_final_s": T, "wall_s": w, "repeats": repeat,
+                         "us_per_scenario_second": 1e6 * w / (B * T),
+                         "us_per_step": 1e6 * w / SimOptions(t_final=T).n_steps})
+            log(f"  {e:8s} B={B:5d} T={T:5g} s: {w:7.3f} s  {rows[-1]['us_per_scenario_second']:9.1f} "
+                f"us per scenario-second")
     return rows
 
 
@@ -288,7 +300,13 @@ def main(argv=None) -> int:
         f"{'quick' if q else 'full'} run")
 
     # -- 1. statuses from a first batched run (also the first timed repeat)
+    compile_s = warm_up()
+    log(f"compiled kernel ready in {compile_s:.2f} s (numba: compiled, or loaded from its cache)")
     wall0, res0 = time_batched(problem, T)
+    numpy_wall0, res_np = time_batched(problem, T, "numpy")
+    if [s.value for s in res_np.status] != [s.value for s in res0.status]:
+        raise SystemExit("the numpy and compiled engines disagree on the statuses of the timed batch")
+    engine_gap = float(np.nanmax(np.abs(res_np.summary.final_eta - res0.summary.final_eta)))
     ok_rows = [i for i, s in enumerate(res0.status) if s is Status.OK]
     statuses = {s.value: sum(1 for x in res0.status if x is s) for s in Status if any(x is s for x in res0.status)}
     if len(ok_rows) < max(n_loop, n_acc):
@@ -305,6 +323,7 @@ def main(argv=None) -> int:
     # -- 3. timing: batched repeats interleaved with chunks of the loops
     tg = grid(T)
     batched_walls = [wall0]
+    numpy_walls = [numpy_wall0]
     ivp, ctl, ivp_default, ctl_default = [], [], [], []
     chunks = [c.tolist() for c in np.array_split(np.array(loop_rows), reps) if len(c)]
     default_tol = (rtol, atol) == (1e-3, 1e-6)
@@ -319,9 +338,11 @@ def main(argv=None) -> int:
         log(f"loop chunk {k + 1}/{len(chunks)}: {len(chunk)} scenarios")
         if k + 1 < reps:
             batched_walls.append(time_batched(problem, T)[0])
-            log(f"batched run {len(batched_walls)}: {batched_walls[-1]:.2f} s")
+            numpy_walls.append(time_batched(problem, T, "numpy")[0])
+            log(f"batched run {len(batched_walls)}: compiled {batched_walls[-1]:.2f} s, numpy {numpy_walls[-1]:.2f} s")
     while len(batched_walls) < reps:
         batched_walls.append(time_batched(problem, T)[0])
+        numpy_walls.append(time_batched(problem, T, "numpy")[0])
 
     def loop_summary(runs, label, tol):
         walls = [w for _, w, _ in runs]
@@ -335,10 +356,17 @@ def main(argv=None) -> int:
                 "extrapolated_s_for_1000x30s": per / T * TARGET_BATCH * TARGET_T}
 
     bw = statistics.median(batched_walls)
-    batched = {"label": "batched simulate (RK4 dt=2.5 ms, ZOH controller)", "batch": B, "t_final_s": T,
+    nw = statistics.median(numpy_walls)
+    batched = {"label": "batched simulate, compiled engine (default)", "batch": B, "t_final_s": T,
                "walls_s": batched_walls, "wall_s_median": bw, "us_per_scenario_second": 1e6 * bw / (B * T),
                "s_for_1000x30s": bw / (B * T) * TARGET_BATCH * TARGET_T,
-               "s_for_1000x30s_is_measured": B == TARGET_BATCH and T == TARGET_T, "statuses": statuses}
+               "s_for_1000x30s_is_measured": B == TARGET_BATCH and T == TARGET_T, "statuses": statuses,
+               "compile_or_cache_load_s": compile_s,
+               "max_final_position_gap_to_numpy_engine_m": engine_gap}
+    batched_numpy = {"label": "batched simulate, numpy engine (reference)", "batch": B, "t_final_s": T,
+                     "walls_s": numpy_walls, "wall_s_median": nw, "us_per_scenario_second": 1e6 * nw / (B * T),
+                     "s_for_1000x30s": nw / (B * T) * TARGET_BATCH * TARGET_T,
+                     "speedup_compiled": nw / bw}
     loops = [loop_summary(ivp, "solve_ivp RK45 loop", (rtol, atol)),
              loop_summary(ctl, "python-control input_output_response RK45 loop", (rtol, atol))]
     if ivp_default:
@@ -346,6 +374,7 @@ def main(argv=None) -> int:
         loops.append(loop_summary(ctl_default, "python-control RK45 loop, default tolerances", (1e-3, 1e-6)))
     for L in loops:
         L["speedup_batched"] = L["extrapolated_s_for_1000x30s"] / batched["s_for_1000x30s"]
+        L["speedup_batched_numpy_engine"] = L["extrapolated_s_for_1000x30s"] / batched_numpy["s_for_1000x30s"]
     targets = {
         "batched_vs_solve_ivp": {"required": TARGET_VS_IVP, "measured": loops[0]["speedup_batched"],
                                  "met": loops[0]["speedup_batched"] >= TARGET_VS_IVP},
@@ -373,6 +402,9 @@ def main(argv=None) -> int:
     print("-" * len(hdr))
     print(f"{batched['label']:52s} {'fixed step':>16s} {'':>9s} {bw / B:11.4f} "
           f"{batched['us_per_scenario_second']:9.1f} {batched['s_for_1000x30s']:15.1f} {1.0:9.1f}")
+    print(f"{batched_numpy['label']:52s} {'fixed step':>16s} {'':>9s} {nw / B:11.4f} "
+          f"{batched_numpy['us_per_scenario_second']:9.1f} {batched_numpy['s_for_1000x30s']:15.1f} "
+          f"{bw / nw:9.2f}")
     for L in loops:
         print(f"{L['label']:52s} {L['rtol']:>7g}/{L['atol']:<8g} {L['nfev_median']:9d} "
               f"{L['wall_s_per_scenario_mean']:11.3f} {L['us_per_scenario_second']:9.1f} "
@@ -409,13 +441,13 @@ def main(argv=None) -> int:
     if scale:
         print()
         print("Batched simulator cost (single process):")
-        print(f"{'B':>6s} {'T (s)':>6s} {'wall (s)':>9s} {'us/scenario-s':>14s} {'us/step':>9s}")
+        print(f"{'engine':>8s} {'B':>6s} {'T (s)':>6s} {'wall (s)':>9s} {'us/scenario-s':>14s} {'us/step':>9s}")
         for r_ in scale:
-            print(f"{r_['batch']:6d} {r_['t_final_s']:6g} {r_['wall_s']:9.3f} {r_['us_per_scenario_second']:14.1f} "
-                  f"{r_['us_per_step']:9.0f}")
+            print(f"{r_['engine']:>8s} {r_['batch']:6d} {r_['t_final_s']:6g} {r_['wall_s']:9.3f} "
+                  f"{r_['us_per_scenario_second']:14.1f} {r_['us_per_step']:9.0f}")
 
     results = {
-        "schema": "usv-verify.compare-baselines/1",
+        "schema": "usv-verify.compare-baselines/2",
         "command": " ".join(["python benchmarks/compare_baselines.py", *(sys.argv[1:] if argv is None else argv)]),
         "quick": q,
         "machine": {"cpus": os.cpu_count(), "python": platform.python_version(), "numpy": np.__version__,
@@ -424,6 +456,7 @@ def main(argv=None) -> int:
                      "batch": B, "t_final_s": T, "loop_scenarios": [problem.names[i] for i in loop_rows],
                      "accuracy_scenarios": acc["scenarios"]},
         "batched": batched,
+        "batched_numpy": batched_numpy,
         "loops": loops,
         "targets": targets,
         "accuracy": acc,

@@ -151,18 +151,27 @@ _INF = math.inf
 
 
 @_njit
-def _envelope(kind, psi0, psi_inf, rate, a, t):
-    """``(psi, psi_dot)``: :meth:`FixedTimeEnvelope.value_rate` (kind 0) or the exponential one (kind 1)."""
+def _envelope(kind, p0, psi_inf, rate, a, t):
+    """``(psi, psi_dot)``: :meth:`FixedTimeEnvelope.value_rate` (kind 0) or the exponential one (kind 1).
+
+    ``p0`` is :func:`_envelope_start` of the initial width: ``psi0**a`` for kind 0 (the same power
+    the numpy engine takes every sample, taken once here), ``psi0`` for kind 1.
+    """
     if kind == 0.0:
-        base = psi0 ** a - a * rate * t
+        base = p0 - a * rate * t
         if base > 0.0:
             r = base ** ((1.0 - a) / a)
         else:
             base = 0.0
             r = 0.0
         return base * r + psi_inf, -rate * r
-    decay = psi0 * math.exp(-rate * t)
+    decay = p0 * math.exp(-rate * t)
     return decay + psi_inf, -rate * decay
+
+
+@_njit
+def _envelope_start(kind, psi0, a):
+    return psi0 ** a if kind == 0.0 else psi0
 
 
 @_njit
@@ -251,7 +260,8 @@ def _virtual_control(g, t, t0, psi0e, eta, ed, edd, out):
     tloc = max(t - t0, 0.0)
     ja = np.empty(3)
     for j in range(3):
-        pe, pe_dot = _envelope(g[EE_KIND], psi0e[j], g[EE_INF], g[EE_RATE], g[EE_A], tloc)
+        p0 = _envelope_start(g[EE_KIND], psi0e[j], g[EE_A])
+        pe, pe_dot = _envelope(g[EE_KIND], p0, g[EE_INF], g[EE_RATE], g[EE_A], tloc)
         e = eta[j] - ed[j]
         if j == 2:
             e = _wrap(e)
@@ -318,6 +328,7 @@ def _run_block(n0, n1, n_steps, dt, ce, h, settle_after, mode, restart, printed,
     k1e, k1v, k2e, k2v = np.empty(3), np.empty(3), np.empty(3), np.empty(3)
     k3e, k3v, k4e, k4v = np.empty(3), np.empty(3), np.empty(3), np.empty(3)
     se, sv = np.empty(3), np.empty(3)
+    p0e, p0v = np.empty(3), np.empty(3)  # envelope starts of the current row (see _envelope)
     half = 0.5 * dt
     c6 = dt / 6.0
     for i in range(B):
@@ -326,6 +337,9 @@ def _run_block(n0, n1, n_steps, dt, ce, h, settle_after, mode, restart, printed,
         ri = i if per_row_ref else 0
         hi = i if per_row_joy else 0
         md = mode[i]
+        for p in range(3):
+            p0e[p] = _envelope_start(g[EE_KIND], psi0e[i, p], g[EE_A])
+            p0v[p] = _envelope_start(g[EV_KIND], psi0v[i, p], g[EV_A])
         for n in range(n0, n1):
             j = n - n0
             t = n * dt
@@ -389,6 +403,8 @@ def _run_block(n0, n1, n_steps, dt, ce, h, settle_after, mode, restart, printed,
                                 width_p = max(g[EE_PSI0] + g[EE_INF], need)
                                 psi0e[i, p] = width_p - g[EE_INF]
                                 psi0v[i, p] = g[EV_PSI0]
+                                p0e[p] = _envelope_start(g[EE_KIND], psi0e[i, p], g[EE_A])
+                                p0v[p] = _envelope_start(g[EV_KIND], psi0v[i, p], g[EV_A])
                         else:
                             t0[i] = 0.0
                         for p in range(3):
@@ -398,7 +414,7 @@ def _run_block(n0, n1, n_steps, dt, ce, h, settle_after, mode, restart, printed,
                     tloc = max(t - t0[i], 0.0)
                     ok = True
                     for p in range(3):
-                        pe, pe_dot = _envelope(g[EE_KIND], psi0e[i, p], g[EE_INF], g[EE_RATE], g[EE_A], tloc)
+                        pe, pe_dot = _envelope(g[EE_KIND], p0e[p], g[EE_INF], g[EE_RATE], g[EE_A], tloc)
                         e = eta[i, p] - ed[p]
                         if p == 2:
                             e = _wrap(e)
@@ -408,7 +424,7 @@ def _run_block(n0, n1, n_steps, dt, ce, h, settle_after, mode, restart, printed,
                         ok = ok and inside and abs(z) < g[G_KETA]
                         ze[p], ve[p], ce_[p] = z, v, common
                     for p in range(3):
-                        pv, pv_dot = _envelope(g[EV_KIND], psi0v[i, p], g[EV_INF], g[EV_RATE], g[EV_A], tloc)
+                        pv, pv_dot = _envelope(g[EV_KIND], p0v[p], g[EV_INF], g[EV_RATE], g[EV_A], tloc)
                         psv[p] = pv
                         z, inside, v, common = _level(V[i, p] - alpha_c[i, p], pv, pv_dot, g[G_KV], g[G_LV],
                                                       g[G_FORM], g[G_SIGMA])
