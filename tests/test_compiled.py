@@ -33,9 +33,9 @@ INT_FIELDS = {"funnel_violations", "handovers"}
 RTOL, ATOL = 1e-9, 1e-9
 
 
-def both(problem, mode, options, **kw):
-    a = simulate(problem, mode, dataclasses.replace(options, keep_series=False, engine="numpy"), **kw)
-    b = simulate(problem, mode, dataclasses.replace(options, keep_series=False, engine="compiled"), **kw)
+def both(problem, mode, options, series=False, **kw):
+    a = simulate(problem, mode, dataclasses.replace(options, keep_series=series, engine="numpy"), **kw)
+    b = simulate(problem, mode, dataclasses.replace(options, keep_series=series, engine="compiled"), **kw)
     assert a.engine == "numpy" and b.engine == "compiled"
     return a, b
 
@@ -52,6 +52,15 @@ def assert_agree(a, b):
             np.testing.assert_array_equal(x, y, err_msg=f.name)
         else:
             np.testing.assert_allclose(y, x, rtol=RTOL, atol=ATOL, equal_nan=True, err_msg=f.name)
+    assert (a.series is None) == (b.series is None)
+    if a.series is not None:
+        for f in dataclasses.fields(a.series):
+            x, y = getattr(a.series, f.name), getattr(b.series, f.name)
+            assert x.shape == y.shape, (f.name, x.shape, y.shape)
+            if f.name == "engaged":
+                np.testing.assert_array_equal(x, y, err_msg=f.name)
+            else:
+                np.testing.assert_allclose(y, x, rtol=RTOL, atol=ATOL, equal_nan=True, err_msg=f.name)
 
 
 def mixed_rows(n):
@@ -82,6 +91,21 @@ def test_paper_case_over_the_paper_horizon(name):
     sc = get_scenario(name)
     for mode in ("auto", "human", "shared"):
         assert_agree(*both(sc.problem(), mode, sc.sim_options()))
+
+
+@pytest.mark.parametrize("mode", ["mixed", "human"])
+def test_series_with_stopped_rows_and_decimation(mode):
+    """Series as the numpy engine records them: masks of stopped rows, decimation, early end."""
+    sc = get_scenario("paper-fig3-pa1")
+    problem, opts = adversarial(sc, 6, seed=7, horizon=3.0)
+    modes, clocks, blends = mixed_rows(problem.batch) if mode == "mixed" else ("human", None, None)
+    for every, rec in ((1, 1), (2, 3)):
+        o = dataclasses.replace(opts, control_every=every, record_every=rec)
+        assert_agree(*both(problem, modes, o, series=True, clocks=clocks, blends=blends))
+    # every row stops early (global clock fails at handover): the series end where numpy's loop ends
+    a, b = both(sc.problem(), "shared", dataclasses.replace(sc.sim_options(), clock="global"), series=True)
+    assert a.series.t[-1] < sc.sim_options().t_final
+    assert_agree(a, b)
 
 
 @pytest.mark.parametrize("variant", ["sigma-guard", "exponential", "mismatch", "disturbance", "saturation",
@@ -155,11 +179,15 @@ def test_rows_are_independent_of_the_batch():
 
 
 # -- engine choice ----------------------------------------------------------------------------------
-def test_auto_uses_the_compiled_engine_for_summaries_and_numpy_for_series():
+def test_auto_uses_the_compiled_engine_for_the_ftppc_and_numpy_otherwise():
+    from usv_verify.baselines import BacksteppingDesign
+
     sc = get_scenario("paper-fig3-pa1")
     opts = dataclasses.replace(sc.sim_options(), t_final=0.5)
     assert simulate(sc.problem(), "shared", dataclasses.replace(opts, keep_series=False)).engine == "compiled"
-    assert simulate(sc.problem(), "shared", opts).engine == "numpy"
+    assert simulate(sc.problem(), "shared", opts).engine == "compiled"
+    other = dataclasses.replace(sc.problem(), controller=BacksteppingDesign())
+    assert simulate(other, "auto", opts).engine == "numpy"
 
 
 def test_a_replaced_mirrored_function_sends_the_run_to_numpy(monkeypatch):
@@ -187,8 +215,10 @@ def test_bad_engine_requests_are_clear_errors():
     with pytest.raises(InvalidParameter, match="engine"):
         SimOptions(t_final=1.0, engine="fast")
     sc = get_scenario("paper-fig3-pa1")
-    with pytest.raises(InvalidParameter, match="keep_series"):
-        simulate(sc.problem(), "shared", SimOptions(t_final=0.2, engine="compiled"))
+    from usv_verify.baselines import BacksteppingDesign
+    other = dataclasses.replace(sc.problem(), controller=BacksteppingDesign())
+    with pytest.raises(InvalidParameter, match="BacksteppingDesign"):
+        simulate(other, "auto", SimOptions(t_final=0.2, engine="compiled"))
 
 
 # -- the vectorized joystick the engine reads ------------------------------------------------------

@@ -3,19 +3,17 @@
 :func:`usv_verify.simulator.simulate` is the reference implementation: vectorized numpy over the
 batch, one array operation per term. Its cost is dominated by the fixed overhead of those
 operations (about 0.3 ms per step whatever the batch), which is what a campaign of a few dozen
-trajectories pays. This module runs the *same* loop row by row in machine code, for summaries
-only (``keep_series=False``): per row and step it does exactly what the numpy loop does, in the
-same order of operations, so the two agree to rounding (``tests/test_compiled.py`` checks every
-summary, status and message on every shipped scenario, mode, clock, blend law, term form,
-envelope, disturbance and saturation).
+trajectories pays. This module runs the *same* loop row by row in machine code: per row and step it does exactly
+what the numpy loop does, in the same order of operations, so the two agree to rounding
+(``tests/test_compiled.py`` checks every summary, series, status and message on every shipped
+scenario, mode, clock, blend law, term form, envelope, disturbance and saturation).
 
 What stays in numpy, single-sourced: the exogenous signals (reference, joystick, disturbance) are
 evaluated by their own classes for a block of steps and handed to the kernel as arrays, and the
 failure messages of stopped rows are recomputed by :meth:`FtppcDesign.output`.
 
 The engine is chosen by :func:`choose_engine`: ``numpy`` whenever the compiled loop cannot
-reproduce the run -- full series asked for, a controller other than :class:`FtppcDesign`, numba
-missing, or any of the functions the kernel mirrors replaced at run time (a planted fault in a
+reproduce the run -- a controller other than :class:`FtppcDesign`, numba missing, or any of the functions the kernel mirrors replaced at run time (a planted fault in a
 test monkeypatches them: the fault must reach the simulation, so such runs go to numpy).
 ``USV_VERIFY_ENGINE=numpy`` forces the reference engine everywhere.
 """
@@ -97,8 +95,6 @@ def unsupported_reason(problem, options) -> str | None:
     """Why the compiled engine cannot run this simulation (None: it can)."""
     if _numba is None:
         return "numba is not installed"
-    if options.keep_series:
-        return "full series were asked for (keep_series=True); the compiled engine keeps summaries only"
     if type(problem.controller) is not FtppcDesign:
         return f"controller {type(problem.controller).__name__} is not FtppcDesign"
     ctrl = problem.controller
@@ -289,6 +285,58 @@ def _derivs(eta, V, u, d, Pm, PD, PMinv, ke, kv):
         kv[i] = f0 * PMinv[i, 0] + f1 * PMinv[i, 1] + f2 * PMinv[i, 2]
 
 
+#: series recorded per row and sample (3-vectors), in the order of :class:`usv_verify.simulator.Series`
+(R_ETA, R_V, R_ED, R_TAU, R_UH, R_US, R_PE, R_PV, R_EE, R_EV, R_ZE, R_ZV, N_REC3) = range(13)
+
+
+@_njit
+def _record(Rf, Rs, Rb, r, i, live, eng, eta_i, V_i, ed, tau, uh, us, k, ev, ze, zv,
+            g, p0e, p0v, t, t0_i, S, T, norms, all_human):
+    """Row ``i``'s sample ``r`` of the series, masked as the numpy engine masks them.
+
+    Stopped rows read NaN but for the envelopes and ``e_V`` (the controller's view of its frozen
+    state); envelopes and ``e_V`` are NaN in a batch without any controller (all human).
+    """
+    nan = np.nan
+    tloc = max(t - t0_i, 0.0)
+    for p in range(3):
+        Rf[r, i, R_ED, p] = ed[p]
+        Rf[r, i, R_UH, p] = uh[p]
+        if all_human:
+            Rf[r, i, R_PE, p] = nan
+            Rf[r, i, R_PV, p] = nan
+            Rf[r, i, R_EV, p] = nan
+        else:
+            Rf[r, i, R_PE, p] = _envelope(g[EE_KIND], p0e[p], g[EE_INF], g[EE_RATE], g[EE_A], tloc)[0]
+            Rf[r, i, R_PV, p] = _envelope(g[EV_KIND], p0v[p], g[EV_INF], g[EV_RATE], g[EV_A], tloc)[0]
+            Rf[r, i, R_EV, p] = ev[p]
+        if live:
+            e = eta_i[p] - ed[p]
+            if p == 2:
+                e = _wrap(e)
+            Rf[r, i, R_ETA, p] = eta_i[p]
+            Rf[r, i, R_V, p] = V_i[p]
+            Rf[r, i, R_TAU, p] = tau[p]
+            Rf[r, i, R_US, p] = us[p]
+            Rf[r, i, R_EE, p] = e
+        else:
+            for q in (R_ETA, R_V, R_TAU, R_US, R_EE):
+                Rf[r, i, q, p] = nan
+        Rf[r, i, R_ZE, p] = ze[p] if eng else nan
+        Rf[r, i, R_ZV, p] = zv[p] if eng else nan
+    if live:
+        mg = _INF
+        for q in range(S.shape[0]):
+            x = eta_i[0] * S[q, 0] + eta_i[1] * S[q, 1] + eta_i[2] * S[q, 2] + T[q]
+            mg = min(mg, -x / norms[q])
+        Rs[r, i, 0] = k
+        Rs[r, i, 1] = mg
+    else:
+        Rs[r, i, 0] = nan
+        Rs[r, i, 1] = nan
+    Rb[r, i] = eng
+
+
 @_njit
 def _run_block(n0, n1, n_steps, dt, ce, h, settle_after, mode, restart, printed,
                ed_blk, edd_blk, uh_blk, d_blk, per_row_ref, per_row_joy,
@@ -297,13 +345,16 @@ def _run_block(n0, n1, n_steps, dt, ce, h, settle_after, mode, restart, printed,
                eta, V, alpha_c, kappa, Mhat, t0, psi0e, psi0v, alive, status, t_stop,
                engaged, kg, kagg, u_s,
                min_margin, t_min, first_exit, max_err, funnel_viol, handovers, peak_tau, peak_u,
-               autonomy_time, max_ze, max_zv, last_switch, max_speed, min_dwell):
+               autonomy_time, max_ze, max_zv, last_switch, max_speed, min_dwell,
+               rec, rec_every, all_human, Rf, Rs, Rb, n_last):
     """Steps ``n0 <= n < n1`` of :func:`usv_verify.simulator.simulate` for every live row, in place.
 
     The exogenous signals of step ``n`` are ``*_blk[n - n0]``. Row by row, step by step, this is
     the numpy loop's body: the switch (eq. 47-48), engagement (filter init, envelope clock), the
     control law (eq. 31, 36, 21-22, 37) with its barrier checks, the blend (eq. 46), saturation,
-    the summaries, and one RK4 step of the plant with the input held.
+    the summaries, and one RK4 step of the plant with the input held. With ``rec``, every
+    ``rec_every``-th step is written to the series arrays (:func:`_record`), stopped rows
+    included, and ``n_last`` gets the step at which the numpy loop would have stopped for the row.
     """
     B = eta.shape[0]
     m = S.shape[0]
@@ -329,10 +380,12 @@ def _run_block(n0, n1, n_steps, dt, ce, h, settle_after, mode, restart, printed,
     k3e, k3v, k4e, k4v = np.empty(3), np.empty(3), np.empty(3), np.empty(3)
     se, sv = np.empty(3), np.empty(3)
     p0e, p0v = np.empty(3), np.empty(3)  # envelope starts of the current row (see _envelope)
+    ev = np.empty(3)
+    nan3 = np.full(3, np.nan)
     half = 0.5 * dt
     c6 = dt / 6.0
     for i in range(B):
-        if not alive[i]:
+        if not (alive[i] or rec):
             continue
         ri = i if per_row_ref else 0
         hi = i if per_row_joy else 0
@@ -343,6 +396,16 @@ def _run_block(n0, n1, n_steps, dt, ce, h, settle_after, mode, restart, printed,
         for n in range(n0, n1):
             j = n - n0
             t = n * dt
+            if n % ce == 0 and not alive[i]:  # stopped: only its series go on
+                if rec and n % rec_every == 0:
+                    for p in range(3):
+                        ev[p] = V[i, p] - alpha_c[i, p]
+                    _record(Rf, Rs, Rb, n // rec_every, i, False, False, eta[i], V[i], ed_blk[j, ri],
+                            nan3, uh_blk[j, hi], nan3, np.nan, ev, nan3, nan3,
+                            g, p0e, p0v, t, t0[i], S, T, norms, all_human)
+                continue
+            if not alive[i]:
+                continue
             if n % ce == 0:
                 ed = ed_blk[j, ri]
                 edd = edd_blk[j, ri]
@@ -410,6 +473,8 @@ def _run_block(n0, n1, n_steps, dt, ce, h, settle_after, mode, restart, printed,
                         for p in range(3):
                             alpha_c[i, p] = V[i, p]
                 tau[0] = tau[1] = tau[2] = 0.0
+                for p in range(3):
+                    ev[p] = V[i, p] - alpha_c[i, p]
                 if eng:  # the control law, eq. 31 and 36
                     tloc = max(t - t0[i], 0.0)
                     ok = True
@@ -466,7 +531,14 @@ def _run_block(n0, n1, n_steps, dt, ce, h, settle_after, mode, restart, printed,
                             outside = outside or not (abs(ee[p]) < pse[p])
                         if outside:
                             funnel_viol[i] += 1
-                        break
+                        n_last[i] = n
+                        if not rec:
+                            break
+                        if n % rec_every == 0:
+                            _record(Rf, Rs, Rb, n // rec_every, i, False, False, eta[i], V[i], ed,
+                                    nan3, uh, nan3, np.nan, ev, nan3, nan3,
+                                    g, p0e, p0v, t, t0[i], S, T, norms, all_human)
+                        continue
                     for p in range(3):  # explicit Euler over one period (FtppcDesign.advance)
                         vz = vv[p] * zv[p]
                         for q in range(3):
@@ -507,6 +579,9 @@ def _run_block(n0, n1, n_steps, dt, ce, h, settle_after, mode, restart, printed,
                             e = _wrap(e)
                         err = max(err, abs(e))
                     max_err[i] = _fmax(max_err[i], err)
+                if rec and n % rec_every == 0:
+                    _record(Rf, Rs, Rb, n // rec_every, i, True, eng, eta[i], V[i], ed, tau, uh, u, k, ev, ze, zv,
+                            g, p0e, p0v, t, t0[i], S, T, norms, all_human)
             if n == n_steps:
                 break
             # one RK4 step of eq. 2 with u_s held (simulator.rk4_step)
@@ -532,7 +607,10 @@ def _run_block(n0, n1, n_steps, dt, ce, h, settle_after, mode, restart, printed,
                 status[i] = PLANT_DIVERGED
                 t_stop[i] = t + dt
                 alive[i] = False
-                break
+                n_last[i] = n + 1
+                if not rec:
+                    break
+                continue
             for p in range(3):
                 eta[i, p] = se[p]
                 V[i, p] = sv[p]
@@ -592,13 +670,13 @@ def _exogenous(problem, n0: int, n1: int, dt: float):
 
 
 def run_summaries(problem, modes, options, row_clocks, row_blends):
-    """The compiled counterpart of :func:`usv_verify.simulator.simulate` (summaries only).
+    """The compiled counterpart of :func:`usv_verify.simulator.simulate`.
 
-    Arguments as there, already one per row; returns the same :class:`SimResult` with
-    ``series=None`` and ``engine="compiled"``.
+    Arguments as there, already one per row; returns the same :class:`SimResult`, with
+    ``engine="compiled"``.
     """
     from .constraints import constraint_groups
-    from .simulator import ClockMode, Mode, SimResult, Status, Summary, _failure_reason
+    from .simulator import ClockMode, Mode, Series, SimResult, Status, Summary, _failure_reason
     from .shared import BlendLaw
 
     ctrl: FtppcDesign = problem.controller
@@ -648,10 +726,18 @@ def run_summaries(problem, modes, options, row_clocks, row_blends):
     rows = np.ascontiguousarray(groups.rows, dtype=np.int64)
     printed_band = problem.switch.dangerous_reading is DangerousReading.PRINTED
     per_ref, per_joy = problem.reference.batch > 1, problem.joystick.batch > 1
+    rec = bool(options.keep_series)
+    rec_every = every * options.record_every
+    n_rec = n_steps // rec_every + 1 if rec else 0
+    Rf = np.zeros((n_rec, B, N_REC3, 3))
+    Rs = np.zeros((n_rec, B, 2))
+    Rb = np.zeros((n_rec, B), dtype=np.bool_)
+    n_last = np.full(B, n_steps, dtype=np.int64)
+    all_human = bool(np.all(mode == HUMAN))
     nb = _block_length(problem)
     with np.errstate(all="ignore"):
         for n0 in range(0, n_steps + 1, nb):
-            if not alive.any():
+            if not alive.any() and (not rec or n_last.max() < n0):
                 break
             n1 = min(n0 + nb, n_steps + 1)
             ed, edd, uh, d = _exogenous(problem, n0, n1, dt)
@@ -662,7 +748,8 @@ def run_summaries(problem, modes, options, row_clocks, row_blends):
                        eta, V, alpha_c, kappa, Mhat, t0, psi0e, psi0v, alive, status, t_stop,
                        engaged, kg, kagg, u_s,
                        min_margin, t_min, first_exit, max_err, funnel_viol, handovers, peak_tau, peak_u,
-                       autonomy_time, max_ze, max_zv, last_switch, max_speed, min_dwell)
+                       autonomy_time, max_ze, max_zv, last_switch, max_speed, min_dwell,
+                       rec, rec_every, all_human, Rf, Rs, Rb, n_last)
 
     statuses, messages = [], []
     names = {OK: Status.OK, DIVERGED: Status.DIVERGED, BREACHED: Status.BARRIER_BREACHED,
@@ -686,10 +773,19 @@ def run_summaries(problem, modes, options, row_clocks, row_blends):
         autonomy_time=autonomy_time, first_exit_time=first_exit, max_abs_z_eta=max_ze, max_abs_z_V=max_zv,
         min_dwell=min_dwell, last_switch_time=last_switch, max_speed=max_speed, final_eta=eta, final_V=V,
     )
+    series = None
+    if rec:  # the numpy loop stops recording once every row has stopped
+        n = int(n_last.max()) // rec_every + 1
+        series = Series(
+            t=np.arange(n) * rec_every * dt, eta=Rf[:n, :, R_ETA], V=Rf[:n, :, R_V], eta_d=Rf[:n, :, R_ED],
+            tau=Rf[:n, :, R_TAU], u_h=Rf[:n, :, R_UH], u_s=Rf[:n, :, R_US], k=Rs[:n, :, 0],
+            psi_eta=Rf[:n, :, R_PE], psi_V=Rf[:n, :, R_PV], e_eta=Rf[:n, :, R_EE], e_V=Rf[:n, :, R_EV],
+            z_eta=Rf[:n, :, R_ZE], z_V=Rf[:n, :, R_ZV], margin=Rs[:n, :, 1], engaged=Rb[:n],
+        )
     return SimResult(
         names=problem.names, modes=tuple(modes), clocks=tuple(row_clocks), blends=tuple(row_blends),
         options=options, status=tuple(statuses), t_stop=t_stop, messages=tuple(messages),
-        settling_time=float(settle_after), summary=summary, series=None, engine="compiled",
+        settling_time=float(settle_after), summary=summary, series=series, engine="compiled",
     )
 
 
