@@ -30,6 +30,13 @@ from usv_verify.simulator import SimOptions, Status, simulate
 pytestmark = pytest.mark.skipif(not compiled.available(), reason="numba is not installed")
 
 INT_FIELDS = {"funnel_violations", "handovers"}
+
+
+@pytest.fixture(autouse=True)
+def _engines_as_asked(monkeypatch):
+    """These tests pick each engine themselves: a global ``USV_VERIFY_ENGINE`` (a mutation run sets
+    ``numpy``) must not turn the comparison into numpy against numpy."""
+    monkeypatch.delenv("USV_VERIFY_ENGINE", raising=False)
 RTOL, ATOL = 1e-9, 1e-9
 
 
