@@ -445,7 +445,11 @@ def _hypothesis_search(sc, domain, variant, rep, batch, n_batches, seed, stop_at
     @hseed(seed)
     @given(rows)
     def search(x):
-        cand = decode(sc, domain, np.asarray(x))
+        x = np.asarray(x)
+        # Hypothesis starts from its minimal example (every row zero) and repeats rows while it
+        # shrinks: simulate each distinct row once
+        _, first = np.unique(x, axis=0, return_index=True)
+        cand = decode(sc, domain, x[np.sort(first)])
         ok = in_safe_set(sc, cand.eta0, cand.V0)
         if not ok.any():
             return
