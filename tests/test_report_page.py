@@ -103,3 +103,59 @@ def test_two_runs_with_the_same_seed_give_the_same_verdicts_and_figures(report, 
         return re.findall(r"<svg.*?</svg>", path.read_text(), flags=re.S)
 
     assert svgs(report.html_path) == svgs(again.html_path)
+
+
+# -- figures stay truthful when decimated -------------------------------------------------------
+
+
+def test_decimation_keeps_every_extremum_and_nan_gap():
+    import numpy as np
+
+    from usv_verify.figures import BUCKETS, decimate
+
+    rng = np.random.default_rng(5)
+    n = 6001  # 15 s of 2.5 ms samples: not a multiple of the bucket width
+    y = np.cumsum(rng.standard_normal(n))
+    y[1234] += 500.0  # one-sample spike
+    y[4321] -= 500.0  # one-sample dip
+    y[5000:5100] = np.nan  # a gap
+    z = np.sin(np.arange(n) / 7.0)
+    idx = decimate(y, z)
+    assert idx[0] == 0 and idx[-1] == n - 1 and np.all(np.diff(idx) > 0)
+    assert len(idx) <= 2 + BUCKETS * 6 and len(idx) < n / 2
+    assert {1234, 4321, 4999, 5000, 5099, 5100} <= set(idx.tolist())
+    w = -(-n // BUCKETS)
+    for lo in range(0, n, w):  # every bucket: the kept samples span the same range as all of them
+        for v in (y, z):
+            full, kept = v[lo:lo + w], v[idx[(idx >= lo) & (idx < lo + w)]]
+            if np.any(np.isfinite(full)):
+                assert np.nanmax(kept) == np.nanmax(full) and np.nanmin(kept) == np.nanmin(full)
+    short = np.arange(100.0)
+    assert np.array_equal(decimate(short), np.arange(100))
+
+
+def test_switch_signal_keeps_every_switch():
+    import numpy as np
+
+    from usv_verify.figures import step_points
+
+    k = np.ones(6001)
+    for a, b in ((100, 101), (2000, 2050), (5999, 6001)):  # a one-sample pulse, a longer one, one at the end
+        k[a:b] = 0.0
+    k[3000:3010] = np.nan
+    i = step_points(k)
+    rebuilt = k[i][np.searchsorted(i, np.arange(k.size), side="right") - 1]  # step(where="post") of the kept points
+    assert np.array_equal(rebuilt, k, equal_nan=True) and len(i) < 20
+
+
+def test_margin_figure_marks_the_closest_approach():
+    import numpy as np
+
+    from usv_verify import figures
+
+    t = np.linspace(0.0, 15.0, 6001)
+    m = 0.1 - 0.1 * np.exp(-((t - 4.2) / 0.3) ** 2)
+    m[1680] = -4.1e-5  # a dip of one sample (t = 4.2 s)
+    svg = figures.margin_over_time({"shared": (t, m, figures.SHARED)}, "margin")
+    assert svg.startswith("<svg") and "closest -4.1e-05 at t = 4.2 s" in svg
+    assert "<image" not in svg  # vector only, no raster

@@ -66,6 +66,7 @@ and Gahinet, "An introduction to disk margins", IEEE Control Systems 40(5),
 from __future__ import annotations
 
 import enum
+import functools
 import math
 import warnings
 from dataclasses import dataclass, field, replace
@@ -338,7 +339,10 @@ def trajectory_points(scenario: Scenario, times, *, options: SimOptions | None =
         raise InvalidParameter("times", times.tolist(), "must be >= 0")
     if options is None:
         options = SimOptions(t_final=max(float(times.max()), 0.01))
-    options = replace(options, keep_series=True, record_every=1, t_final=max(options.t_final, float(times.max())))
+    # engine="numpy": the replay below re-runs FtppcDesign sample by sample and checks it reproduces
+    # the simulator's tau bit for bit, which only the numpy engine (the same functions) guarantees
+    options = replace(options, keep_series=True, record_every=1, t_final=max(options.t_final, float(times.max())),
+                      engine="numpy")
     problem = scenario.problem(controller=design, plant=plant)
     sim = simulate(problem, Mode.AUTO, options)
     s = sim.series
@@ -348,6 +352,7 @@ def trajectory_points(scenario: Scenario, times, *, options: SimOptions | None =
         raise InvalidParameter("times", times.tolist(), f"the simulation stopped early: {sim.messages[0]}")
     cstate = design.initial_state(1)
     points = []
+    wanted_set = set(wanted.tolist())
     for n in range(int(wanted.max()) + 1):
         t = s.t[n]
         eta, V = s.eta[n], s.V[n]
@@ -355,15 +360,15 @@ def trajectory_points(scenario: Scenario, times, *, options: SimOptions | None =
         if n == 0:
             cstate = design.engage(cstate, np.array([True]), t, eta, V, eta_d, eta_d_dot,
                                    restart_clock=False, init=FilterInit.ALPHA)
-        if n in wanted:
-            if not np.array_equal(design.output(t, eta, V, eta_d, eta_d_dot, cstate).tau, s.tau[n]):
+        out = design.output(t, eta, V, eta_d, eta_d_dot, cstate)
+        if n in wanted_set:
+            if not np.array_equal(out.tau, s.tau[n]):
                 raise RuntimeError(f"the rebuilt controller state does not reproduce the simulator's tau at "
                                    f"t = {t:g} s: the replay is out of step with simulate()")
             points.append(_point_from(
                 f"trajectory at t = {t:g} s (h = {h * 1e3:g} ms)", PointKind.TRAJECTORY, t, eta[0], V[0],
                 eta_d[0], eta_d_dot[0], cstate, design, plant, h=h,
                 notes=("psi and psi_dot frozen at their values at t",)))
-        out = design.output(t, eta, V, eta_d, eta_d_dot, cstate)
         cstate = design.advance(cstate, out, h, np.array([True]))
     order = {int(n): p for n, p in zip(sorted(set(wanted.tolist())), points)}
     return tuple(order[int(n)] for n in wanted)
@@ -1053,12 +1058,22 @@ def pade_delay(tau: float, order: int = PADE_ORDER) -> tuple[np.ndarray, np.ndar
     """
     if not tau > 0:
         raise InvalidParameter("tau", tau, "must be > 0 (s)")
+    A, B, C, D = _unit_pade(int(order))
+    return A / tau, B / tau, C.copy(), D.copy()
+
+
+@functools.lru_cache(maxsize=None)
+def _unit_pade(order: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The balanced realization of the unit-delay Pade approximation (read-only; computed once per order:
+    the eigenvalue cross-checks ask for thousands of delays)."""
     num, den = ct.pade(1.0, order)
     A, B, C, D = (np.asarray(m, dtype=float) for m in ct.ssdata(ct.tf2ss(num, den)))
     # diagonal similarity that balances the companion form (its entries span 1 .. 5e8 for order 8)
     _, (scale, perm) = sla.matrix_balance(A, permute=False, separate=True)
     A, B, C = A * (1.0 / scale)[:, None] * scale[None, :], B / scale[:, None], C * scale[None, :]
-    return A / tau, B / tau, C, D
+    for m in (A, B, C, D):
+        m.setflags(write=False)
+    return A, B, C, D
 
 
 def _with_delay_continuous(ch: ChannelLoop, tau: float, order: int = PADE_ORDER) -> np.ndarray:

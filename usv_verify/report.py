@@ -128,26 +128,36 @@ def user_claims(configs) -> list[Claim]:
 # -- figures -------------------------------------------------------------------------------
 
 def _scenario_figures(sc: Scenario, horizon: float) -> list[dict]:
-    """Human-only, shared and autonomy runs of one scenario in one batched simulation."""
+    """Human-only, shared and autonomy runs of one scenario in one batched simulation, drawn into its figures.
+
+    Every control sample is recorded (``record_every=1``), so no switch, dip or spike falls between two
+    recorded samples; the figures decimate what they draw without losing extrema
+    (:func:`usv_verify.figures.decimate`), and the margin figure marks each run's closest approach as the
+    simulator's summary found it over every plant step.
+    """
     B = 3
     prob = sc.problem(eta0=np.tile(sc.eta0, (B, 1)), V0=np.tile(sc.V0, (B, 1)),
                       names=(f"{sc.name} human", f"{sc.name} shared", f"{sc.name} auto"))
-    res = simulate(prob, [Mode.HUMAN, Mode.SHARED, Mode.AUTO], SimOptions(t_final=horizon, record_every=8))
+    res = simulate(prob, [Mode.HUMAN, Mode.SHARED, Mode.AUTO], SimOptions(t_final=horizon, record_every=1))
     se = res.series
     t = se.t
     name = sc.name
+    sm = res.summary
+    minima = {label: (float(sm.t_min_margin[i]), float(sm.min_margin[i]))
+              for i, label in ((0, "human only"), (1, "shared"))}
     out = [
         {"id": f"{_anchor(name)}-xy", "caption": f"{name}: x-y paths over the section of "
                                                  f"{sc.polytope.name or 'P_a'} (shaded), human only vs shared control.",
          "svg": figures.trajectory_xy(sc.polytope, f"{name}: trajectories",
                                       {"human only": (se.eta[:, 0], figures.HUMAN),
                                        "shared": (se.eta[:, 1], figures.SHARED)}, reference=se.eta_d[:, 0])},
-        {"id": f"{_anchor(name)}-margin", "caption": f"{name}: signed margin to P_a over time (negative: outside).",
+        {"id": f"{_anchor(name)}-margin", "caption": f"{name}: signed margin to P_a over time (negative: outside); "
+                                                     f"triangles: each run's closest approach.",
          "svg": figures.margin_over_time({"human only": (t, se.margin[:, 0], figures.HUMAN),
                                           "shared": (t, se.margin[:, 1], figures.SHARED)},
-                                         f"{name}: signed margin to P_a")},
+                                         f"{name}: signed margin to P_a", minima=minima)},
         {"id": f"{_anchor(name)}-k", "caption": f"{name}: the switch k_sf in shared mode "
-                                                f"({int(res.summary.handovers[1])} switches).",
+                                                f"({int(sm.handovers[1])} switches).",
          "svg": figures.switch_signal(t, se.k[:, 1], f"{name}: k_sf (shared)")},
     ]
     k = getattr(getattr(sc.controller, "gains", None), "k_eta", None)
@@ -256,6 +266,20 @@ def _evidence_rows(evidence: dict) -> list[tuple[str, str]]:
 
 def results_document(runs, gate, *, budget: Budget, configs, scenarios, wall_time: float,
                      figure_ids: list[str]) -> dict:
+    """The ``results.json`` document (schema ``docs/results.schema.json``).
+
+    Deterministic apart from timestamps and timings: two runs with the same profile (hence the same
+    seed) on the same inputs, code and environment give byte-identical files once exactly these
+    fields are removed (``tests/test_determinism.py``, ``TIMING_FIELDS``):
+
+    * ``generated_at`` -- the UTC time the document was made;
+    * ``wall_time_s`` -- the report's wall time;
+    * ``claims[*].seconds`` -- each check's wall time;
+    * ``claims[*].evidence`` ... ``seconds`` at any depth -- a campaign's wall time (the
+      ``thm3.invariance*`` evidence).
+
+    ``environment`` (versions, platform, git commit) describes the installation and changes only with it.
+    """
     counts: dict[str, int] = {}
     for r in runs:
         counts[r.result.verdict.value] = counts.get(r.result.verdict.value, 0) + 1
@@ -337,6 +361,64 @@ def _render(doc: dict, runs, figs: list[dict], scenarios) -> str:
                         "description": s.description} for s in scenarios])
 
 
+#: registered claims that share per-process caches (:mod:`usv_verify.claims.margin_claims`: the settled and
+#: frozen-time studies) and so run as one task of the report's pool instead of recomputing them per process
+SHARED_CACHE_GROUPS = ("margins.",)
+
+
+def _run_claim_group(ids: list[str], budget: Budget) -> list[tuple[str, Any, float]]:
+    """Run registered claims in order in this (worker) process: ``(id, result, seconds)`` each."""
+    from .claims.registry import run_claim
+
+    out = []
+    for cid in ids:
+        r = run_claim(cid, budget)
+        out.append((cid, r.result, r.seconds))
+    return out
+
+
+def _run_parallel(claims: list[str], budget: Budget, workers: int | None, progress, fig_tasks: list):
+    """The registered claims and the scenario figures on a process pool (serially for one worker).
+
+    Queued first: the claims of each :data:`SHARED_CACHE_GROUPS` prefix as one task (one process computes
+    their shared studies once; separately, ``margins.frozen-time`` and ``margins.crosscheck`` each built
+    the frozen-time study), then the figure tasks; the executor then deals out the other claims, largest
+    first, so the queue ends with the many short ones. Results do not depend on the order or the
+    grouping (every check is deterministic and the caches are keyed by what they compute).
+    """
+    from .claims.registry import ClaimRun, get_claim
+    from .executor import default_workers, make_pool, run_claims_parallel
+
+    n = default_workers() if workers is None else workers
+    if n <= 1 or len(claims) < 2:
+        return run_claims_parallel(claims, budget, workers=n, progress=progress, extra=fig_tasks)
+    groups = [[c for c in claims if c.startswith(prefix)] for prefix in SHARED_CACHE_GROUPS]
+    groups = [g for g in groups if g]
+    grouped = {c for g in groups for c in g}
+    rest = [c for c in claims if c not in grouped]
+    pool = make_pool(n)
+    try:
+        group_futures = [pool.submit(_run_claim_group, g, budget) for g in groups]
+        fig_futures = [pool.submit(fn, *args) for fn, *args in fig_tasks]
+
+        reported = [0]
+
+        def bar(k: int, total: int, cid: str) -> None:  # the grouped claims count once they are done
+            reported[0] = k + sum(len(g) for g, f in zip(groups, group_futures) if f.done())
+            progress(reported[0], len(claims), cid)
+
+        runs, _ = run_claims_parallel(rest, budget, workers=n, progress=bar if progress else None, pool=pool)
+        done = {r.claim.id: r for r in runs}
+        for f in group_futures:
+            for cid, result, seconds in f.result():
+                done[cid] = ClaimRun(get_claim(cid), result, seconds)
+        if progress is not None and reported[0] < len(claims):
+            progress(len(claims), len(claims), "")
+        return [done[c] for c in claims], [f.result() for f in fig_futures]
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
 def build_report(configs=None, profile: str | None = None, out_dir: Path | str = "reports",
                  progress: Callable[[int, int, str], None] | None = None,
                  workers: int | None = None) -> ReportOutcome:
@@ -363,9 +445,7 @@ def build_report(configs=None, profile: str | None = None, out_dir: Path | str =
         runs = run_claims(claims, budget, progress=progress)
         scenario_figs = [fn(*args) for fn, *args in fig_tasks]
     else:
-        from .executor import run_claims_parallel
-        runs, scenario_figs = run_claims_parallel(claims, budget, workers=workers, progress=progress,
-                                                  extra=fig_tasks)
+        runs, scenario_figs = _run_parallel(claims, budget, workers, progress, fig_tasks)
     gate = gate_outcome(runs)
     figs = [f for group in scenario_figs for f in group]
     figs.extend(_claim_figures(runs))

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -65,20 +66,49 @@ READING = ("I-08", "I-11", "I-14", "I-15", "I-19", "I-32")
 # -- the studies, computed once per design ---------------------------------------------------
 
 
-@dataclass(frozen=True, kw_only=True)
+@dataclass(frozen=True, kw_only=True, eq=False)
 class SettledStudy:
-    """Everything about the settled operating point: continuous and sampled loops."""
+    """Everything about the settled operating point: continuous and sampled loops.
+
+    Only the linearization is computed up front; each loop, margin, check and
+    certificate is computed the first time it is read and then kept (the
+    claims need different parts: ``margins.settled`` only the continuous
+    margins, ``margins.sampled`` the sampled loops, ``margins.crosscheck`` the
+    eigenvalue checks), so a process that runs one claim pays for its part only.
+    """
 
     point: mg.OperatingPoint
     linearization: mg.Linearization
     continuous: mg.LoopModel
-    continuous_margins: mg.LoopMargins
-    continuous_check: mg.CrossCheck | None
-    certificate: mg.LyapunovCertificate
-    sampled: tuple[mg.LoopModel, ...]
-    sampled_margins: tuple[mg.LoopMargins, ...]
-    sampled_checks: tuple[mg.CrossCheck | None, ...]
-    sampled_certificates: tuple[mg.LyapunovCertificate, ...]
+
+    @cached_property
+    def continuous_margins(self) -> mg.LoopMargins:
+        return mg.loop_margins(self.continuous)
+
+    @cached_property
+    def continuous_check(self) -> mg.CrossCheck | None:
+        cm = self.continuous_margins
+        return mg.crosscheck(self.continuous, cm) if cm.stable else None
+
+    @cached_property
+    def certificate(self) -> mg.LyapunovCertificate:
+        return mg.lyapunov_certificate(self.continuous)
+
+    @cached_property
+    def sampled(self) -> tuple[mg.LoopModel, ...]:
+        return tuple(mg.sampled_loop(self.linearization, h) for h in PERIODS)
+
+    @cached_property
+    def sampled_margins(self) -> tuple[mg.LoopMargins, ...]:
+        return tuple(mg.loop_margins(s) for s in self.sampled)
+
+    @cached_property
+    def sampled_checks(self) -> tuple[mg.CrossCheck | None, ...]:
+        return tuple(mg.crosscheck(s, m) if m.stable else None for s, m in zip(self.sampled, self.sampled_margins))
+
+    @cached_property
+    def sampled_certificates(self) -> tuple[mg.LyapunovCertificate, ...]:
+        return tuple(mg.lyapunov_certificate(s) for s in self.sampled)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -135,23 +165,12 @@ def _scenario():
 
 
 def settled_study(design: FtppcDesign = PAPER_DESIGN) -> SettledStudy:
-    """Linearize paper-fig3-pa1 at its settled motion and compute every margin (cached per design)."""
+    """Linearize paper-fig3-pa1 at its settled motion; margins follow on demand (cached per design)."""
 
     def build():
-        sc = _scenario()
-        point = mg.equilibrium_point(sc, SETTLED_T, design=design)
+        point = mg.equilibrium_point(_scenario(), SETTLED_T, design=design)
         lin = mg.linearize(point)
-        cont = mg.continuous_loop(lin)
-        cm = mg.loop_margins(cont)
-        samp = tuple(mg.sampled_loop(lin, h) for h in PERIODS)
-        sm = tuple(mg.loop_margins(s) for s in samp)
-        return SettledStudy(
-            point=point, linearization=lin, continuous=cont, continuous_margins=cm,
-            continuous_check=mg.crosscheck(cont, cm) if cm.stable else None,
-            certificate=mg.lyapunov_certificate(cont), sampled=samp, sampled_margins=sm,
-            sampled_checks=tuple(mg.crosscheck(s, m) if m.stable else None for s, m in zip(samp, sm)),
-            sampled_certificates=tuple(mg.lyapunov_certificate(s) for s in samp),
-        )
+        return SettledStudy(point=point, linearization=lin, continuous=mg.continuous_loop(lin))
 
     return _cached("settled", design, build)
 
