@@ -13,10 +13,12 @@ import pytest
 def test_sigint_during_claims_exits_cleanly(tmp_path):
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     proc = subprocess.Popen(
-        [sys.executable, "-m", "usv_verify.cli", "claims", "--only", "thm3.invariance/P_a1", "--profile", "ci",
+        # the continuous-time Theorem 1 check: tens of seconds of solve_ivp, so 6 s is well inside it
+        [sys.executable, "-m", "usv_verify.cli", "claims", "--only", "thm1.autonomy.continuous", "--profile", "ci",
          "--witness-dir", str(tmp_path / "w")],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
-    time.sleep(6.0)  # well inside the campaign
+    time.sleep(6.0)
+    assert proc.poll() is None, "the command finished before the interrupt: this test would test nothing"
     proc.send_signal(signal.SIGINT)
     out, err = proc.communicate(timeout=60)
     assert proc.returncode == 130, (out, err)
@@ -29,9 +31,11 @@ def test_sigint_during_report_keeps_the_previous_report(tmp_path):
     out_dir = tmp_path / "reports"
     out_dir.mkdir()
     (out_dir / "safety-report.html").write_text("previous report")
-    proc = subprocess.Popen([sys.executable, "-m", "usv_verify.cli", "report", "--out", str(out_dir)],
+    proc = subprocess.Popen([sys.executable, "-m", "usv_verify.cli", "report", "--profile", "standard",
+                             "--out", str(out_dir)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(6.0)
+    time.sleep(6.0)  # the standard profile takes about a minute
+    assert proc.poll() is None, "the report finished before the interrupt: this test would test nothing"
     proc.send_signal(signal.SIGINT)
     out, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, (out, err)
