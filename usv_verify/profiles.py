@@ -64,10 +64,12 @@ class Budget:
         return settings(**base)
 
 
-#: the simulation sweeps the quick profile leaves out (reported inconclusive, "not run in this profile")
-QUICK_SKIPS = ("thm3.invariance.saturation", "thm3.invariance.disturbance", "thm3.invariance.mismatch",
-               "thm3.invariance.period", "thm3.switching", "thm3.transparency.closed-loop", "fig5.",
-               "rem7.guard-effect", "thm1.autonomy", "margins.frozen-time", "margins.crosscheck")
+#: the checks the quick profile leaves out (reported inconclusive, "not run in this profile"): the ones
+#: that cost seconds even with the compiled engine -- the continuous-time Theorem 1 check (solve_ivp),
+#: the no-PPC baseline (not FtppcDesign, so the numpy engine) and the ordering that needs it, Remark 7's
+#: guard study, and the frozen-time margins along a trajectory
+QUICK_SKIPS = ("fig5.no-ppc", "fig5.ordering", "rem7.guard-effect", "thm1.autonomy.continuous",
+               "margins.frozen-time", "margins.crosscheck")
 
 PROFILES: dict[str, Budget] = {
     "quick": Budget(name="quick", max_examples=20, sim_batch=8, sim_batches=1, deadline_ms=2000, derandomize=True,
