@@ -3,7 +3,8 @@
 Three profiles, registered once with Hypothesis and selected by the
 ``HYPOTHESIS_PROFILE`` environment variable (pytest) or ``--profile`` (CLI):
 
-* ``quick``    -- the report's fastest profile: tiny budgets, derandomized.
+* ``quick``    -- the report's default: the ``ci`` simulation budgets (cheap with the compiled
+                  engine), fewer Hypothesis examples, the few costly checks left out; derandomized.
 * ``ci``       -- (alias ``standard``) derandomized (a fixed seed per test), small budgets, no example
                   database: the same verdicts on every run; minutes for the suite.
 * ``dev``      -- random seeds, moderate budgets, the local example database.
@@ -72,7 +73,7 @@ QUICK_SKIPS = ("fig5.no-ppc", "fig5.ordering", "rem7.guard-effect", "thm1.autono
                "margins.frozen-time", "margins.crosscheck")
 
 PROFILES: dict[str, Budget] = {
-    "quick": Budget(name="quick", max_examples=20, sim_batch=8, sim_batches=1, deadline_ms=2000, derandomize=True,
+    "quick": Budget(name="quick", max_examples=20, sim_batch=32, sim_batches=2, deadline_ms=2000, derandomize=True,
                     skip=QUICK_SKIPS),
     "ci": Budget(name="ci", max_examples=60, sim_batch=32, sim_batches=2, deadline_ms=2000, derandomize=True),
     "dev": Budget(name="dev", max_examples=300, sim_batch=64, sim_batches=4, deadline_ms=5000, derandomize=False),
