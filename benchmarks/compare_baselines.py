@@ -240,9 +240,14 @@ def accuracy(problem, acc_rows, loop_rows, t_final, quick, log):
     return out, chosen["rtol"], chosen["atol"]
 
 
-def time_batched(problem, t_final, engine="compiled"):
+def time_batched(problem, t_final, engine="compiled", workers=1):
+    opts = SimOptions(t_final=t_final, keep_series=False, engine=engine)
     t0 = time.perf_counter()
-    r = simulate(problem, "auto", SimOptions(t_final=t_final, keep_series=False, engine=engine))
+    if workers > 1:  # the batch split over a process pool (pool start-up included)
+        from usv_verify.executor import simulate_split
+        r = simulate_split(problem, "auto", opts, workers=workers)
+    else:
+        r = simulate(problem, "auto", opts)
     return time.perf_counter() - t0, r
 
 
@@ -324,6 +329,7 @@ def main(argv=None) -> int:
     tg = grid(T)
     batched_walls = [wall0]
     numpy_walls = [numpy_wall0]
+    two_walls = [time_batched(problem, T, workers=2)[0]]
     ivp, ctl, ivp_default, ctl_default = [], [], [], []
     chunks = [c.tolist() for c in np.array_split(np.array(loop_rows), reps) if len(c)]
     default_tol = (rtol, atol) == (1e-3, 1e-6)
@@ -339,10 +345,13 @@ def main(argv=None) -> int:
         if k + 1 < reps:
             batched_walls.append(time_batched(problem, T)[0])
             numpy_walls.append(time_batched(problem, T, "numpy")[0])
-            log(f"batched run {len(batched_walls)}: compiled {batched_walls[-1]:.2f} s, numpy {numpy_walls[-1]:.2f} s")
+            two_walls.append(time_batched(problem, T, workers=2)[0])
+            log(f"batched run {len(batched_walls)}: compiled {batched_walls[-1]:.2f} s, numpy {numpy_walls[-1]:.2f} s, "
+                f"compiled on 2 processes {two_walls[-1]:.2f} s")
     while len(batched_walls) < reps:
         batched_walls.append(time_batched(problem, T)[0])
         numpy_walls.append(time_batched(problem, T, "numpy")[0])
+        two_walls.append(time_batched(problem, T, workers=2)[0])
 
     def loop_summary(runs, label, tol):
         walls = [w for _, w, _ in runs]
@@ -367,6 +376,10 @@ def main(argv=None) -> int:
                      "walls_s": numpy_walls, "wall_s_median": nw, "us_per_scenario_second": 1e6 * nw / (B * T),
                      "s_for_1000x30s": nw / (B * T) * TARGET_BATCH * TARGET_T,
                      "speedup_compiled": nw / bw}
+    tw = statistics.median(two_walls)
+    batched_two = {"label": "batched simulate, compiled, 2 processes (both cores)", "batch": B, "t_final_s": T,
+                   "walls_s": two_walls, "wall_s_median": tw, "us_per_scenario_second": 1e6 * tw / (B * T),
+                   "s_for_1000x30s": tw / (B * T) * TARGET_BATCH * TARGET_T}
     loops = [loop_summary(ivp, "solve_ivp RK45 loop", (rtol, atol)),
              loop_summary(ctl, "python-control input_output_response RK45 loop", (rtol, atol))]
     if ivp_default:
@@ -375,10 +388,13 @@ def main(argv=None) -> int:
     for L in loops:
         L["speedup_batched"] = L["extrapolated_s_for_1000x30s"] / batched["s_for_1000x30s"]
         L["speedup_batched_numpy_engine"] = L["extrapolated_s_for_1000x30s"] / batched_numpy["s_for_1000x30s"]
+        L["speedup_batched_two_processes"] = L["extrapolated_s_for_1000x30s"] / batched_two["s_for_1000x30s"]
     targets = {
         "batched_vs_solve_ivp": {"required": TARGET_VS_IVP, "measured": loops[0]["speedup_batched"],
+                                 "measured_two_processes": loops[0]["speedup_batched_two_processes"],
                                  "met": loops[0]["speedup_batched"] >= TARGET_VS_IVP},
         "batched_vs_python_control": {"required": TARGET_VS_CONTROL, "measured": loops[1]["speedup_batched"],
+                                      "measured_two_processes": loops[1]["speedup_batched_two_processes"],
                                       "met": loops[1]["speedup_batched"] >= TARGET_VS_CONTROL},
     }
 
@@ -405,6 +421,9 @@ def main(argv=None) -> int:
     print(f"{batched_numpy['label']:52s} {'fixed step':>16s} {'':>9s} {nw / B:11.4f} "
           f"{batched_numpy['us_per_scenario_second']:9.1f} {batched_numpy['s_for_1000x30s']:15.1f} "
           f"{bw / nw:9.2f}")
+    print(f"{batched_two['label']:52s} {'fixed step':>16s} {'':>9s} {tw / B:11.4f} "
+          f"{batched_two['us_per_scenario_second']:9.1f} {batched_two['s_for_1000x30s']:15.1f} "
+          f"{bw / tw:9.2f}")
     for L in loops:
         print(f"{L['label']:52s} {L['rtol']:>7g}/{L['atol']:<8g} {L['nfev_median']:9d} "
               f"{L['wall_s_per_scenario_mean']:11.3f} {L['us_per_scenario_second']:9.1f} "
@@ -412,8 +431,9 @@ def main(argv=None) -> int:
               + (f"  [{L['failed_runs']} failed]" if L["failed_runs"] else ""))
     print()
     for name, t in targets.items():
-        print(f"target {name}: >= {t['required']:g}x, measured {t['measured']:.1f}x -> "
-              f"{'MET' if t['met'] else 'NOT MET'}" + ("" if not q else " (quick run: not the target workload)"))
+        print(f"target {name}: >= {t['required']:g}x, measured {t['measured']:.1f}x on one process -> "
+              f"{'MET' if t['met'] else 'NOT MET'}; {t['measured_two_processes']:.1f}x on both cores"
+              + ("" if not q else " (quick run: not the target workload)"))
     print()
     print(f"Accuracy against DOP853 (rtol 1e-10, atol 1e-12) of the continuous closed loop, "
           f"{len(acc_rows)} scenarios x {T:g} s; position error ||(x, y) - ref|| (m):")
@@ -457,6 +477,7 @@ def main(argv=None) -> int:
                      "accuracy_scenarios": acc["scenarios"]},
         "batched": batched,
         "batched_numpy": batched_numpy,
+        "batched_two_processes": batched_two,
         "loops": loops,
         "targets": targets,
         "accuracy": acc,

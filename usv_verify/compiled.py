@@ -384,6 +384,8 @@ def _run_block(n0, n1, n_steps, dt, ce, h, settle_after, mode, restart, printed,
     nan3 = np.full(3, np.nan)
     half = 0.5 * dt
     c6 = dt / 6.0
+    same_env = (g[EE_KIND] == g[EV_KIND] and g[EE_INF] == g[EV_INF] and g[EE_RATE] == g[EV_RATE]
+                and g[EE_A] == g[EV_A])
     for i in range(B):
         if not (alive[i] or rec):
             continue
@@ -478,8 +480,12 @@ def _run_block(n0, n1, n_steps, dt, ce, h, settle_after, mode, restart, printed,
                 if eng:  # the control law, eq. 31 and 36
                     tloc = max(t - t0[i], 0.0)
                     ok = True
+                    # the six envelopes share their power when their starts agree (the common case):
+                    # the same arguments give the same values, so it is taken once
+                    pe, pe_dot = _envelope(g[EE_KIND], p0e[0], g[EE_INF], g[EE_RATE], g[EE_A], tloc)
                     for p in range(3):
-                        pe, pe_dot = _envelope(g[EE_KIND], p0e[p], g[EE_INF], g[EE_RATE], g[EE_A], tloc)
+                        if p > 0 and p0e[p] != p0e[p - 1]:
+                            pe, pe_dot = _envelope(g[EE_KIND], p0e[p], g[EE_INF], g[EE_RATE], g[EE_A], tloc)
                         e = eta[i, p] - ed[p]
                         if p == 2:
                             e = _wrap(e)
@@ -488,8 +494,13 @@ def _run_block(n0, n1, n_steps, dt, ce, h, settle_after, mode, restart, printed,
                         z, inside, v, common = _level(e, pe, pe_dot, g[G_KETA], g[G_LETA], g[G_FORM], g[G_SIGMA])
                         ok = ok and inside and abs(z) < g[G_KETA]
                         ze[p], ve[p], ce_[p] = z, v, common
+                    if same_env and p0v[0] == p0e[2]:
+                        pv, pv_dot = pe, pe_dot
+                    else:
+                        pv, pv_dot = _envelope(g[EV_KIND], p0v[0], g[EV_INF], g[EV_RATE], g[EV_A], tloc)
                     for p in range(3):
-                        pv, pv_dot = _envelope(g[EV_KIND], p0v[p], g[EV_INF], g[EV_RATE], g[EV_A], tloc)
+                        if p > 0 and p0v[p] != p0v[p - 1]:
+                            pv, pv_dot = _envelope(g[EV_KIND], p0v[p], g[EV_INF], g[EV_RATE], g[EV_A], tloc)
                         psv[p] = pv
                         z, inside, v, common = _level(V[i, p] - alpha_c[i, p], pv, pv_dot, g[G_KV], g[G_LV],
                                                       g[G_FORM], g[G_SIGMA])
