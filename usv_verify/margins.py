@@ -339,10 +339,7 @@ def trajectory_points(scenario: Scenario, times, *, options: SimOptions | None =
         raise InvalidParameter("times", times.tolist(), "must be >= 0")
     if options is None:
         options = SimOptions(t_final=max(float(times.max()), 0.01))
-    # engine="numpy": the replay below re-runs FtppcDesign sample by sample and checks it reproduces
-    # the simulator's tau bit for bit, which only the numpy engine (the same functions) guarantees
-    options = replace(options, keep_series=True, record_every=1, t_final=max(options.t_final, float(times.max())),
-                      engine="numpy")
+    options = replace(options, keep_series=True, record_every=1, t_final=max(options.t_final, float(times.max())))
     problem = scenario.problem(controller=design, plant=plant)
     sim = simulate(problem, Mode.AUTO, options)
     s = sim.series
@@ -362,9 +359,11 @@ def trajectory_points(scenario: Scenario, times, *, options: SimOptions | None =
                                    restart_clock=False, init=FilterInit.ALPHA)
         out = design.output(t, eta, V, eta_d, eta_d_dot, cstate)
         if n in wanted_set:
-            if not np.array_equal(out.tau, s.tau[n]):
+            # the replay re-runs FtppcDesign (numpy) along the simulated states: it must give the
+            # simulator's tau to rounding (the compiled engine agrees with numpy to rounding, not bits)
+            if not np.allclose(out.tau, s.tau[n], rtol=1e-9, atol=1e-12):
                 raise RuntimeError(f"the rebuilt controller state does not reproduce the simulator's tau at "
-                                   f"t = {t:g} s: the replay is out of step with simulate()")
+                                   f"t = {t:g} s (to 1e-9): the replay is out of step with simulate()")
             points.append(_point_from(
                 f"trajectory at t = {t:g} s (h = {h * 1e3:g} ms)", PointKind.TRAJECTORY, t, eta[0], V[0],
                 eta_d[0], eta_d_dot[0], cstate, design, plant, h=h,
