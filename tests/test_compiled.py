@@ -236,10 +236,24 @@ def test_bad_engine_requests_are_clear_errors():
     ("sinusoid", dict(level=[[0.1, 0.0, 0.0], [0.0, 0.2, 0.0]], amplitude=[0.9, 0.9, 0.5], omega=2.0, phase=0.3)),
     ("piecewise", dict(times=[0.0, 0.7, 1.4], values=np.random.default_rng(0).uniform(-1, 1, (4, 3, 3)))),
 ])
-def test_joystick_evaluate_at_matches_evaluate(kind, kw):
+def test_joystick_evaluate_at_follows_the_signal_model(kind, kw):
+    """``evaluate_at`` (what both engines read) against the signal model written out per time."""
     joy = Joystick(kind=kind, **kw)
     ts = np.arange(0, 900) * 0.0025
     many = joy.evaluate_at(ts)
     assert many.shape == (ts.size, joy.batch, 3)
     for i in (0, 1, 279, 280, 281, 400, 560, 899):
-        np.testing.assert_allclose(many[i], joy.evaluate(ts[i]), rtol=0, atol=1e-15)
+        t = ts[i]
+        if kind == "constant":
+            want = joy.level
+        elif kind == "step":
+            want = joy.level if t < joy.t_switch else joy.level2
+        elif kind == "ramp":
+            s = min(max((t - joy.t_start) / (joy.t_switch - joy.t_start), 0.0), 1.0)
+            want = (1 - s) * joy.level + s * joy.level2
+        elif kind == "sinusoid":
+            want = joy.level + joy.amplitude * np.sin(joy.omega * t + joy.phase)
+        else:
+            want = joy.values[:, int(np.searchsorted(joy.times, t, side="right")) - 1]
+        np.testing.assert_allclose(many[i], np.clip(want, -1, 1), rtol=0, atol=1e-15)
+        np.testing.assert_array_equal(joy.evaluate(t), many[i])

@@ -90,6 +90,9 @@ INVARIANCE_SUBSET = tuple(
 
 #: target module (under usv_verify/) -> the killer selection, fastest first
 KILLERS: dict[str, tuple[str, ...]] = {
+    # the compiled kernel mirrors the numpy engine; the agreement tests hold it to it (they choose their
+    # engines themselves, whatever USV_VERIFY_ENGINE says)
+    "compiled.py": ("tests/test_compiled.py",),
     "plant.py": ("tests/test_plant.py", "tests/test_controller.py", "properties/test_prop_plant.py", *SIM_SUBSET),
     "performance.py": (
         "tests/test_performance.py", "tests/test_controller.py", "properties/test_prop_envelope.py", *SIM_SUBSET,
@@ -98,7 +101,10 @@ KILLERS: dict[str, tuple[str, ...]] = {
     "filter.py": ("tests/test_controller.py", "properties/test_prop_controller.py", *SIM_SUBSET),
     "shared.py": ("tests/test_shared.py", *INVARIANCE_SUBSET, *SIM_SUBSET),
 }
-TARGETS = tuple(KILLERS)
+#: every module that can be mutated (``--only``); the default run leaves out the compiled kernel, whose
+#: mutants each cost a numba compile plus the agreement tests (about 2 min)
+ALL_TARGETS = tuple(KILLERS)
+TARGETS = tuple(f for f in ALL_TARGETS if f != "compiled.py")
 
 #: functions whose whole body is input validation (a mutant changes which error is raised, not the model)
 VALIDATION_ONLY: dict[str, frozenset[str]] = {"shared.py": frozenset({"Classification.__post_init__"})}
@@ -370,7 +376,7 @@ def list_mutants(files: Sequence[str] = TARGETS, root: Path = REPO) -> list[Muta
     ids = [m.id for m in out]
     if len(set(ids)) != len(ids):
         raise RuntimeError("duplicate mutant ids")
-    return sorted(out, key=lambda m: (TARGETS.index(m.file), m.line, m.col, m.operator))
+    return sorted(out, key=lambda m: (ALL_TARGETS.index(m.file), m.line, m.col, m.operator))
 
 
 def sample_mutants(mutants: Sequence[Mutant], n: int, seed: int) -> list[Mutant]:
@@ -545,7 +551,7 @@ def run_mutants(
             if (spaces[0].root / PACKAGE / file).read_bytes() != source:
                 raise SystemExit(f"{PACKAGE}/{file} changed while the copy was made; run again")
         baselines: dict[str, dict[str, float]] = {}
-        for file in sorted(sources, key=TARGETS.index):
+        for file in sorted(sources, key=ALL_TARGETS.index):
             sel = spaces[0].selection(file, tests)
             base = spaces[0].pytest(sel, timeout=1800.0)
             if base.status != "passed":
@@ -607,7 +613,7 @@ def summarize(records: Sequence[dict], by: str = "file") -> dict[str, dict[str, 
     groups: dict[str, list[dict]] = {}
     for r in records:
         groups.setdefault(r["file"] if by == "file" else category(r["operator"]), []).append(r)
-    order = (lambda k: TARGETS.index(k)) if by == "file" else (lambda k: k)
+    order = (lambda k: ALL_TARGETS.index(k)) if by == "file" else (lambda k: k)
     groups = {k: groups[k] for k in sorted(groups, key=order)}
     groups["overall"] = list(records)
     out: dict[str, dict[str, float | int | None]] = {}
@@ -643,7 +649,7 @@ def _normalize_only(names: Sequence[str]) -> list[str]:
     for n in names:
         base = Path(n).name
         if base not in KILLERS:
-            raise SystemExit(f"--only {n}: not a target (one of {', '.join(TARGETS)})")
+            raise SystemExit(f"--only {n}: not a target (one of {', '.join(ALL_TARGETS)})")
         out.append(base)
     return out
 

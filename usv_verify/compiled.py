@@ -285,6 +285,16 @@ def _derivs(eta, V, u, d, Pm, PD, PMinv, ke, kv):
         kv[i] = f0 * PMinv[i, 0] + f1 * PMinv[i, 1] + f2 * PMinv[i, 2]
 
 
+@_njit
+def _signed_margin(eta_i, S, T, norms):
+    """:meth:`Polytope.signed_margin` of one point: ``min_j -(s_j . eta + t_j) / ||s_j||``."""
+    mg = _INF
+    for q in range(S.shape[0]):
+        x = eta_i[0] * S[q, 0] + eta_i[1] * S[q, 1] + eta_i[2] * S[q, 2] + T[q]
+        mg = min(mg, -x / norms[q])
+    return mg
+
+
 #: series recorded per row and sample (3-vectors), in the order of :class:`usv_verify.simulator.Series`
 (R_ETA, R_V, R_ED, R_TAU, R_UH, R_US, R_PE, R_PV, R_EE, R_EV, R_ZE, R_ZV, N_REC3) = range(13)
 
@@ -325,12 +335,8 @@ def _record(Rf, Rs, Rb, r, i, live, eng, eta_i, V_i, ed, tau, uh, us, k, ev, ze,
         Rf[r, i, R_ZE, p] = ze[p] if eng else nan
         Rf[r, i, R_ZV, p] = zv[p] if eng else nan
     if live:
-        mg = _INF
-        for q in range(S.shape[0]):
-            x = eta_i[0] * S[q, 0] + eta_i[1] * S[q, 1] + eta_i[2] * S[q, 2] + T[q]
-            mg = min(mg, -x / norms[q])
         Rs[r, i, 0] = k
-        Rs[r, i, 1] = mg
+        Rs[r, i, 1] = _signed_margin(eta_i, S, T, norms)
     else:
         Rs[r, i, 0] = nan
         Rs[r, i, 1] = nan
@@ -625,10 +631,7 @@ def _run_block(n0, n1, n_steps, dt, ce, h, settle_after, mode, restart, printed,
             for p in range(3):
                 eta[i, p] = se[p]
                 V[i, p] = sv[p]
-            mg = _INF
-            for r in range(m):
-                x = eta[i, 0] * S[r, 0] + eta[i, 1] * S[r, 1] + eta[i, 2] * S[r, 2] + T[r]
-                mg = min(mg, -x / norms[r])
+            mg = _signed_margin(eta[i], S, T, norms)
             max_speed[i] = _fmax(max_speed[i], math.sqrt(V[i, 0] * V[i, 0] + V[i, 1] * V[i, 1] + V[i, 2] * V[i, 2]))
             if mg < min_margin[i]:
                 min_margin[i] = mg

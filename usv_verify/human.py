@@ -119,25 +119,10 @@ class Joystick:
 
     def evaluate(self, t: float) -> np.ndarray:
         """Lever positions at time ``t`` (s), shape (B, 3), in [-1, 1]."""
-        k = self.kind
-        if k is JoystickKind.CONSTANT:
-            out = self.level
-        elif k is JoystickKind.STEP:
-            out = self.level if t < self.t_switch else self.level2
-        elif k is JoystickKind.RAMP:
-            s = np.clip((t - self.t_start) / (self.t_switch - self.t_start), 0.0, 1.0)
-            out = (1.0 - s) * self.level + s * self.level2
-        elif k is JoystickKind.SINUSOID:
-            out = self.level + self.amplitude * np.sin(self.omega * t + self.phase)
-        elif k is JoystickKind.PIECEWISE:
-            idx = int(np.searchsorted(self.times, t, side="right")) - 1
-            out = self.values[:, idx, :]
-        else:
-            raise InvalidParameter("kind", k, f"must be one of {[j.value for j in JoystickKind]}")
-        return np.clip(out, -1.0, 1.0)
+        return self.evaluate_at(np.array([t], dtype=float))[0]
 
     def evaluate_at(self, times) -> np.ndarray:
-        """:meth:`evaluate` at many times at once: ``times`` (N,) s, result (N, B, 3), in [-1, 1]."""
+        """Lever positions at many times at once: ``times`` (N,) s, result (N, B, 3), in [-1, 1]."""
         ts = np.asarray(times, dtype=float).reshape(-1)
         tt = ts[:, None, None]
         k = self.kind
