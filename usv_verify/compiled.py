@@ -35,7 +35,7 @@ from .errors import InvalidParameter
 from .performance import ExponentialEnvelope, FixedTimeEnvelope
 from .shared import DangerousReading
 
-__all__ = ["ENGINES", "available", "choose_engine", "unsupported_reason", "run_summaries"]
+__all__ = ["ENGINES", "available", "choose_engine", "unsupported_reason", "run_compiled"]
 
 ENGINES = ("auto", "numpy", "compiled")
 
@@ -683,7 +683,7 @@ def _exogenous(problem, n0: int, n1: int, dt: float):
             np.ascontiguousarray(uh), d)
 
 
-def run_summaries(problem, modes, options, row_clocks, row_blends):
+def run_compiled(problem, modes, options, row_clocks, row_blends):
     """The compiled counterpart of :func:`usv_verify.simulator.simulate`.
 
     Arguments as there, already one per row; returns the same :class:`SimResult`, with

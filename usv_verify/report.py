@@ -12,6 +12,7 @@ import datetime as _dt
 import hashlib
 import html
 import json
+import os
 import platform
 import re
 import subprocess
@@ -38,7 +39,7 @@ __all__ = ["SCHEMA", "GateOutcome", "ReportOutcome", "gate_outcome", "build_repo
 
 SCHEMA = "usv-verify.results/1"
 VERDICT_ORDER = [v.value for v in Verdict]
-PACKAGES = ["numpy", "scipy", "cvxpy", "hypothesis", "control", "sympy", "jinja2", "matplotlib"]
+PACKAGES = ["numpy", "scipy", "cvxpy", "hypothesis", "control", "sympy", "jinja2", "matplotlib", "numba"]
 
 
 @dataclass(frozen=True)
@@ -250,8 +251,15 @@ def environment() -> dict[str, Any]:
             pkgs[p] = metadata.version(p)
         except metadata.PackageNotFoundError:
             pkgs[p] = None
+    from . import compiled
+
+    # the simulation engine asked for: "auto" (compiled where it applies, see compiled.py) unless
+    # USV_VERIFY_ENGINE says otherwise; "auto" without numba is the numpy engine
+    engine = os.environ.get("USV_VERIFY_ENGINE", "") or "auto"
+    if engine == "auto" and not compiled.available():
+        engine = "numpy (numba missing)"
     return {"usv_verify": __version__, "python": sys.version.split()[0], "platform": platform.platform(),
-            "packages": pkgs, "git_commit": _git_commit()}
+            "packages": pkgs, "git_commit": _git_commit(), "engine": engine}
 
 
 def _evidence_rows(evidence: dict) -> list[tuple[str, str]]:
@@ -348,6 +356,7 @@ def _render(doc: dict, runs, figs: list[dict], scenarios) -> str:
              ("platform", doc["environment"]["platform"]),
              *[(k, v) for k, v in doc["environment"]["packages"].items()],
              ("git commit", doc["environment"]["git_commit"] or "not available"),
+             ("simulation engine", doc["environment"]["engine"]),
              ("profile", doc["profile"]), ("seed", doc["seed"]),
              *[(f"config {c['name']}", f"{c['source']} sha256={c['sha256']}") for c in doc["config"]],
              ("wall time", f"{doc['wall_time_s']} s"), ("generated", doc["generated_at"])]

@@ -1,5 +1,8 @@
 """The one place that integrates: B scenarios advance together in vectorized numpy.
 
+This is the reference engine. :mod:`usv_verify.compiled` runs the same loop as a numba
+kernel and is used in its place wherever it applies (``SimOptions.engine``, default ``auto``).
+
 * The plant (eq. 2, 17) is integrated with classical RK4 at a fixed step ``dt``.
 * The controller and the shared-control switch are sampled every
   ``control_every`` steps (period ``h = control_every * dt``) and their output
@@ -35,7 +38,7 @@ from .human import DEFAULT_GAIN, Joystick, joystick_force
 from .plant import CYBERSHIP2, VesselParams, body_to_earth, derivatives
 from .reference import Reference
 from .shared import BlendLaw, SwitchParams, blend, row_conditions, switch_update_rows
-from .compiled import ENGINES, choose_engine, run_summaries, snapshot_mirrored
+from .compiled import ENGINES, choose_engine, run_compiled, snapshot_mirrored
 
 __all__ = [
     "Mode",
@@ -367,7 +370,7 @@ def simulate(problem: Problem, mode, options: SimOptions, *, clocks=None, blends
     row_clocks = _per_row("clock", ClockMode, options.clock if clocks is None else clocks, B)
     row_blends = _per_row("blend", BlendLaw, options.blend if blends is None else blends, B)
     if choose_engine(problem, options)[0] == "compiled":
-        return run_summaries(problem, modes, options, row_clocks, row_blends)
+        return run_compiled(problem, modes, options, row_clocks, row_blends)
     def rows_where(values, member):  # (numpy compares str-enums as plain strings: test identity)
         return np.array([x is member for x in values], dtype=bool)
 
