@@ -257,3 +257,11 @@ def test_joystick_evaluate_at_follows_the_signal_model(kind, kw):
             want = joy.values[:, int(np.searchsorted(joy.times, t, side="right")) - 1]
         np.testing.assert_allclose(many[i], np.clip(want, -1, 1), rtol=0, atol=1e-15)
         np.testing.assert_array_equal(joy.evaluate(t), many[i])
+
+
+def test_a_plant_that_overflows_stops_as_diverged_in_both_engines():
+    sc = get_scenario("paper-fig3-pa1")
+    problem = dataclasses.replace(sc.problem(), joystick_gain=np.full(3, 1e306))
+    a, b = both(problem, "human", SimOptions(t_final=1.0), series=True)
+    assert a.status[0] is Status.DIVERGED and "non-finite plant state" in a.messages[0], a.messages
+    assert_agree(a, b)
