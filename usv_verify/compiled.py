@@ -35,7 +35,7 @@ from .errors import InvalidParameter
 from .performance import ExponentialEnvelope, FixedTimeEnvelope
 from .shared import DangerousReading
 
-__all__ = ["ENGINES", "available", "choose_engine", "unsupported_reason", "run_compiled"]
+__all__ = ["ENGINES", "available", "requested_engine", "choose_engine", "unsupported_reason", "run_compiled"]
 
 ENGINES = ("auto", "numpy", "compiled")
 
@@ -109,11 +109,17 @@ def unsupported_reason(problem, options) -> str | None:
     return None
 
 
-def choose_engine(problem, options) -> tuple[str, str]:
-    """``(engine, why)`` for this run: ``options.engine``, overridden by ``USV_VERIFY_ENGINE``."""
-    wanted = os.environ.get("USV_VERIFY_ENGINE", "") or options.engine
+def requested_engine(default: str = "auto") -> str:
+    """The engine asked for: ``USV_VERIFY_ENGINE`` when set, else ``default``."""
+    wanted = os.environ.get("USV_VERIFY_ENGINE", "") or default
     if wanted not in ENGINES:
         raise InvalidParameter("USV_VERIFY_ENGINE", wanted, f"must be one of {list(ENGINES)}")
+    return wanted
+
+
+def choose_engine(problem, options) -> tuple[str, str]:
+    """``(engine, why)`` for this run: ``options.engine``, overridden by ``USV_VERIFY_ENGINE``."""
+    wanted = requested_engine(options.engine)
     if wanted == "numpy":
         return "numpy", "asked for"
     reason = unsupported_reason(problem, options)
@@ -251,22 +257,42 @@ def _fmin(a, b):
 
 
 @_njit
-def _virtual_control(g, t, t0, psi0e, eta, ed, edd, out):
-    """Eq. 31 (:meth:`FtppcDesign.virtual_control`) into ``out`` (3,)."""
-    tloc = max(t - t0, 0.0)
-    ja = np.empty(3)
-    for j in range(3):
-        p0 = _envelope_start(g[EE_KIND], psi0e[j], g[EE_A])
-        pe, pe_dot = _envelope(g[EE_KIND], p0, g[EE_INF], g[EE_RATE], g[EE_A], tloc)
-        e = eta[j] - ed[j]
-        if j == 2:
-            e = _wrap(e)
+def _tracking_error(eta_i, ed, p):
+    """DOF ``p`` of :func:`usv_verify.controller.tracking_error` (heading wrapped)."""
+    e = eta_i[p] - ed[p]
+    return _wrap(e) if p == 2 else e
+
+
+@_njit
+def _position_level(g, tloc, p0e, eta_i, ed, ee, pse, ze, ve, ce):
+    """Step 1 of :meth:`FtppcDesign._levels` for one row: errors, envelopes, ``z``, ``v`` and the
+    shared terms of the three position DOF into the (3,) arrays; returns ``(inside barrier,
+    psi, psi_dot of the last DOF)``. Envelopes whose starts agree share one power (same
+    arguments, same values)."""
+    ok = True
+    pe, pe_dot = _envelope(g[EE_KIND], p0e[0], g[EE_INF], g[EE_RATE], g[EE_A], tloc)
+    for p in range(3):
+        if p > 0 and p0e[p] != p0e[p - 1]:
+            pe, pe_dot = _envelope(g[EE_KIND], p0e[p], g[EE_INF], g[EE_RATE], g[EE_A], tloc)
+        e = _tracking_error(eta_i, ed, p)
+        ee[p] = e
+        pse[p] = pe
         z, inside, v, common = _level(e, pe, pe_dot, g[G_KETA], g[G_LETA], g[G_FORM], g[G_SIGMA])
-        ja[j] = edd[j] + common - v * z
-    c, s = math.cos(eta[2]), math.sin(eta[2])
-    out[0] = c * ja[0] + s * ja[1]
-    out[1] = -s * ja[0] + c * ja[1]
-    out[2] = ja[2]
+        ok = ok and inside and abs(z) < g[G_KETA]
+        ze[p], ve[p], ce[p] = z, v, common
+    return ok, pe, pe_dot
+
+
+@_njit
+def _alpha(eta_i, edd, ze, ve, ce, out):
+    """Eq. 31 (:meth:`FtppcDesign._alpha`): ``alpha = J^T (eta_d_dot + common - v z)`` into ``out``."""
+    j0 = edd[0] + ce[0] - ve[0] * ze[0]
+    j1 = edd[1] + ce[1] - ve[1] * ze[1]
+    j2 = edd[2] + ce[2] - ve[2] * ze[2]
+    c, s = math.cos(eta_i[2]), math.sin(eta_i[2])
+    out[0] = c * j0 + s * j1
+    out[1] = -s * j0 + c * j1
+    out[2] = j2
 
 
 @_njit
@@ -321,9 +347,7 @@ def _record(Rf, Rs, Rb, r, i, live, eng, eta_i, V_i, ed, tau, uh, us, k, ev, ze,
             Rf[r, i, R_PV, p] = _envelope(g[EV_KIND], p0v[p], g[EV_INF], g[EV_RATE], g[EV_A], tloc)[0]
             Rf[r, i, R_EV, p] = ev[p]
         if live:
-            e = eta_i[p] - ed[p]
-            if p == 2:
-                e = _wrap(e)
+            e = _tracking_error(eta_i, ed, p)
             Rf[r, i, R_ETA, p] = eta_i[p]
             Rf[r, i, R_V, p] = V_i[p]
             Rf[r, i, R_TAU, p] = tau[p]
@@ -460,16 +484,15 @@ def _run_block(n0, n1, n_steps, dt, ce, h, settle_after, mode, restart, printed,
                 if just:
                     if md == AUTO:  # FilterInit.ALPHA on the global clock
                         t0[i] = 0.0
-                        _virtual_control(g, t, 0.0, psi0e[i], eta[i], ed, edd, tmp)
+                        _position_level(g, max(t, 0.0), p0e, eta[i], ed, ee, pse, ze, ve, ce_)
+                        _alpha(eta[i], edd, ze, ve, ce_, tmp)
                         for p in range(3):
                             alpha_c[i, p] = _nan_to_num(tmp[p])
                     else:  # FilterInit.VELOCITY, restarted clock per row
                         if restart[i]:
                             t0[i] = t
                             for p in range(3):
-                                e = eta[i, p] - ed[p]
-                                if p == 2:
-                                    e = _wrap(e)
+                                e = _tracking_error(eta[i], ed, p)
                                 need = _PI * abs(e) / (2.0 * math.atan(0.5 * g[G_KETA]))
                                 width_p = max(g[EE_PSI0] + g[EE_INF], need)
                                 psi0e[i, p] = width_p - g[EE_INF]
@@ -485,21 +508,8 @@ def _run_block(n0, n1, n_steps, dt, ce, h, settle_after, mode, restart, printed,
                     ev[p] = V[i, p] - alpha_c[i, p]
                 if eng:  # the control law, eq. 31 and 36
                     tloc = max(t - t0[i], 0.0)
-                    ok = True
-                    # the six envelopes share their power when their starts agree (the common case):
-                    # the same arguments give the same values, so it is taken once
-                    pe, pe_dot = _envelope(g[EE_KIND], p0e[0], g[EE_INF], g[EE_RATE], g[EE_A], tloc)
-                    for p in range(3):
-                        if p > 0 and p0e[p] != p0e[p - 1]:
-                            pe, pe_dot = _envelope(g[EE_KIND], p0e[p], g[EE_INF], g[EE_RATE], g[EE_A], tloc)
-                        e = eta[i, p] - ed[p]
-                        if p == 2:
-                            e = _wrap(e)
-                        ee[p] = e
-                        pse[p] = pe
-                        z, inside, v, common = _level(e, pe, pe_dot, g[G_KETA], g[G_LETA], g[G_FORM], g[G_SIGMA])
-                        ok = ok and inside and abs(z) < g[G_KETA]
-                        ze[p], ve[p], ce_[p] = z, v, common
+                    ok, pe, pe_dot = _position_level(g, tloc, p0e, eta[i], ed, ee, pse, ze, ve, ce_)
+                    # the velocity envelopes share the position's power when their starts agree
                     if same_env and p0v[0] == p0e[2]:
                         pv, pv_dot = pe, pe_dot
                     else:
@@ -512,15 +522,9 @@ def _run_block(n0, n1, n_steps, dt, ce, h, settle_after, mode, restart, printed,
                                                       g[G_FORM], g[G_SIGMA])
                         ok = ok and inside and abs(z) < g[G_KV]
                         zv[p], vv[p], cv_[p] = z, v, common
+                    _alpha(eta[i], edd, ze, ve, ce_, tmp)
                     for p in range(3):
-                        tmp[p] = edd[p] + ce_[p] - ve[p] * ze[p]
-                    c, s = math.cos(eta[i, 2]), math.sin(eta[i, 2])
-                    al0 = c * tmp[0] + s * tmp[1]
-                    al1 = -s * tmp[0] + c * tmp[1]
-                    al2 = tmp[2]
-                    for p in range(3):
-                        al = al0 if p == 0 else (al1 if p == 1 else al2)
-                        om = alpha_c[i, p] - al
+                        om = alpha_c[i, p] - tmp[p]
                         kp = kappa[i, p]
                         acd[p] = -(1.0 / g[F_TAU] + 0.5) * om - kp * math.tanh(kp * om / g[F_M])
                         kd[p] = g[F_B] * abs(om) - g[F_BBAR] * kp
@@ -591,10 +595,7 @@ def _run_block(n0, n1, n_steps, dt, ce, h, settle_after, mode, restart, printed,
                 if t >= settle_after - 1e-12:
                     err = -_INF
                     for p in range(3):
-                        e = eta[i, p] - ed[p]
-                        if p == 2:
-                            e = _wrap(e)
-                        err = max(err, abs(e))
+                        err = max(err, abs(_tracking_error(eta[i], ed, p)))
                     max_err[i] = _fmax(max_err[i], err)
                 if rec and n % rec_every == 0:
                     _record(Rf, Rs, Rb, n // rec_every, i, True, eng, eta[i], V[i], ed, tau, uh, u, k, ev, ze, zv,

@@ -12,7 +12,6 @@ import datetime as _dt
 import hashlib
 import html
 import json
-import os
 import platform
 import re
 import subprocess
@@ -255,7 +254,7 @@ def environment() -> dict[str, Any]:
 
     # the simulation engine asked for: "auto" (compiled where it applies, see compiled.py) unless
     # USV_VERIFY_ENGINE says otherwise; "auto" without numba is the numpy engine
-    engine = os.environ.get("USV_VERIFY_ENGINE", "") or "auto"
+    engine = compiled.requested_engine()
     if engine == "auto" and not compiled.available():
         engine = "numpy (numba missing)"
     return {"usv_verify": __version__, "python": sys.version.split()[0], "platform": platform.platform(),
