@@ -20,9 +20,9 @@ from collections import Counter
 
 import numpy as np
 
-from usv_verify.human import Joystick
-from usv_verify.scenarios import get_scenario
-from usv_verify.simulator import SimOptions, simulate
+from usv_verify.model.human import Joystick
+from usv_verify.scenarios.shipped import get_scenario
+from usv_verify.sim.simulator import SimOptions, simulate
 
 
 def build(batch: int, seed: int = 0):
@@ -50,7 +50,7 @@ def main(argv=None) -> int:
     for _ in range(args.repeat):
         t0 = time.perf_counter()
         if args.workers > 1:
-            from usv_verify.executor import simulate_split
+            from usv_verify.sim.executor import simulate_split
             result = simulate_split(problem, args.mode, opts, workers=args.workers)
         else:
             result = simulate(problem, args.mode, opts)

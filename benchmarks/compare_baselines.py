@@ -9,7 +9,7 @@ All methods integrate the SAME closed-loop scenarios: ``paper-fig3-pa1`` in
 autonomy mode with the random initial offsets of ``bench_sweep.build`` (the
 joystick levels it draws are unused in autonomy mode).
 
-1. **batched** -- ``usv_verify.simulator.simulate(problem, "auto", SimOptions(t_final, keep_series=False))``:
+1. **batched** -- ``usv_verify.sim.simulator.simulate(problem, "auto", SimOptions(t_final, keep_series=False))``:
    all B scenarios at once, fixed-step RK4 at dt = 2.5 ms, the controller
    sampled every step with zero-order hold and its own states advanced by
    explicit Euler (a sampled-data model of the vessel's computer).
@@ -61,8 +61,8 @@ import control  # noqa: E402
 import scipy  # noqa: E402
 from scipy.integrate import solve_ivp  # noqa: E402
 
-from usv_verify.continuous import ClosedLoop  # noqa: E402  (the 21-state continuous loop, written once)
-from usv_verify.simulator import SimOptions, Status, simulate  # noqa: E402
+from usv_verify.sim.continuous import ClosedLoop  # noqa: E402  (the 21-state continuous loop, written once)
+from usv_verify.sim.simulator import SimOptions, Status, simulate  # noqa: E402
 
 TARGET_BATCH, TARGET_T = 1000, 30.0  # the workload: 1,000 scenarios x 30 s
 TARGET_VS_IVP, TARGET_VS_CONTROL = 50.0, 100.0  # required throughput ratios
@@ -244,7 +244,7 @@ def time_batched(problem, t_final, engine="compiled", workers=1):
     opts = SimOptions(t_final=t_final, keep_series=False, engine=engine)
     t0 = time.perf_counter()
     if workers > 1:  # the batch split over a process pool (pool start-up included)
-        from usv_verify.executor import simulate_split
+        from usv_verify.sim.executor import simulate_split
         r = simulate_split(problem, "auto", opts, workers=workers)
     else:
         r = simulate(problem, "auto", opts)

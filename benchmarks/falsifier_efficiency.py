@@ -31,7 +31,7 @@ the fault's and not the domain's.
 
 The methods, each with the same budget of simulated trajectories per seed:
 
-- ``falsifier``: :func:`usv_verify.invariance.falsify` as the claims run it (the ``ci`` profile's
+- ``falsifier``: :func:`usv_verify.analyses.invariance.falsify` as the claims run it (the ``ci`` profile's
   phase shape at batch ``--batch``): the paper's own case, ``batch`` uniform random cases, one
   Hypothesis-targeted batch, differential evolution for one generation (scipy's population is
   ``popsize * D`` = 21 whatever the batch: 21 initial + 21 per generation);
@@ -75,11 +75,12 @@ from pathlib import Path
 import numpy as np
 import scipy
 
-from usv_verify import shared, simulator
-from usv_verify.invariance import (AdversaryDomain, Candidates, SearchReport, Variant, evaluate, falsify, paper_case,
+from usv_verify.model import shared
+from usv_verify.sim import simulator
+from usv_verify.analyses.invariance import (AdversaryDomain, Candidates, SearchReport, Variant, evaluate, falsify, paper_case,
                                    sample_candidates)
-from usv_verify.scenarios import get_scenario
-from usv_verify.simulator import Mode
+from usv_verify.scenarios.shipped import get_scenario
+from usv_verify.sim.simulator import Mode
 
 SCENARIO = "paper-fig3-pa1"
 LEVER_SCALE = 0.25
@@ -194,11 +195,11 @@ def geometric_median(p):
 
 def _engine(sc, domain, variant):
     try:
-        from usv_verify.compiled import choose_engine
+        from usv_verify.sim.compiled import choose_engine
     except ImportError:
         return "numpy"
     cand = paper_case(sc, domain)
-    from usv_verify.human import Joystick
+    from usv_verify.model.human import Joystick
     problem = variant.scenario(sc).problem(eta0=cand.eta0, V0=cand.V0, joystick=Joystick(
         kind="piecewise", times=domain.times, values=cand.levers))
     return choose_engine(problem, variant.options(domain.horizon))[0]

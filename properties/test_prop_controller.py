@@ -4,7 +4,7 @@ import pytest
 
 from _ids import claim_params
 from usv_verify.claims import get_claim
-from usv_verify.scenarios import get_scenario
+from usv_verify.scenarios.shipped import get_scenario
 from usv_verify.verdicts import Verdict
 
 

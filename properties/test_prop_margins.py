@@ -1,4 +1,4 @@
-"""Linearized robustness margins of the FTPPC loop (usv_verify.margins): settled, frozen-time, sampled."""
+"""Linearized robustness margins of the FTPPC loop (usv_verify.analyses.margins): settled, frozen-time, sampled."""
 
 import pytest
 

@@ -1,7 +1,7 @@
-"""The compiled engine (usv_verify/compiled.py) against the reference numpy loop.
+"""The compiled engine (usv_verify/sim/compiled.py) against the reference numpy loop.
 
 Every summary, status and message of the compiled kernel must agree with
-:func:`usv_verify.simulator.simulate` on the numpy engine, across every reading
+:func:`usv_verify.sim.simulator.simulate` on the numpy engine, across every reading
 and option the kernel handles: the shipped scenarios in every mode, clock and
 blend law (mixed in one batch, row by row), both term forms, both envelopes,
 model mismatch, disturbance, saturation, a slower controller, per-row
@@ -17,15 +17,15 @@ import dataclasses
 import numpy as np
 import pytest
 
-from usv_verify import compiled, simulator
-from usv_verify.baselines import classic_ppc_design
-from usv_verify.controller import FtppcGains, TermForm
-from usv_verify.disturbance import Disturbance
+from usv_verify.sim import compiled, simulator
+from usv_verify.model.baselines import classic_ppc_design
+from usv_verify.model.controller import FtppcGains, TermForm
+from usv_verify.model.disturbance import Disturbance
 from usv_verify.errors import InvalidParameter
-from usv_verify.human import Joystick
-from usv_verify.invariance import AdversaryDomain, _problem, sample_candidates
-from usv_verify.scenarios import get_scenario, scenario_names
-from usv_verify.simulator import SimOptions, Status, simulate
+from usv_verify.model.human import Joystick
+from usv_verify.analyses.invariance import AdversaryDomain, _problem, sample_candidates
+from usv_verify.scenarios.shipped import get_scenario, scenario_names
+from usv_verify.sim.simulator import SimOptions, Status, simulate
 
 pytestmark = pytest.mark.skipif(not compiled.available(), reason="numba is not installed")
 
@@ -187,7 +187,7 @@ def test_rows_are_independent_of_the_batch():
 
 # -- engine choice ----------------------------------------------------------------------------------
 def test_auto_uses_the_compiled_engine_for_the_ftppc_and_numpy_otherwise():
-    from usv_verify.baselines import BacksteppingDesign
+    from usv_verify.model.baselines import BacksteppingDesign
 
     sc = get_scenario("paper-fig3-pa1")
     opts = dataclasses.replace(sc.sim_options(), t_final=0.5)
@@ -222,7 +222,7 @@ def test_bad_engine_requests_are_clear_errors():
     with pytest.raises(InvalidParameter, match="engine"):
         SimOptions(t_final=1.0, engine="fast")
     sc = get_scenario("paper-fig3-pa1")
-    from usv_verify.baselines import BacksteppingDesign
+    from usv_verify.model.baselines import BacksteppingDesign
     other = dataclasses.replace(sc.problem(), controller=BacksteppingDesign())
     with pytest.raises(InvalidParameter, match="BacksteppingDesign"):
         simulate(other, "auto", SimOptions(t_final=0.2, engine="compiled"))

@@ -1,4 +1,4 @@
-"""Scenario files (usv_verify.config): the paper files, user files, a malformed corpus and a fuzzer."""
+"""Scenario files (usv_verify.scenarios.config): the paper files, user files, a malformed corpus and a fuzzer."""
 
 from __future__ import annotations
 
@@ -16,17 +16,17 @@ import numpy as np
 import pytest
 from hypothesis import example, given, strategies as st
 
-from usv_verify.config import DEFAULT_GATES, SCHEMA, ConfigError, Gate, Variants, load_scenario
-from usv_verify.constraints import PA1, PA2, PA3, PA4
-from usv_verify.controller import PAPER_DESIGN, TermForm
-from usv_verify.disturbance import NO_DISTURBANCE
+from usv_verify.scenarios.config import DEFAULT_GATES, SCHEMA, ConfigError, Gate, Variants, load_scenario
+from usv_verify.model.constraints import PA1, PA2, PA3, PA4
+from usv_verify.model.controller import PAPER_DESIGN, TermForm
+from usv_verify.model.disturbance import NO_DISTURBANCE
 from usv_verify.errors import InvalidParameter, UnknownName, UsvVerifyError
-from usv_verify.human import DEFAULT_GAIN, Joystick, JoystickKind
-from usv_verify.performance import ExponentialEnvelope
-from usv_verify.plant import CYBERSHIP2, earth_to_body
+from usv_verify.model.human import DEFAULT_GAIN, Joystick, JoystickKind
+from usv_verify.model.performance import ExponentialEnvelope
+from usv_verify.model.plant import CYBERSHIP2, earth_to_body
 from usv_verify.profiles import get_budget
-from usv_verify.reference import Reference
-from usv_verify.scenarios import (
+from usv_verify.model.reference import Reference
+from usv_verify.scenarios.shipped import (
     INITIAL_OFFSET,
     PAPER_SCENARIOS,
     PAPER_SWITCH,
@@ -35,13 +35,13 @@ from usv_verify.scenarios import (
     scenario_names,
     scenario_text,
 )
-from usv_verify.shared import BlendLaw, SwitchParams
-from usv_verify.simulator import ClockMode, SimOptions, simulate
+from usv_verify.model.shared import BlendLaw, SwitchParams
+from usv_verify.sim.simulator import ClockMode, SimOptions, simulate
 from usv_verify.verdicts import Verdict
 
 MALFORMED = Path(__file__).parent / "malformed"
 CORPUS = sorted(MALFORMED.glob("*.toml"))
-PAPER_FILES = Path(__file__).parent.parent / "usv_verify" / "scenario_files"
+PAPER_FILES = Path(__file__).parent.parent / "usv_verify" / "scenarios" / "files"
 
 MINIMAL = f"""
 schema = "{SCHEMA}"

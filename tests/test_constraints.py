@@ -1,4 +1,4 @@
-"""Tests of usv_verify.constraints (eq. 18-19, Remark 4)."""
+"""Tests of usv_verify.model.constraints (eq. 18-19, Remark 4)."""
 
 from __future__ import annotations
 
@@ -7,9 +7,9 @@ from math import comb
 import numpy as np
 import pytest
 
-from usv_verify.constraints import PA1, PA2, PA3, PA4, Polytope, constraint_groups
+from usv_verify.model.constraints import PA1, PA2, PA3, PA4, Polytope, constraint_groups
 from usv_verify.errors import InvalidParameter
-from usv_verify.plant import rotation
+from usv_verify.model.plant import rotation
 
 CENTER_PA1 = np.array([-1.5, -1.0, 0.0])
 

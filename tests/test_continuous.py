@@ -1,4 +1,4 @@
-"""The continuous-time closed loop (usv_verify.continuous) against the batched simulator."""
+"""The continuous-time closed loop (usv_verify.sim.continuous) against the batched simulator."""
 
 import dataclasses
 
@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 from usv_verify.claims.closed_loop import PAPER_DESIGN, _thm1_problem, thm1_scenarios
-from usv_verify.continuous import BARRIER_BREACHED, OK, ClosedLoop, simulate_continuous
+from usv_verify.sim.continuous import BARRIER_BREACHED, OK, ClosedLoop, simulate_continuous
 from usv_verify.errors import InvalidParameter
-from usv_verify.performance import FixedTimeEnvelope
-from usv_verify.simulator import Mode, SimOptions, simulate
+from usv_verify.model.performance import FixedTimeEnvelope
+from usv_verify.sim.simulator import Mode, SimOptions, simulate
 
 NOMINAL = {"seed": 0, **{k: 0.1 for k in ("s_pos", "s_head", "s_vel", "s_speed", "s_amp", "s_freq")}}
 EDGE = {"seed": 7, **{k: 1.0 for k in ("s_pos", "s_head", "s_vel", "s_speed", "s_amp", "s_freq")}}

@@ -1,4 +1,4 @@
-"""Tests of usv_verify.controller (eq. 21-37, Remark 7) and the baselines of Fig. 5-6."""
+"""Tests of usv_verify.model.controller (eq. 21-37, Remark 7) and the baselines of Fig. 5-6."""
 
 from __future__ import annotations
 
@@ -7,8 +7,8 @@ import warnings
 import numpy as np
 import pytest
 
-from usv_verify.baselines import BacksteppingDesign
-from usv_verify.controller import (
+from usv_verify.model.baselines import BacksteppingDesign
+from usv_verify.model.controller import (
     FilterInit,
     FtppcDesign,
     FtppcGains,
@@ -18,7 +18,7 @@ from usv_verify.controller import (
     tracking_error,
 )
 from usv_verify.errors import InvalidParameter
-from usv_verify.plant import CYBERSHIP2, body_to_earth, coriolis_times
+from usv_verify.model.plant import CYBERSHIP2, body_to_earth, coriolis_times
 
 K = 0.3  # paper's k_eta = k_V
 L = 2.0

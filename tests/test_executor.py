@@ -3,11 +3,12 @@
 import numpy as np
 
 from usv_verify.claims.registry import run_claims
-from usv_verify.executor import group_claims, run_claims_parallel, simulate_split
-from usv_verify.human import Joystick
+from usv_verify.claims.parallel import group_claims, run_claims_parallel
+from usv_verify.sim.executor import simulate_split
+from usv_verify.model.human import Joystick
 from usv_verify.profiles import get_budget
-from usv_verify.scenarios import get_scenario
-from usv_verify.simulator import SimOptions, simulate
+from usv_verify.scenarios.shipped import get_scenario
+from usv_verify.sim.simulator import SimOptions, simulate
 
 
 def test_split_simulation_equals_one_batch():

@@ -8,13 +8,13 @@ import pytest
 
 from usv_verify.claims.invariance_claims import CONSISTENT, HUMAN_ONLY, invariance_verdict
 from usv_verify.errors import InvalidParameter
-from usv_verify.executor import (ProcessExecutor, SerialExecutor, get_executor, random_campaign, simulate_chunked,
+from usv_verify.sim.executor import (ProcessExecutor, SerialExecutor, get_executor, simulate_chunked,
                                  simulate_split)
-from usv_verify.human import Joystick
-from usv_verify.invariance import AdversaryDomain, campaign
+from usv_verify.model.human import Joystick
+from usv_verify.analyses.invariance import AdversaryDomain, campaign, random_campaign
 from usv_verify.profiles import get_budget
-from usv_verify.scenarios import get_scenario
-from usv_verify.simulator import SimOptions, simulate
+from usv_verify.scenarios.shipped import get_scenario
+from usv_verify.sim.simulator import SimOptions, simulate
 
 SC = get_scenario("paper-fig3-pa1")
 DOMAIN = AdversaryDomain(horizon=4.0)
@@ -146,7 +146,7 @@ def test_random_campaign_rejects_bad_arguments():
 @pytest.fixture(scope="module")
 def dask_executor():
     pytest.importorskip("distributed", reason="dask[distributed] is not installed (pip install 'usv-verify[dask]')")
-    from usv_verify.executor import DaskExecutor
+    from usv_verify.sim.executor import DaskExecutor
 
     ex = DaskExecutor("local")
     yield ex
@@ -189,7 +189,7 @@ def test_a_scheduler_address_connects_to_a_running_cluster(dask_executor):
 def test_an_unreachable_scheduler_is_a_clear_error(dask_executor):
     import socket
 
-    from usv_verify.executor import DaskExecutor
+    from usv_verify.sim.executor import DaskExecutor
 
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))

@@ -1,4 +1,4 @@
-"""Tests of usv_verify.feasibility (Assumption 1, Lemma 1, Remark 4; eq. 18-20)."""
+"""Tests of usv_verify.analyses.feasibility (Assumption 1, Lemma 1, Remark 4; eq. 18-20)."""
 
 from __future__ import annotations
 
@@ -8,8 +8,8 @@ import cvxpy as cp
 import numpy as np
 import pytest
 
-from usv_verify import feasibility as F
-from usv_verify.constraints import PA1, PA2, PA3, PA4, Polytope
+from usv_verify.analyses import feasibility as F
+from usv_verify.model.constraints import PA1, PA2, PA3, PA4, Polytope
 from usv_verify.errors import InvalidParameter
 from usv_verify.verdicts import Verdict
 
@@ -152,7 +152,7 @@ def test_critical_b2_is_half_the_narrowest_width(P, critical):
 
 
 def test_pa3_fails_near_check_at_the_scenario_b2():
-    # usv_verify.scenarios.PAPER_SWITCH uses b2 = 0.5; P_a3 is 0.35 m wide in x.
+    # usv_verify.scenarios.shipped.PAPER_SWITCH uses b2 = 0.5; P_a3 is 0.35 m wide in x.
     res = F.max_near(PA3, b2=0.5)
     assert res.verdict is Verdict.FALSIFIED
     assert sorted(res.witness["near_rows"]) == [0, 1]  # x <= -1.75 and x >= -2.1

@@ -6,7 +6,7 @@ import re
 import pytest
 
 from usv_verify.cli import main
-from usv_verify.scenarios import scenario_text
+from usv_verify.scenarios.shipped import scenario_text
 
 
 def _config(tmp_path, gates: str) -> str:

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from usv_verify.errors import InvalidParameter
-from usv_verify.human import DEFAULT_GAIN, Joystick, joystick_force
-from usv_verify.reference import Reference
+from usv_verify.model.human import DEFAULT_GAIN, Joystick, joystick_force
+from usv_verify.model.reference import Reference
 
 
 def test_constant_and_step():

@@ -1,4 +1,4 @@
-"""Tests of usv_verify.margins: analytic loops, the paper loop, the eigenvalue cross-check, and faults caught.
+"""Tests of usv_verify.analyses.margins: analytic loops, the paper loop, the eigenvalue cross-check, and faults caught.
 
 The analytic cases validate the margin code against closed forms and against
 python-control's own ``stability_margins`` (polynomial method, exact for
@@ -16,14 +16,14 @@ import control as ct
 import numpy as np
 import pytest
 
-from usv_verify import margins as mg
-from usv_verify import scenarios
+from usv_verify.analyses import margins as mg
+from usv_verify import scenarios as scenarios
 from usv_verify.claims import margin_claims as mc
-from usv_verify.controller import PAPER_DESIGN
+from usv_verify.model.controller import PAPER_DESIGN
 from usv_verify.errors import InvalidParameter
-from usv_verify.plant import CYBERSHIP2
-from usv_verify.simulator import Mode, SimOptions, Status, rk4_step, simulate
-from usv_verify.disturbance import NO_DISTURBANCE
+from usv_verify.model.plant import CYBERSHIP2
+from usv_verify.sim.simulator import Mode, SimOptions, Status, rk4_step, simulate
+from usv_verify.model.disturbance import NO_DISTURBANCE
 from usv_verify.verdicts import Verdict
 
 SCENARIO = scenarios.get_scenario("paper-fig3-pa1")

@@ -10,8 +10,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from usv_verify.constraints import PA1, constraint_groups
-from usv_verify.controller import (
+from usv_verify.model.constraints import PA1, constraint_groups
+from usv_verify.model.controller import (
     PAPER_GAINS,
     ControllerState,
     FilterInit,
@@ -20,10 +20,10 @@ from usv_verify.controller import (
     tracking_error,
 )
 from usv_verify.errors import InvalidParameter
-from usv_verify.filter import PAPER_FILTER, TANH_BOUND, FilterParams, filter_derivatives
-from usv_verify.performance import ExponentialEnvelope, FixedTimeEnvelope
-from usv_verify.plant import CYBERSHIP2, body_to_earth
-from usv_verify.shared import (
+from usv_verify.model.filter import PAPER_FILTER, TANH_BOUND, FilterParams, filter_derivatives
+from usv_verify.model.performance import ExponentialEnvelope, FixedTimeEnvelope
+from usv_verify.model.plant import CYBERSHIP2, body_to_earth
+from usv_verify.model.shared import (
     DangerousReading,
     SwitchParams,
     classify,

@@ -1,4 +1,4 @@
-"""Tests of usv_verify.performance: the envelope of eq. 7 and the ETF of eq. 9-10, 15-16."""
+"""Tests of usv_verify.model.performance: the envelope of eq. 7 and the ETF of eq. 9-10, 15-16."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from usv_verify.errors import InvalidParameter
-from usv_verify.performance import (
+from usv_verify.model.performance import (
     PAPER_ENVELOPE,
     ExponentialEnvelope,
     FixedTimeEnvelope,

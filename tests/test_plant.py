@@ -1,4 +1,4 @@
-"""Tests of usv_verify.plant (eq. 1-6, 17): analytic properties of J, C, D and M."""
+"""Tests of usv_verify.model.plant (eq. 1-6, 17): analytic properties of J, C, D and M."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from usv_verify.errors import InvalidParameter
-from usv_verify.plant import (
+from usv_verify.model.plant import (
     CYBERSHIP2,
     VesselParams,
     body_to_earth,

@@ -20,13 +20,13 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-import usv_verify.controller as controller_module
+import usv_verify.model.controller as controller_module
 from usv_verify.claims import closed_loop as cl
-from usv_verify.controller import PAPER_DESIGN, FtppcDesign
-from usv_verify.filter import FilterParams, filter_derivatives
-from usv_verify.plant import earth_to_body
+from usv_verify.model.controller import PAPER_DESIGN, FtppcDesign
+from usv_verify.model.filter import FilterParams, filter_derivatives
+from usv_verify.model.plant import earth_to_body
 from usv_verify.profiles import get_budget
-from usv_verify.simulator import Mode, SimOptions, Status, simulate
+from usv_verify.sim.simulator import Mode, SimOptions, Status, simulate
 from usv_verify.verdicts import Verdict
 
 CI = get_budget("ci")

@@ -1,8 +1,8 @@
 """Every plant, controller and envelope claim catches a fault planted in the implementation.
 
 Each test monkeypatches one plausible bug where the check looks it up at call
-time (a class method, or a module attribute of ``usv_verify.plant``,
-``usv_verify.controller``, ``usv_verify.filter`` or
+time (a class method, or a module attribute of ``usv_verify.model.plant``,
+``usv_verify.model.controller``, ``usv_verify.model.filter`` or
 ``usv_verify.claims.envelope``) and asserts that the registry verdict in the
 ``ci`` profile flips: to ``falsified`` for a claim that holds, away from
 ``falsified`` for a finding whose cause the fault removes.
@@ -16,12 +16,12 @@ import numpy as np
 import pytest
 
 import usv_verify.claims.envelope as envelope_claims
-import usv_verify.controller as controller
-import usv_verify.filter as filt
-import usv_verify.plant as plant
+import usv_verify.model.controller as controller
+import usv_verify.model.filter as filt
+import usv_verify.model.plant as plant
 from usv_verify.claims import get_claim, run_claim
-from usv_verify.controller import FtppcDesign, TermForm
-from usv_verify.performance import FixedTimeEnvelope
+from usv_verify.model.controller import FtppcDesign, TermForm
+from usv_verify.model.performance import FixedTimeEnvelope
 from usv_verify.verdicts import Verdict
 
 # -- the faults ---------------------------------------------------------------------------------

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from usv_verify import simulator
+from usv_verify.sim import simulator
 from usv_verify.claims import invariance_claims, run_claim
 from usv_verify.profiles import get_budget
 from usv_verify.verdicts import Verdict

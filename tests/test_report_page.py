@@ -9,9 +9,9 @@ from pathlib import Path
 
 import pytest
 
-from usv_verify.config import load_scenario
-from usv_verify.report import build_report
-from usv_verify.scenarios import scenario_text
+from usv_verify.scenarios.config import load_scenario
+from usv_verify.output.report import build_report
+from usv_verify.scenarios.shipped import scenario_text
 
 SCHEMA = Path(__file__).resolve().parents[1] / "docs" / "results.schema.json"
 EVIL = "<script>alert(1)</script>"
@@ -111,7 +111,7 @@ def test_two_runs_with_the_same_seed_give_the_same_verdicts_and_figures(report, 
 def test_decimation_keeps_every_extremum_and_nan_gap():
     import numpy as np
 
-    from usv_verify.figures import BUCKETS, decimate
+    from usv_verify.output.figures import BUCKETS, decimate
 
     rng = np.random.default_rng(5)
     n = 6001  # 15 s of 2.5 ms samples: not a multiple of the bucket width
@@ -137,7 +137,7 @@ def test_decimation_keeps_every_extremum_and_nan_gap():
 def test_switch_signal_keeps_every_switch():
     import numpy as np
 
-    from usv_verify.figures import step_points
+    from usv_verify.output.figures import step_points
 
     k = np.ones(6001)
     for a, b in ((100, 101), (2000, 2050), (5999, 6001)):  # a one-sample pulse, a longer one, one at the end
@@ -151,7 +151,7 @@ def test_switch_signal_keeps_every_switch():
 def test_margin_figure_marks_the_closest_approach():
     import numpy as np
 
-    from usv_verify import figures
+    from usv_verify.output import figures
 
     t = np.linspace(0.0, 15.0, 6001)
     m = 0.1 - 0.1 * np.exp(-((t - 4.2) / 0.3) ** 2)

@@ -1,13 +1,13 @@
-"""Tests of usv_verify.shared (eq. 20, 46-48)."""
+"""Tests of usv_verify.model.shared (eq. 20, 46-48)."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from usv_verify.constraints import PA1, constraint_groups
+from usv_verify.model.constraints import PA1, constraint_groups
 from usv_verify.errors import InvalidParameter, UnknownName
-from usv_verify.shared import (
+from usv_verify.model.shared import (
     BlendLaw,
     Classification,
     DangerousReading,

@@ -1,4 +1,4 @@
-"""Tests of usv_verify.simulator: integrator order, accuracy against solve_ivp, statuses, options."""
+"""Tests of usv_verify.sim.simulator: integrator order, accuracy against solve_ivp, statuses, options."""
 
 from __future__ import annotations
 
@@ -10,12 +10,12 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from usv_verify import scenarios
-from usv_verify.disturbance import NO_DISTURBANCE, Disturbance
+from usv_verify import scenarios as scenarios
+from usv_verify.model.disturbance import NO_DISTURBANCE, Disturbance
 from usv_verify.errors import InvalidParameter
-from usv_verify.ivp_reference import simulate_reference
-from usv_verify.plant import CYBERSHIP2, derivatives
-from usv_verify.simulator import SimOptions, SimResult, Status, rk4_step, simulate
+from usv_verify.sim.ivp_reference import simulate_reference
+from usv_verify.model.plant import CYBERSHIP2, derivatives
+from usv_verify.sim.simulator import SimOptions, SimResult, Status, rk4_step, simulate
 
 SCENARIO = scenarios.get_scenario("paper-fig3-pa1")
 PROBLEM = SCENARIO.problem()

@@ -1,4 +1,4 @@
-"""Tests of usv_verify.symbolic: the derivation checks of eq. 26-32 and Remark 7."""
+"""Tests of usv_verify.analyses.symbolic: the derivation checks of eq. 26-32 and Remark 7."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from usv_verify import symbolic as sym
+from usv_verify.analyses import symbolic as sym
 from usv_verify.verdicts import CheckResult, Verdict
 
 CONSISTENT = {

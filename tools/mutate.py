@@ -1,7 +1,7 @@
 """A deterministic AST mutation harness for the plant, envelope, controller, filter and switch.
 
 Each mutant is one change at one source location of a target module
-(``usv_verify/{plant,performance,controller,filter,shared}.py``). It is applied
+(``usv_verify/model/{plant,performance,controller,filter,shared}.py``). It is applied
 to a copy of the repository (``usv_verify/``, ``tests/``, ``properties/``,
 ``pyproject.toml``) in a temporary directory, and a fast killer selection of
 tests (:data:`KILLERS`, with ``tests/test_mutation_killers*.py`` in front)
@@ -9,7 +9,7 @@ runs against the copy with ``python -m pytest -p no:cacheprovider -x -q -n 0``
 (``PYTHONPATH`` = the copy, so the copy's package is imported and not the
 editable install, checked once per copy; ``USV_VERIFY_ENGINE=numpy``, so the
 simulations run the mutated code and not the numba mirror of
-``usv_verify/compiled.py``). A failing selection kills the mutant, including a
+``usv_verify/sim/compiled.py``). A failing selection kills the mutant, including a
 crash at import or collection time; a passing one lets it survive; one that
 runs past its timeout counts as killed by timeout (reported separately).
 
@@ -92,22 +92,22 @@ INVARIANCE_SUBSET = tuple(
 KILLERS: dict[str, tuple[str, ...]] = {
     # the compiled kernel mirrors the numpy engine; the agreement tests hold it to it (they choose their
     # engines themselves, whatever USV_VERIFY_ENGINE says)
-    "compiled.py": ("tests/test_compiled.py",),
-    "plant.py": ("tests/test_plant.py", "tests/test_controller.py", "properties/test_prop_plant.py", *SIM_SUBSET),
-    "performance.py": (
+    "sim/compiled.py": ("tests/test_compiled.py",),
+    "model/plant.py": ("tests/test_plant.py", "tests/test_controller.py", "properties/test_prop_plant.py", *SIM_SUBSET),
+    "model/performance.py": (
         "tests/test_performance.py", "tests/test_controller.py", "properties/test_prop_envelope.py", *SIM_SUBSET,
     ),
-    "controller.py": ("tests/test_controller.py", "properties/test_prop_controller.py", *SIM_SUBSET),
-    "filter.py": ("tests/test_controller.py", "properties/test_prop_controller.py", *SIM_SUBSET),
-    "shared.py": ("tests/test_shared.py", *INVARIANCE_SUBSET, *SIM_SUBSET),
+    "model/controller.py": ("tests/test_controller.py", "properties/test_prop_controller.py", *SIM_SUBSET),
+    "model/filter.py": ("tests/test_controller.py", "properties/test_prop_controller.py", *SIM_SUBSET),
+    "model/shared.py": ("tests/test_shared.py", *INVARIANCE_SUBSET, *SIM_SUBSET),
 }
 #: every module that can be mutated (``--only``); the default run leaves out the compiled kernel, whose
 #: mutants each cost a numba compile plus the agreement tests (about 2 min)
 ALL_TARGETS = tuple(KILLERS)
-TARGETS = tuple(f for f in ALL_TARGETS if f != "compiled.py")
+TARGETS = tuple(f for f in ALL_TARGETS if f != "sim/compiled.py")
 
 #: functions whose whole body is input validation (a mutant changes which error is raised, not the model)
-VALIDATION_ONLY: dict[str, frozenset[str]] = {"shared.py": frozenset({"Classification.__post_init__"})}
+VALIDATION_ONLY: dict[str, frozenset[str]] = {"model/shared.py": frozenset({"Classification.__post_init__"})}
 
 _BINOPS: dict[type[ast.operator], tuple[str, type[ast.operator], str, str]] = {
     # op: (category, replacement, token, replacement token)
@@ -462,7 +462,7 @@ class Workspace:
             "PYTHONPATH": str(root),
             "HYPOTHESIS_PROFILE": profile,
             "PYTHONDONTWRITEBYTECODE": "1",  # a same-size mutant written in the same second must not hit a stale .pyc
-            # the numba engine (usv_verify/compiled.py) mirrors the targets in its own code: a mutant reaches the
+            # the numba engine (usv_verify/sim/compiled.py) mirrors the targets in its own code: a mutant reaches the
             # simulations only through the numpy reference engine
             "USV_VERIFY_ENGINE": "numpy",
         }
@@ -646,11 +646,12 @@ def _write(path: Path, payload: dict) -> None:
 
 def _normalize_only(names: Sequence[str]) -> list[str]:
     out = []
-    for n in names:
-        base = Path(n).name
-        if base not in KILLERS:
+    for n in names:  # a path under usv_verify/ ("sim/compiled.py") or a target's file name ("compiled.py")
+        rel = n.removeprefix(f"{PACKAGE}/")
+        hits = [t for t in KILLERS if t == rel or Path(t).name == Path(rel).name]
+        if len(hits) != 1:
             raise SystemExit(f"--only {n}: not a target (one of {', '.join(ALL_TARGETS)})")
-        out.append(base)
+        out.append(hits[0])
     return out
 
 

@@ -1,23 +1,21 @@
 """usv-verify: verification and safety analysis of fixed-time prescribed-performance
 shared control for unmanned surface vehicles.
 
-The modules map onto the paper ("Adaptive State Feedback Shared Control for
-Unmanned Surface Vehicle With Fixed-Time Prescribed Performance Control"):
+The subpackages are layers, each importing only those before it in this list:
 
-=====================  ==============================================
-module                 paper
-=====================  ==============================================
-``plant``              eq. 1-6, 17 (3-DOF vessel, CyberShip II default)
-``performance``        eq. 7-10, 15-16 (envelope psi, error transformation)
-``controller``         eq. 21-37 (filter, virtual control, tau, adaptation)
-``baselines``          Fig. 5-6 comparison controllers (classic PPC, no PPC)
-``constraints``        eq. 18-19, Assumption 1, Remark 4 (P_a and its groups)
-``shared``             eq. 20, 46-48 (safe/hysteresis/dangerous, k_sf, u_s)
-``human``              joystick models u_h (section IV)
-``reference``          desired trajectories eta_d
-``scenarios``          the paper's four cases (Fig. 3-4)
-``simulator``          batched fixed-step integration, results, summaries
-=====================  ==============================================
+=================  ================================================================
+subpackage         what (paper)
+=================  ================================================================
+``model``          the vessel, envelopes, filter, controller, set, switch, inputs (eq. 1-37, 46-48)
+``sim``            the batched sampled-data loop, its engines and executors (eq. 2 integrated)
+``scenarios``      the scenario bundle, scenario files, the paper's four cases (section IV)
+``analyses``       symbolic checks, certificates, the invariance search, margins
+``claims``         the claims registry: every claim of the paper with its verdict
+``output``         the safety report and its figures
+=================  ================================================================
+
+Beneath them the flat base modules ``errors``, ``verdicts``, ``profiles``, ``_validate`` and
+``_fast``; above them ``cli``. ``tests/test_architecture.py`` keeps the layering.
 """
 
 __version__ = "0.1.0"

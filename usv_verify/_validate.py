@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from .errors import InvalidParameter
+from usv_verify.errors import InvalidParameter
 
 
 def finite(name: str, value: float) -> float:

@@ -17,13 +17,13 @@ from typing import Sequence
 
 import numpy as np
 
-from . import __version__
-from .controller import TermForm
-from ._io import write_atomic
-from .errors import InvalidParameter, UsvVerifyError
-from .scenarios import PAPER_SCENARIOS, get_scenario, scenario_names
-from .shared import BlendLaw
-from .simulator import ClockMode, Mode, SimOptions, simulate
+from usv_verify import __version__
+from usv_verify.model.controller import TermForm
+from usv_verify.output.atomic import write_atomic
+from usv_verify.errors import InvalidParameter, UsvVerifyError
+from usv_verify.scenarios.shipped import PAPER_SCENARIOS, get_scenario, scenario_names
+from usv_verify.model.shared import BlendLaw
+from usv_verify.sim.simulator import ClockMode, Mode, SimOptions, simulate
 
 __all__ = ["main"]
 
@@ -183,7 +183,7 @@ def _with_form(controller, form: TermForm):
 
 def _cmd_scenarios(args) -> int:
     if args.show is not None:
-        from .scenarios import scenario_text
+        from usv_verify.scenarios.shipped import scenario_text
         if args.show not in PAPER_SCENARIOS:
             raise UsageError(f"unknown scenario {args.show!r}; valid: {', '.join(scenario_names())}")
         print(scenario_text(args.show), end="")
@@ -256,7 +256,7 @@ def _cmd_simulate(args) -> int:
 
 
 def _select_claims(only: str | None) -> list[str]:
-    from .claims import claim_ids
+    from usv_verify.claims import claim_ids
     ids = claim_ids()
     if only is None:
         return ids
@@ -275,8 +275,8 @@ def _progress(k: int, n: int, cid: str) -> None:
 
 
 def _cmd_claims(args) -> int:
-    from .claims import get_claim, run_claims
-    from .profiles import get_budget
+    from usv_verify.claims import get_claim, run_claims
+    from usv_verify.profiles import get_budget
     ids = _select_claims(args.only)
     if args.list:
         for cid in ids:
@@ -288,7 +288,7 @@ def _cmd_claims(args) -> int:
     if args.witness_dir is not None:
         for r in runs:
             if r.result.witness is not None:
-                from .report import witness_file_name
+                from usv_verify.output.report import witness_file_name
                 write_atomic(args.witness_dir / witness_file_name(r.claim.id),
                               json.dumps({"claim_id": r.claim.id, "witness": r.result.witness}, indent=2))
     if args.json:
@@ -311,7 +311,7 @@ def _cmd_claims(args) -> int:
 
 
 def _cmd_replay(args) -> int:
-    from .claims import get_claim
+    from usv_verify.claims import get_claim
     try:
         doc = json.loads(args.file.read_text())
     except OSError as err:
@@ -332,7 +332,7 @@ def _cmd_replay(args) -> int:
 
 
 def _load_configs(paths: list[Path]):
-    from .config import load_scenario
+    from usv_verify.scenarios.config import load_scenario
     configs = [load_scenario(p) for p in paths]
     names = [c.scenario.name for c in configs]
     dup = sorted({n for n in names if names.count(n) > 1})
@@ -353,8 +353,8 @@ def _bar(k: int, n: int, cid: str) -> None:
 
 
 def _cmd_report(args) -> int:
-    from .profiles import get_budget
-    from .report import build_report
+    from usv_verify.profiles import get_budget
+    from usv_verify.output.report import build_report
     configs = _load_configs(args.config)
     get_budget(args.profile)  # validate before any work
     out = build_report(configs, args.profile, args.out, progress=_bar,
@@ -369,10 +369,10 @@ def _cmd_report(args) -> int:
 
 
 def _cmd_check(args) -> int:
-    from .claims import REGISTRY
-    from .claims.registry import run_claims
-    from .profiles import get_budget
-    from .report import gate_outcome, user_claims
+    from usv_verify.claims import REGISTRY
+    from usv_verify.claims.registry import run_claims
+    from usv_verify.profiles import get_budget
+    from usv_verify.output.report import gate_outcome, user_claims
     configs = _load_configs(args.config)
     budget = get_budget(args.profile)
     if configs:
@@ -403,8 +403,8 @@ def _scheduled(spec: str | None):
     import contextlib
     if spec is None:
         return contextlib.nullcontext(None)
-    from .executor import get_executor
-    from .invariance import use_executor
+    from usv_verify.sim.executor import get_executor
+    from usv_verify.analyses.invariance import use_executor
     stack = contextlib.ExitStack()
     ex = stack.enter_context(get_executor(spec))
     stack.enter_context(use_executor(ex))

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 
 from hypothesis import HealthCheck, settings
 
-from .errors import UnknownName
+from usv_verify.errors import UnknownName
 
 __all__ = ["Budget", "PROFILES", "get_budget", "active_profile_name", "register_hypothesis_profiles"]
 

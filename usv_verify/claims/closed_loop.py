@@ -7,7 +7,7 @@
   ``budget.sim_batch`` scenarios simulated together.
 * ``fig5.*`` (section IV text on Fig. 5-6): the four paper scenarios in
   autonomy mode with the FTPPC, the classic PPC and the no-PPC stand-ins of
-  :mod:`usv_verify.baselines`; deterministic, no Hypothesis.
+  :mod:`usv_verify.model.baselines`; deterministic, no Hypothesis.
 
 Every check takes the design under test as a keyword argument (the registered
 check uses the default), so the planted-fault tests inject broken or repaired
@@ -25,18 +25,18 @@ import numpy as np
 from hypothesis import Phase
 from hypothesis import strategies as st
 
-from .. import scenarios as _scenarios
-from ..baselines import BacksteppingDesign, classic_ppc_design
-from ..constraints import Polytope
-from ..controller import PAPER_DESIGN, FilterInit, FtppcDesign, FtppcGains, tracking_error
-from ..filter import FilterParams
-from ..human import Joystick
-from ..performance import ExponentialEnvelope, FixedTimeEnvelope
-from ..plant import CYBERSHIP2, VesselParams, earth_to_body
-from ..profiles import Budget
-from ..reference import Reference
-from ..simulator import Mode, Problem, SimOptions, SimResult, Status, simulate
-from ..verdicts import CheckResult, Verdict
+from usv_verify import scenarios as _scenarios
+from usv_verify.model.baselines import BacksteppingDesign, classic_ppc_design
+from usv_verify.model.constraints import Polytope
+from usv_verify.model.controller import PAPER_DESIGN, FilterInit, FtppcDesign, FtppcGains, tracking_error
+from usv_verify.model.filter import FilterParams
+from usv_verify.model.human import Joystick
+from usv_verify.model.performance import ExponentialEnvelope, FixedTimeEnvelope
+from usv_verify.model.plant import CYBERSHIP2, VesselParams, earth_to_body
+from usv_verify.profiles import Budget
+from usv_verify.model.reference import Reference
+from usv_verify.sim.simulator import Mode, Problem, SimOptions, SimResult, Status, simulate
+from usv_verify.verdicts import CheckResult, Verdict
 from .registry import Method, claim
 from .runner import PropertyFailed, jsonable, property_check
 

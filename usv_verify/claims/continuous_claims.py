@@ -6,7 +6,7 @@ it simulated from their Hypothesis draws (``closed_loop.thm1_scenarios``, the
 same generator), re-simulates the batches with failures to list every
 scenario that breached the barrier, and integrates up to N of them
 (:func:`n_cases_for`) in continuous time with
-:func:`usv_verify.continuous.simulate_continuous` (controller inside the
+:func:`usv_verify.sim.continuous.simulate_continuous` (controller inside the
 right-hand side, DOP853, barrier as a terminal event).
 
 Verdict ``falsified`` if one of them breaches in continuous time too (the
@@ -19,12 +19,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..continuous import OK, simulate_continuous
-from ..controller import PAPER_DESIGN, FtppcDesign
-from ..profiles import Budget
-from ..reference import Reference
-from ..simulator import Mode, Status, simulate
-from ..verdicts import CheckResult, Verdict
+from usv_verify.sim.continuous import OK, simulate_continuous
+from usv_verify.model.controller import PAPER_DESIGN, FtppcDesign
+from usv_verify.profiles import Budget
+from usv_verify.model.reference import Reference
+from usv_verify.sim.simulator import Mode, Status, simulate
+from usv_verify.verdicts import CheckResult, Verdict
 from .closed_loop import (DT, THM1_T_FINAL, _breach_detail, _replay_result, _thm1_options, _thm1_problem,
                           _thm1_witness_input, design_from_json, remark6_rows, thm1_autonomy, thm1_scenarios)
 from .registry import Method, claim

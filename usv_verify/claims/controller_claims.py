@@ -15,16 +15,16 @@ from fractions import Fraction
 import numpy as np
 from hypothesis import strategies as st
 
-from .. import controller as _controller
-from .. import filter as _filter
-from ..constraints import PA1
-from ..controller import ControllerState, FtppcDesign, FtppcGains, FtppcOutput, TermForm, FilterInit
-from ..filter import FilterParams
-from ..human import Joystick
-from ..performance import PAPER_ENVELOPE
-from ..plant import earth_to_body
-from ..reference import Reference
-from ..verdicts import CheckResult, Verdict
+from usv_verify.model import controller as _controller
+from usv_verify.model import filter as _filter
+from usv_verify.model.constraints import PA1
+from usv_verify.model.controller import ControllerState, FtppcDesign, FtppcGains, FtppcOutput, TermForm, FilterInit
+from usv_verify.model.filter import FilterParams
+from usv_verify.model.human import Joystick
+from usv_verify.model.performance import PAPER_ENVELOPE
+from usv_verify.model.plant import earth_to_body
+from usv_verify.model.reference import Reference
+from usv_verify.verdicts import CheckResult, Verdict
 from .registry import Method, claim
 from .runner import PropertyFailed, jsonable, property_check, predicate_replay
 
@@ -318,7 +318,7 @@ _CHUNK = 512
 
 
 def _paper_rows() -> dict:
-    from ..scenarios import PAPER_SCENARIOS
+    from usv_verify.scenarios.shipped import PAPER_SCENARIOS
     sc = list(PAPER_SCENARIOS.values())
     rows = {k: np.concatenate([getattr(s.reference, k) for s in sc]) for k in ("c0", "c1", "A", "w", "phase")}
     rows.update(eta0=np.stack([s.eta0 for s in sc]), V0=np.stack([s.V0 for s in sc]),
@@ -378,8 +378,8 @@ def _cat_rows(a: dict, b: dict) -> dict:
 
 def _simulate_rows(design: FtppcDesign, rows: dict, t_final: float):
     """``(max |e_eta| after T (R,), status values (R,))`` in autonomy mode, chunks of at most 512 rows."""
-    from ..simulator import Problem, SimOptions, simulate
-    from ..scenarios import PAPER_SWITCH
+    from usv_verify.sim.simulator import Problem, SimOptions, simulate
+    from usv_verify.scenarios.shipped import PAPER_SWITCH
     R = len(rows["names"])
     errs, status = np.empty(R), []
     for lo in range(0, R, _CHUNK):

@@ -7,8 +7,8 @@ import math
 import numpy as np
 from hypothesis import strategies as st
 
-from ..performance import PAPER_ENVELOPE, FixedTimeEnvelope, Psi, e_from_eps, eps_from_e, phi_of, xi_of
-from ..verdicts import CheckResult, Verdict
+from usv_verify.model.performance import PAPER_ENVELOPE, FixedTimeEnvelope, Psi, e_from_eps, eps_from_e, phi_of, xi_of
+from usv_verify.verdicts import CheckResult, Verdict
 from .registry import Method, claim
 from .runner import PropertyFailed, property_check, predicate_replay
 

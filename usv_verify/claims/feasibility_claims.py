@@ -1,7 +1,7 @@
 """Assumption 1, compactness, Lemma 1 (three readings) and Remark 4 on the paper's four sets.
 
 One claim per check and set (id ``<check>/<set>``), each backed by the LP /
-enumeration certificates of :mod:`usv_verify.feasibility`. ``lemma1.near-b2``
+enumeration certificates of :mod:`usv_verify.analyses.feasibility`. ``lemma1.near-b2``
 uses the ``b2`` of the scenario on that set.
 """
 
@@ -9,9 +9,9 @@ from __future__ import annotations
 
 from dataclasses import replace
 
-from .. import feasibility
-from ..scenarios import PAPER_SCENARIOS
-from ..verdicts import Verdict
+from usv_verify.analyses import feasibility
+from usv_verify.scenarios.shipped import PAPER_SCENARIOS
+from usv_verify.verdicts import Verdict
 from .registry import Method, claim
 
 P, F = Verdict.PROVED, Verdict.FALSIFIED

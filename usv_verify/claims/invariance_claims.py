@@ -1,7 +1,7 @@
 """Theorem 3 and eq. 46-48 as claims: invariance of P_a, transparency, the latch, switching.
 
 Invariance (Theorem 3.1) is checked per paper set and per reading of the
-shared law, by the adversarial search of :mod:`usv_verify.invariance`:
+shared law, by the adversarial search of :mod:`usv_verify.analyses.invariance`:
 
 * ``thm3.invariance/<set>`` -- the consistent reading (envelope restarted at
   handover, ``u_s = k u_h + (1 - k) tau``); gated;
@@ -20,12 +20,12 @@ from dataclasses import replace
 import numpy as np
 from hypothesis import strategies as st
 
-from ..disturbance import Disturbance
-from ..invariance import AdversaryDomain, SearchReport, Variant, campaign, falsify, replay_witness
-from ..scenarios import PAPER_SCENARIOS, Scenario
-from ..shared import BlendLaw, blend, classify, update_switch
-from ..simulator import ClockMode, Mode, SimOptions, simulate
-from ..verdicts import CheckResult, Verdict
+from usv_verify.model.disturbance import Disturbance
+from usv_verify.analyses.invariance import AdversaryDomain, SearchReport, Variant, campaign, falsify, replay_witness
+from usv_verify.scenarios.shipped import PAPER_SCENARIOS, Scenario
+from usv_verify.model.shared import BlendLaw, blend, classify, update_switch
+from usv_verify.sim.simulator import ClockMode, Mode, SimOptions, simulate
+from usv_verify.verdicts import CheckResult, Verdict
 from .registry import Method, claim
 from .runner import PropertyFailed, jsonable, property_check
 
@@ -305,7 +305,7 @@ def _safe_cases(draw):
 
 
 def _transparency(case) -> None:
-    from ..shared import SwitchParams
+    from usv_verify.model.shared import SwitchParams
     x, xd, k_prev, u_h, tau = case
     cls = classify(x[None], xd[None], SwitchParams(b1=0.3, b2=0.5))
     if not cls.safe.all():
@@ -334,7 +334,7 @@ def _hyst_cases(draw):
 
 
 def _latch(case) -> None:
-    from ..shared import SwitchParams
+    from usv_verify.model.shared import SwitchParams
     x, xd, k_prev = case
     cls = classify(x[None], xd[None], SwitchParams(b1=0.3, b2=0.5))
     if not cls.hysteresis.all():

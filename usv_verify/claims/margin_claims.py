@@ -1,4 +1,4 @@
-"""Linearized robustness margins of the FTPPC autonomy loop (:mod:`usv_verify.margins`).
+"""Linearized robustness margins of the FTPPC autonomy loop (:mod:`usv_verify.analyses.margins`).
 
 The paper states no margins; these claims measure the classical ones on the
 scenario with a time-invariant settled motion, paper-fig3-pa1 (straight line
@@ -33,11 +33,11 @@ from functools import cached_property
 
 import numpy as np
 
-from .. import margins as mg
-from .. import scenarios as _scenarios
-from ..controller import PAPER_DESIGN, FtppcDesign
-from ..simulator import Mode, SimOptions, simulate
-from ..verdicts import CheckResult, Verdict
+from usv_verify.analyses import margins as mg
+from usv_verify import scenarios as _scenarios
+from usv_verify.model.controller import PAPER_DESIGN, FtppcDesign
+from usv_verify.sim.simulator import Mode, SimOptions, simulate
+from usv_verify.verdicts import CheckResult, Verdict
 from .registry import Method, claim
 from .runner import jsonable
 
@@ -115,7 +115,7 @@ class SettledStudy:
 class FrozenRow:
     """Stability of the frozen-time loops at one trajectory point.
 
-    Measures as :func:`usv_verify.margins.stability_measure` (continuous: max
+    Measures as :func:`usv_verify.analyses.margins.stability_measure` (continuous: max
     Re lambda, 1/s; sampled: max |z| - 1); ``*_kappa_frozen``: the continuous
     loop with the adaptation of eq. 22 switched off (``kappa_hat`` rows reduced
     to ``-b_bar kappa_hat``), which attributes an instability to it.
@@ -644,7 +644,7 @@ def check_crosscheck(budget=None, *, design: FtppcDesign = PAPER_DESIGN, frozen:
     return _result(cid, Verdict.NOT_REFUTED, summary, ev)
 
 
-@claim(id="margins.crosscheck", source="consistency of usv_verify.margins (no paper statement)",
+@claim(id="margins.crosscheck", source="consistency of usv_verify.analyses.margins (no paper statement)",
        statement="every loop-at-a-time gain and delay margin computed from the frequency response (settled "
                  "continuous and sampled loops, stable frozen-time loops) agrees with closed-loop eigenvalues: "
                  "stable just inside the margin, on or over the boundary just outside, and the eigenvalue-only "

@@ -1,7 +1,7 @@
 """Claims about the vessel model of eq. 1-5: the rotation, the Coriolis matrix, free-motion energy.
 
 The checks look the plant's functions and its default parameters up on the
-:mod:`usv_verify.plant` module at call time (``_plant.rotation``,
+:mod:`usv_verify.model.plant` module at call time (``_plant.rotation``,
 ``_plant.CYBERSHIP2``, ...), so they check what the simulator uses, and a
 planted fault in the plant is seen by them.
 """
@@ -11,8 +11,8 @@ from __future__ import annotations
 import numpy as np
 from hypothesis import strategies as st
 
-from .. import plant as _plant
-from ..verdicts import Verdict
+from usv_verify.model import plant as _plant
+from usv_verify.verdicts import Verdict
 from .registry import Method, claim
 from .runner import PropertyFailed, property_check, predicate_replay
 

@@ -18,9 +18,9 @@ import traceback
 from dataclasses import dataclass
 from typing import Callable
 
-from ..errors import UnknownName
-from ..profiles import Budget, get_budget
-from ..verdicts import CheckResult, Verdict
+from usv_verify.errors import UnknownName
+from usv_verify.profiles import Budget, get_budget
+from usv_verify.verdicts import CheckResult, Verdict
 
 __all__ = ["Method", "Claim", "claim", "REGISTRY", "get_claim", "claim_ids", "run_claim", "run_claims", "execute"]
 

@@ -19,8 +19,8 @@ from hypothesis import example, given, seed as hyp_seed
 from hypothesis import strategies as st
 from hypothesis.errors import HypothesisException
 
-from ..profiles import Budget
-from ..verdicts import CheckResult, Verdict
+from usv_verify.profiles import Budget
+from usv_verify.verdicts import CheckResult, Verdict
 
 __all__ = ["PropertyFailed", "property_check", "jsonable", "predicate_replay"]
 

@@ -1,9 +1,9 @@
-"""The sympy derivation checks of :mod:`usv_verify.symbolic` as registry claims."""
+"""The sympy derivation checks of :mod:`usv_verify.analyses.symbolic` as registry claims."""
 
 from __future__ import annotations
 
-from .. import symbolic
-from ..verdicts import Verdict
+from usv_verify.analyses import symbolic
+from usv_verify.verdicts import Verdict
 from .registry import Method, claim
 
 _SPECS = [

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import _validate as v
+from usv_verify import _validate as v
 
 __all__ = ["Disturbance", "NO_DISTURBANCE"]
 

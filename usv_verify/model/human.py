@@ -21,8 +21,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import _validate as v
-from .errors import InvalidParameter
+from usv_verify import _validate as v
+from usv_verify.errors import InvalidParameter
 
 __all__ = [
     "DEFAULT_GAIN",

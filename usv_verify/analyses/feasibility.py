@@ -1,6 +1,6 @@
 """Certificate-backed checks of Assumption 1, Lemma 1 and Remark 4 (section II.D, eq. 18-20).
 
-Every check takes a :class:`~usv_verify.constraints.Polytope`
+Every check takes a :class:`~usv_verify.model.constraints.Polytope`
 ``P_a = {eta : S eta + T <= 0}`` (``S`` of shape ``(m, n)``) -- the paper's
 four sets or any user-supplied one -- and returns a
 :class:`~usv_verify.verdicts.CheckResult`:
@@ -88,10 +88,10 @@ from typing import Any
 import cvxpy as cp
 import numpy as np
 
-from . import _validate as v
-from .constraints import GroupSet, Polytope, constraint_groups
-from .errors import InvalidParameter
-from .verdicts import CheckResult, Verdict
+from usv_verify import _validate as v
+from usv_verify.model.constraints import GroupSet, Polytope, constraint_groups
+from usv_verify.errors import InvalidParameter
+from usv_verify.verdicts import CheckResult, Verdict
 
 __all__ = [
     "CLAIM_IDS",
@@ -199,7 +199,7 @@ def _check_polytope(P) -> Polytope:
     if not isinstance(P, Polytope):
         raise InvalidParameter(
             "P", type(P).__name__,
-            "must be a usv_verify.constraints.Polytope (build one with Polytope(S=..., T=...))",
+            "must be a usv_verify.model.constraints.Polytope (build one with Polytope(S=..., T=...))",
         )
     return P
 

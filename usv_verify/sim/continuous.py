@@ -1,6 +1,6 @@
 """The continuous-time closed loop of Theorem 1 (autonomy mode), integrated by ``solve_ivp``.
 
-The batched simulator (:mod:`usv_verify.simulator`) runs the implementation of
+The batched simulator (:mod:`usv_verify.sim.simulator`) runs the implementation of
 I-19: controller sampled with zero-order hold, controller states advanced by
 explicit Euler, plant by RK4. Theorem 1 is about the continuous-time loop;
 this module integrates that loop for one scenario:
@@ -32,9 +32,9 @@ from dataclasses import dataclass, replace
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from .controller import FilterInit, FtppcDesign, tracking_error
-from .errors import InvalidParameter
-from .plant import derivatives
+from usv_verify.model.controller import FilterInit, FtppcDesign, tracking_error
+from usv_verify.errors import InvalidParameter
+from usv_verify.model.plant import derivatives
 
 __all__ = ["ClosedLoop", "ContinuousResult", "simulate_continuous", "OK", "BARRIER_BREACHED",
            "PRECONDITION_FAILED", "SOLVER_FAILED"]

@@ -1,31 +1,23 @@
-"""Run claims, simulations and campaigns on several processes, or on a Dask cluster.
+"""Run batched simulations and other independent tasks on several processes, or on a Dask cluster.
 
-Claims are grouped so that those sharing one adversarial campaign (the
-invariance readings of one scenario) run in the same process and share its
-memoised search; groups are dealt to workers largest first. Every check is
-deterministic for a given budget, so the verdicts do not depend on the number
-of workers or on the order in which groups finish; results are returned in the
-order the ids were given.
-
-Batched simulations and random-search campaigns run through an
-:class:`Executor`: :class:`SerialExecutor` (this process),
-:class:`ProcessExecutor` (a local process pool, both cores by default) or
-:class:`DaskExecutor` (Dask distributed: a scheduler address, or a local
-cluster of two single-threaded worker processes listening on 127.0.0.1).
-:func:`get_executor` parses the spec a ``--scheduler`` option would take.
-The batch is cut into chunks of ``chunk_size`` rows (one task each) and the
-results are merged in row order, so they are bitwise the same whatever the
-chunk size, the executor and the number of workers (every scenario of a batch
-is independent; the random candidates are drawn in the parent from the seed).
+Batched simulations and the analyses' campaigns run through an :class:`Executor`:
+:class:`SerialExecutor` (this process), :class:`ProcessExecutor` (a local process pool, both
+cores by default) or :class:`DaskExecutor` (Dask distributed: a scheduler address, or a local
+cluster of two single-threaded worker processes listening on 127.0.0.1). :func:`get_executor`
+parses the spec a ``--scheduler`` option would take. The executor knows nothing of what it runs:
+callers hand it module-level functions and their arguments (:meth:`Executor.map`). The batch of a
+simulation is cut into chunks of ``chunk_size`` rows (one task each, :func:`simulate_chunked`) and
+the results are merged in row order, so they are bitwise the same whatever the chunk size, the
+executor and the number of workers (every scenario of a batch is independent).
 
 Usage (the lead's ``--scheduler`` value goes to :func:`get_executor`)::
 
+    from usv_verify.analyses.invariance import AdversaryDomain, random_campaign
     from usv_verify.claims.invariance_claims import CONSISTENT, HUMAN_ONLY, invariance_verdict
-    from usv_verify.executor import get_executor, random_campaign, simulate_chunked
-    from usv_verify.invariance import AdversaryDomain
     from usv_verify.profiles import get_budget
     from usv_verify.scenarios import get_scenario
-    from usv_verify.simulator import SimOptions
+    from usv_verify.sim.executor import get_executor, simulate_chunked
+    from usv_verify.sim.simulator import SimOptions
 
     sc = get_scenario("paper-fig3-pa1")
     # "serial" | "processes" | "processes:4" | "local" | "tcp://10.0.0.5:8786"; None: processes, both cores
@@ -51,98 +43,24 @@ import abc
 import math
 import multiprocessing as mp
 import os
-import time
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures import ProcessPoolExecutor
 from typing import Any, Callable, Iterable
 from urllib.parse import urlsplit
 
-from .errors import InvalidParameter
-from .profiles import Budget
+from usv_verify.errors import InvalidParameter
 
-__all__ = ["default_workers", "make_pool", "run_claims_parallel", "group_claims", "simulate_split",
+__all__ = ["default_workers", "make_pool", "simulate_split", "positive_int", "chunk_size_for",
            "Executor", "SerialExecutor", "ProcessExecutor", "DaskExecutor", "get_executor",
-           "simulate_chunked", "merge_results", "random_campaign"]
-
-#: rough relative cost of a claim, by id prefix, for load balancing (measured in the quick profile)
-_COST = (("thm3.invariance", 10.0), ("margins.", 6.0), ("thm3.", 5.0), ("fig5.", 8.0), ("thm1.", 6.0),
-         ("rem7.guard-effect", 8.0))
-
+           "simulate_chunked", "merge_results"]
 
 def default_workers() -> int:
     return max(1, min(2, os.cpu_count() or 1))
-
-
-def _cost(claim_id: str) -> float:
-    for prefix, c in _COST:
-        if claim_id.startswith(prefix):
-            return c
-    return 0.3
-
-
-def group_claims(ids: list[str]) -> list[list[str]]:
-    """Groups of ids that should run in one process (a scenario's invariance readings together)."""
-    groups: dict[str, list[str]] = {}
-    for cid in ids:
-        if cid.startswith("thm3.invariance") and "/" in cid and not any(
-                cid.startswith(f"thm3.invariance.{k}") for k in ("saturation", "disturbance", "mismatch", "period")):
-            key = "inv:" + cid.split("/", 1)[1]
-        elif cid.startswith("fig5."):
-            key = "fig5"  # the Fig. 5-6 runs are cached per process
-        else:
-            key = "one:" + cid
-        groups.setdefault(key, []).append(cid)
-    return sorted(groups.values(), key=lambda g: -sum(map(_cost, g)))
-
-
-def _run_group(ids: list[str], budget: Budget):
-    from .claims.registry import run_claim
-
-    out = []
-    for cid in ids:
-        r = run_claim(cid, budget)
-        out.append((cid, r.result, r.seconds))
-    return out
 
 
 def make_pool(workers: int | None = None) -> ProcessPoolExecutor:
     """A process pool (fork where available: the registry is already imported)."""
     ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
     return ProcessPoolExecutor(max_workers=default_workers() if workers is None else workers, mp_context=ctx)
-
-
-def run_claims_parallel(ids: list[str], budget: Budget, *, workers: int | None = None,
-                        progress: Callable[[int, int, str], None] | None = None,
-                        pool: ProcessPoolExecutor | None = None, extra: list | None = None):
-    """Like :func:`usv_verify.claims.registry.run_claims` for registered ids, on ``workers`` processes.
-
-    ``extra`` is a list of ``(function, *args)`` run on the same pool after the
-    claims were queued; their results are returned as a second list.
-    """
-    from .claims.registry import ClaimRun, get_claim, run_claims
-
-    workers = default_workers() if workers is None else workers
-    if pool is None and (workers <= 1 or len(ids) < 2):
-        runs = run_claims(ids, budget, progress=progress)
-        return runs, [fn(*args) for fn, *args in (extra or [])]
-    own = pool is None
-    pool = make_pool(workers) if own else pool
-    try:
-        done: dict[str, tuple] = {}
-        pending = {pool.submit(_run_group, g, budget): g for g in group_claims(ids)}
-        extra_futs = [pool.submit(fn, *args) for fn, *args in (extra or [])]
-        while pending:
-            finished, _ = wait(pending, return_when=FIRST_COMPLETED)
-            for fut in finished:
-                group = pending.pop(fut)
-                for cid, result, seconds in fut.result():
-                    done[cid] = (result, seconds)
-                if progress is not None:
-                    progress(len(done), len(ids), group[-1])
-        extras = [f.result() for f in extra_futs]
-    finally:
-        if own:
-            pool.shutdown(wait=True, cancel_futures=True)
-    return [ClaimRun(get_claim(cid), *done[cid]) for cid in ids], extras
 
 
 def _simulate_rows(problem, rows, mode, options, clocks, blends):
@@ -163,7 +81,7 @@ def _require_summaries(func: str, options) -> None:
 
 
 def merge_results(parts: list) -> Any:
-    """One :class:`~usv_verify.simulator.SimResult` from the results of consecutive row chunks, in order.
+    """One :class:`~usv_verify.sim.simulator.SimResult` from the results of consecutive row chunks, in order.
 
     Summaries only (no series); ``options`` and ``settling_time`` are taken
     from the first part (every part ran with the same options).
@@ -196,7 +114,7 @@ def _simulate_row_chunks(problem, mode, options, chunks: list[list[int]], execut
 
 
 def simulate_split(problem, mode, options, *, workers: int | None = None, clocks=None, blends=None):
-    """:func:`usv_verify.simulator.simulate` with the batch split across ``workers`` processes.
+    """:func:`usv_verify.sim.simulator.simulate` with the batch split across ``workers`` processes.
 
     Summaries only (``options.keep_series`` must be False); the result is the
     same as one batched call (every scenario is independent), merged in order.
@@ -259,7 +177,7 @@ class SerialExecutor(Executor):
         return "serial"
 
 
-def _positive_int(name: str, value, allowed: str = "must be an integer >= 1") -> int:
+def positive_int(name: str, value, allowed: str = "must be an integer >= 1") -> int:
     if isinstance(value, bool) or not isinstance(value, int) or value < 1:
         raise InvalidParameter(name, value, allowed)
     return value
@@ -272,7 +190,7 @@ class ProcessExecutor(Executor):
     """
 
     def __init__(self, workers: int | None = None, *, pool: ProcessPoolExecutor | None = None) -> None:
-        self.workers = default_workers() if workers is None else _positive_int("workers", workers)
+        self.workers = default_workers() if workers is None else positive_int("workers", workers)
         self._pool = pool
         self._own = pool is None
 
@@ -316,7 +234,7 @@ class DaskExecutor(Executor):
         self.address = address
         self._cluster = None
         if address == "local":
-            _positive_int("n_workers", n_workers)
+            positive_int("n_workers", n_workers)
             self._cluster = LocalCluster(
                 n_workers=n_workers, threads_per_worker=1, processes=True, host="127.0.0.1",
                 # the scheduler always serves HTTP (health routes); keep it on loopback, on a free port
@@ -419,15 +337,15 @@ def get_executor(spec: str | None = None) -> Executor:
     raise InvalidParameter("scheduler", spec, _SPEC_ALLOWED)
 
 
-def _chunk_size(chunk_size, n: int, executor: Executor) -> int:
+def chunk_size_for(chunk_size, n: int, executor: Executor) -> int:
     if chunk_size is None:  # one chunk per worker
         return max(1, math.ceil(n / max(1, executor.workers)))
-    return _positive_int("chunk_size", chunk_size)
+    return positive_int("chunk_size", chunk_size)
 
 
 def simulate_chunked(problem, mode, options, *, executor: Executor, chunk_size: int | None, clocks=None,
                      blends=None):
-    """:func:`usv_verify.simulator.simulate` with the batch cut into chunks of ``chunk_size`` rows.
+    """:func:`usv_verify.sim.simulator.simulate` with the batch cut into chunks of ``chunk_size`` rows.
 
     Each chunk is one task of ``executor``; the summaries are merged in row
     order, so the result is the same as one batched call for any chunk size
@@ -439,78 +357,6 @@ def simulate_chunked(problem, mode, options, *, executor: Executor, chunk_size: 
     for name, value in (("mode", mode), ("clocks", clocks), ("blends", blends)):
         if value is not None and not isinstance(value, str) and hasattr(value, "__len__") and len(value) != B:
             raise InvalidParameter(name, f"{len(value)} values", f"needs one per scenario ({B})")
-    size = _chunk_size(chunk_size, B, executor)
+    size = chunk_size_for(chunk_size, B, executor)
     chunks = [list(range(i, min(i + size, B))) for i in range(0, B, size)]
     return _simulate_row_chunks(problem, mode, options, chunks, executor, clocks, blends)
-
-
-# -- distributed random search -----------------------------------------------------------------
-
-def _evaluate_chunk(sc, domain, variants, cand):
-    from .invariance import evaluate_variants
-
-    return evaluate_variants(sc, domain, list(variants), cand)
-
-
-def _refine_cases(sc, domain, variants, cases):
-    from .invariance import evaluate_pairs
-
-    return evaluate_pairs(sc, domain, list(variants), cases, refine=2)
-
-
-def random_campaign(scenario, domain, variants, *, n_random: int, chunk_size: int | None, seed: int,
-                    executor: Executor, include_paper: bool = False, refine: bool = True) -> dict:
-    """The uniform random search of :func:`usv_verify.invariance.campaign`, chunked over ``executor``.
-
-    The ``n_random`` candidates are drawn in this process from
-    ``np.random.default_rng(seed)`` (one :func:`~usv_verify.invariance.sample_candidates`
-    call, so they do not depend on the chunking); each chunk of ``chunk_size``
-    candidates is evaluated under every variant in one task
-    (:func:`~usv_verify.invariance.evaluate_variants`), and the outcomes are
-    absorbed into one :class:`~usv_verify.invariance.SearchReport` per variant
-    in candidate order. So the smallest margin, the best case,
-    ``first_violation_at``, ``margins`` and the phases are the same for any
-    chunk size, executor and worker count (``n_simulations`` counts the chunks).
-    Unlike :func:`campaign`, the random phase of a variant is not cut short
-    once it is violated, and there is no Hypothesis / differential-evolution
-    phase (they are sequential).
-
-    ``include_paper``: the scenario's own case is absorbed first (phase
-    ``"paper"``, one more task), as :func:`campaign` does. ``refine``: the
-    decisive case of every variant is re-run with the plant step halved (one
-    more task) and stored in ``report.refined``, so that
-    :func:`~usv_verify.claims.invariance_claims.invariance_verdict` needs no
-    further simulation. Returns ``{variant.name: SearchReport}``.
-    """
-    import numpy as np
-
-    from .invariance import SearchReport, paper_case, sample_candidates
-
-    t0 = time.perf_counter()
-    variants = list(variants)
-    if not variants:
-        raise InvalidParameter("variants", variants, "needs at least one variant")
-    names = [v.name for v in variants]
-    if len(set(names)) != len(names):
-        raise InvalidParameter("variants", names, "variant names must be distinct")
-    n_random = _positive_int("n_random", n_random)
-    size = _chunk_size(chunk_size, n_random, executor)
-    cand = sample_candidates(scenario, domain, n_random, np.random.default_rng(seed))
-    chunks = [("random", cand.take(slice(i, i + size))) for i in range(0, n_random, size)]
-    if include_paper:
-        chunks.insert(0, ("paper", paper_case(scenario, domain)))
-    n = len(chunks)
-    outs = executor.map(_evaluate_chunk, [scenario] * n, [domain] * n, [variants] * n, [c for _, c in chunks])
-    reports = {v.name: SearchReport() for v in variants}
-    for (phase, c), per_variant in zip(chunks, outs):
-        for v, out in zip(variants, per_variant):
-            reports[v.name].absorb(phase, c, out)
-    if refine:
-        fine, = executor.map(_refine_cases, [scenario], [domain], [variants],
-                             [[reports[v.name].best_case for v in variants]])
-        for v, out in zip(variants, fine):
-            reports[v.name].refined = out
-    seconds = time.perf_counter() - t0
-    for rep in reports.values():
-        rep.seconds = seconds
-    return reports

@@ -41,9 +41,9 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from ._fast import lastall
-from . import _validate as v
-from .errors import InvalidParameter
+from usv_verify._fast import lastall
+from usv_verify import _validate as v
+from usv_verify.errors import InvalidParameter
 from .filter import PAPER_FILTER, FilterParams, filter_derivatives
 from .performance import PAPER_ENVELOPE, Envelope
 from .plant import CYBERSHIP2, VesselParams, coriolis_times, earth_to_body, wrap_angle

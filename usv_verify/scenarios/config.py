@@ -6,8 +6,8 @@ simulation horizon, disturbance, actuator limits -- plus which readings the
 invariance analysis should check (``[variants]``) and which verdicts a run is
 gated on (``[[gate]]``). Tables left out take the paper's values (section IV)
 and CyberShip II; ``[set]``, ``[reference]`` and ``[human]`` are required.
-The four shipped files ``usv_verify/scenario_files/*.toml`` are the paper's
-cases (:data:`usv_verify.scenarios.PAPER_SCENARIOS` is loaded from them).
+The four shipped files ``usv_verify/scenarios/files/*.toml`` are the paper's
+cases (:data:`usv_verify.scenarios.shipped.PAPER_SCENARIOS` is loaded from them).
 
 Validation is strict and total: every problem raises :class:`ConfigError`
 with a one-line message naming the file, the key path (``set.S[2][1]``,
@@ -61,25 +61,24 @@ import tomllib
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Callable
+from typing import Any, Callable
 
 import numpy as np
 
-from .constraints import Polytope, constraint_groups
-from .controller import FilterInit, FtppcDesign, FtppcGains, TermForm
-from .disturbance import Disturbance
-from .errors import InvalidParameter
-from .filter import FilterParams
-from .human import DEFAULT_GAIN, Joystick, JoystickKind
-from .performance import PAPER_ENVELOPE, ExponentialEnvelope, FixedTimeEnvelope
-from .plant import CYBERSHIP2, VesselParams, earth_to_body
-from .reference import Reference
-from .shared import BlendLaw, DangerousReading, SwitchParams
-from .simulator import MAX_STEPS, ClockMode, SimOptions
-from .verdicts import Verdict
+from usv_verify.model.constraints import Polytope, constraint_groups
+from usv_verify.model.controller import FilterInit, FtppcDesign, FtppcGains, TermForm
+from usv_verify.model.disturbance import Disturbance
+from usv_verify.errors import InvalidParameter
+from usv_verify.model.filter import FilterParams
+from usv_verify.model.human import DEFAULT_GAIN, Joystick, JoystickKind
+from usv_verify.model.performance import PAPER_ENVELOPE, ExponentialEnvelope, FixedTimeEnvelope
+from usv_verify.model.plant import CYBERSHIP2, VesselParams, earth_to_body
+from usv_verify.model.reference import Reference
+from usv_verify.model.shared import BlendLaw, DangerousReading, SwitchParams
+from usv_verify.sim.simulator import MAX_STEPS, ClockMode, SimOptions
+from usv_verify.verdicts import Verdict
 
-if TYPE_CHECKING:  # scenarios imports this module at its end: no import at module level
-    from .scenarios import Scenario
+from .scenario import INITIAL_OFFSET, PAPER_SWITCH, Scenario
 
 __all__ = [
     "SCHEMA",
@@ -672,7 +671,6 @@ def _check_initial(ctx: _Ctx, key: str, shown: Any, P: Polytope, design: FtppcDe
 
 
 def _scenario_config(ctx: _Ctx, data: dict, text: str, sha256: str) -> ScenarioConfig:
-    from .scenarios import INITIAL_OFFSET, PAPER_SWITCH, Scenario  # cycle: scenarios loads its files here
 
     if "schema" not in data:
         ctx.missing("schema", f"must be {SCHEMA!r}")

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import _validate as v
+from usv_verify import _validate as v
 
 __all__ = ["FilterParams", "PAPER_FILTER", "filter_derivatives", "TANH_BOUND"]
 

@@ -19,7 +19,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from . import _validate as v
+from usv_verify import _validate as v
 from .controller import PAPER_DESIGN, ControllerState, FilterInit, FtppcDesign, FtppcOutput, tracking_error
 from .filter import PAPER_FILTER, FilterParams, filter_derivatives
 from .performance import PAPER_ENVELOPE, ExponentialEnvelope

@@ -19,7 +19,7 @@ about the time-varying loop.
 Two loops are built from one linearization (:class:`LoopModel`):
 
 * continuous: the paper's loop, ``x' = A x + B u``;
-* sampled: the loop the simulator runs (:mod:`usv_verify.simulator`): the
+* sampled: the loop the simulator runs (:mod:`usv_verify.sim.simulator`): the
   plant under zero-order hold, discretized exactly (``exp(A_p h)``), the
   controller states advanced by explicit Euler over ``h``, and ``tau``
   computed from the sampled state without a computational delay.
@@ -76,11 +76,11 @@ import numpy as np
 import scipy.linalg as sla
 from scipy.optimize import brentq, minimize, minimize_scalar, root
 
-from .controller import ControllerState, FilterInit, FtppcDesign, tracking_error
-from .errors import InvalidParameter
-from .plant import VesselParams, derivatives, earth_to_body
-from .scenarios import Scenario
-from .simulator import Mode, SimOptions, Status, simulate
+from usv_verify.model.controller import ControllerState, FilterInit, FtppcDesign, tracking_error
+from usv_verify.errors import InvalidParameter
+from usv_verify.model.plant import VesselParams, derivatives, earth_to_body
+from usv_verify.scenarios.shipped import Scenario
+from usv_verify.sim.simulator import Mode, SimOptions, Status, simulate
 
 __all__ = [
     "CHANNELS",
@@ -325,7 +325,7 @@ def trajectory_points(scenario: Scenario, times, *, options: SimOptions | None =
                       ) -> tuple[OperatingPoint, ...]:
     """Samples of the autonomy-mode trajectory of ``scenario`` at ``times`` (s).
 
-    The plant states come from :func:`usv_verify.simulator.simulate` with
+    The plant states come from :func:`usv_verify.sim.simulator.simulate` with
     ``keep_series=True``; the simulator does not record the controller state,
     so it is rebuilt from the recorded plant states with the very calls the
     simulator makes (``engage`` with ``FilterInit.ALPHA`` at t = 0, then
@@ -599,7 +599,7 @@ def sampled_loop(lin: Linearization, h: float) -> LoopModel:
     ``x_p[k+1] = Phi x_p[k] + Gamma u[k]`` with ``Phi = exp(A_p h)``,
     ``Gamma = int_0^h exp(A_p s) ds B_p``; ``x_c[k+1] = x_c[k] + h (A_c x_c[k]
     + B_c x_p[k])``; ``u[k] = tau[k] = C_c x_c[k] + D_c x_p[k]`` (no
-    computational delay, as in :func:`usv_verify.simulator.simulate`).
+    computational delay, as in :func:`usv_verify.sim.simulator.simulate`).
     """
     if not (isinstance(h, (int, float)) and math.isfinite(h) and h > 0):
         raise InvalidParameter("h", h, "must be a positive finite period (s)")

@@ -40,14 +40,15 @@ from typing import Any, Callable
 
 import numpy as np
 
-from . import _validate as v
-from .constraints import constraint_groups
-from .errors import InvalidParameter
-from .human import Joystick
-from .scenarios import Scenario
-from .shared import BlendLaw, row_conditions
-from .simulator import ClockMode, Mode, Problem, SimOptions, SimResult, Status, simulate
-from .plant import body_to_earth
+from usv_verify import _validate as v
+from usv_verify.model.constraints import constraint_groups
+from usv_verify.errors import InvalidParameter
+from usv_verify.model.human import Joystick
+from usv_verify.scenarios.shipped import Scenario
+from usv_verify.model.shared import BlendLaw, row_conditions
+from usv_verify.sim.executor import Executor, chunk_size_for, positive_int, simulate_chunked
+from usv_verify.sim.simulator import ClockMode, Mode, Problem, SimOptions, SimResult, Status, simulate
+from usv_verify.model.plant import body_to_earth
 
 __all__ = [
     "AdversaryDomain",
@@ -64,6 +65,7 @@ __all__ = [
     "evaluate_pairs",
     "use_executor",
     "replay_witness",
+    "random_campaign",
 ]
 
 
@@ -249,7 +251,7 @@ _EXECUTOR = None  # set by use_executor(): batched simulations are then split ov
 
 @contextlib.contextmanager
 def use_executor(executor):
-    """Run this module's batched simulations through ``executor`` (see :mod:`usv_verify.executor`)
+    """Run this module's batched simulations through ``executor`` (see :mod:`usv_verify.sim.executor`)
     inside the ``with`` block. Results are bitwise the same as in-process: every row is
     independent and the summaries are merged in row order."""
     global _EXECUTOR
@@ -264,7 +266,6 @@ def _simulate(problem, modes, options, clocks, blends) -> SimResult:
     ex = _EXECUTOR
     if ex is None or ex.workers < 2 or problem.batch < 2 * ex.workers:
         return simulate(problem, modes, options, clocks=clocks, blends=blends)
-    from .executor import simulate_chunked
     return simulate_chunked(problem, modes, options, executor=ex, chunk_size=None, clocks=clocks, blends=blends)
 
 
@@ -500,3 +501,67 @@ def replay_witness(sc: Scenario, domain: AdversaryDomain, variant: Variant, case
     cand = Candidates(eta0=np.atleast_2d(case["eta0"]), V0=np.atleast_2d(case["V0"]),
                       levers=np.asarray(case["levers"], dtype=float)[None])
     return evaluate(sc, domain, variant, cand, refine=refine)
+
+
+# -- distributed random search -----------------------------------------------------------------
+
+def _evaluate_chunk(sc, domain, variants, cand):
+    return evaluate_variants(sc, domain, list(variants), cand)
+
+
+def _refine_cases(sc, domain, variants, cases):
+    return evaluate_pairs(sc, domain, list(variants), cases, refine=2)
+
+
+def random_campaign(scenario, domain, variants, *, n_random: int, chunk_size: int | None, seed: int,
+                    executor: "Executor", include_paper: bool = False, refine: bool = True) -> dict:
+    """The uniform random search of :func:`usv_verify.analyses.invariance.campaign`, chunked over ``executor``.
+
+    The ``n_random`` candidates are drawn in this process from
+    ``np.random.default_rng(seed)`` (one :func:`~usv_verify.analyses.invariance.sample_candidates`
+    call, so they do not depend on the chunking); each chunk of ``chunk_size``
+    candidates is evaluated under every variant in one task
+    (:func:`~usv_verify.analyses.invariance.evaluate_variants`), and the outcomes are
+    absorbed into one :class:`~usv_verify.analyses.invariance.SearchReport` per variant
+    in candidate order. So the smallest margin, the best case,
+    ``first_violation_at``, ``margins`` and the phases are the same for any
+    chunk size, executor and worker count (``n_simulations`` counts the chunks).
+    Unlike :func:`campaign`, the random phase of a variant is not cut short
+    once it is violated, and there is no Hypothesis / differential-evolution
+    phase (they are sequential).
+
+    ``include_paper``: the scenario's own case is absorbed first (phase
+    ``"paper"``, one more task), as :func:`campaign` does. ``refine``: the
+    decisive case of every variant is re-run with the plant step halved (one
+    more task) and stored in ``report.refined``, so that
+    :func:`~usv_verify.claims.invariance_claims.invariance_verdict` needs no
+    further simulation. Returns ``{variant.name: SearchReport}``.
+    """
+    t0 = time.perf_counter()
+    variants = list(variants)
+    if not variants:
+        raise InvalidParameter("variants", variants, "needs at least one variant")
+    names = [v.name for v in variants]
+    if len(set(names)) != len(names):
+        raise InvalidParameter("variants", names, "variant names must be distinct")
+    n_random = positive_int("n_random", n_random)
+    size = chunk_size_for(chunk_size, n_random, executor)
+    cand = sample_candidates(scenario, domain, n_random, np.random.default_rng(seed))
+    chunks = [("random", cand.take(slice(i, i + size))) for i in range(0, n_random, size)]
+    if include_paper:
+        chunks.insert(0, ("paper", paper_case(scenario, domain)))
+    n = len(chunks)
+    outs = executor.map(_evaluate_chunk, [scenario] * n, [domain] * n, [variants] * n, [c for _, c in chunks])
+    reports = {v.name: SearchReport() for v in variants}
+    for (phase, c), per_variant in zip(chunks, outs):
+        for v, out in zip(variants, per_variant):
+            reports[v.name].absorb(phase, c, out)
+    if refine:
+        fine, = executor.map(_refine_cases, [scenario], [domain], [variants],
+                             [[reports[v.name].best_case for v in variants]])
+        for v, out in zip(variants, fine):
+            reports[v.name].refined = out
+    seconds = time.perf_counter() - t0
+    for rep in reports.values():
+        rep.seconds = seconds
+    return reports

@@ -1,4 +1,4 @@
-"""An independent-integrator reference for :func:`usv_verify.simulator.simulate`.
+"""An independent-integrator reference for :func:`usv_verify.sim.simulator.simulate`.
 
 :func:`simulate_reference` runs ONE scenario with exactly the simulator's
 sample-and-hold semantics -- the controller and the shared-control switch are
@@ -25,12 +25,12 @@ from typing import NamedTuple
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from .constraints import constraint_groups
-from .controller import FilterInit
-from .errors import InvalidParameter
-from .human import joystick_force
-from .plant import derivatives
-from .shared import blend, classify, update_switch
+from usv_verify.model.constraints import constraint_groups
+from usv_verify.model.controller import FilterInit
+from usv_verify.errors import InvalidParameter
+from usv_verify.model.human import joystick_force
+from usv_verify.model.plant import derivatives
+from usv_verify.model.shared import blend, classify, update_switch
 from .simulator import ClockMode, Mode, Problem, SimOptions, Status
 
 __all__ = ["ReferenceRun", "simulate_reference"]
@@ -41,7 +41,7 @@ class ReferenceRun(NamedTuple):
 
     ``t`` (N,) control-sample times (s); ``eta`` (N, 3) (m, m, rad) and ``V``
     (N, 3) (m/s, m/s, rad/s) at those samples, up to but excluding the sample
-    at which the run stopped; ``status`` as :class:`~usv_verify.simulator.Status`
+    at which the run stopped; ``status`` as :class:`~usv_verify.sim.simulator.Status`
     (a ``str`` enum: ``"ok"``, ``"diverged"``, ``"barrier_breached"``,
     ``"precondition_failed"``).
     """

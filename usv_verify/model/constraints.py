@@ -7,7 +7,7 @@ convex (the paper calls the unbounded ``P_a2`` and ``P_a4`` "concave").
 
 A *group* (Remark 4) is a choice of ``n`` rows whose ``S^i`` is invertible; its
 coordinates ``x^i = S^i eta + T^i`` (eq. 19) are what the switching logic of
-:mod:`usv_verify.shared` classifies.
+:mod:`usv_verify.model.shared` classifies.
 """
 
 from __future__ import annotations
@@ -17,9 +17,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ._fast import lastmin
-from . import _validate as v
-from .errors import InvalidParameter
+from usv_verify._fast import lastmin
+from usv_verify import _validate as v
+from usv_verify.errors import InvalidParameter
 from .plant import body_to_earth
 
 __all__ = [

@@ -1,6 +1,6 @@
 """The shared-control switch of eq. 20 and 46-48, vectorized over a leading batch axis.
 
-Per constraint group ``i`` (see :mod:`usv_verify.constraints`) the state
+Per constraint group ``i`` (see :mod:`usv_verify.model.constraints`) the state
 ``(x^i, x_dot^i)`` of eq. 19 is *safe*, *dangerous* or in the *hysteresis*
 band between (eq. 20), using the barrier ``g_b(x) = 1/(x + b) - 1/b`` with
 ``b2 > b1 > 0``. The switch ``k^i`` is 0 (autonomy) when dangerous, 1 (human)
@@ -18,9 +18,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._fast import lastall, lastany, lastmin
-from . import _validate as v
-from .errors import InvalidParameter, UnknownName
+from usv_verify._fast import lastall, lastany, lastmin
+from usv_verify import _validate as v
+from usv_verify.errors import InvalidParameter, UnknownName
 
 __all__ = [
     "DangerousReading",

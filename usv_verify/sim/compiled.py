@@ -1,6 +1,6 @@
 """The compiled engine: the simulator's closed loop (eq. 2, 21-37, 46-48) as one numba kernel.
 
-:func:`usv_verify.simulator.simulate` is the reference implementation: vectorized numpy over the
+:func:`usv_verify.sim.simulator.simulate` is the reference implementation: vectorized numpy over the
 batch, one array operation per term. Its cost is dominated by the fixed overhead of those
 operations (about 0.3 ms per step whatever the batch), which is what a campaign of a few dozen
 trajectories pays. This module runs the *same* loop row by row in machine code: per row and step it does exactly
@@ -25,19 +25,21 @@ import os
 
 import numpy as np
 
-from . import constraints as _constraints
-from . import controller as _controller
-from . import filter as _filter
-from . import plant as _plant
-from . import shared as _shared
-from .controller import FtppcDesign, TermForm
-from .errors import InvalidParameter
-from .performance import ExponentialEnvelope, FixedTimeEnvelope
-from .shared import DangerousReading
+from usv_verify.errors import InvalidParameter
+from usv_verify.model import constraints as _constraints
+from usv_verify.model import controller as _controller
+from usv_verify.model import filter as _filter
+from usv_verify.model import plant as _plant
+from usv_verify.model import shared as _shared
+from usv_verify.model.constraints import constraint_groups
+from usv_verify.model.controller import ControllerState, FtppcDesign, TermForm
+from usv_verify.model.human import joystick_force
+from usv_verify.model.performance import ExponentialEnvelope, FixedTimeEnvelope
+from usv_verify.model.shared import BlendLaw, DangerousReading
+
+from .types import ENGINES, ClockMode, Mode, Series, SimResult, Status, Summary, failure_reason
 
 __all__ = ["ENGINES", "available", "requested_engine", "choose_engine", "unsupported_reason", "run_compiled"]
-
-ENGINES = ("auto", "numpy", "compiled")
 
 try:  # numba is a dependency; the reference engine still runs without it
     import numba as _numba
@@ -51,8 +53,11 @@ def available() -> bool:
 
 
 # -- what the kernel mirrors: if any of these is replaced, the run goes to numpy --------------------
+_SIMULATOR = None  # the numpy engine's module, handed over by snapshot_mirrored (it imports this one)
+
+
 def _mirrored():
-    from . import simulator as _sim
+    _sim = _SIMULATOR
     return (
         (_sim, "switch_update_rows"), (_sim, "row_conditions"), (_sim, "blend"), (_sim, "derivatives"),
         (_sim, "body_to_earth"), (_sim, "rk4_step"), (_sim, "tracking_error"), (_sim, "joystick_force"),
@@ -79,9 +84,10 @@ def _fingerprint() -> tuple:
     return tuple(getattr(owner, name) for owner, name in _mirrored())
 
 
-def snapshot_mirrored() -> None:
-    """Record the functions the kernel mirrors (called once, when the simulator module loads)."""
-    global _ORIGINALS
+def snapshot_mirrored(simulator_module) -> None:
+    """Record the functions the kernel mirrors (called once, by the numpy engine's module as it loads)."""
+    global _ORIGINALS, _SIMULATOR
+    _SIMULATOR = simulator_module
     _ORIGINALS = _fingerprint()
 
 
@@ -135,11 +141,15 @@ def choose_engine(problem, options) -> tuple[str, str]:
 # processes; they compile on first call, not at import.
 if _numba is not None:
     _njit = _numba.njit(cache=True, nogil=True, error_model="numpy")
+    #: the phases of the loop body: inlined into the kernel at numba's IR level, so that splitting the
+    #: loop into short functions costs nothing at run time (a call per row and step otherwise)
+    _phase = _numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
 else:  # pragma: no cover
     def _njit(f):
         return f
+    _phase = _njit
 
-#: status codes the kernel stops a row with (mapped onto :class:`usv_verify.simulator.Status`)
+#: status codes the kernel stops a row with (mapped onto :class:`usv_verify.sim.simulator.Status`)
 OK, DIVERGED, BREACHED, PRECONDITION, PLANT_DIVERGED = 0, 1, 2, 3, 4
 #: row modes
 AUTO, HUMAN, SHARED = 0, 1, 2
@@ -178,7 +188,7 @@ def _envelope_start(kind, psi0, a):
 
 @_njit
 def _wrap(a):
-    """:func:`usv_verify.plant.wrap_angle` of one angle."""
+    """:func:`usv_verify.model.plant.wrap_angle` of one angle."""
     w = (a + _PI) % (2.0 * _PI) - _PI
     if w >= _PI:
         w -= 2.0 * _PI
@@ -214,7 +224,7 @@ def _level(e, psi, psi_dot, k, l, form, sigma):
 
 @_njit
 def _ev2_over_2vz(z, psi, v, form, sigma):
-    """:func:`usv_verify.controller._ev2_over_2vz` of one DOF."""
+    """:func:`usv_verify.model.controller._ev2_over_2vz` of one DOF."""
     if form == 0.0:
         if abs(z) < 1e-4:
             aoz = 1.0 - z * z / 3.0
@@ -258,7 +268,7 @@ def _fmin(a, b):
 
 @_njit
 def _tracking_error(eta_i, ed, p):
-    """DOF ``p`` of :func:`usv_verify.controller.tracking_error` (heading wrapped)."""
+    """DOF ``p`` of :func:`usv_verify.model.controller.tracking_error` (heading wrapped)."""
     e = eta_i[p] - ed[p]
     return _wrap(e) if p == 2 else e
 
@@ -297,7 +307,7 @@ def _alpha(eta_i, edd, ze, ve, ce, out):
 
 @_njit
 def _derivs(eta, V, u, d, Pm, PD, PMinv, ke, kv):
-    """Eq. 2 (:func:`usv_verify.plant.derivatives`) into ``ke``, ``kv``."""
+    """Eq. 2 (:func:`usv_verify.model.plant.derivatives`) into ``ke``, ``kv``."""
     a = Pm[1] * V[1] + Pm[2] * V[2]
     b = Pm[0] * V[0]
     f0 = u[0] - (-a * V[2]) - (V[0] * PD[0, 0] + V[1] * PD[0, 1] + V[2] * PD[0, 2]) + d[0]
@@ -321,7 +331,7 @@ def _signed_margin(eta_i, S, T, norms):
     return mg
 
 
-#: series recorded per row and sample (3-vectors), in the order of :class:`usv_verify.simulator.Series`
+#: series recorded per row and sample (3-vectors), in the order of :class:`usv_verify.sim.simulator.Series`
 (R_ETA, R_V, R_ED, R_TAU, R_UH, R_US, R_PE, R_PV, R_EE, R_EV, R_ZE, R_ZV, N_REC3) = range(13)
 
 
@@ -368,6 +378,109 @@ def _record(Rf, Rs, Rb, r, i, live, eng, eta_i, V_i, ed, tau, uh, us, k, ev, ze,
 
 
 @_njit
+def _engage_row(i, md, t, restart_i, g, eta, V, ed, edd, alpha_c, t0, psi0e, psi0v, p0e, p0v, sc):
+    """Engagement of row ``i`` (:meth:`FtppcDesign.engage`): the filter's initial value and the
+    envelope clock. ``sc`` is the row's scratch (:func:`_scratch`)."""
+    ee, pse, ze, ve, ce_, tmp = sc[0], sc[1], sc[2], sc[3], sc[4], sc[5]
+    if md == AUTO:  # FilterInit.ALPHA on the global clock
+        t0[i] = 0.0
+        _position_level(g, max(t, 0.0), p0e, eta[i], ed, ee, pse, ze, ve, ce_)
+        _alpha(eta[i], edd, ze, ve, ce_, tmp)
+        for p in range(3):
+            alpha_c[i, p] = _nan_to_num(tmp[p])
+        return
+    # FilterInit.VELOCITY, restarted clock per row
+    if restart_i:
+        t0[i] = t
+        for p in range(3):
+            e = _tracking_error(eta[i], ed, p)
+            need = _PI * abs(e) / (2.0 * math.atan(0.5 * g[G_KETA]))
+            width_p = max(g[EE_PSI0] + g[EE_INF], need)
+            psi0e[i, p] = width_p - g[EE_INF]
+            psi0v[i, p] = g[EV_PSI0]
+            p0e[p] = _envelope_start(g[EE_KIND], psi0e[i, p], g[EE_A])
+            p0v[p] = _envelope_start(g[EV_KIND], psi0v[i, p], g[EV_A])
+    else:
+        t0[i] = 0.0
+    for p in range(3):
+        alpha_c[i, p] = V[i, p]
+
+
+@_njit
+def _velocity_level(g, tloc, p0e, p0v, pe, pe_dot, same_env, V_i, alpha_i, sc):
+    """Step 2 of :meth:`FtppcDesign._levels` for one row: the velocity envelopes, ``z_V``, ``v``
+    and the shared terms into the scratch; returns whether every ``|z_V| < k_V``."""
+    psv, zv, vv, cv_ = sc[6], sc[7], sc[8], sc[9]
+    ok = True
+    # the velocity envelopes share the position's power when their starts agree
+    if same_env and p0v[0] == p0e[2]:
+        pv, pv_dot = pe, pe_dot
+    else:
+        pv, pv_dot = _envelope(g[EV_KIND], p0v[0], g[EV_INF], g[EV_RATE], g[EV_A], tloc)
+    for p in range(3):
+        if p > 0 and p0v[p] != p0v[p - 1]:
+            pv, pv_dot = _envelope(g[EV_KIND], p0v[p], g[EV_INF], g[EV_RATE], g[EV_A], tloc)
+        psv[p] = pv
+        z, inside, v, common = _level(V_i[p] - alpha_i[p], pv, pv_dot, g[G_KV], g[G_LV], g[G_FORM], g[G_SIGMA])
+        ok = ok and inside and abs(z) < g[G_KV]
+        zv[p], vv[p], cv_[p] = z, v, common
+    return ok
+
+
+@_njit
+def _control_law_row(i, t, g, Cm, CM, CD, eta, V, ed, edd, alpha_c, kappa, Mhat, t0, p0e, p0v, same_env,
+                     sc, tau):
+    """The control law of row ``i`` (eq. 31, 36, 21-22, 37) into ``tau``; the filter and adaptive
+    rates into the scratch. Returns whether the row is inside both barriers and ``tau`` is finite."""
+    ee, pse, ze, ve, ce_, tmp = sc[0], sc[1], sc[2], sc[3], sc[4], sc[5]
+    psv, zv, vv, cv_, acd, kd, w = sc[6], sc[7], sc[8], sc[9], sc[10], sc[11], sc[12]
+    tloc = max(t - t0[i], 0.0)
+    ok, pe, pe_dot = _position_level(g, tloc, p0e, eta[i], ed, ee, pse, ze, ve, ce_)
+    ok = _velocity_level(g, tloc, p0e, p0v, pe, pe_dot, same_env, V[i], alpha_c[i], sc) and ok
+    _alpha(eta[i], edd, ze, ve, ce_, tmp)
+    for p in range(3):
+        om = alpha_c[i, p] - tmp[p]
+        kp = kappa[i, p]
+        acd[p] = -(1.0 / g[F_TAU] + 0.5) * om - kp * math.tanh(kp * om / g[F_M])
+        kd[p] = g[F_B] * abs(om) - g[F_BBAR] * kp
+    a_ = Cm[1] * V[i, 1] + Cm[2] * V[i, 2]
+    b_ = Cm[0] * V[i, 0]
+    w[0] = -a_ * V[i, 2] + (V[i, 0] * CD[0, 0] + V[i, 1] * CD[0, 1] + V[i, 2] * CD[0, 2])
+    w[1] = b_ * V[i, 2] + (V[i, 0] * CD[1, 0] + V[i, 1] * CD[1, 1] + V[i, 2] * CD[1, 2])
+    w[2] = (a_ * V[i, 0] - b_ * V[i, 1]) + (V[i, 0] * CD[2, 0] + V[i, 1] * CD[2, 1] + V[i, 2] * CD[2, 2])
+    for p in range(3):
+        mw = Mhat[i, p, 0] * w[0] + Mhat[i, p, 1] * w[1] + Mhat[i, p, 2] * w[2]
+        T4 = _ev2_over_2vz(zv[p], psv[p], vv[p], g[G_FORM], g[G_SIGMA])
+        tmp[p] = cv_[p] - T4 + mw + acd[p]
+    finite = True
+    for p in range(3):
+        tau[p] = tmp[0] * CM[p, 0] + tmp[1] * CM[p, 1] + tmp[2] * CM[p, 2]
+        finite = finite and math.isfinite(tau[p])
+    return ok, finite
+
+
+@_njit
+def _advance_row(i, h, g, alpha_c, kappa, Mhat, sc):
+    """Explicit Euler over one period of the filter and adaptive states (:meth:`FtppcDesign.advance`)."""
+    zv, vv, acd, kd, w = sc[7], sc[8], sc[10], sc[11], sc[12]
+    for p in range(3):
+        vz = vv[p] * zv[p]
+        for q in range(3):
+            Mhat[i, p, q] = Mhat[i, p, q] + h * (-g[G_RHO] * Mhat[i, p, q] - g[G_DELTA] * vz * w[q])
+        alpha_c[i, p] = alpha_c[i, p] + h * acd[p]
+        kappa[i, p] = kappa[i, p] + h * kd[p]
+
+
+@_phase
+def _scratch():
+    """Per-row work arrays of the control law: e_eta, psi_eta, z_eta, v_eta, common_eta, tmp,
+    psi_V, z_V, v_V, common_V, alpha_c rate, kappa rate, the regressor w (13 separate 3-vectors:
+    separate allocations let the compiler see that they do not alias)."""
+    return (np.empty(3), np.empty(3), np.empty(3), np.empty(3), np.empty(3), np.empty(3), np.empty(3),
+            np.empty(3), np.empty(3), np.empty(3), np.empty(3), np.empty(3), np.empty(3))
+
+
+@_njit
 def _run_block(n0, n1, n_steps, dt, ce, h, settle_after, mode, restart, printed,
                ed_blk, edd_blk, uh_blk, d_blk, per_row_ref, per_row_joy,
                g, Cm, CM, CD, Pm, PD, PMinv, lim, has_lim,
@@ -377,268 +490,251 @@ def _run_block(n0, n1, n_steps, dt, ce, h, settle_after, mode, restart, printed,
                min_margin, t_min, first_exit, max_err, funnel_viol, handovers, peak_tau, peak_u,
                autonomy_time, max_ze, max_zv, last_switch, max_speed, min_dwell,
                rec, rec_every, all_human, Rf, Rs, Rb, n_last):
-    """Steps ``n0 <= n < n1`` of :func:`usv_verify.simulator.simulate` for every live row, in place.
+    """Steps ``n0 <= n < n1`` of :func:`usv_verify.sim.simulator.simulate` for every row, in place.
 
-    The exogenous signals of step ``n`` are ``*_blk[n - n0]``. Row by row, step by step, this is
-    the numpy loop's body: the switch (eq. 47-48), engagement (filter init, envelope clock), the
-    control law (eq. 31, 36, 21-22, 37) with its barrier checks, the blend (eq. 46), saturation,
-    the summaries, and one RK4 step of the plant with the input held. With ``rec``, every
-    ``rec_every``-th step is written to the series arrays (:func:`_record`), stopped rows
-    included, and ``n_last`` gets the step at which the numpy loop would have stopped for the row.
+    The exogenous signals of step ``n`` are ``*_blk[n - n0]``. Row by row (:func:`_run_row`), step
+    by step, this is the numpy loop's body: the switch (eq. 47-48), engagement
+    (:func:`_engage_row`), the control law with its barrier checks (:func:`_control_law_row`,
+    :func:`_advance_row`, :func:`_stop_row`), the blend (eq. 46) and saturation, the summaries, and
+    one RK4 step of the plant with the input held. With ``rec``, every ``rec_every``-th step is
+    written to the series arrays (:func:`_record`), stopped rows included, and ``n_last`` gets the
+    step at which the numpy loop would have stopped for the row.
+
+    The per-step work of the shared rows (switch, blend, summaries, RK4) stays in :func:`_run_row`'s
+    loop: every call with array arguments inside it costs reference counts per row and step (the
+    split into phase functions measured 2.1x slower on ``benchmarks/bench_sweep.py``); the phases
+    that run only while the autonomy is engaged, or once per row, are functions.
     """
-    B = eta.shape[0]
+    sc = _scratch()
+    for i in range(eta.shape[0]):
+        if alive[i] or rec:
+            _run_row(i, sc, n0, n1, n_steps, dt, ce, h, settle_after, mode, restart, printed,
+                 ed_blk, edd_blk, uh_blk, d_blk, per_row_ref, per_row_joy,
+                 g, Cm, CM, CD, Pm, PD, PMinv, lim, has_lim,
+                 S, T, norms, groups, b1, b2, printed_band,
+                 eta, V, alpha_c, kappa, Mhat, t0, psi0e, psi0v, alive, status, t_stop,
+                 engaged, kg, kagg, u_s,
+                 min_margin, t_min, first_exit, max_err, funnel_viol, handovers, peak_tau, peak_u,
+                 autonomy_time, max_ze, max_zv, last_switch, max_speed, min_dwell,
+                 rec, rec_every, all_human, Rf, Rs, Rb, n_last)
+
+
+@_njit
+def _run_row(i, sc, n0, n1, n_steps, dt, ce, h, settle_after, mode, restart, printed,
+               ed_blk, edd_blk, uh_blk, d_blk, per_row_ref, per_row_joy,
+               g, Cm, CM, CD, Pm, PD, PMinv, lim, has_lim,
+               S, T, norms, groups, b1, b2, printed_band,
+               eta, V, alpha_c, kappa, Mhat, t0, psi0e, psi0v, alive, status, t_stop,
+               engaged, kg, kagg, u_s,
+               min_margin, t_min, first_exit, max_err, funnel_viol, handovers, peak_tau, peak_u,
+               autonomy_time, max_ze, max_zv, last_switch, max_speed, min_dwell,
+               rec, rec_every, all_human, Rf, Rs, Rb, n_last):
+    """Row ``i`` of :func:`_run_block`: the control samples and plant steps ``n0 <= n < n1``."""
     m = S.shape[0]
     n_groups, width = groups.shape
     rsafe = np.empty(m, dtype=np.bool_)
     rdang = np.empty(m, dtype=np.bool_)
-    tmp = np.empty(3)
-    ze = np.empty(3)
-    zv = np.empty(3)
-    ve = np.empty(3)
-    vv = np.empty(3)
-    ce_ = np.empty(3)
-    cv_ = np.empty(3)
-    ee = np.empty(3)
-    pse = np.empty(3)
-    psv = np.empty(3)
-    tau = np.empty(3)
-    u = np.empty(3)
-    w = np.empty(3)
-    acd = np.empty(3)
-    kd = np.empty(3)
+    ze, zv = sc[2], sc[7]
+    tau, u, ev = np.empty(3), np.empty(3), np.empty(3)
     k1e, k1v, k2e, k2v = np.empty(3), np.empty(3), np.empty(3), np.empty(3)
     k3e, k3v, k4e, k4v = np.empty(3), np.empty(3), np.empty(3), np.empty(3)
     se, sv = np.empty(3), np.empty(3)
     p0e, p0v = np.empty(3), np.empty(3)  # envelope starts of the current row (see _envelope)
-    ev = np.empty(3)
     nan3 = np.full(3, np.nan)
-    half = 0.5 * dt
-    c6 = dt / 6.0
     same_env = (g[EE_KIND] == g[EV_KIND] and g[EE_INF] == g[EV_INF] and g[EE_RATE] == g[EV_RATE]
                 and g[EE_A] == g[EV_A])
-    for i in range(B):
-        if not (alive[i] or rec):
+    ri = i if per_row_ref else 0
+    hi = i if per_row_joy else 0
+    md = mode[i]
+    for p in range(3):
+        p0e[p] = _envelope_start(g[EE_KIND], psi0e[i, p], g[EE_A])
+        p0v[p] = _envelope_start(g[EV_KIND], psi0v[i, p], g[EV_A])
+    for n in range(n0, n1):
+        j = n - n0
+        t = n * dt
+        if n % ce == 0 and not alive[i]:  # stopped: only its series go on
+            if rec and n % rec_every == 0:
+                _record_stopped(Rf, Rs, Rb, n // rec_every, i, eta, V, alpha_c, ed_blk[j, ri], uh_blk[j, hi],
+                                g, p0e, p0v, t, t0, S, T, norms, all_human, ev, nan3)
             continue
-        ri = i if per_row_ref else 0
-        hi = i if per_row_joy else 0
-        md = mode[i]
-        for p in range(3):
-            p0e[p] = _envelope_start(g[EE_KIND], psi0e[i, p], g[EE_A])
-            p0v[p] = _envelope_start(g[EV_KIND], psi0v[i, p], g[EV_A])
-        for n in range(n0, n1):
-            j = n - n0
-            t = n * dt
-            if n % ce == 0 and not alive[i]:  # stopped: only its series go on
-                if rec and n % rec_every == 0:
-                    for p in range(3):
-                        ev[p] = V[i, p] - alpha_c[i, p]
-                    _record(Rf, Rs, Rb, n // rec_every, i, False, False, eta[i], V[i], ed_blk[j, ri],
-                            nan3, uh_blk[j, hi], nan3, np.nan, ev, nan3, nan3,
-                            g, p0e, p0v, t, t0[i], S, T, norms, all_human)
-                continue
-            if not alive[i]:
-                continue
-            if n % ce == 0:
-                ed = ed_blk[j, ri]
-                edd = edd_blk[j, ri]
-                uh = uh_blk[j, hi]
-                just = False
-                eng = False
-                if md == SHARED:  # eq. 20 per constraint row, eq. 47-48 per group
-                    c, s = math.cos(eta[i, 2]), math.sin(eta[i, 2])
-                    w0 = c * V[i, 0] - s * V[i, 1]
-                    w1 = s * V[i, 0] + c * V[i, 1]
-                    w2 = V[i, 2]
-                    for r in range(m):
-                        x = eta[i, 0] * S[r, 0] + eta[i, 1] * S[r, 1] + eta[i, 2] * S[r, 2] + T[r]
-                        xd = w0 * S[r, 0] + w1 * S[r, 1] + w2 * S[r, 2]
-                        g2 = 1.0 / (x + b2) - 1.0 / b2 if x > -b2 else _INF
-                        g1 = 1.0 / (x + b1) - 1.0 / b1 if x > -b1 else _INF
-                        rsafe[r] = (x < -b2) or (xd <= g2)
-                        band = (x >= -b1) and ((not printed_band) or x < 0.0)
-                        rdang[r] = band and (xd >= g1)
-                    kmin = _INF
-                    for q in range(n_groups):
-                        dang = False
-                        safe = True
-                        for p in range(width):
-                            dang = dang or rdang[groups[q, p]]
-                            safe = safe and rsafe[groups[q, p]]
-                        kn = 0.0 if dang else (1.0 if safe else kg[i, q])
-                        kg[i, q] = kn
-                        kmin = min(kmin, kn)
-                    if kmin != kagg[i]:
-                        handovers[i] += 1
-                        min_dwell[i] = _fmin(min_dwell[i], t - last_switch[i])
-                        last_switch[i] = t
-                    eng = kmin == 0.0
-                    just = eng and not engaged[i]
-                    kagg[i] = kmin
-                elif md == AUTO:
-                    just = n == 0
-                    eng = True
-                    kagg[i] = 0.0
-                    for q in range(n_groups):
-                        kg[i, q] = 0.0
-                engaged[i] = eng
-                if just:
-                    if md == AUTO:  # FilterInit.ALPHA on the global clock
-                        t0[i] = 0.0
-                        _position_level(g, max(t, 0.0), p0e, eta[i], ed, ee, pse, ze, ve, ce_)
-                        _alpha(eta[i], edd, ze, ve, ce_, tmp)
-                        for p in range(3):
-                            alpha_c[i, p] = _nan_to_num(tmp[p])
-                    else:  # FilterInit.VELOCITY, restarted clock per row
-                        if restart[i]:
-                            t0[i] = t
-                            for p in range(3):
-                                e = _tracking_error(eta[i], ed, p)
-                                need = _PI * abs(e) / (2.0 * math.atan(0.5 * g[G_KETA]))
-                                width_p = max(g[EE_PSI0] + g[EE_INF], need)
-                                psi0e[i, p] = width_p - g[EE_INF]
-                                psi0v[i, p] = g[EV_PSI0]
-                                p0e[p] = _envelope_start(g[EE_KIND], psi0e[i, p], g[EE_A])
-                                p0v[p] = _envelope_start(g[EV_KIND], psi0v[i, p], g[EV_A])
-                        else:
-                            t0[i] = 0.0
-                        for p in range(3):
-                            alpha_c[i, p] = V[i, p]
-                tau[0] = tau[1] = tau[2] = 0.0
+        if not alive[i]:
+            continue
+        if n % ce == 0:
+            ed = ed_blk[j, ri]
+            edd = edd_blk[j, ri]
+            uh = uh_blk[j, hi]
+            just = False
+            eng = False
+            if md == SHARED:  # eq. 20 per constraint row, eq. 47-48 per group
+                c, s = math.cos(eta[i, 2]), math.sin(eta[i, 2])
+                w0 = c * V[i, 0] - s * V[i, 1]
+                w1 = s * V[i, 0] + c * V[i, 1]
+                w2 = V[i, 2]
+                for r in range(m):
+                    x = eta[i, 0] * S[r, 0] + eta[i, 1] * S[r, 1] + eta[i, 2] * S[r, 2] + T[r]
+                    xd = w0 * S[r, 0] + w1 * S[r, 1] + w2 * S[r, 2]
+                    g2 = 1.0 / (x + b2) - 1.0 / b2 if x > -b2 else _INF
+                    g1 = 1.0 / (x + b1) - 1.0 / b1 if x > -b1 else _INF
+                    rsafe[r] = (x < -b2) or (xd <= g2)
+                    band = (x >= -b1) and ((not printed_band) or x < 0.0)
+                    rdang[r] = band and (xd >= g1)
+                kmin = _INF
+                for q in range(n_groups):
+                    dang = False
+                    safe = True
+                    for p in range(width):
+                        dang = dang or rdang[groups[q, p]]
+                        safe = safe and rsafe[groups[q, p]]
+                    kn = 0.0 if dang else (1.0 if safe else kg[i, q])
+                    kg[i, q] = kn
+                    kmin = min(kmin, kn)
+                if kmin != kagg[i]:
+                    handovers[i] += 1
+                    min_dwell[i] = _fmin(min_dwell[i], t - last_switch[i])
+                    last_switch[i] = t
+                eng = kmin == 0.0
+                just = eng and not engaged[i]
+                kagg[i] = kmin
+            elif md == AUTO:
+                just = n == 0
+                eng = True
+                kagg[i] = 0.0
+                for q in range(n_groups):
+                    kg[i, q] = 0.0
+            engaged[i] = eng
+            if just:
+                _engage_row(i, md, t, restart[i], g, eta, V, ed, edd, alpha_c, t0, psi0e, psi0v, p0e, p0v, sc)
+            tau[0] = tau[1] = tau[2] = 0.0
+            for p in range(3):
+                ev[p] = V[i, p] - alpha_c[i, p]
+            if eng:
+                ok, finite = _control_law_row(i, t, g, Cm, CM, CD, eta, V, ed, edd, alpha_c, kappa, Mhat, t0,
+                                              p0e, p0v, same_env, sc, tau)
+                if not (ok and finite):
+                    _stop_row(i, n, t, just, ok, sc, alive, engaged, status, t_stop, funnel_viol, n_last)
+                    if not rec:
+                        break
+                    if n % rec_every == 0:
+                        _record(Rf, Rs, Rb, n // rec_every, i, False, False, eta[i], V[i], ed,
+                                nan3, uh, nan3, np.nan, ev, nan3, nan3,
+                                g, p0e, p0v, t, t0[i], S, T, norms, all_human)
+                    continue
+                _advance_row(i, h, g, alpha_c, kappa, Mhat, sc)
+                max_ze[i] = _fmax(max_ze[i], max(abs(ze[0]), abs(ze[1]), abs(ze[2])))
+                max_zv[i] = _fmax(max_zv[i], max(abs(zv[0]), abs(zv[1]), abs(zv[2])))
+            k = kagg[i]
+            if md == AUTO:  # eq. 46
                 for p in range(3):
-                    ev[p] = V[i, p] - alpha_c[i, p]
-                if eng:  # the control law, eq. 31 and 36
-                    tloc = max(t - t0[i], 0.0)
-                    ok, pe, pe_dot = _position_level(g, tloc, p0e, eta[i], ed, ee, pse, ze, ve, ce_)
-                    # the velocity envelopes share the position's power when their starts agree
-                    if same_env and p0v[0] == p0e[2]:
-                        pv, pv_dot = pe, pe_dot
-                    else:
-                        pv, pv_dot = _envelope(g[EV_KIND], p0v[0], g[EV_INF], g[EV_RATE], g[EV_A], tloc)
-                    for p in range(3):
-                        if p > 0 and p0v[p] != p0v[p - 1]:
-                            pv, pv_dot = _envelope(g[EV_KIND], p0v[p], g[EV_INF], g[EV_RATE], g[EV_A], tloc)
-                        psv[p] = pv
-                        z, inside, v, common = _level(V[i, p] - alpha_c[i, p], pv, pv_dot, g[G_KV], g[G_LV],
-                                                      g[G_FORM], g[G_SIGMA])
-                        ok = ok and inside and abs(z) < g[G_KV]
-                        zv[p], vv[p], cv_[p] = z, v, common
-                    _alpha(eta[i], edd, ze, ve, ce_, tmp)
-                    for p in range(3):
-                        om = alpha_c[i, p] - tmp[p]
-                        kp = kappa[i, p]
-                        acd[p] = -(1.0 / g[F_TAU] + 0.5) * om - kp * math.tanh(kp * om / g[F_M])
-                        kd[p] = g[F_B] * abs(om) - g[F_BBAR] * kp
-                    a_ = Cm[1] * V[i, 1] + Cm[2] * V[i, 2]
-                    b_ = Cm[0] * V[i, 0]
-                    w[0] = -a_ * V[i, 2] + (V[i, 0] * CD[0, 0] + V[i, 1] * CD[0, 1] + V[i, 2] * CD[0, 2])
-                    w[1] = b_ * V[i, 2] + (V[i, 0] * CD[1, 0] + V[i, 1] * CD[1, 1] + V[i, 2] * CD[1, 2])
-                    w[2] = (a_ * V[i, 0] - b_ * V[i, 1]) + (V[i, 0] * CD[2, 0] + V[i, 1] * CD[2, 1]
-                                                             + V[i, 2] * CD[2, 2])
-                    for p in range(3):
-                        mw = Mhat[i, p, 0] * w[0] + Mhat[i, p, 1] * w[1] + Mhat[i, p, 2] * w[2]
-                        T4 = _ev2_over_2vz(zv[p], psv[p], vv[p], g[G_FORM], g[G_SIGMA])
-                        tmp[p] = cv_[p] - T4 + mw + acd[p]
-                    finite = True
-                    for p in range(3):
-                        tau[p] = tmp[0] * CM[p, 0] + tmp[1] * CM[p, 1] + tmp[2] * CM[p, 2]
-                        finite = finite and math.isfinite(tau[p])
-                    if not (ok and finite):
-                        status[i] = PRECONDITION if just else (DIVERGED if ok else BREACHED)
-                        t_stop[i] = t
-                        alive[i] = False
-                        engaged[i] = False
-                        outside = False
-                        for p in range(3):
-                            outside = outside or not (abs(ee[p]) < pse[p])
-                        if outside:
-                            funnel_viol[i] += 1
-                        n_last[i] = n
-                        if not rec:
-                            break
-                        if n % rec_every == 0:
-                            _record(Rf, Rs, Rb, n // rec_every, i, False, False, eta[i], V[i], ed,
-                                    nan3, uh, nan3, np.nan, ev, nan3, nan3,
-                                    g, p0e, p0v, t, t0[i], S, T, norms, all_human)
-                        continue
-                    for p in range(3):  # explicit Euler over one period (FtppcDesign.advance)
-                        vz = vv[p] * zv[p]
-                        for q in range(3):
-                            Mhat[i, p, q] = Mhat[i, p, q] + h * (-g[G_RHO] * Mhat[i, p, q] - g[G_DELTA] * vz * w[q])
-                        alpha_c[i, p] = alpha_c[i, p] + h * acd[p]
-                        kappa[i, p] = kappa[i, p] + h * kd[p]
-                    max_ze[i] = _fmax(max_ze[i], max(abs(ze[0]), abs(ze[1]), abs(ze[2])))
-                    max_zv[i] = _fmax(max_zv[i], max(abs(zv[0]), abs(zv[1]), abs(zv[2])))
-                k = kagg[i]
-                if md == AUTO:
-                    for p in range(3):
-                        u[p] = tau[p]
-                elif md == HUMAN:
-                    for p in range(3):
-                        u[p] = uh[p]
-                elif printed[i]:  # eq. 46 as printed: tau times the number of autonomy groups
-                    wsum = 0.0
-                    for q in range(n_groups):
-                        wsum += 1.0 - kg[i, q]
-                    for p in range(3):
-                        u[p] = k * uh[p] + wsum * tau[p]
-                else:
-                    for p in range(3):
-                        u[p] = k * uh[p] + (1.0 - k) * tau[p]
+                    u[p] = tau[p]
+            elif md == HUMAN:
                 for p in range(3):
-                    if has_lim:
-                        u[p] = min(max(u[p], -lim[p]), lim[p])
-                    u_s[i, p] = u[p]
-                    peak_tau[i, p] = _fmax(peak_tau[i, p], abs(tau[p]))
-                    peak_u[i, p] = _fmax(peak_u[i, p], abs(u[p]))
-                if n < n_steps and k == 0.0:
-                    autonomy_time[i] += h
-                if t >= settle_after - 1e-12:
-                    err = -_INF
-                    for p in range(3):
-                        err = max(err, abs(_tracking_error(eta[i], ed, p)))
-                    max_err[i] = _fmax(max_err[i], err)
-                if rec and n % rec_every == 0:
-                    _record(Rf, Rs, Rb, n // rec_every, i, True, eng, eta[i], V[i], ed, tau, uh, u, k, ev, ze, zv,
-                            g, p0e, p0v, t, t0[i], S, T, norms, all_human)
-            if n == n_steps:
+                    u[p] = uh[p]
+            elif printed[i]:  # eq. 46 as printed: tau times the number of autonomy groups
+                wsum = 0.0
+                for q in range(n_groups):
+                    wsum += 1.0 - kg[i, q]
+                for p in range(3):
+                    u[p] = k * uh[p] + wsum * tau[p]
+            else:
+                for p in range(3):
+                    u[p] = k * uh[p] + (1.0 - k) * tau[p]
+            for p in range(3):
+                if has_lim:
+                    u[p] = min(max(u[p], -lim[p]), lim[p])
+                u_s[i, p] = u[p]
+                peak_tau[i, p] = _fmax(peak_tau[i, p], abs(tau[p]))
+                peak_u[i, p] = _fmax(peak_u[i, p], abs(u[p]))
+            if n < n_steps and k == 0.0:
+                autonomy_time[i] += h
+            if t >= settle_after - 1e-12:
+                err = -_INF
+                for p in range(3):
+                    err = max(err, abs(_tracking_error(eta[i], ed, p)))
+                max_err[i] = _fmax(max_err[i], err)
+            if rec and n % rec_every == 0:
+                _record(Rf, Rs, Rb, n // rec_every, i, True, eng, eta[i], V[i], ed, tau, uh, u, k, ev, ze, zv,
+                        g, p0e, p0v, t, t0[i], S, T, norms, all_human)
+        if n == n_steps:
+            break
+        fin = _rk4_row(i, j, eta, V, u_s, d_blk, dt, Pm, PD, PMinv, k1e, k1v, k2e, k2v, k3e, k3v, k4e, k4v, se, sv)
+        if not fin:
+            status[i] = PLANT_DIVERGED
+            t_stop[i] = t + dt
+            alive[i] = False
+            n_last[i] = n + 1
+            if not rec:
                 break
-            # one RK4 step of eq. 2 with u_s held (simulator.rk4_step)
-            _derivs(eta[i], V[i], u_s[i], d_blk[j, 0], Pm, PD, PMinv, k1e, k1v)
-            for p in range(3):
-                se[p] = eta[i, p] + half * k1e[p]
-                sv[p] = V[i, p] + half * k1v[p]
-            _derivs(se, sv, u_s[i], d_blk[j, 1], Pm, PD, PMinv, k2e, k2v)
-            for p in range(3):
-                se[p] = eta[i, p] + half * k2e[p]
-                sv[p] = V[i, p] + half * k2v[p]
-            _derivs(se, sv, u_s[i], d_blk[j, 1], Pm, PD, PMinv, k3e, k3v)
-            for p in range(3):
-                se[p] = eta[i, p] + dt * k3e[p]
-                sv[p] = V[i, p] + dt * k3v[p]
-            _derivs(se, sv, u_s[i], d_blk[j, 2], Pm, PD, PMinv, k4e, k4v)
-            fin = True
-            for p in range(3):
-                se[p] = eta[i, p] + c6 * (k1e[p] + 2.0 * (k2e[p] + k3e[p]) + k4e[p])
-                sv[p] = V[i, p] + c6 * (k1v[p] + 2.0 * (k2v[p] + k3v[p]) + k4v[p])
-                fin = fin and math.isfinite(se[p]) and math.isfinite(sv[p])
-            if not fin:
-                status[i] = PLANT_DIVERGED
-                t_stop[i] = t + dt
-                alive[i] = False
-                n_last[i] = n + 1
-                if not rec:
-                    break
-                continue
-            for p in range(3):
-                eta[i, p] = se[p]
-                V[i, p] = sv[p]
-            mg = _signed_margin(eta[i], S, T, norms)
-            max_speed[i] = _fmax(max_speed[i], math.sqrt(V[i, 0] * V[i, 0] + V[i, 1] * V[i, 1] + V[i, 2] * V[i, 2]))
-            if mg < min_margin[i]:
-                min_margin[i] = mg
-                t_min[i] = t + dt
-                if mg < 0.0 and math.isnan(first_exit[i]):
-                    first_exit[i] = t + dt
+            continue
+        for p in range(3):
+            eta[i, p] = se[p]
+            V[i, p] = sv[p]
+        _track_margin(i, t + dt, eta, V, S, T, norms, min_margin, t_min, first_exit, max_speed)
+
+
+@_phase
+def _rk4_row(i, j, eta, V, u_s, d_blk, dt, Pm, PD, PMinv, k1e, k1v, k2e, k2v, k3e, k3v, k4e, k4v, se, sv):
+    """One RK4 step of eq. 2 for row ``i`` with ``u_s[i]`` held (:func:`usv_verify.sim.simulator.rk4_step`)
+    into ``se``, ``sv`` (the ``k*`` are scratch); returns whether the new state is finite."""
+    half = 0.5 * dt
+    _derivs(eta[i], V[i], u_s[i], d_blk[j, 0], Pm, PD, PMinv, k1e, k1v)
+    for p in range(3):
+        se[p] = eta[i, p] + half * k1e[p]
+        sv[p] = V[i, p] + half * k1v[p]
+    _derivs(se, sv, u_s[i], d_blk[j, 1], Pm, PD, PMinv, k2e, k2v)
+    for p in range(3):
+        se[p] = eta[i, p] + half * k2e[p]
+        sv[p] = V[i, p] + half * k2v[p]
+    _derivs(se, sv, u_s[i], d_blk[j, 1], Pm, PD, PMinv, k3e, k3v)
+    for p in range(3):
+        se[p] = eta[i, p] + dt * k3e[p]
+        sv[p] = V[i, p] + dt * k3v[p]
+    _derivs(se, sv, u_s[i], d_blk[j, 2], Pm, PD, PMinv, k4e, k4v)
+    c6 = dt / 6.0
+    fin = True
+    for p in range(3):
+        se[p] = eta[i, p] + c6 * (k1e[p] + 2.0 * (k2e[p] + k3e[p]) + k4e[p])
+        sv[p] = V[i, p] + c6 * (k1v[p] + 2.0 * (k2v[p] + k3v[p]) + k4v[p])
+        fin = fin and math.isfinite(se[p]) and math.isfinite(sv[p])
+    return fin
+
+
+@_phase
+def _track_margin(i, t_next, eta, V, S, T, norms, min_margin, t_min, first_exit, max_speed):
+    """The smallest signed margin, its time, the first exit and the peak speed after a plant step."""
+    mg = _signed_margin(eta[i], S, T, norms)
+    max_speed[i] = _fmax(max_speed[i], math.sqrt(V[i, 0] * V[i, 0] + V[i, 1] * V[i, 1] + V[i, 2] * V[i, 2]))
+    if mg < min_margin[i]:
+        min_margin[i] = mg
+        t_min[i] = t_next
+        if mg < 0.0 and math.isnan(first_exit[i]):
+            first_exit[i] = t_next
+
+
+@_njit
+def _record_stopped(Rf, Rs, Rb, r, i, eta, V, alpha_c, ed, uh, g, p0e, p0v, t, t0, S, T, norms, all_human,
+                    ev, nan3):
+    """Sample ``r`` of the series of row ``i`` after it stopped (NaN but for the controller's view)."""
+    for p in range(3):
+        ev[p] = V[i, p] - alpha_c[i, p]
+    _record(Rf, Rs, Rb, r, i, False, False, eta[i], V[i], ed, nan3, uh, nan3, np.nan, ev, nan3, nan3,
+            g, p0e, p0v, t, t0[i], S, T, norms, all_human)
+
+
+@_njit
+def _stop_row(i, n, t, just, ok, sc, alive, engaged, status, t_stop, funnel_viol, n_last):
+    """Row ``i`` stops at a control sample whose output is invalid: the precondition failed at
+    engagement (Remark 6), the barrier was breached, or tau is not finite inside the barrier."""
+    ee, pse = sc[0], sc[1]
+    status[i] = PRECONDITION if just else (DIVERGED if ok else BREACHED)
+    t_stop[i] = t
+    alive[i] = False
+    engaged[i] = False
+    outside = False
+    for p in range(3):
+        outside = outside or not (abs(ee[p]) < pse[p])
+    if outside:
+        funnel_viol[i] += 1
+    n_last[i] = n
 
 
 # -- the driver -------------------------------------------------------------------------------------
@@ -668,10 +764,8 @@ def _exogenous(problem, n0: int, n1: int, dt: float):
 
     Evaluated by their own classes (the single source of those signals) at ``t = n dt`` for the
     reference and the joystick, at ``t``, ``t + dt/2``, ``t + dt`` for the disturbance (as
-    :func:`usv_verify.simulator.rk4_step` does).
+    :func:`usv_verify.sim.simulator.rk4_step` does).
     """
-    from .human import joystick_force
-
     t = np.arange(n0, n1) * dt
     ed, edd = problem.reference.evaluate(t[:, None, None])
     uh = joystick_force(problem.joystick.evaluate_at(t), problem.joystick_gain)
@@ -685,15 +779,11 @@ def _exogenous(problem, n0: int, n1: int, dt: float):
 
 
 def run_compiled(problem, modes, options, row_clocks, row_blends):
-    """The compiled counterpart of :func:`usv_verify.simulator.simulate`.
+    """The compiled counterpart of :func:`usv_verify.sim.simulator.simulate`.
 
     Arguments as there, already one per row; returns the same :class:`SimResult`, with
     ``engine="compiled"``.
     """
-    from .constraints import constraint_groups
-    from .simulator import ClockMode, Mode, Series, SimResult, Status, Summary, _failure_reason
-    from .shared import BlendLaw
-
     ctrl: FtppcDesign = problem.controller
     B = problem.batch
     dt, h, every = options.dt, options.control_period, options.control_every
@@ -779,7 +869,7 @@ def run_compiled(problem, modes, options, row_clocks, row_blends):
         if status[i] == PLANT_DIVERGED:
             reason = "non-finite plant state"
         else:  # the reference engine's wording, from the controller's own output at the stop
-            reason = _stop_reason(problem, i, t, eta, V, alpha_c, kappa, Mhat, t0, psi0e, psi0v, _failure_reason)
+            reason = _stop_reason(problem, i, t, eta, V, alpha_c, kappa, Mhat, t0, psi0e, psi0v, failure_reason)
         messages.append(f"{s.value} at t = {t:.4f} s: {reason}")
 
     summary = Summary(
@@ -805,8 +895,6 @@ def run_compiled(problem, modes, options, row_clocks, row_blends):
 
 
 def _stop_reason(problem, i, t, eta, V, alpha_c, kappa, Mhat, t0, psi0e, psi0v, failure_reason) -> str:
-    from .controller import ControllerState
-
     ctrl = problem.controller
     ri = i if problem.reference.batch > 1 else 0
     ed, edd = (a[ri:ri + 1] for a in problem.reference.evaluate(t))

@@ -26,7 +26,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib import ticker  # noqa: E402
 
-from .constraints import Polytope  # noqa: E402
+from usv_verify.model.constraints import Polytope  # noqa: E402
 
 __all__ = ["trajectory_xy", "error_vs_envelope", "switch_signal", "margin_over_time", "closest_approach_hist",
            "bar_chart", "bode_plot", "decimate", "step_points", "BUCKETS"]

@@ -14,7 +14,7 @@ maneuvering of CyberShip II", and Skjetne, Fossen, Kokotovic, Automatica 41,
 symmetric ``M`` (``m23 = m32``), so it is skew-symmetric.
 
 The plant computes derivatives and nothing else; integration lives in
-:mod:`usv_verify.simulator`.
+:mod:`usv_verify.sim.simulator`.
 """
 
 from __future__ import annotations
@@ -23,8 +23,8 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from . import _validate as v
-from .errors import InvalidParameter
+from usv_verify import _validate as v
+from usv_verify.errors import InvalidParameter
 
 __all__ = [
     "VesselParams",

@@ -1,7 +1,7 @@
 """The safety report: run the claims, draw the figures, write ``safety-report.html`` and ``results.json``.
 
 The report only reads results: claim runs (:mod:`usv_verify.claims`) and
-simulation series (:mod:`usv_verify.simulator`). Both files are written
+simulation series (:mod:`usv_verify.sim.simulator`). Both files are written
 atomically (a temporary file renamed into place), so an interrupted run leaves
 the previous report intact.
 """
@@ -24,14 +24,15 @@ from typing import Any, Callable
 
 import numpy as np
 
-from . import __version__, figures
-from ._io import write_atomic
-from .claims import claim_ids
-from .claims.registry import Claim, ClaimRun, Method, run_claims
-from .profiles import Budget, get_budget
-from .scenarios import PAPER_SCENARIOS, Scenario
-from .simulator import Mode, SimOptions, simulate
-from .verdicts import Verdict
+from usv_verify import __version__
+from . import figures
+from .atomic import write_atomic
+from usv_verify.claims import claim_ids
+from usv_verify.claims.registry import Claim, ClaimRun, Method, run_claims
+from usv_verify.profiles import Budget, get_budget
+from usv_verify.scenarios.shipped import PAPER_SCENARIOS, Scenario
+from usv_verify.sim.simulator import Mode, SimOptions, simulate
+from usv_verify.verdicts import Verdict
 
 __all__ = ["SCHEMA", "GateOutcome", "ReportOutcome", "gate_outcome", "build_report", "write_atomic",
            "results_document", "user_claims"]
@@ -99,8 +100,8 @@ def user_claims(configs) -> list[Claim]:
     families they gate (plus the consistent reading and the human-only baseline)."""
     from dataclasses import replace as _replace
 
-    from . import feasibility
-    from .claims.invariance_claims import scenario_claims
+    from usv_verify.analyses import feasibility
+    from usv_verify.claims.invariance_claims import scenario_claims
 
     out: list[Claim] = []
     for cfg in configs:
@@ -132,7 +133,7 @@ def _scenario_figures(sc: Scenario, horizon: float) -> list[dict]:
 
     Every control sample is recorded (``record_every=1``), so no switch, dip or spike falls between two
     recorded samples; the figures decimate what they draw without losing extrema
-    (:func:`usv_verify.figures.decimate`), and the margin figure marks each run's closest approach as the
+    (:func:`usv_verify.output.figures.decimate`), and the margin figure marks each run's closest approach as the
     simulator's summary found it over every plant step.
     """
     B = 3
@@ -188,7 +189,7 @@ def _claim_figures(runs: list[ClaimRun]) -> list[dict]:
                     "svg": figures.bar_chart([b[0] for b in bars], [b[1] for b in bars], "phase margins", "deg",
                                              threshold=30.0)})
     try:  # the loop's frequency response, when the margins module can provide it
-        from . import margins as _m
+        from usv_verify.analyses import margins as _m
         bode = getattr(_m, "report_bode", None)
         if bode is not None:
             w, curves = bode()
@@ -250,7 +251,7 @@ def environment() -> dict[str, Any]:
             pkgs[p] = metadata.version(p)
         except metadata.PackageNotFoundError:
             pkgs[p] = None
-    from . import compiled
+    from usv_verify.sim import compiled
 
     # the simulation engine asked for: "auto" (compiled where it applies, see compiled.py) unless
     # USV_VERIFY_ENGINE says otherwise; "auto" without numba is the numpy engine
@@ -329,7 +330,7 @@ def _json_safe(x):
 def _render(doc: dict, runs, figs: list[dict], scenarios) -> str:
     import jinja2
 
-    env = jinja2.Environment(loader=jinja2.PackageLoader("usv_verify", "templates"),
+    env = jinja2.Environment(loader=jinja2.PackageLoader("usv_verify.output", "templates"),
                              autoescape=jinja2.select_autoescape(default=True, default_for_string=True))
     claims = []
     findings = []
@@ -376,7 +377,7 @@ SHARED_CACHE_GROUPS = ("margins.",)
 
 def _run_claim_group(ids: list[str], budget: Budget) -> list[tuple[str, Any, float]]:
     """Run registered claims in order in this (worker) process: ``(id, result, seconds)`` each."""
-    from .claims.registry import run_claim
+    from usv_verify.claims.registry import run_claim
 
     out = []
     for cid in ids:
@@ -394,8 +395,9 @@ def _run_parallel(claims: list[str], budget: Budget, workers: int | None, progre
     first, so the queue ends with the many short ones. Results do not depend on the order or the
     grouping (every check is deterministic and the caches are keyed by what they compute).
     """
-    from .claims.registry import ClaimRun, get_claim
-    from .executor import default_workers, make_pool, run_claims_parallel
+    from usv_verify.claims.registry import ClaimRun, get_claim
+    from usv_verify.claims.parallel import run_claims_parallel
+    from usv_verify.sim.executor import default_workers, make_pool
 
     n = default_workers() if workers is None else workers
     if n <= 1 or len(claims) < 2:
@@ -444,7 +446,7 @@ def build_report(configs=None, profile: str | None = None, out_dir: Path | str =
         claims = claim_ids()
         cfg_docs = []
         for name in PAPER_SCENARIOS:
-            text = resources.files("usv_verify").joinpath("scenario_files", f"{name}.toml").read_bytes()
+            text = resources.files("usv_verify.scenarios").joinpath("files", f"{name}.toml").read_bytes()
             cfg_docs.append({"name": name, "source": f"embedded:{name}.toml",
                              "sha256": hashlib.sha256(text).hexdigest()})
     horizon = min(15.0, min(s.t_final for s in scenarios)) if budget.name in ("quick", "ci") else None

@@ -1,0 +1,299 @@
+"""The simulation's vocabulary: who drives, which clock, how a run ends, what it is given and returns.
+
+Shared by both engines (:mod:`usv_verify.sim.simulator`, :mod:`usv_verify.sim.compiled`) and by
+every analysis that reads a :class:`SimResult`.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from usv_verify import _validate as v
+from usv_verify.errors import InvalidParameter
+from usv_verify.model.constraints import Polytope
+from usv_verify.model.disturbance import NO_DISTURBANCE, Disturbance
+from usv_verify.model.human import DEFAULT_GAIN, Joystick
+from usv_verify.model.plant import CYBERSHIP2, VesselParams
+from usv_verify.model.reference import Reference
+from usv_verify.model.shared import BlendLaw, SwitchParams
+
+__all__ = ["ENGINES", "MAX_STEPS", "Mode", "ClockMode", "Status", "SimOptions", "Problem", "Summary", "Series",
+           "SimResult", "failure_reason"]
+
+#: the simulation engines ``SimOptions.engine`` may name (``auto``: compiled wherever it applies)
+ENGINES = ("auto", "numpy", "compiled")
+
+
+class Mode(str, enum.Enum):
+    """Who drives: the autonomy alone, the human alone, or the shared law (eq. 46)."""
+
+    AUTO = "auto"
+    HUMAN = "human"
+    SHARED = "shared"
+
+
+class ClockMode(str, enum.Enum):
+    """Envelope clock when the autonomy takes over (see docs/interpretations.md)."""
+
+    RESTART = "restart"  # envelope restarts at the handover (our consistent reading)
+    GLOBAL = "global"  # paper-literal: psi(t) runs from t = 0 regardless of handovers
+
+
+class Status(str, enum.Enum):
+    OK = "ok"
+    DIVERGED = "diverged"
+    BARRIER_BREACHED = "barrier_breached"
+    PRECONDITION_FAILED = "precondition_failed"
+
+
+def _enum(cls, name, value):
+    try:
+        return cls(value)
+    except ValueError as err:
+        raise InvalidParameter(name, value, f"must be one of {[m.value for m in cls]}") from err
+
+
+MAX_STEPS = 20_000_000
+
+
+@dataclass(frozen=True, kw_only=True)
+class SimOptions:
+    """How to simulate.
+
+    ``t_final`` (s) horizon; ``dt`` (s) plant step; ``control_every`` plant
+    steps per controller sample; ``clock`` and ``blend`` select readings;
+    ``keep_series`` keeps full time series, decimated by ``record_every``
+    control samples; ``settle_after`` (s) start of the window of
+    ``max_abs_error_after_settling`` (default: the controller's settling time).
+    """
+
+    t_final: float
+    dt: float = 0.0025
+    control_every: int = 1
+    clock: ClockMode = ClockMode.RESTART
+    blend: BlendLaw = BlendLaw.CONSISTENT
+    keep_series: bool = True
+    record_every: int = 1
+    settle_after: float | None = None
+    engine: str = "auto"
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "t_final", v.positive("t_final", self.t_final))
+        object.__setattr__(self, "dt", v.positive("dt", self.dt))
+        for key in ("control_every", "record_every"):
+            val = getattr(self, key)
+            if isinstance(val, bool) or not isinstance(val, (int, np.integer)) or val < 1:
+                raise InvalidParameter(key, val, "must be an integer >= 1")
+        steps = self.t_final / self.dt
+        if steps > MAX_STEPS:
+            raise InvalidParameter(
+                "t_final", self.t_final,
+                f"t_final/dt = {steps:.3g} steps exceeds the limit {MAX_STEPS:.0e}; raise dt or shorten the horizon",
+            )
+        object.__setattr__(self, "clock", _enum(ClockMode, "clock", self.clock))
+        object.__setattr__(self, "blend", _enum(BlendLaw, "blend", self.blend))
+        if self.settle_after is not None:
+            object.__setattr__(self, "settle_after", v.nonnegative("settle_after", self.settle_after))
+        if self.engine not in ENGINES:
+            raise InvalidParameter("engine", self.engine, f"must be one of {list(ENGINES)}")
+
+    @property
+    def n_steps(self) -> int:
+        return int(math.ceil(self.t_final / self.dt - 1e-9))
+
+    @property
+    def control_period(self) -> float:
+        return self.control_every * self.dt
+
+
+@dataclass(frozen=True, kw_only=True)
+class Problem:
+    """A batch of B scenarios that share plant, controller, set and switch.
+
+    Per-scenario data (batched): ``reference`` (B), ``joystick`` (B), initial
+    state ``eta0``, ``V0`` (B, 3) in (m, m, rad) and (m/s, m/s, rad/s).
+    ``actuator_limits`` (N, N, N m): if given, the applied input ``u_s`` is
+    clipped to ``[-limit, limit]`` per DOF (thruster saturation); the
+    controller does not know about it.
+    """
+
+    controller: Any
+    polytope: Polytope
+    switch: SwitchParams
+    reference: Reference
+    joystick: Joystick
+    eta0: np.ndarray
+    V0: np.ndarray
+    plant: VesselParams = CYBERSHIP2
+    joystick_gain: np.ndarray = field(default_factory=lambda: DEFAULT_GAIN.copy())
+    disturbance: Disturbance = NO_DISTURBANCE
+    actuator_limits: np.ndarray | None = None
+    names: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        eta0 = v.finite_array("eta0", np.atleast_2d(self.eta0))
+        V0 = v.finite_array("V0", np.atleast_2d(self.V0))
+        if eta0.ndim != 2 or eta0.shape[1] != 3:
+            raise InvalidParameter("eta0", eta0.shape, "must have shape (3,) or (B, 3)")
+        B = eta0.shape[0]
+        if V0.shape != (B, 3):
+            raise InvalidParameter("V0", V0.shape, f"must have shape ({B}, 3) like eta0")
+        for name, n in (("reference", self.reference.batch), ("joystick", self.joystick.batch)):
+            if n not in (1, B):
+                raise InvalidParameter(name, f"batch {n}", f"must have batch 1 or {B} (the batch of eta0)")
+        object.__setattr__(self, "eta0", eta0)
+        object.__setattr__(self, "V0", V0)
+        object.__setattr__(self, "joystick_gain", v.finite_array("joystick_gain", self.joystick_gain, (3,)))
+        if self.actuator_limits is not None:
+            lim = v.finite_array("actuator_limits", self.actuator_limits, (3,))
+            if not np.all(lim > 0):
+                raise InvalidParameter("actuator_limits", lim.tolist(), "every limit must be > 0 (N, N, N m)")
+            object.__setattr__(self, "actuator_limits", lim)
+        names = tuple(self.names) or tuple(f"scenario-{i}" for i in range(B))
+        if len(names) != B:
+            raise InvalidParameter("names", names, f"must name each of the {B} scenarios")
+        object.__setattr__(self, "names", names)
+
+    @property
+    def batch(self) -> int:
+        return self.eta0.shape[0]
+
+
+@dataclass(frozen=True)
+class Summary:
+    """Running per-scenario summaries, each array of length B (units of the quantity).
+
+    ``min_margin`` signed margin to P_a (m or rad, positive inside) minimum
+    over all plant steps; ``max_abs_error_after_settling`` max over DOF and
+    control samples with ``t >= settle_after`` of ``|e_eta|``; ``funnel_violations``
+    control samples with some ``|e_i| >= psi_i`` while the autonomy is engaged;
+    ``handovers`` changes of ``k``; ``peak_tau``/``peak_u_s`` (B, 3) max
+    ``|tau|``/``|u_s|`` per DOF (tau only while engaged); ``autonomy_time``
+    seconds with ``k = 0``; ``first_exit_time`` first plant time outside P_a
+    (NaN if never); ``max_abs_z_eta``/``max_abs_z_V`` while engaged;
+    ``min_dwell`` shortest time between two consecutive switches of ``k``
+    (NaN with fewer than two); ``last_switch_time``; ``max_speed`` max of
+    ``||V||`` over the plant steps (bounds the motion between steps:
+    ``dt * max_speed``).
+    """
+
+    min_margin: np.ndarray
+    t_min_margin: np.ndarray
+    max_abs_error_after_settling: np.ndarray
+    funnel_violations: np.ndarray
+    handovers: np.ndarray
+    peak_tau: np.ndarray
+    peak_u_s: np.ndarray
+    autonomy_time: np.ndarray
+    first_exit_time: np.ndarray
+    max_abs_z_eta: np.ndarray
+    max_abs_z_V: np.ndarray
+    min_dwell: np.ndarray
+    last_switch_time: np.ndarray
+    max_speed: np.ndarray
+    final_eta: np.ndarray
+    final_V: np.ndarray
+
+
+@dataclass(frozen=True)
+class Series:
+    """Time series at the recorded control samples: ``t`` (N,), others (N, B, ...)."""
+
+    t: np.ndarray
+    eta: np.ndarray
+    V: np.ndarray
+    eta_d: np.ndarray
+    tau: np.ndarray
+    u_h: np.ndarray
+    u_s: np.ndarray
+    k: np.ndarray
+    psi_eta: np.ndarray
+    psi_V: np.ndarray
+    e_eta: np.ndarray
+    e_V: np.ndarray
+    z_eta: np.ndarray
+    z_V: np.ndarray
+    margin: np.ndarray
+    engaged: np.ndarray
+
+
+@dataclass(frozen=True)
+class SimResult:
+    """Everything a simulation produced. Analyses and reports only read it."""
+
+    names: tuple[str, ...]
+    modes: tuple[Mode, ...]
+    clocks: tuple[ClockMode, ...]
+    blends: tuple[BlendLaw, ...]
+    options: SimOptions
+    status: tuple[Status, ...]
+    t_stop: np.ndarray
+    messages: tuple[str, ...]
+    settling_time: float
+    summary: Summary
+    series: Series | None
+    engine: str = "numpy"
+
+    @property
+    def mode(self) -> Mode:
+        """The batch's mode (all scenarios share it; see ``modes`` otherwise)."""
+        if any(m is not self.modes[0] for m in self.modes):
+            raise InvalidParameter("mode", [m.value for m in self.modes], "differs between scenarios; use modes")
+        return self.modes[0]
+
+    def scenario_summary(self, i: int) -> dict[str, Any]:
+        """The JSON summary of scenario ``i`` (keys documented in the README)."""
+        s = self.summary
+
+        def f(x):
+            x = float(x)
+            return x if math.isfinite(x) else None
+
+        return {
+            "scenario": self.names[i],
+            "mode": self.modes[i].value,
+            "status": self.status[i].value,
+            "message": self.messages[i],
+            "t_final": self.options.t_final,
+            "t_stop": f(self.t_stop[i]),
+            "dt": self.options.dt,
+            "control_period": self.options.control_period,
+            "clock": self.clocks[i].value,
+            "blend": self.blends[i].value,
+            "settling_time": f(self.settling_time),
+            "max_abs_error_after_settling": f(s.max_abs_error_after_settling[i]),
+            "funnel_violations": int(s.funnel_violations[i]),
+            "min_constraint_margin": f(s.min_margin[i]),
+            "t_min_constraint_margin": f(s.t_min_margin[i]),
+            "first_exit_time": f(s.first_exit_time[i]),
+            "handovers": int(s.handovers[i]),
+            "autonomy_time": f(s.autonomy_time[i]),
+            "peak_tau": [f(x) for x in s.peak_tau[i]],
+            "peak_u_s": [f(x) for x in s.peak_u_s[i]],
+            "max_abs_z_eta": f(s.max_abs_z_eta[i]),
+            "max_abs_z_V": f(s.max_abs_z_V[i]),
+            "min_dwell": f(s.min_dwell[i]),
+        }
+
+
+def failure_reason(out, g, i: int) -> str:
+    dof = {"eta": "x y phi".split(), "V": "u v r".split()}
+    for level, e, psi in (("eta", out.e_eta[i], out.psi_eta[i]), ("V", out.e_V[i], out.psi_V[i])):
+        outside = np.flatnonzero(~(np.abs(e) < psi))
+        if outside.size:
+            j = int(outside[0])
+            return (f"outside the funnel: |e_{level}[{dof[level][j]}]| = {abs(e[j]):.4g} "
+                    f">= psi_{level} = {psi[j]:.4g}")
+    for level, z, k, e, psi in (("eta", out.z_eta[i], g.k_eta, out.e_eta[i], out.psi_eta[i]),
+                                ("V", out.z_V[i], g.k_V, out.e_V[i], out.psi_V[i])):
+        over = np.flatnonzero(np.abs(z) >= k)
+        if over.size:
+            j = int(over[np.argmax(np.abs(z[over]))])
+            return (f"|z_{level}[{dof[level][j]}]| = {abs(z[j]):.4g} >= k_{level} = {k:g} "
+                    f"(|e| = {abs(e[j]):.4g}, psi = {psi[j]:.4g})")
+    return "non-finite control output"
