@@ -265,3 +265,30 @@ def test_a_plant_that_overflows_stops_as_diverged_in_both_engines():
     a, b = both(problem, "human", SimOptions(t_final=1.0), series=True)
     assert a.status[0] is Status.DIVERGED and "non-finite plant state" in a.messages[0], a.messages
     assert_agree(a, b)
+
+
+# -- the closed-loop (policy) joystick --------------------------------------------------------------
+def _policy_problem(name: str, B: int, seed: int):
+    sc = get_scenario(name)
+    P = np.random.default_rng(seed).uniform(-1.0, 1.0, (B, 7))
+    return sc.problem(eta0=np.tile(sc.eta0, (B, 1)), V0=np.tile(sc.V0, (B, 1)),
+                      joystick=Joystick(kind="policy", policy=P), names=tuple(f"p{i}" for i in range(B)))
+
+
+@pytest.mark.parametrize("name", scenario_names())
+def test_policy_joysticks_agree_in_every_mode_clock_and_blend(name):
+    problem = _policy_problem(name, 24, seed=7)
+    modes, clocks, blends = mixed_rows(24)
+    a, b = both(problem, modes, SimOptions(t_final=12.0, record_every=8), series=True, clocks=clocks,
+                blends=blends)
+    assert_agree(a, b)
+    assert np.any(a.summary.handovers > 0)  # the policies did meet the switch
+
+
+def test_policy_joystick_agrees_on_a_stopping_global_clock_run():
+    # the paper-literal clock fails Remark 6 at the first hand-over: the stopped rows' series
+    # (the policy evaluated at their frozen state) must agree too
+    problem = _policy_problem("paper-fig3-pa1", 12, seed=3)
+    a, b = both(problem, "shared", SimOptions(t_final=15.0, clock="global", record_every=4), series=True)
+    assert_agree(a, b)
+    assert any(s is Status.PRECONDITION_FAILED for s in a.status)

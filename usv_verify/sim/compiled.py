@@ -482,7 +482,7 @@ def _scratch():
 
 @_njit
 def _run_block(n0, n1, n_steps, dt, ce, h, settle_after, mode, restart, printed,
-               ed_blk, edd_blk, uh_blk, d_blk, per_row_ref, per_row_joy,
+               ed_blk, edd_blk, uh_blk, d_blk, per_row_ref, per_row_joy, pol, jgain, has_policy,
                g, Cm, CM, CD, Pm, PD, PMinv, lim, has_lim,
                S, T, norms, groups, b1, b2, printed_band,
                eta, V, alpha_c, kappa, Mhat, t0, psi0e, psi0v, alive, status, t_stop,
@@ -509,7 +509,7 @@ def _run_block(n0, n1, n_steps, dt, ce, h, settle_after, mode, restart, printed,
     for i in range(eta.shape[0]):
         if alive[i] or rec:
             _run_row(i, sc, n0, n1, n_steps, dt, ce, h, settle_after, mode, restart, printed,
-                 ed_blk, edd_blk, uh_blk, d_blk, per_row_ref, per_row_joy,
+                 ed_blk, edd_blk, uh_blk, d_blk, per_row_ref, per_row_joy, pol, jgain, has_policy,
                  g, Cm, CM, CD, Pm, PD, PMinv, lim, has_lim,
                  S, T, norms, groups, b1, b2, printed_band,
                  eta, V, alpha_c, kappa, Mhat, t0, psi0e, psi0v, alive, status, t_stop,
@@ -521,7 +521,7 @@ def _run_block(n0, n1, n_steps, dt, ce, h, settle_after, mode, restart, printed,
 
 @_njit
 def _run_row(i, sc, n0, n1, n_steps, dt, ce, h, settle_after, mode, restart, printed,
-               ed_blk, edd_blk, uh_blk, d_blk, per_row_ref, per_row_joy,
+               ed_blk, edd_blk, uh_blk, d_blk, per_row_ref, per_row_joy, pol, jgain, has_policy,
                g, Cm, CM, CD, Pm, PD, PMinv, lim, has_lim,
                S, T, norms, groups, b1, b2, printed_band,
                eta, V, alpha_c, kappa, Mhat, t0, psi0e, psi0v, alive, status, t_stop,
@@ -535,26 +535,24 @@ def _run_row(i, sc, n0, n1, n_steps, dt, ce, h, settle_after, mode, restart, pri
     rsafe = np.empty(m, dtype=np.bool_)
     rdang = np.empty(m, dtype=np.bool_)
     ze, zv = sc[2], sc[7]
-    tau, u, ev = np.empty(3), np.empty(3), np.empty(3)
+    tau, u, ev, uhp = np.empty(3), np.empty(3), np.empty(3), np.empty(3)
     k1e, k1v, k2e, k2v = np.empty(3), np.empty(3), np.empty(3), np.empty(3)
     k3e, k3v, k4e, k4v = np.empty(3), np.empty(3), np.empty(3), np.empty(3)
     se, sv = np.empty(3), np.empty(3)
     p0e, p0v = np.empty(3), np.empty(3)  # envelope starts of the current row (see _envelope)
     nan3 = np.full(3, np.nan)
-    same_env = (g[EE_KIND] == g[EV_KIND] and g[EE_INF] == g[EV_INF] and g[EE_RATE] == g[EV_RATE]
-                and g[EE_A] == g[EV_A])
+    same_env = _row_setup(i, g, psi0e, psi0v, p0e, p0v)
     ri = i if per_row_ref else 0
     hi = i if per_row_joy else 0
     md = mode[i]
-    for p in range(3):
-        p0e[p] = _envelope_start(g[EE_KIND], psi0e[i, p], g[EE_A])
-        p0v[p] = _envelope_start(g[EV_KIND], psi0v[i, p], g[EV_A])
     for n in range(n0, n1):
         j = n - n0
         t = n * dt
         if n % ce == 0 and not alive[i]:  # stopped: only its series go on
             if rec and n % rec_every == 0:
-                _record_stopped(Rf, Rs, Rb, n // rec_every, i, eta, V, alpha_c, ed_blk[j, ri], uh_blk[j, hi],
+                uh = _policy_uh(pol, hi, t, eta, i, kagg[i], last_switch[i], S, T, norms, jgain, uhp) \
+                    if has_policy else uh_blk[j, hi]
+                _record_stopped(Rf, Rs, Rb, n // rec_every, i, eta, V, alpha_c, ed_blk[j, ri], uh,
                                 g, p0e, p0v, t, t0, S, T, norms, all_human, ev, nan3)
             continue
         if not alive[i]:
@@ -562,7 +560,8 @@ def _run_row(i, sc, n0, n1, n_steps, dt, ce, h, settle_after, mode, restart, pri
         if n % ce == 0:
             ed = ed_blk[j, ri]
             edd = edd_blk[j, ri]
-            uh = uh_blk[j, hi]
+            uh = _policy_uh(pol, hi, t, eta, i, kagg[i], last_switch[i], S, T, norms, jgain, uhp) \
+                if has_policy else uh_blk[j, hi]
             just = False
             eng = False
             if md == SHARED:  # eq. 20 per constraint row, eq. 47-48 per group
@@ -721,6 +720,40 @@ def _record_stopped(Rf, Rs, Rb, r, i, eta, V, alpha_c, ed, uh, g, p0e, p0v, t, t
 
 
 @_njit
+def _row_setup(i, g, psi0e, psi0v, p0e, p0v):
+    """The envelope starts of row ``i`` into ``p0e``, ``p0v``; returns whether the position and
+    velocity envelopes share their parameters (then they may share one power, see _envelope)."""
+    for p in range(3):
+        p0e[p] = _envelope_start(g[EE_KIND], psi0e[i, p], g[EE_A])
+        p0v[p] = _envelope_start(g[EV_KIND], psi0v[i, p], g[EV_A])
+    return (g[EE_KIND] == g[EV_KIND] and g[EE_INF] == g[EV_INF] and g[EE_RATE] == g[EV_RATE]
+            and g[EE_A] == g[EV_A])
+
+
+@_njit
+def _policy_uh(pol, hi, t, eta, i, k_prev, t_last, S, T, norms, gain, out):
+    """:func:`usv_verify.model.human.policy_levers` of row ``i`` times the gain, into ``out``."""
+    theta = _PI * pol[hi, 0]
+    a = 0.5 * (pol[hi, 1] + 1.0)
+    c_r = pol[hi, 2]
+    g_back = pol[hi, 3]
+    tau_r = pol[hi, 4] + 1.0
+    m_b = 0.25 * (pol[hi, 5] + 1.0)
+    g_band = pol[hi, 6]
+    rel = theta - eta[i, 2]
+    c, s = math.cos(rel), math.sin(rel)
+    if k_prev == 1.0 and math.isfinite(t_last) and t - t_last < tau_r:
+        l0, l1, l2 = g_back * c, g_back * s, g_back * c_r
+    else:
+        band = g_band if _signed_margin(eta[i], S, T, norms) < m_b else 1.0
+        l0, l1, l2 = a * c * band, a * s * band, c_r * band
+    out[0] = min(max(l0, -1.0), 1.0) * gain[0]
+    out[1] = min(max(l1, -1.0), 1.0) * gain[1]
+    out[2] = min(max(l2, -1.0), 1.0) * gain[2]
+    return out
+
+
+@_njit
 def _stop_row(i, n, t, just, ok, sc, alive, engaged, status, t_stop, funnel_viol, n_last):
     """Row ``i`` stops at a control sample whose output is invalid: the precondition failed at
     engagement (Remark 6), the barrier was breached, or tau is not finite inside the barrier."""
@@ -768,7 +801,8 @@ def _exogenous(problem, n0: int, n1: int, dt: float):
     """
     t = np.arange(n0, n1) * dt
     ed, edd = problem.reference.evaluate(t[:, None, None])
-    uh = joystick_force(problem.joystick.evaluate_at(t), problem.joystick_gain)
+    js = problem.joystick
+    uh = np.zeros((t.size, 1, 3)) if js.is_feedback else joystick_force(js.evaluate_at(t), problem.joystick_gain)
     d = np.zeros((t.size, 3, 3))
     if not problem.disturbance.is_zero:
         for c_i, c in enumerate((0.0, 0.5, 1.0)):
@@ -831,6 +865,9 @@ def run_compiled(problem, modes, options, row_clocks, row_blends):
     rows = np.ascontiguousarray(groups.rows, dtype=np.int64)
     printed_band = problem.switch.dangerous_reading is DangerousReading.PRINTED
     per_ref, per_joy = problem.reference.batch > 1, problem.joystick.batch > 1
+    has_policy = problem.joystick.is_feedback
+    pol = np.ascontiguousarray(problem.joystick.policy, dtype=float)
+    jgain = np.ascontiguousarray(problem.joystick_gain, dtype=float)
     rec = bool(options.keep_series)
     rec_every = every * options.record_every
     n_rec = n_steps // rec_every + 1 if rec else 0
@@ -847,7 +884,7 @@ def run_compiled(problem, modes, options, row_clocks, row_blends):
             n1 = min(n0 + nb, n_steps + 1)
             ed, edd, uh, d = _exogenous(problem, n0, n1, dt)
             _run_block(n0, n1, n_steps, dt, every, h, settle_after, mode, restart, printed,
-                       ed, edd, uh, d, per_ref, per_joy,
+                       ed, edd, uh, d, per_ref, per_joy, pol, jgain, has_policy,
                        g, Cm, model.M, model.D, Pm, plant.D, plant.Minv, lim, problem.actuator_limits is not None,
                        S, T, norms, rows, float(problem.switch.b1), float(problem.switch.b2), printed_band,
                        eta, V, alpha_c, kappa, Mhat, t0, psi0e, psi0v, alive, status, t_stop,

@@ -30,7 +30,7 @@ from usv_verify.errors import InvalidParameter
 from usv_verify.model.constraints import constraint_groups
 from usv_verify.model.controller import FilterInit, tracking_error
 from usv_verify.model.disturbance import Disturbance
-from usv_verify.model.human import joystick_force
+from usv_verify.model.human import joystick_force, policy_levers
 from usv_verify.model.plant import VesselParams, body_to_earth, derivatives
 from usv_verify.model.shared import BlendLaw, blend, row_conditions, switch_update_rows
 
@@ -193,7 +193,7 @@ class _NumpyLoop:
         eta_d, eta_d_dot = problem.reference.evaluate(t)
         eta_d = np.broadcast_to(eta_d, (B, 3))
         eta_d_dot = np.broadcast_to(eta_d_dot, (B, 3))
-        u_h = np.broadcast_to(joystick_force(problem.joystick.evaluate(t), problem.joystick_gain), (B, 3))
+        u_h = np.broadcast_to(joystick_force(self.levers(t), problem.joystick_gain), (B, 3))
         just_engaged = self.switch_phase(n, t)
         self.engage_phase(just_engaged, t, eta_d, eta_d_dot)
         tau, out = self.control_law_phase(just_engaged, t, eta_d, eta_d_dot)
@@ -202,6 +202,15 @@ class _NumpyLoop:
         if self.rec is not None and self.sample_idx % self.options.record_every == 0:
             self.record_phase(t, eta_d, tau, u_h, out, e_eta)
         self.sample_idx += 1
+
+    def levers(self, t: float) -> np.ndarray:
+        """The human's levers: the joystick's signal, or a policy's reaction to the state and to the
+        switch as it stands before this sample's update (:func:`policy_levers`)."""
+        js = self.problem.joystick
+        if not js.is_feedback:
+            return js.evaluate(t)
+        return policy_levers(js.policy, t, self.eta, self.k_agg, self.last_switch,
+                             self.problem.polytope.signed_margin(self.eta))
 
     def switch_phase(self, n: int, t: float) -> np.ndarray:
         """Eq. 47-48 on the shared rows (and k = 0 on the autonomy rows); returns the rows that engage."""
