@@ -22,6 +22,7 @@ from hypothesis import strategies as st
 
 from usv_verify.model.disturbance import Disturbance
 from usv_verify.analyses.invariance import AdversaryDomain, SearchReport, Variant, campaign, falsify, replay_witness
+from usv_verify.analyses.ladder import PeriodLadder, period_ladder
 from usv_verify.scenarios.shipped import PAPER_SCENARIOS, Scenario
 from usv_verify.model.shared import BlendLaw, blend, classify, update_switch
 from usv_verify.sim.simulator import ClockMode, Mode, SimOptions, simulate
@@ -65,6 +66,14 @@ def _variant_doc(variant: Variant) -> dict:
             "blend": variant.blend.value, "dt": variant.dt, "control_every": variant.control_every}
 
 
+def case_ladder(sc: Scenario, domain: AdversaryDomain, variant: Variant, case: dict) -> PeriodLadder:
+    """The controller-period ladder of one case (:mod:`usv_verify.analyses.ladder`)."""
+    def run(dt, control_every):
+        out = replay_witness(sc, domain, replace(variant, dt=dt, control_every=control_every), case)
+        return float(out.min_margin[0]), out.status[0].value, out.messages[0]
+    return period_ladder(run, dt=variant.dt, control_every=variant.control_every)
+
+
 def invariance_verdict(claim_id: str, sc: Scenario, variant: Variant, budget,
                        domain: AdversaryDomain = DOMAIN, report: SearchReport | None = None) -> CheckResult:
     """Search (or take ``report``), then confirm the decisive run with the plant step halved
@@ -96,17 +105,21 @@ def invariance_verdict(claim_id: str, sc: Scenario, variant: Variant, budget,
                 evidence=evidence)
         why = (case["message"] if case["status"] != "ok"
                else f"leaves P_a by {-case['min_margin']:.3g} at t = {case['t_min_margin']:.4g} s")
+        ladder = case_ladder(sc, domain, variant, case)
+        evidence["period_ladder"] = ladder.to_json()
         return CheckResult(
             claim_id=claim_id, verdict=Verdict.FALSIFIED,
             summary=(f"{sc.polytope.name}, {variant.name}: {why} (found by {rep.best_phase} after "
                      f"{rep.first_violation_at} trajectories; halved step: margin {fine_margin:.3g}, "
-                     f"{fine.status[0].value})"),
+                     f"{fine.status[0].value}; period ladder: {ladder.finding})"),
             evidence=evidence, witness=witness)
     if fine_refuted:
+        ladder = case_ladder(sc, domain, variant, case)
+        evidence["period_ladder"] = ladder.to_json()
         return CheckResult(
             claim_id=claim_id, verdict=Verdict.FALSIFIED,
             summary=(f"{sc.polytope.name}, {variant.name}: the closest run leaves P_a when the plant step is "
-                     f"halved (margin {fine_margin:.3g}, {fine.status[0].value})"),
+                     f"halved (margin {fine_margin:.3g}, {fine.status[0].value}; period ladder: {ladder.finding})"),
             evidence=evidence, witness={**witness, "refine": 2})
     return CheckResult(
         claim_id=claim_id, verdict=Verdict.NOT_REFUTED,
