@@ -22,7 +22,16 @@ four sets or any user-supplied one -- and returns a
 
 How a verdict is earned
 -----------------------
-* ``proved``: a certificate re-verified in numpy -- a point of ``P_a``, Farkas
+* ``proved`` (strength ``rigorous``): a certificate re-verified in exact rational
+  arithmetic by :mod:`usv_verify.analyses.exact` -- points ``S x + T <= 0``
+  exactly, multipliers ``y >= 0`` with ``S^T y = c`` exactly (rounded from the
+  solver and, where rounding breaks the equality, repaired on the solver's
+  support), exact ranks and determinants. A result whose certificates pass the
+  numpy re-verification below but not the exact one is reported
+  ``not-refuted`` with strength ``numerical`` (evidence ``exact_verification``
+  lists what failed). ``falsified`` is ``rigorous`` when its witness passes the
+  exact check, else ``numerical``.
+* Before the exact step: a certificate re-verified in numpy -- a point of ``P_a``, Farkas
   multipliers, LP dual multipliers (a bounding box, or that a set of rows cannot
   be violated / active / near together), or an exhaustive enumeration whose
   every positive answer carries a verified point and every negative answer a
@@ -89,9 +98,10 @@ import cvxpy as cp
 import numpy as np
 
 from usv_verify import _validate as v
+from usv_verify.analyses import exact as ex
 from usv_verify.model.constraints import GroupSet, Polytope, constraint_groups
 from usv_verify.errors import InvalidParameter
-from usv_verify.verdicts import CheckResult, Verdict
+from usv_verify.verdicts import CheckResult, Strength, Verdict
 
 __all__ = [
     "CLAIM_IDS",
@@ -145,6 +155,36 @@ class _Ctx:
 
     n_lps: int = 0
     solver_warnings: list[str] = field(default_factory=list)
+    #: exact re-verification: certificates checked, how many needed a repair, what failed
+    exact_checked: int = 0
+    exact_repaired: int = 0
+    exact_failures: list[str] = field(default_factory=list)
+    #: exact check of a falsifying witness (None: none made; then the certificates above decide)
+    witness_exact: bool | None = None
+    _q: tuple | None = None
+
+    def qdata(self, P: Polytope) -> tuple[ex.Mat, ex.Vec]:
+        """``S`` and ``T`` of ``P`` as exact rationals (cached)."""
+        if self._q is None or self._q[0] is not P:
+            self._q = (P, ex.qmat(P.S), ex.qvec(P.T))
+        return self._q[1], self._q[2]
+
+    def exact(self, ok: bool, what: str, how: str = "exact", witness: bool = False) -> bool:
+        """Record one exact re-verification of a certificate the verdict rests on (``witness``: of the
+        falsifying witness alone, which decides the strength of a ``falsified``)."""
+        if witness:
+            self.witness_exact = bool(ok)
+            if not ok:
+                self.exact_failures.append(f"witness: {what}")
+            return ok
+        self.exact_checked += 1
+        if ok and how == "repaired":
+            self.exact_repaired += 1
+        if not ok and len(self.exact_failures) < 20:
+            self.exact_failures.append(what)
+        elif not ok:
+            self.exact_failures[-1] = f"... and more (last: {what})"
+        return ok
 
 
 @contextlib.contextmanager
@@ -249,12 +289,28 @@ def _result(
     ev = {"polytope": P.name, "m": P.m, "n": P.n, "solver": LP_SOLVER, "n_lps": ctx.n_lps}
     ev.update(evidence or {})
     ev["solver_warnings"] = list(ctx.solver_warnings)
+    exact_ok = ctx.exact_checked > 0 and not ctx.exact_failures
+    if verdict is Verdict.FALSIFIED and ctx.witness_exact is not None:
+        exact_ok = ctx.witness_exact
+    ev["exact_verification"] = {"certificates_checked": ctx.exact_checked, "repaired": ctx.exact_repaired,
+                                "failures": list(ctx.exact_failures), "passed": exact_ok,
+                                "arithmetic": "fractions.Fraction / flint.fmpq_mat (exact rationals)"}
+    strength = Strength.NUMERICAL
+    if verdict in (Verdict.PROVED, Verdict.FALSIFIED) and exact_ok:
+        strength = Strength.RIGOROUS
+    elif verdict is Verdict.PROVED:
+        verdict = Verdict.NOT_REFUTED
+        why = (f"exact re-verification failed: {ctx.exact_failures[0]}" if ctx.exact_failures
+               else "no certificate was re-verified exactly")
+        summary = f"{summary} [numerical only, not proved: {why}]"
+        ev["downgraded_from"] = "proved"
     return CheckResult(
         claim_id=claim_id,
         verdict=verdict,
         summary=f"{_label(P)}: {summary}",
         evidence=_json(ev),
         witness=None if witness is None else _json(witness),
+        strength=strength,
     )
 
 
@@ -366,6 +422,16 @@ def _feasibility(P: Polytope, ctx: _Ctx) -> _Feasibility:
     )
 
 
+def _exact_farkas(P: Polytope, ctx: _Ctx, y_float) -> ex.Vec | None:
+    """Exact Farkas certificate ``y >= 0``, ``S^T y = 0``, ``T^T y = 1`` from the solver's ``y``."""
+    SQ, TQ = ctx.qdata(P)
+    A = [[SQ[j][i] for j in range(P.m)] for i in range(P.n)] + [TQ]
+    b = [ex.Fraction(0)] * P.n + [ex.Fraction(1)]
+    y, how = ex.nonneg_solution(A, b, y_float)
+    ctx.exact(y is not None, "Farkas multipliers: no exact y >= 0 with S^T y = 0, T^T y = 1 near the solver's", how)
+    return y
+
+
 def nonempty(P: Polytope) -> CheckResult:
     """``assumption1.nonempty``: is ``{eta : S eta + T <= 0}`` nonempty?
 
@@ -386,6 +452,19 @@ def nonempty(P: Polytope) -> CheckResult:
 
     def body(ctx: _Ctx) -> CheckResult:
         feas = _feasibility(P, ctx)
+        SQ, TQ = ctx.qdata(P)
+        if feas.kind == "point":
+            cands = ex.repair_point(SQ, TQ, feas.point)
+            ok, top = ex.point_in(SQ, TQ, cands[0])
+            for cand in cands[1:]:
+                if ok:
+                    break
+                ok, top = ex.point_in(SQ, TQ, cand)
+            ctx.exact(ok, f"the point {feas.point.tolist()} has exact max(S x + T) = {float(top):.3g} > 0",
+                      "exact" if ok and top == ex.point_in(SQ, TQ, cands[0])[1] else "repaired")
+            feas.evidence["exact_max_row_value"] = float(top)
+        else:
+            _exact_farkas(P, ctx, feas.witness["y"])
         if feas.kind == "point":
             m = feas.evidence["min_margin"]
             what = f"interior, inscribed ball radius {m:.4g}" if m > 0 else "no interior (flat or a single point)"
@@ -435,6 +514,15 @@ def _cone_certificates(P: Polytope, ctx: _Ctx) -> list[np.ndarray] | None:
     return out
 
 
+def _exact_dual(P: Polytope, ctx: _Ctx, y_float, c, what: str) -> ex.Vec | None:
+    """Exact ``y >= 0`` with ``S^T y = c`` from the solver's ``y`` (then ``c . eta <= -y . T`` on ``P_a``)."""
+    SQ, _ = ctx.qdata(P)
+    A = [[SQ[j][i] for j in range(P.m)] for i in range(P.n)]
+    y, how = ex.nonneg_solution(A, ex.qvec(c), y_float)
+    ctx.exact(y is not None, f"{what}: no exact y >= 0 with S^T y = c near the solver's multipliers", how)
+    return y
+
+
 def bounded(P: Polytope) -> CheckResult:
     """``assumption.compact``: is ``P_a`` bounded (it is closed, so compact)?
 
@@ -458,6 +546,8 @@ def bounded(P: Polytope) -> CheckResult:
         if feas.kind == "empty":
             certs = _cone_certificates(P, ctx)
             if certs is not None:
+                for k, (y_c, c) in enumerate(zip(certs, np.vstack([np.eye(P.n), -np.eye(P.n)]))):
+                    _exact_dual(P, ctx, y_c, c, f"cone certificate {k}")
                 return _result(cid, Verdict.PROVED, P, ctx,
                                "P_a is empty (trivially bounded); moreover y >= 0, S^T y = +-e_i certify "
                                "{S d <= 0} = {0}, so it is bounded for every T",
@@ -468,7 +558,9 @@ def bounded(P: Polytope) -> CheckResult:
                            {"empty": True})
         x0 = feas.point
         upper, lower, resid, gaps = np.empty(P.n), np.empty(P.n), [], []
-        duals = {}
+        duals, exact_bound = {}, {}
+        ok0, _ = ex.point_in(*ctx.qdata(P), ex.qvec(x0))
+        x0_exact = bool(ok0)
         for sign, label in ((1.0, "+"), (-1.0, "-")):
             for i in range(P.n):
                 c = sign * np.eye(P.n)[i]
@@ -483,6 +575,11 @@ def bounded(P: Polytope) -> CheckResult:
                             f"LP max {label}eta_{i} returned {status!r} but no recession direction with "
                             f"{label}d_{i} > 0 exists"
                         )
+                    SQ, _ = ctx.qdata(P)
+                    dq = ex.qvec(d)
+                    d_ok = any(dq) and all(ex.dot(srow, dq) <= 0 for srow in SQ)
+                    ctx.exact(d_ok and x0_exact, "recession direction: S d <= 0, d != 0 and the point in P_a "
+                                                 "do not all hold exactly")
                     return _result(
                         cid, Verdict.FALSIFIED, P, ctx,
                         f"unbounded: eta0 + k d stays in P_a for all k >= 0 with d = {d.tolist()} "
@@ -495,6 +592,9 @@ def bounded(P: Polytope) -> CheckResult:
                 if np.min(y) < -FEAS_TOL * max(1.0, float(np.max(np.abs(y)))):
                     raise _CheckFailed(f"dual multipliers of max {label}eta_{i} are negative: {y.tolist()}")
                 y = np.clip(y, 0.0, None)
+                y_q = _exact_dual(P, ctx, y, c, f"max {label}eta_{i}")
+                if y_q is not None:
+                    exact_bound[f"{label}eta_{i}"] = float(-ex.dot(y_q, ctx.qdata(P)[1]))
                 r = P.S.T @ y - c
                 bound = float(-y @ P.T)
                 primal = float(c @ _value(eta, "eta"))
@@ -516,7 +616,7 @@ def bounded(P: Polytope) -> CheckResult:
             cid, Verdict.PROVED, P, ctx,
             f"bounded: P_a within the box {_fmt(lower)} <= eta <= {_fmt(upper)}",
             {"box_lower": lower, "box_upper": upper, "certified_lower": cert_lower, "certified_upper": cert_upper,
-             "max_dual_residual_l1": rho, "max_duality_gap": max(gaps), "dual_multipliers": duals},
+             "exact_bounds": exact_bound, "max_dual_residual_l1": rho, "max_duality_gap": max(gaps), "dual_multipliers": duals},
         )
 
     return _guarded(cid, P, body)
@@ -559,6 +659,7 @@ def rank_condition(P: Polytope, rtol: float = RANK_RTOL, max_subsets: int = MAX_
     def body(ctx: _Ctx) -> CheckResult:
         m, n = P.m, P.n
         if m <= n:
+            ctx.exact(True, "vacuous")
             return _result(cid, Verdict.PROVED, P, ctx,
                            f"vacuous: m = {m} <= n = {n}, there is no l in [n+1, m]",
                            {"n_subsets": 0, "rtol": rtol})
@@ -585,6 +686,10 @@ def rank_condition(P: Polytope, rtol: float = RANK_RTOL, max_subsets: int = MAX_
             k = int(fail[np.argmin(inconsistency[fail])])
             rows = idx[k].tolist()
             point, *_ = np.linalg.lstsq(P.S[rows], -P.T[rows], rcond=None)
+            SQ, TQ = ctx.qdata(P)
+            rs = ex.rank([SQ[j] for j in rows])
+            rh = ex.rank([SQ[j] + [TQ[j]] for j in rows])
+            ctx.exact(rs == rh, f"rows {rows}: exact rank S_R = {rs} < rank [S_R T_R] = {rh}: they do not meet")
             vals = P.S[rows] @ point + P.T[rows]
             ev.update({"n_failing": int(fail.size), "failing_subsets": idx[fail[:20]].tolist()})
             return _result(
@@ -598,6 +703,7 @@ def rank_condition(P: Polytope, rtol: float = RANK_RTOL, max_subsets: int = MAX_
             )
         k = int(np.argmin(inconsistency))
         ev.update({"min_inconsistency": float(inconsistency[k]), "closest_subset": idx[k].tolist()})
+        _exact_ranks(P, ctx, idx)
         if inconsistency[k] <= 100.0 * tol[k]:
             return _result(cid, Verdict.INCONCLUSIVE, P, ctx,
                            f"ranks pass but rows {idx[k].tolist()} almost meet (distance "
@@ -607,6 +713,26 @@ def rank_condition(P: Polytope, rtol: float = RANK_RTOL, max_subsets: int = MAX_
                        f"{idx[k].tolist()}, inconsistency {inconsistency[k]:.3g})", ev)
 
     return _guarded(cid, P, body)
+
+
+MAX_EXACT_SUBSETS = 50_000  # (n+1)-subsets the exact rank check examines (pure Python)
+
+
+def _exact_ranks(P: Polytope, ctx: _Ctx, idx: np.ndarray) -> None:
+    """Exact ``rank(S_R) < rank([S_R T_R])`` for every subset ``R`` (row of ``idx``)."""
+    if len(idx) > MAX_EXACT_SUBSETS:
+        ctx.exact(False, f"{len(idx)} subsets exceed the exact check's budget MAX_EXACT_SUBSETS = {MAX_EXACT_SUBSETS}")
+        return
+    SQ, TQ = ctx.qdata(P)
+    for R in idx.tolist():
+        H = [SQ[j] + [TQ[j]] for j in R]
+        if ex.det(H) != 0:
+            continue  # rank [S_R T_R] = n+1 > n >= rank S_R
+        rs, rh = ex.rank([SQ[j] for j in R]), ex.rank(H)
+        if not rs < rh:
+            ctx.exact(False, f"rows {R}: exact rank S_R = {rs} = rank [S_R T_R] (they meet)")
+            return
+    ctx.exact(True, "ranks")
 
 
 # --------------------------------------------------------------------------
@@ -705,6 +831,18 @@ class _ViolationLP:
         self.con = cp.multiply(self.a, P.S @ self.eta + P.T - self.delta * P.row_norms) >= 0
         self.prob = cp.Problem(cp.Maximize(self.delta), [self.con, self.delta <= 1])
 
+    def _exact_out(self, R: tuple[int, ...], lam: np.ndarray, ctx: _Ctx) -> None:
+        """Exact: ``lam >= 0`` on ``R``, ``lam != 0``, ``S_R^T lam = 0``, ``T_R . lam <= 0``: then
+        ``sum lam_j (s_j eta + t_j) = T_R . lam <= 0`` for every eta, so the rows cannot all be > 0."""
+        SQ, TQ = ctx.qdata(self.P)
+        rows = list(R)
+        A = [[SQ[j][i] for j in rows] for i in range(self.P.n)]
+        t_r = [TQ[j] for j in rows]
+        z, how = ex.nonneg_solution(A, [ex.Fraction(0)] * self.P.n, lam[rows],
+                                    accept=lambda z: any(z) and ex.dot(z, t_r) <= 0)
+        ok = z is not None
+        ctx.exact(ok, f"rows {rows}: no exact violation certificate (lam >= 0, S_R^T lam = 0, T_R.lam <= 0)", how)
+
     def test(self, R: tuple[int, ...], ctx: _Ctx, eps: float) -> tuple[str, Any]:
         P = self.P
         self.a.value = _mask(P.m, R)
@@ -731,6 +869,7 @@ class _ViolationLP:
             raise _CheckFailed(f"violation LP dual for rows {list(R)} is degenerate (sum lam ||s|| = {nu:.3g})")
         lam_t, r = float(lam @ P.T), P.S.T @ lam
         if lam_t < 0.0 or (lam_t == 0.0 and not np.any(r)):
+            self._exact_out(R, lam, ctx)
             return "out", _certificate_radius(-lam_t, r)
         if d_star >= -eps:
             return "ambiguous", d_star
@@ -787,7 +926,26 @@ class _SlackLP:
         g = float(coeff @ P.T)
         if not g / s_lam > thr:
             return "ambiguous", w_star
+        self._exact_out(R, mu, lam, thr, ctx)
         return "out", _certificate_radius(g - thr * s_lam, P.S.T @ coeff)
+
+    def _exact_out(self, R, mu: np.ndarray, lam: np.ndarray, thr: float, ctx: _Ctx) -> None:
+        """Exact: ``mu, lam >= 0``, ``S^T mu - S_R^T (lam / sc_R) = 0`` and
+        ``mu . T - (lam / sc_R) . T_R > thr sum(lam)``: then every eta in P_a has
+        ``max_{j in R} -(s_j eta + t_j)/sc_j > thr`` (weak duality)."""
+        P = self.P
+        SQ, TQ = ctx.qdata(P)
+        rows = list(R)
+        scq = [ex.q(self.scale[j]) for j in rows]
+        A = [[SQ[j][i] for j in range(P.m)] + [-SQ[j][i] / s for j, s in zip(rows, scq)] for i in range(P.n)]
+        def accept(z: ex.Vec) -> bool:
+            zm, zl = z[:P.m], z[P.m:]
+            g = ex.dot(zm, TQ) - sum((l * TQ[j] / s for l, j, s in zip(zl, rows, scq)), ex.Fraction(0))
+            return sum(zl) > 0 and g > ex.q(thr) * sum(zl)
+
+        z, how = ex.nonneg_solution(A, [ex.Fraction(0)] * P.n, np.concatenate([mu, lam[rows]]), accept=accept)
+        ok = z is not None
+        ctx.exact(ok, f"rows {rows}: no exact dual certificate that they cannot be within {thr:g} together", how)
 
 
 def _empty_vacuous(cid: str, P: Polytope, ctx: _Ctx, feas: _Feasibility) -> CheckResult:
@@ -840,6 +998,9 @@ def max_violated(P: Polytope, eps: float = VIOLATION_EPS, max_lps: int = MAX_LPS
             violated = np.flatnonzero(vals > 0.0)
             ev.update({"argmax_rows": list(best.rows), "argmax_point": best.point})
             if violated.size > P.n:
+                n_exact = sum(1 for val in ex.row_values(*ctx.qdata(P), ex.qvec(best.point)) if val > 0)
+                ctx.exact(n_exact > P.n, f"at the witness point only {n_exact} rows are violated exactly",
+                          witness=True)
                 return _result(
                     cid, Verdict.FALSIFIED, P, ctx,
                     f"{violated.size} > n = {P.n} constraints violated at eta = {_fmt(best.point)} "
@@ -855,11 +1016,26 @@ def max_violated(P: Polytope, eps: float = VIOLATION_EPS, max_lps: int = MAX_LPS
             return _result(cid, Verdict.INCONCLUSIVE, P, ctx,
                            f"{len(en.ambiguous)} row sets have violation margin within +-{eps:g} "
                            f"(e.g. rows {list(en.ambiguous[0][0])}); max with margin > eps is {k_max}", ev)
+        ctx.exact(True, "exhaustive enumeration (downward-closed family)")
         return _result(cid, Verdict.PROVED, P, ctx,
                        f"at most {k_max} <= n = {P.n} constraints are violated at any eta "
                        f"(exhaustive, {ctx.n_lps} LPs)", ev)
 
     return _guarded(cid, P, body)
+
+
+def _exact_active(P: Polytope, ctx: _Ctx, rows: list[int], x: np.ndarray) -> None:
+    """Exact: a point of ``P_a`` where every row of ``rows`` is active (solved exactly from ``x``)."""
+    SQ, TQ = ctx.qdata(P)
+    xq = ex.qvec(x)
+    vals = ex.row_values(SQ, TQ, xq)
+    if not (all(vals[j] == 0 for j in rows) and max(vals) <= 0):
+        A = [SQ[j] for j in rows]
+        sol = ex.solve_on_support(A, [-TQ[j] for j in rows], xq, list(range(P.n)))
+        xq = sol if sol is not None else xq
+        vals = ex.row_values(SQ, TQ, xq)
+    ctx.exact(all(vals[j] == 0 for j in rows) and max(vals) <= 0,
+              f"rows {rows}: no exact point of P_a with all of them active", witness=True)
 
 
 def max_active(P: Polytope, max_lps: int = MAX_LPS) -> CheckResult:
@@ -890,6 +1066,7 @@ def max_active(P: Polytope, max_lps: int = MAX_LPS) -> CheckResult:
         if best is not None:
             ev.update({"argmax_rows": list(best.rows), "argmax_point": best.point})
         if k_max > P.n:
+            _exact_active(P, ctx, list(best.rows), best.point)
             return _result(
                 cid, Verdict.FALSIFIED, P, ctx,
                 f"{k_max} > n = {P.n} constraints active at eta = {_fmt(best.point)} "
@@ -904,6 +1081,7 @@ def max_active(P: Polytope, max_lps: int = MAX_LPS) -> CheckResult:
             return _result(cid, Verdict.INCONCLUSIVE, P, ctx,
                            f"{len(en.ambiguous)} row sets are borderline active (e.g. rows "
                            f"{list(en.ambiguous[0][0])})", ev)
+        ctx.exact(True, "exhaustive enumeration (downward-closed family)")
         return _result(cid, Verdict.PROVED, P, ctx,
                        f"at most {k_max} <= n = {P.n} constraints are active at any point of P_a "
                        f"(exhaustive, {ctx.n_lps} LPs)", ev)
@@ -992,6 +1170,15 @@ def max_near(P: Polytope, b2: float, max_lps: int = MAX_LPS) -> CheckResult:
             vals = P.values(mb.point)
             why = (f"{len(mb.rows)} > n = {P.n} rows" if len(mb.rows) > P.n
                    else "these rows are in no common group (S^i singular)")
+            SQ, TQ = ctx.qdata(P)
+            near_ok = False
+            for cand in ex.repair_point(SQ, TQ, mb.point):
+                vq = ex.row_values(SQ, TQ, cand)
+                if max(vq) <= 0 and all(vq[j] >= -ex.q(b2) for j in mb.rows):
+                    near_ok = True
+                    break
+            ctx.exact(near_ok, f"rows {list(mb.rows)}: the witness point is not exactly in P_a within b2 of them",
+                      witness=True)
             tie = abs(crit - b2) <= 1e-9 * max(1.0, b2)
             note = ("; a tie: b2 == critical_b2, so the open reading x_j > -b2 holds" if tie
                     else f"; it holds only for b2 < critical_b2 = {crit:.6g}")
@@ -1014,6 +1201,7 @@ def max_near(P: Polytope, b2: float, max_lps: int = MAX_LPS) -> CheckResult:
             raise _CheckFailed(f"enumeration found no bad near set but critical_b2 = {crit:.6g} <= b2 = {b2:g}")
         scope = (f"holds for every b2 < critical_b2 = {crit:.6g}" if math.isfinite(crit)
                  else "no row set can ever be bad: holds for every b2")
+        ctx.exact(True, "exhaustive enumeration (downward-closed family)")
         return _result(cid, Verdict.PROVED, P, ctx,
                        f"at most {ev['max_near']} rows are within b2 = {b2:g} together, always inside one group "
                        f"({scope})", ev)
@@ -1046,10 +1234,14 @@ def groups_invertible(P: Polytope, cond_max: float = 1e8) -> CheckResult:
         except InvalidParameter as err:
             if err.name == "cond_max":
                 raise
+            rq = ex.rank(ex.qmat(P.S))
+            ctx.exact(rq < min(m, n), f"exact rank S = {rq}: S has full rank, groups exist")
             return _result(cid, Verdict.FALSIFIED, P, ctx, f"no constraint group: {err}", {"rank_S": rank},
                            {"rank_S": rank, "n": n, "reason": str(err)})
+        SQ, _ = ctx.qdata(P)
         if m < n:
             ok = gs.n_groups == 1 and rank == m
+            ctx.exact(ex.rank(SQ) == rank, f"exact rank S = {ex.rank(SQ)} differs from numpy's {rank}")
             return _result(cid, Verdict.PROVED if ok else Verdict.FALSIFIED, P, ctx,
                            f"m = {m} < n = {n}: one non-square group (Remark 4: N_c = 1), rank S = {rank}",
                            {"n_groups": gs.n_groups, "rank_S": rank},
@@ -1061,6 +1253,7 @@ def groups_invertible(P: Polytope, cond_max: float = 1e8) -> CheckResult:
             err = float(np.max(np.abs(g.S @ g.S_inv - np.eye(n))))
             if not err <= 1e-9 * max(1.0, cond):
                 raise _CheckFailed(f"group {list(g.rows)}: ||S^i S_inv - I|| = {err:.3g} (cond {cond:.3g})")
+            ctx.exact(ex.det([SQ[j] for j in g.rows]) != 0, f"group {list(g.rows)}: exact det S^i = 0")
             conds.append(cond)
         n_c, bound = gs.n_groups, math.comb(m, n)
         covered = set().union(*(set(g.rows) for g in gs.groups))
@@ -1069,6 +1262,12 @@ def groups_invertible(P: Polytope, cond_max: float = 1e8) -> CheckResult:
               "cond_min": min(conds), "cond_max": max(conds), "groups": [list(g.rows) for g in gs.groups[:100]],
               "uncovered_rows": uncovered}
         if uncovered or n_c > bound:
+            for j in uncovered[:5]:  # exact: every n-subset containing row j is singular
+                others = [r for r in range(m) if r != j]
+                sing = all(ex.det([SQ[r] for r in (j, *rest)]) == 0 for rest in itertools.combinations(others, n - 1))
+                ctx.exact(sing, f"row {j} is in an exactly invertible n-subset (numerically excluded: ill-conditioned)")
+            if not uncovered:
+                ctx.exact(False, "N_c > C(m, n) is a bookkeeping fault, not an exact fact")
             return _result(cid, Verdict.FALSIFIED, P, ctx,
                            f"rows {uncovered} are in no group (never monitored by eq. 20)"
                            if uncovered else f"N_c = {n_c} > C(m, n) = {bound}",
