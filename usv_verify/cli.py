@@ -311,23 +311,24 @@ def _cmd_claims(args) -> int:
 
 
 def _cmd_replay(args) -> int:
-    from usv_verify.claims import get_claim
+    """Validate the witness (exit 2 naming the field and the rule), then replay it: exit 0 when it
+    reproduces the falsification, 1 when a well-formed witness does not reproduce."""
+    from usv_verify.claims.witness import validate_witness
     try:
         doc = json.loads(args.file.read_text())
     except OSError as err:
         raise UsageError(f"cannot read witness file {str(args.file)!r}: {err.strerror}") from None
     except json.JSONDecodeError as err:
         raise UsageError(f"witness file {str(args.file)!r} is not JSON: {err.msg} at line {err.lineno}") from None
-    if not isinstance(doc, dict) or "claim_id" not in doc or "witness" not in doc:
-        raise UsageError(f"witness file {str(args.file)!r} needs the keys 'claim_id' and 'witness'")
-    c = get_claim(doc["claim_id"])
+    c, witness = validate_witness(doc)
     if c.replay is None:
         raise UsageError(f"claim {c.id!r} has no replay (its witness is the evidence itself)")
     try:
-        result = c.replay(doc["witness"])
+        result = c.replay(witness)
     except (KeyError, TypeError, ValueError) as err:
         raise UsageError(f"witness for {c.id!r} is malformed: {type(err).__name__}: {err}") from None
-    print(f"{c.id}: {result.verdict.value}: {result.summary}")
+    strength = f" [{result.strength.value}]" if result.strength is not None else ""
+    print(f"{c.id}: {result.verdict.value}{strength}: {result.summary}")
     return 0 if result.verdict.value == "falsified" else 1
 
 

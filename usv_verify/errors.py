@@ -10,6 +10,7 @@ __all__ = [
     "UsvVerifyError",
     "InvalidParameter",
     "UnknownName",
+    "WitnessError",
 ]
 
 
@@ -41,3 +42,17 @@ class UnknownName(UsvVerifyError, KeyError):
 
     def __str__(self) -> str:  # KeyError would quote the whole message
         return self.args[0]
+
+
+class WitnessError(InvalidParameter):
+    """A witness file that is not a valid witness of its claim (exit code 2 on replay).
+
+    ``field`` is the dotted path of the offending entry (``witness.input.eta0``),
+    ``rule`` the rule it breaks, in words (``must satisfy Remark 6: |z_V(0)| < k_V``).
+    """
+
+    def __init__(self, field: str, rule: str) -> None:
+        self.field = field
+        self.rule = rule
+        UsvVerifyError.__init__(self, f"witness field {field!r}: {rule}")
+        self.name, self.value, self.allowed = field, None, rule

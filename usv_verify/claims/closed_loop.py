@@ -36,9 +36,10 @@ from usv_verify.model.plant import CYBERSHIP2, VesselParams, earth_to_body
 from usv_verify.profiles import Budget
 from usv_verify.model.reference import Reference
 from usv_verify.sim.simulator import Mode, Problem, SimOptions, SimResult, Status, simulate
-from usv_verify.verdicts import CheckResult, Verdict
+from usv_verify.verdicts import CheckResult, Strength, Verdict
 from .registry import Method, claim
 from .runner import PropertyFailed, jsonable, property_check
+from .witness import PROPERTY_SHAPE, WitnessError, WitnessShape, in_range, number, require, vector
 
 __all__ = [
     "THM1_T_FINAL", "FIG5_T_FINAL", "DT", "PPC_DESIGN", "NO_PPC_DESIGN",
@@ -123,10 +124,11 @@ def _reference_json(ref: Reference, i: int) -> dict:
 def _replay_result(claim_id: str, witness: dict, failure: str | None, summary_ok: str, evidence: dict) -> CheckResult:
     if failure is not None:
         return CheckResult(claim_id=claim_id, verdict=Verdict.FALSIFIED, summary=f"replayed: {failure}",
-                           evidence=evidence, witness=witness)
+                           evidence=evidence, witness=witness, strength=Strength.SAMPLED)
     return CheckResult(claim_id=claim_id, verdict=Verdict.NOT_REFUTED,
                        summary=f"replayed: the witness no longer fails ({summary_ok})",
-                       evidence={"n_cases": 1, **evidence})
+                       evidence={"n_cases": 1, "distribution": "the one replayed witness", **evidence},
+                       strength=Strength.SAMPLED)
 
 
 # == Theorem 1, autonomy mode =================================================================
@@ -154,6 +156,16 @@ THM1_DOMAIN = (
 )
 
 _SCALES = ("s_pos", "s_head", "s_vel", "s_speed", "s_amp", "s_freq")
+
+#: how thm1.autonomy draws its cases (what its 95 % violation bound is about); n_cases = scenarios simulated
+THM1_DISTRIBUTION = (
+    "per batch, Hypothesis picks a numpy seed and six scales s in [0.1, 1] (favouring the ends); given those, "
+    "each scenario is i.i.d.: reference start c0 uniform in the box above, course uniform in [0, 2 pi), path "
+    "speed uniform in [0, s_speed * 0.1] m/s, heading rate uniform in [-0.02, 0.02] rad/s, amplitudes and "
+    "frequencies uniform in [0, s * max], phases uniform; offsets of eta(0) and V(0) from the reference uniform "
+    "in [-s max, s max] per component; candidates violating Remark 6 redrawn (so the draw is conditioned on "
+    "Remark 6). Scenarios of one batch share the scales, so they are not i.i.d. across batches"
+)
 
 
 def thm1_batches() -> st.SearchStrategy:
@@ -388,6 +400,7 @@ def thm1_autonomy(budget: Budget, design: FtppcDesign = PAPER_DESIGN, *, t_final
 
     result = property_check(
         claim_id, thm1_batches(), predicate, budget, domain=THM1_DOMAIN, simulation=True, evidence=evidence,
+        distribution=THM1_DISTRIBUTION,
         phases=(Phase.explicit, Phase.reuse, Phase.generate),
     )
     if result.verdict is Verdict.FALSIFIED and first_failure:
@@ -443,13 +456,84 @@ def replay_thm1(witness: dict) -> CheckResult:
     return _replay_result("thm1.autonomy", witness, why, "status ok, inside psi, inside psi_T after T", ev)
 
 
+_REFERENCE_KEYS = ("c0", "c1", "A", "w", "phase")
+_THM1_INPUT_KEYS = {"eta0", "V0", "reference", "design", "t_final", "dt"}
+#: thm1.autonomy witnesses: what property_check writes plus the failing scenario's details
+THM1_SHAPE = PROPERTY_SHAPE.extend({"batch_draw", "batch_index", "status", "breach", "max_abs_z_eta", "max_abs_z_V"})
+
+
+def _decode_design(doc: Any, field: str):
+    if not isinstance(doc, dict):
+        raise WitnessError(field, f"must be a design object written by the suite, got {type(doc).__name__}")
+    try:
+        return design_from_json(doc)
+    except (KeyError, TypeError, ValueError) as err:
+        raise WitnessError(field, f"must be a design written by the suite ({type(err).__name__}: {err})") from None
+
+
+def validate_thm1_input(inp: Any, *, where: str = "witness.input", t_final_max: float = THM1_T_FINAL,
+                        dt_max: float = DT, design_required: FtppcDesign | None = PAPER_DESIGN):
+    """The premise and domain of a Theorem 1 witness input; returns ``(design, eta0, V0, reference)``.
+
+    Rules: exactly the fields ``eta0, V0`` (3 finite numbers each), ``reference``
+    (``c0, c1, A, w, phase``, 3 finite numbers each; amplitudes and frequencies
+    >= 0), ``design`` (the claim's design), ``t_final`` in (0, t_final_max] s,
+    ``dt`` in (0, dt_max] s with at most 10^7 steps, and the initial state
+    satisfies Remark 6 at both levels (|z_eta(0)| < k_eta, |z_V(0)| < k_V, with
+    alpha_c(0) = alpha(0), as the simulator engages).
+    """
+    if not isinstance(inp, dict):
+        raise WitnessError(where, f"must be an object, got {type(inp).__name__}")
+    for key in sorted(_THM1_INPUT_KEYS):
+        require(inp, key, where=where)
+    unknown = sorted(set(inp) - _THM1_INPUT_KEYS)
+    if unknown:
+        raise WitnessError(f"{where}.{unknown[0]}", "is not a field of a Theorem 1 witness input")
+    eta0 = vector(inp, "eta0", 3, where=where)
+    V0 = vector(inp, "V0", 3, where=where)
+    ref_doc = require(inp, "reference", dict, where=where)
+    unknown = sorted(set(ref_doc) - set(_REFERENCE_KEYS))
+    if unknown:
+        raise WitnessError(f"{where}.reference.{unknown[0]}", "is not a field of a reference (c0, c1, A, w, phase)")
+    ref_vals = {k: vector(ref_doc, k, 3, where=f"{where}.reference") for k in _REFERENCE_KEYS}
+    for k in ("A", "w"):
+        for i, x in enumerate(ref_vals[k]):
+            in_range(x, 0.0, math.inf, f"{where}.reference.{k}[{i}]")
+    t_final = in_range(number(inp, "t_final", where=where), 0.0, t_final_max, f"{where}.t_final", lo_open=True)
+    dt = in_range(number(inp, "dt", where=where), 0.0, dt_max, f"{where}.dt", lo_open=True)
+    if t_final / dt > 1e7:
+        raise WitnessError(f"{where}.dt", f"gives {t_final / dt:.3g} steps over t_final; at most 1e7")
+    design = _decode_design(inp["design"], f"{where}.design")
+    if design_required is not None and design_to_json(design) != design_to_json(design_required):
+        raise WitnessError(f"{where}.design", f"must be the claim's design {design_required.name!r}, got "
+                                              f"{getattr(design, 'name', '?')!r} with other parameters")
+    if not isinstance(design, FtppcDesign):
+        raise WitnessError(f"{where}.design", "must be an FTPPC design (Theorem 1 is about the FTPPC loop)")
+    ref = Reference(**{k: np.asarray(v, dtype=float)[None, :] for k, v in ref_vals.items()})
+    e0, v0 = np.asarray(eta0)[None, :], np.asarray(V0)[None, :]
+    z_eta, z_V = initial_z(design, e0, v0, ref)
+    g = design.gains
+    if not np.all(np.abs(z_eta) < g.k_eta):
+        raise WitnessError(f"{where}.eta0", f"must satisfy Remark 6, |z_eta(0)| < k_eta = {g.k_eta:g}; got "
+                                            f"max |z_eta(0)| = {float(np.nanmax(np.abs(z_eta))):.4g}")
+    if not np.all(np.abs(z_V) < g.k_V):
+        raise WitnessError(f"{where}.V0", f"must satisfy Remark 6, |z_V(0)| < k_V = {g.k_V:g}; got "
+                                          f"max |z_V(0)| = {float(np.nanmax(np.abs(z_V))):.4g}")
+    return design, e0, v0, ref
+
+
+def validate_thm1_witness(w: dict) -> None:
+    """``Claim.validate`` of thm1.autonomy (see :func:`validate_thm1_input`)."""
+    validate_thm1_input(w["input"])
+
+
 @claim(id="thm1.autonomy", source="control objectives (1)-(2), Theorem 1, Remark 6",
        statement="in autonomy mode, from every initial state with |z_eta(0)|, |z_V(0)| < k (Remark 6) and for "
                  "every admissible reference, the tracking error stays inside psi for all t (|z| < k), inside "
                  "psi_T = 0.02 after T = 9.18 s, and all signals stay finite (checked on the implementation: "
                  "controller sampled at 2.5 ms)",
        method=Method.SIMULATION, expected=Verdict.FALSIFIED, reading=("I-18", "I-19", "I-20", "I-36"),
-       replay=replay_thm1)
+       replay=replay_thm1, validate=validate_thm1_witness, witness_shape=THM1_SHAPE)
 def check_thm1(budget: Budget) -> CheckResult:
     return thm1_autonomy(budget)
 
@@ -520,6 +604,11 @@ def _fig5_domain(t_final: float) -> str:
     return f"the four paper scenarios, autonomy mode, t_final = {t_final} s, dt = {DT} s"
 
 
+#: the fig. 5 claims run a fixed list, not a random draw (what their 95 % bound can mean)
+FIG5_DISTRIBUTION = ("each of the four paper scenarios exactly once (a fixed list, not a random draw: the 95 % "
+                     "bound is for a scenario picked uniformly from these four, nothing beyond them)")
+
+
 def _fig5_witness(claim_id: str, scenario: str, designs: dict, metrics: dict, bound, message: str,
                   t_final: float, dt: float, settle_after: float | None) -> dict:
     return {"claim_id": claim_id, "message": message, "bound": bound, "measured": jsonable(metrics),
@@ -529,15 +618,17 @@ def _fig5_witness(claim_id: str, scenario: str, designs: dict, metrics: dict, bo
 
 
 def _fig5_result(claim_id: str, fails: list, per: dict, ok_summary: str, t_final: float, extra: dict | None = None):
-    ev = {"n_cases": len(per), "domain": _fig5_domain(t_final), "per_scenario": jsonable(per), **(extra or {})}
+    ev = {"n_cases": len(per), "domain": _fig5_domain(t_final), "distribution": FIG5_DISTRIBUTION,
+          "per_scenario": jsonable(per), **(extra or {})}
     if fails:
         first = fails[0]
         summary = (f"{first['message']}" + (f" (fails on {len(fails)} of {len(per)} scenarios: "
                                              f"{', '.join(f['scenario'] for f in fails)})"))
         ev["failing_scenarios"] = [f["scenario"] for f in fails]
         return CheckResult(claim_id=claim_id, verdict=Verdict.FALSIFIED, summary=summary, evidence=ev,
-                           witness=first["witness"])
-    return CheckResult(claim_id=claim_id, verdict=Verdict.NOT_REFUTED, summary=ok_summary, evidence=ev)
+                           witness=first["witness"], strength=Strength.SAMPLED)
+    return CheckResult(claim_id=claim_id, verdict=Verdict.NOT_REFUTED, summary=ok_summary, evidence=ev,
+                       strength=Strength.SAMPLED)
 
 
 def _check_below(claim_id: str, design, bound_of, label: str, *, t_final: float, dt: float,
@@ -656,11 +747,43 @@ def _replay_fig5(claim_id: str):
 
 
 _FIG5_READING = ("I-18", "I-19", "I-32", "I-33")
+FIG5_SHAPE = WitnessShape.of({"claim_id", "input", "bound"}, {"message", "measured", "replay"})
+_FIG5_INPUT_KEYS = {"scenario", "designs", "t_final", "dt", "settle_after"}
+
+
+def _validate_fig5(claim_id: str, labels: tuple[str, ...]):
+    """``Claim.validate`` of a fig. 5 claim: a paper scenario, the claim's designs (by label), its horizon
+    and step (t_final in (0, FIG5_T_FINAL] s, dt in (0, DT] s), a finite bound (except fig5.ordering)."""
+    def validate(w: dict) -> None:
+        where = "witness.input"
+        inp = require(w, "input", dict)
+        for key in sorted(_FIG5_INPUT_KEYS):
+            require(inp, key, where=where)
+        unknown = sorted(set(inp) - _FIG5_INPUT_KEYS)
+        if unknown:
+            raise WitnessError(f"{where}.{unknown[0]}", f"is not a field of a {claim_id} witness input")
+        name = require(inp, "scenario", str, where=where)
+        if name not in _scenarios.PAPER_SCENARIOS:
+            raise WitnessError(f"{where}.scenario", f"must be one of the paper scenarios "
+                                                   f"({', '.join(_scenarios.PAPER_SCENARIOS)}), got {name!r}")
+        designs = require(inp, "designs", dict, where=where)
+        if sorted(designs) != sorted(labels):
+            raise WitnessError(f"{where}.designs", f"must hold the designs {list(labels)}, got {sorted(designs)}")
+        for k, d in designs.items():
+            _decode_design(d, f"{where}.designs.{k}")
+        in_range(number(inp, "t_final", where=where), 0.0, FIG5_T_FINAL, f"{where}.t_final", lo_open=True)
+        in_range(number(inp, "dt", where=where), 0.0, DT, f"{where}.dt", lo_open=True)
+        if inp["settle_after"] is not None:
+            in_range(number(inp, "settle_after", where=where), 0.0, FIG5_T_FINAL, f"{where}.settle_after")
+        if claim_id != "fig5.ordering":
+            number(w, "bound")
+    return validate
 
 
 @claim(id="fig5.ftppc", source="Fig. 5-6, section IV",
        statement="with FTPPC, |e_eta| < 0.001 m (position, after T = 9.18 s) on the paper scenarios in autonomy mode",
-       method=Method.SIMULATION, expected=Verdict.FALSIFIED, reading=_FIG5_READING, replay=_replay_fig5("fig5.ftppc"))
+       method=Method.SIMULATION, expected=Verdict.FALSIFIED, reading=_FIG5_READING, replay=_replay_fig5("fig5.ftppc"),
+       validate=_validate_fig5("fig5.ftppc", ("FTPPC",)), witness_shape=FIG5_SHAPE)
 def check_fig5_ftppc(budget: Budget) -> CheckResult:
     return fig5_ftppc(budget)
 
@@ -668,7 +791,8 @@ def check_fig5_ftppc(budget: Budget) -> CheckResult:
 @claim(id="fig5.ppc", source="Fig. 5-6, section IV",
        statement="with classic PPC [18], |e_eta| < 0.015 m (Fig. 5: the Fig. 3 straight lines) and < 0.018 m "
                  "(Fig. 6: the Fig. 4 curves), position, after the FTPPC's T",
-       method=Method.SIMULATION, expected=Verdict.NOT_REFUTED, reading=_FIG5_READING, replay=_replay_fig5("fig5.ppc"))
+       method=Method.SIMULATION, expected=Verdict.NOT_REFUTED, reading=_FIG5_READING, replay=_replay_fig5("fig5.ppc"),
+       validate=_validate_fig5("fig5.ppc", ("classic PPC",)), witness_shape=FIG5_SHAPE)
 def check_fig5_ppc(budget: Budget) -> CheckResult:
     return fig5_ppc(budget)
 
@@ -677,7 +801,8 @@ def check_fig5_ppc(budget: Budget) -> CheckResult:
        statement="without PPC [19], |e_eta|_max > 0.025 m on the paper scenarios (largest reading: position norm "
                  "over the whole run)",
        method=Method.SIMULATION, expected=Verdict.FALSIFIED, reading=_FIG5_READING,
-       replay=_replay_fig5("fig5.no-ppc"))
+       replay=_replay_fig5("fig5.no-ppc"),
+       validate=_validate_fig5("fig5.no-ppc", ("no PPC",)), witness_shape=FIG5_SHAPE)
 def check_fig5_no_ppc(budget: Budget) -> CheckResult:
     return fig5_no_ppc(budget)
 
@@ -685,6 +810,7 @@ def check_fig5_no_ppc(budget: Budget) -> CheckResult:
 @claim(id="fig5.ordering", source="Fig. 5-6, section IV (conclusion)",
        statement="on each paper scenario the position error after T orders FTPPC < classic PPC < no PPC",
        method=Method.SIMULATION, expected=Verdict.FALSIFIED, reading=_FIG5_READING,
-       replay=_replay_fig5("fig5.ordering"))
+       replay=_replay_fig5("fig5.ordering"),
+       validate=_validate_fig5("fig5.ordering", ("FTPPC", "classic PPC", "no PPC")), witness_shape=FIG5_SHAPE)
 def check_fig5_ordering(budget: Budget) -> CheckResult:
     return fig5_ordering(budget)

@@ -24,11 +24,13 @@ from usv_verify.model.controller import PAPER_DESIGN, FtppcDesign
 from usv_verify.profiles import Budget
 from usv_verify.model.reference import Reference
 from usv_verify.sim.simulator import Mode, Status, simulate
-from usv_verify.verdicts import CheckResult, Verdict
+from usv_verify.verdicts import CheckResult, Strength, Verdict
 from .closed_loop import (DT, THM1_T_FINAL, _breach_detail, _replay_result, _thm1_options, _thm1_problem,
-                          _thm1_witness_input, design_from_json, remark6_rows, thm1_autonomy, thm1_scenarios)
+                          _thm1_witness_input, design_from_json, remark6_rows, thm1_autonomy, thm1_scenarios,
+                          validate_thm1_input)
 from .registry import Method, claim
 from .runner import jsonable
+from .witness import WitnessError, WitnessShape, in_range, number, require
 
 __all__ = ["thm1_continuous", "replay_thm1_continuous", "n_cases_for", "RTOL", "ATOL", "METHOD"]
 
@@ -87,7 +89,10 @@ def thm1_continuous(budget: Budget, design: FtppcDesign = PAPER_DESIGN, *, t_fin
             "sampled_n_failed": sampled.evidence.get("n_failed"), "sampled_n_breached": len(cases),
             "n_max": n_max, "t_final": t_final, "sampled_dt": dt,
             "integrator": {"method": METHOD, "rtol": RTOL, "atol": ATOL, "event": "min_j (k - |z_j|) = 0, terminal"},
-            "selection": "the first n_max breaching scenarios in batch order"}
+            "selection": "the first n_max breaching scenarios in batch order",
+            "distribution": "the first n_max scenarios (in batch order) on which the sampled thm1.autonomy run "
+                            "breached, each integrated once: a selection of the sampled check's breaches, not a "
+                            "random draw; the 95 % bound is about those breaches only"}
     if not cases:
         return CheckResult(claim_id=CLAIM_ID, verdict=Verdict.INCONCLUSIVE,
                            summary=f"the sampled check ({sampled.verdict.value}) breached on no scenario: "
@@ -115,14 +120,14 @@ def thm1_continuous(budget: Budget, design: FtppcDesign = PAPER_DESIGN, *, t_fin
                            summary=(f"counterexample: the continuous-time loop breaches too ({row['continuous_message']}; "
                                     f"sampled breach at t = {row['sampled_t_stop']:.4f} s); {n_bad} of {len(per)} "
                                     "integrated sampled breaches also breach in continuous time"),
-                           evidence=ev, witness=witness)
+                           evidence=ev, witness=witness, strength=Strength.SAMPLED)
     ts = [p["sampled_t_stop"] for p in per]
     return CheckResult(
         claim_id=CLAIM_ID, verdict=Verdict.NOT_REFUTED,
         summary=(f"none of {len(per)} sampled breaches (of {len(cases)}; sampled t_stop in [{min(ts):.3f}, "
                  f"{max(ts):.3f}] s) breaches in continuous time up to {t_final:g} s: max |z|/k = {worst:.4f} "
                  f"(DOP853 rtol {RTOL:g}); the sampled breaches are attributed to the 2.5 ms sampling"),
-        evidence=ev)
+        evidence=ev, strength=Strength.SAMPLED)
 
 
 def replay_thm1_continuous(witness: dict) -> CheckResult:
@@ -140,12 +145,34 @@ def replay_thm1_continuous(witness: dict) -> CheckResult:
     return _replay_result(CLAIM_ID, witness, why, f"continuous run ok, max |z|/k = {r.max_z_over_k:.4f}", ev)
 
 
+CONTINUOUS_SHAPE = WitnessShape.of({"claim_id", "input", "integrator"}, {
+    "message", "batch_draw", "batch_index", "continuous_status", "sampled_t_stop", "replay"})
+_METHODS = ("RK45", "RK23", "DOP853", "Radau", "BDF", "LSODA")
+
+
+def validate_continuous_witness(w: dict) -> None:
+    """``Claim.validate`` of thm1.autonomy.continuous: the Theorem 1 premise and domain of the input
+    (:func:`~usv_verify.claims.closed_loop.validate_thm1_input`) and an integrator
+    (``method`` a scipy method, ``rtol``, ``atol`` in (0, 1e-3])."""
+    validate_thm1_input(w["input"])
+    integ = require(w, "integrator", dict)
+    unknown = sorted(set(integ) - {"method", "rtol", "atol"})
+    if unknown:
+        raise WitnessError(f"witness.integrator.{unknown[0]}", "is not an integrator setting (method, rtol, atol)")
+    method = require(integ, "method", str, where="witness.integrator")
+    if method not in _METHODS:
+        raise WitnessError("witness.integrator.method", f"must be one of {', '.join(_METHODS)}, got {method!r}")
+    for key in ("rtol", "atol"):
+        in_range(number(integ, key, where="witness.integrator"), 0.0, 1e-3, f"witness.integrator.{key}",
+                 lo_open=True)
+
+
 @claim(id=CLAIM_ID, source="Theorem 1, Remark 6 (continuous time); I-19, I-36",
        statement="the continuous-time closed loop (the theorem's object) stays inside the barrier on the cases "
                  "where the 2.5 ms sampled implementation breaches it (autonomy mode, the thm1.autonomy domain; "
                  "up to 8 of its sampled breaches integrated with DOP853, the controller inside the right-hand side)",
        method=Method.SIMULATION, expected=Verdict.NOT_REFUTED, reading=("I-19", "I-36"),
-       replay=replay_thm1_continuous)
+       replay=replay_thm1_continuous, validate=validate_continuous_witness, witness_shape=CONTINUOUS_SHAPE)
 def check_thm1_continuous(budget: Budget) -> CheckResult:
     return thm1_continuous(budget)
 

@@ -24,7 +24,7 @@ from usv_verify.model.human import Joystick
 from usv_verify.model.performance import PAPER_ENVELOPE
 from usv_verify.model.plant import earth_to_body
 from usv_verify.model.reference import Reference
-from usv_verify.verdicts import CheckResult, Verdict
+from usv_verify.verdicts import CheckResult, Strength, Verdict
 from .registry import Method, claim
 from .runner import PropertyFailed, jsonable, property_check, predicate_replay
 
@@ -445,9 +445,10 @@ def _replay_guard_effect(witness: dict) -> CheckResult:
     msg = _describe(sigma, spec["names"], e_ls[0], e_g[0], st_g[0], ratio[0])
     if bad[0]:
         return CheckResult(claim_id="rem7.guard-effect", verdict=Verdict.FALSIFIED, summary=f"replayed: {msg}",
-                           witness=witness)
-    return CheckResult(claim_id="rem7.guard-effect", verdict=Verdict.NOT_REFUTED,
-                       summary=f"replayed: the witness no longer fails: {msg}", evidence={"n_cases": 1})
+                           witness=witness, strength=Strength.SAMPLED)
+    return CheckResult(claim_id="rem7.guard-effect", verdict=Verdict.NOT_REFUTED, strength=Strength.SAMPLED,
+                       summary=f"replayed: the witness no longer fails: {msg}",
+                       evidence={"n_cases": 1, "distribution": "the one replayed witness"})
 
 
 def _opt(x):
@@ -501,6 +502,10 @@ def check_guard_effect(budget):
         "domain": f"autonomy mode, {GUARD_T_FINAL:g} s, dt = 2.5 ms; the 4 paper scenarios and {n_random} random "
                   "references (lines and curves, <= 0.08 m/s) with initial offsets <= 0.015 m / 0.015 rad and "
                   "|z(0)| <= 0.8 k at both levels (Remark 6); sigma in " + ", ".join(f"{s:g}" for s in GUARD_SIGMAS),
+        "distribution": f"(scenario, sigma) pairs: the 4 paper scenarios (fixed) and {n_random} references drawn "
+                        f"i.i.d. by numpy (seed {seed}) from the ranges above, with initial offsets uniform in "
+                        "them and Remark 6 enforced by redrawing; every scenario at each sigma; pairs whose "
+                        "limit-stable run does not end ok are not counted",
         "profile": budget.name,
         "criterion": f"|e_guard / e_limit-stable - 1| <= {GUARD_REL_TOL:g} and e_guard < {bound:.6g} m, guarded run "
                      "ends ok (rows whose limit-stable run does not end ok are not compared)",
@@ -515,7 +520,7 @@ def check_guard_effect(budget):
     if worst is None:
         return CheckResult(claim_id="rem7.guard-effect", verdict=Verdict.NOT_REFUTED,
                            summary=f"guard within {GUARD_REL_TOL:.0%} of limit-stable at every tested sigma over "
-                                   f"{int(ok_ls.sum())} runs", evidence=evidence)
+                                   f"{int(ok_ls.sum())} runs", evidence=evidence, strength=Strength.SAMPLED)
     _, sigma, i, e_g, st_g, ratio = worst
     spec = _row_spec(rows, i)
     witness = {

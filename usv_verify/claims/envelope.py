@@ -137,7 +137,9 @@ def check_paper_T(budget):
     T = sp.Integer(5) ** a / (a * sp.Rational(1, 2))
     value = float(sp.N(T, 30))
     impl = PAPER_ENVELOPE.settling_time
-    ok = abs(value - 9.1767) < 5e-5 and abs(impl - value) < 1e-12 * value
+    # "rounds to 9.1767" decided exactly: sympy compares the exact T with the rationals (adaptive precision)
+    rounds = bool(sp.Rational(917665, 100000) <= T) and bool(T < sp.Rational(917675, 100000))
+    ok = rounds and abs(impl - value) < 1e-12 * value
     ev = {"T_exact": str(sp.nsimplify(T)), "T_decimal": value, "T_implementation": impl, "printed": 9.1767}
     if ok:
         return CheckResult(claim_id="sec4.settling-time", verdict=Verdict.PROVED,

@@ -6,7 +6,9 @@ at constant heading, 0.05 m/s), and say what they find:
 
 * ``margins.settled-stable`` -- the loop linearized about the settled motion
   is stable (a Lyapunov certificate whose robustness radius exceeds the
-  estimated central-difference error: ``proved``);
+  estimated central-difference error: ``not-refuted``, strength ``numerical``:
+  the Jacobian error is estimated, not bounded, and the Lyapunov equation is
+  solved in floating point, so this is not a proof);
 * ``margins.settled`` -- loop-at-a-time at the plant input the classical
   targets hold: gain factors in [1/2, 2] (6 dB both ways) and 30 deg of
   phase margin in every channel (``falsified`` with a replayable witness when
@@ -18,8 +20,9 @@ at constant heading, 0.05 m/s), and say what they find:
 * ``margins.crosscheck`` -- every gain and delay margin agrees with
   closed-loop eigenvalues within the stated tolerance.
 
-These are computations at points, not samples of a distribution: ``proved``
-only with a certificate, ``falsified`` with a witness that replays by
+These are computations at points, not samples of a distribution: strength
+``numerical`` throughout (no ``proved``: no rounding or Jacobian error is
+bounded rigorously; an interval (arb) version would be needed for that), ``falsified`` with a witness that replays by
 recomputing eigenvalues, ``not-refuted`` (``n_cases`` = the points or checks
 computed) otherwise. Every check takes the design under test as a keyword
 argument, so tests can inject a destabilized design.
@@ -37,7 +40,7 @@ from usv_verify.analyses import margins as mg
 from usv_verify import scenarios as _scenarios
 from usv_verify.model.controller import PAPER_DESIGN, FtppcDesign
 from usv_verify.sim.simulator import Mode, SimOptions, simulate
-from usv_verify.verdicts import CheckResult, Verdict
+from usv_verify.verdicts import CheckResult, Strength, Verdict
 from .registry import Method, claim
 from .runner import jsonable
 
@@ -247,10 +250,16 @@ def _margin_row(m: mg.LoopMargins) -> dict:
     }
 
 
+#: why a Lyapunov certificate here is numerical evidence, not a proof (said in the summary and evidence)
+NUMERICAL_ONLY = ("numerical, not proved: the Jacobian comes from central differences whose error is "
+                  "estimated, not bounded, and P is computed in floating point without interval enclosure")
+
+
 def _result(claim_id: str, verdict: Verdict, summary: str, evidence: dict, witness: dict | None = None) -> CheckResult:
-    """A CheckResult whose evidence and witness are plain JSON (numpy scalars, inf and tuples converted)."""
+    """A CheckResult whose evidence and witness are plain JSON (numpy scalars, inf and tuples converted);
+    strength ``numerical`` (nothing here is a validated computation)."""
     return CheckResult(claim_id=claim_id, verdict=verdict, summary=summary, evidence=jsonable(evidence),
-                       witness=None if witness is None else jsonable(witness))
+                       witness=None if witness is None else jsonable(witness), strength=Strength.NUMERICAL)
 
 
 def _witness(claim_id: str, inp: dict, message: str) -> dict:
@@ -287,7 +296,8 @@ def check_settled_stable(budget=None, *, design: FtppcDesign = PAPER_DESIGN, tra
                f"{cm.min_damping:.3f} at {cm.w_min_damping:.2f} rad/s; Lyapunov radius {cert.radius:.2e} vs "
                f"estimated Jacobian error {cert.jacobian_error:.1e}")
     if cert.certified:
-        return _result(cid, Verdict.PROVED, summary=summary, evidence=ev)
+        return _result(cid, Verdict.NOT_REFUTED, summary=f"{summary} [{NUMERICAL_ONLY}]",
+                       evidence={**ev, "strength_note": NUMERICAL_ONLY})
     return _result(cid, Verdict.INCONCLUSIVE,
                    summary=summary + " (radius not above the safety factor: not certified)", evidence=ev)
 
@@ -314,7 +324,7 @@ def _trajectory_distance(design: FtppcDesign, point: mg.OperatingPoint) -> dict:
        statement="the closed loop of plant and FTPPC controller (21 states), linearized about the settled "
                  "straight-line motion of paper-fig3-pa1 (t = 30 s > T, psi = psi_T), is asymptotically "
                  "stable; a Lyapunov certificate covers every matrix within its radius of the computed Jacobian",
-       method=Method.LINEARIZATION, expected=Verdict.PROVED, reading=READING)
+       method=Method.LINEARIZATION, expected=Verdict.NOT_REFUTED, reading=READING)
 def _settled_stable(budget):
     return check_settled_stable(budget)
 
@@ -332,9 +342,9 @@ def _replay_gain(witness: dict) -> CheckResult:
     meas = mg.stability_measure(A, 0.0)
     cid = witness["claim_id"]
     if mg.is_stable(A, 0.0):
-        return CheckResult(claim_id=cid, verdict=Verdict.NOT_REFUTED, evidence={"n_cases": 1, "measure": meas},
+        return CheckResult(claim_id=cid, verdict=Verdict.NOT_REFUTED, strength=Strength.NUMERICAL, evidence={"n_cases": 1, "measure": meas},
                            summary=f"replayed: gain factor {k:g} on {inp['channel']} keeps the loop stable")
-    return CheckResult(claim_id=cid, verdict=Verdict.FALSIFIED, witness=witness, evidence={"measure": meas},
+    return CheckResult(claim_id=cid, verdict=Verdict.FALSIFIED, strength=Strength.NUMERICAL, witness=witness, evidence={"measure": meas},
                        summary=f"replayed: gain factor {k:g} on {inp['channel']}: spectral abscissa {meas:+.4g} 1/s")
 
 
@@ -410,9 +420,9 @@ def _replay_frozen(witness: dict) -> CheckResult:
     A = lin.closed_loop if dt == 0 else mg.sampled_loop(lin, dt).closed_loop()
     meas = mg.stability_measure(A, dt)
     if mg.is_stable(A, dt):
-        return CheckResult(claim_id=cid, verdict=Verdict.NOT_REFUTED, evidence={"n_cases": 1, "measure": meas},
+        return CheckResult(claim_id=cid, verdict=Verdict.NOT_REFUTED, strength=Strength.NUMERICAL, evidence={"n_cases": 1, "measure": meas},
                            summary=f"replayed: the frozen loop at t = {p.t:g} s is stable")
-    return CheckResult(claim_id=cid, verdict=Verdict.FALSIFIED, witness=witness, evidence={"measure": meas},
+    return CheckResult(claim_id=cid, verdict=Verdict.FALSIFIED, strength=Strength.NUMERICAL, witness=witness, evidence={"measure": meas},
                        summary=f"replayed: the frozen loop at t = {p.t:g} s (dt = {dt:g}) has measure {meas:+.4g}")
 
 
@@ -545,9 +555,9 @@ def check_sampled(budget=None, *, design: FtppcDesign = PAPER_DESIGN, simulation
                + sim_txt)
     certified = all(c.certified for c in st.sampled_certificates)
     if certified:
-        return _result(cid, Verdict.PROVED, evidence=ev,
+        return _result(cid, Verdict.NOT_REFUTED, evidence={**ev, "strength_note": NUMERICAL_ONLY},
                        summary=summary + " (linear stability of the settled loop only: the barrier breach "
-                                         "at 5/10 ms is a transient, nonlinear effect)")
+                                         f"at 5/10 ms is a transient, nonlinear effect) [{NUMERICAL_ONLY}]")
     return _result(cid, Verdict.INCONCLUSIVE, evidence=ev,
                    summary=summary + " (a Lyapunov certificate did not clear its safety factor)")
 
@@ -592,7 +602,7 @@ def _frozen_near_T(design: FtppcDesign) -> dict:
        statement="the loop the simulator runs (ZOH plant, Euler-updated controller), linearized about the settled "
                  "straight line of paper-fig3-pa1, is stable at h = 2.5, 5 and 10 ms; the evidence gives its "
                  "margins and what sampling costs against the continuous loop",
-       method=Method.LINEARIZATION, expected=Verdict.PROVED, reading=READING)
+       method=Method.LINEARIZATION, expected=Verdict.NOT_REFUTED, reading=READING)
 def _sampled(budget):
     return check_sampled(budget)
 

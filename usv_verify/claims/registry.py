@@ -48,7 +48,9 @@ class Claim:
     :class:`usv_verify.errors.WitnessError` ``(field, rule)`` for the first
     field that breaks a rule; it returns nothing. The helpers of
     :mod:`usv_verify.claims.witness` (``require``, ``number``, ``vector``,
-    ``in_range``) build such hooks in a few lines.
+    ``in_range``) build such hooks in a few lines. ``context`` pins the
+    ``scenario``/``variant`` its witnesses must carry, ``witness_shape`` (a
+    :class:`usv_verify.claims.witness.WitnessShape`) their fields.
     """
 
     id: str
@@ -62,6 +64,8 @@ class Claim:
     replay: Callable[[dict], CheckResult] | None = None
     tags: tuple[str, ...] = ()
     validate: Callable[[dict], None] | None = None
+    context: dict | None = None
+    witness_shape: object | None = None
 
     def to_json(self) -> dict:
         return {
@@ -80,7 +84,7 @@ REGISTRY: dict[str, Claim] = {}
 
 def claim(*, id: str, source: str, statement: str, method: Method, expected: Verdict | str,
           reading: tuple[str, ...] = (), gated: bool = False, replay=None, tags: tuple[str, ...] = (),
-          validate=None):
+          validate=None, context: dict | None = None, witness_shape=None):
     """Decorator registering ``check(budget) -> CheckResult`` as the check of a claim."""
 
     def register(check):
@@ -89,7 +93,7 @@ def claim(*, id: str, source: str, statement: str, method: Method, expected: Ver
         REGISTRY[id] = Claim(id=id, source=source, statement=statement, method=Method(method),
                              check=check, expected=Verdict(expected), reading=tuple(reading),
                              gated=gated, replay=replay, tags=tuple(tags),
-                             validate=validate)
+                             validate=validate, context=context, witness_shape=witness_shape)
         return check
 
     return register
