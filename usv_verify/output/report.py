@@ -295,8 +295,8 @@ def results_document(runs, gate, *, budget: Budget, configs, scenarios, wall_tim
     for r in runs:
         doc = r.to_json()
         doc["summary"] = r.result.summary
-        claims.append({k: doc[k] for k in ("id", "source", "statement", "reading", "method", "verdict", "gated",
-                                           "expected", "summary", "evidence", "witness", "seconds")})
+        claims.append({k: doc[k] for k in ("id", "source", "statement", "reading", "method", "verdict", "strength",
+                                           "gated", "expected", "summary", "evidence", "witness", "seconds")})
     return {
         "schema": SCHEMA,
         "generated_at": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
@@ -339,9 +339,14 @@ def _render(doc: dict, runs, figs: list[dict], scenarios) -> str:
         cov = None
         if "n_cases" in ev:
             cov = f"{ev['n_cases']} cases" + (f" over {ev['domain']}" if ev.get("domain") else "")
+        bound = ev.get("violation_probability_upper_95")
+        strength = r.result.strength.value if r.result.strength is not None else "unstated"
         entry = {
             "id": r.claim.id, "anchor": _anchor(r.claim.id), "source": r.claim.source, "statement": r.claim.statement,
             "reading": r.claim.reading, "method": r.claim.method.value, "verdict": r.result.verdict.value,
+            "strength": strength,
+            "bound": None if bound is None else f"p(violation) <= {bound:.3g} (95 %, n = {ev['n_cases']})",
+            "distribution": ev.get("distribution"),
             "expected": r.claim.expected.value, "matches": r.matches_expected, "gated": r.claim.gated,
             "summary": r.result.summary, "seconds": f"{r.seconds:.2f}", "coverage": cov,
             "evidence_rows": _evidence_rows(ev),
