@@ -34,7 +34,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Any
 
 import numpy as np
@@ -92,9 +92,7 @@ class CertifyResult:
     samples: list = field(default_factory=list, repr=False)  # (t, [6 arb]) per control sample
 
     def to_json(self) -> dict[str, Any]:
-        d = asdict(self)
-        d.pop("samples")
-        return d
+        return {f.name: getattr(self, f.name) for f in fields(self) if f.name != "samples"}
 
 
 # -- exact constants ----------------------------------------------------------------------------
@@ -186,6 +184,13 @@ def _taylor(P: _Plant, x0, u, dser, p: int):
     return X
 
 
+def _ipow(x, k: int):
+    acc = arb(1)
+    for _ in range(k):
+        acc = acc * x
+    return acc
+
+
 def _horner(coeffs, h):
     acc = coeffs[-1]
     for c in reversed(coeffs[:-1]):
@@ -214,7 +219,7 @@ class _Dist:
         out = []
         arg = self.omega * t + self.phase
         for k in range(p + 1):
-            sk = (arg + k * arb.pi() / 2).sin() * self.omega ** k / arb.fac_ui(k)
+            sk = (arg + k * arb.pi() / 2).sin() * _ipow(self.omega, k) / arb.fac_ui(k)
             out.append([(self.const[i] if k == 0 else 0) + self.amp[i] * sk for i in range(3)])
         return out
 
@@ -353,7 +358,8 @@ class _Ctrl:
         inner = []
         for i in range(3):
             zv, vv, pv = zs[3 + i], vs[3 + i], psi[3 + i]
-            T4 = (pv * self.two_over_pi) ** 2 * zv * atan_over(zv) * atan_over(zv) / (2 * vv)
+            pw = pv * self.two_over_pi
+            T4 = pw * pw * zv * atan_over(zv) * atan_over(zv) / (2 * vv)
             Mw = Mh[3 * i] * w[0] + Mh[3 * i + 1] * w[1] + Mh[3 * i + 2] * w[2]
             inner.append(cs[3 + i] - T4 + Mw + ac_dot[i])
         M = self.model.M
@@ -614,7 +620,7 @@ class _Loop:
                 uv = [value(ui) for ui in u]
                 E = self.apriori(xv, uv, tj)
                 XE = _taylor(self.P, E, uv, self.dist.series(tj + arb(self.dt / 2, self.dt / 2), p), p)
-                hp = h ** p
+                hp = _ipow(h, p)
                 info.setdefault("R", []).append([XE[i][p] * hp for i in range(6)])
                 info.setdefault("E2", []).append([XE[i][2] for i in range(3)])
             Xc = _taylor(self.P, x, u, self.dist.series(tj, p - 1), p - 1)

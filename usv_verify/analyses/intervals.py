@@ -106,8 +106,18 @@ def _unary(x, f, df):
     return f(x)
 
 
+def _sec2(v):
+    t = v.tan()
+    return 1 + t * t
+
+
+def _sech2(v):
+    t = v.tanh()
+    return 1 - t * t
+
+
 def tan(x):
-    return _unary(x, lambda v: v.tan(), lambda v: 1 + v.tan() ** 2)
+    return _unary(x, lambda v: v.tan(), _sec2)
 
 
 def atan(x):
@@ -115,7 +125,7 @@ def atan(x):
 
 
 def tanh(x):
-    return _unary(x, lambda v: v.tanh(), lambda v: 1 - v.tanh() ** 2)
+    return _unary(x, lambda v: v.tanh(), _sech2)
 
 
 def sin(x):
