@@ -30,7 +30,7 @@ import flint
 import numpy as np
 
 __all__ = ["q", "qvec", "qmat", "to_fmpq_mat", "rank", "det", "row_values", "point_in",
-           "solve_on_support", "nonneg_solution", "repair_point", "dot", "as_float"]
+           "solve_on_support", "nonneg_solution", "is_nonneg_solution", "repair_point", "dot", "as_float"]
 
 Vec = list[Fraction]
 Mat = list[list[Fraction]]
@@ -138,6 +138,11 @@ def solve_on_support(A: Mat, b: Vec, guess: Vec, support: list[int], largest_fir
 
 def _mat_vec(A: Mat, z: Vec) -> Vec:
     return [dot(row, z) for row in A]
+
+
+def is_nonneg_solution(A: Mat, b: Vec, z: Vec) -> bool:
+    """Exactly ``z >= 0`` and ``A z = b`` (a certificate as given, no repair)."""
+    return all(v >= 0 for v in z) and _mat_vec(A, z) == b
 
 
 def nonneg_solution(A: Mat, b: Vec, z_float, rel_support: float = 1e-9,
