@@ -827,13 +827,15 @@ def certify_witness(witness: dict, *, scenario=None, **kwargs) -> CertifyResult:
 
 
 def float_containment(result: CertifyResult, scenario, *, joystick: Joystick | None = None, eta0=None, V0=None,
-                      refine: int = 1, samples=None) -> dict[str, Any]:
+                      refine: int = 1, samples=None, slack: float = 0.0) -> dict[str, Any]:
     """Run the floating-point simulator (numpy engine) on the same case and check that its state at
     every control sample lies in the enclosure. ``refine`` divides the plant step (the controller
     period kept), so that RK4's own truncation error (the float run integrates with RK4, the
     enclosure holds the exact flow) shrinks by ``refine^4``. Returns the number of samples checked,
     the violations (time, component, distance outside the ball) and the largest distance of a float
-    state from the ball's centre in units of its radius."""
+    state from the ball's centre in units of its radius. ``slack`` (absolute) widens every ball
+    for the check: the float run carries its own rounding errors (about 1e-16 relative per
+    operation), which at the start, where the enclosure is a point, exceed its radius."""
     from usv_verify.sim.simulator import SimOptions, simulate
 
     prob = scenario.problem(
@@ -859,6 +861,6 @@ def float_containment(result: CertifyResult, scenario, *, joystick: Joystick | N
             r = float(b.rad())
             if r > 0:
                 worst = max(worst, float(abs(y - b.mid()).upper()) / r)
-            if not b.contains(y):
+            if not arb(b.mid(), b.rad() + slack).contains(y):
                 bad.append((t, j, float(abs(y - b.mid()).upper()) - r))
     return {"checked": checked, "violations": bad, "worst_in_radii": worst}

@@ -1,0 +1,127 @@
+"""Certified trajectories (usv_verify.analyses.certify): the enclosure holds the float run, decides
+a planted exit and a clearly-inside run, and a planted wrong enclosure is caught."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from flint import arb, ctx
+
+from usv_verify.analyses.certify import _Plant, _taylor, certify_case, certify_witness, float_containment
+from usv_verify.analyses.intervals import Dual, atan_over, tan_over
+from usv_verify.model.plant import derivatives
+from usv_verify.scenarios import get_scenario
+
+SC = get_scenario("paper-fig3-pa1")
+
+
+@pytest.fixture(scope="module")
+def shared_run():
+    """The paper's P_a1 case, shared mode, through its first hand-overs (10.93 s, 11.3 s)."""
+    return certify_case(SC, mode="shared", horizon=11.5)
+
+
+def test_plant_derivative_ball_contains_float():
+    P = _Plant(SC.plant)
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        eta, V, u = rng.uniform(-1, 1, 3), rng.uniform(-0.3, 0.3, 3), rng.uniform(-1, 1, 3)
+        fe, fv = derivatives(eta, V, u, SC.plant)
+        x = [arb(float(a), 1e-12) for a in list(eta) + list(V)]
+        f = P.rhs(x, [arb(float(a)) for a in u], [arb(0)] * 3)
+        for j, fl in enumerate(list(fe) + list(fv)):
+            assert f[j].contains(arb(float(fl))), (j, f[j], fl)
+        # the first Taylor coefficient is the derivative
+        X = _taylor(P, x, [arb(float(a)) for a in u], None, 1)
+        for j in range(6):
+            assert X[j][1].overlaps(f[j])
+
+
+def test_removable_singularities_enclose_their_limits():
+    for v in (arb(0, 1e-3), arb(0.2, 1e-9), arb(0.7, 1e-9)):
+        d = tan_over(Dual.variable(v, 0, 1))
+        mid = float(v.mid())
+        exact = math.tan(mid) / mid if mid else 1.0
+        assert d.v.contains(arb(exact)) or abs(float(d.v.mid()) - exact) < 1e-14
+        z = atan_over(Dual.variable(v, 0, 1))
+        exact = math.atan(mid) / mid if mid else 1.0
+        assert abs(float(z.v.mid()) - exact) <= float(z.v.rad()) + 1e-14
+
+
+def test_planted_exit_is_certified():
+    r = certify_case(SC, mode="human", horizon=12.0)
+    assert r.status == "exit certified" and r.certified
+    assert r.min_margin_upper < 0 and r.min_margin_lower <= r.min_margin_upper
+    assert math.isfinite(r.enclosure_width_max) and r.enclosure_width_max < 1e-6
+
+
+def test_inside_short_run_is_certified():
+    r = certify_case(SC, mode="shared", horizon=2.0)
+    assert r.status == "inside certified" and r.certified
+    assert 0 < r.min_margin_lower <= r.min_margin_upper
+    assert r.undecided_switch_decisions["count"] == 0
+    js = r.to_json()
+    assert "samples" not in js and js["enclosure_width_max"] == r.enclosure_width_max
+
+
+def test_enclosure_contains_float_trajectory_through_handovers(shared_run):
+    r = shared_run
+    assert r.t_reached == pytest.approx(11.5) and len(r.handovers) >= 4
+    assert r.status == "inside certified"
+    assert r.barrier_max_upper is not None and r.barrier_max_upper < 1
+    assert math.isfinite(r.enclosure_width_max) and 0 < r.enclosure_width_max < 1e-6
+    assert all(math.isfinite(w) for _, w in r.width_trace)
+    # at the scenario's dt the float run's own RK4 truncation error (up to 1e-12 on P_a2) exceeds
+    # the enclosure's radius: compare with the plant step divided by 4 (controller period kept),
+    # which shrinks that error by 256, and allow the float run's rounding (1e-16 relative)
+    chk = float_containment(r, SC, refine=4, slack=1e-15)
+    assert chk["checked"] == len(r.samples) and chk["violations"] == []
+
+
+def test_wrong_enclosure_is_caught(shared_run):
+    r = shared_run
+    from usv_verify.sim.simulator import SimOptions, simulate
+    res = simulate(SC.problem(), "shared", SimOptions(t_final=r.horizon, dt=r.dt, engine="numpy"))
+    # the sample and component where the float state is furthest from the ball's centre
+    best = None
+    for i, (t, X) in enumerate(r.samples):
+        k = int(np.argmin(np.abs(res.series.t - t)))
+        fl = list(res.series.eta[k, 0]) + list(res.series.V[k, 0])
+        for j in range(6):
+            d = abs(float(fl[j]) - float(X[j].mid()))
+            if best is None or d > best[0]:
+                best = (d, i, j)
+    d, i, j = best
+    assert d > 0
+    t, X = r.samples[i]
+    shrunk = list(X)
+    shrunk[j] = arb(X[j].mid(), d / 10)  # planted: the ball shrunk below the float's distance
+    planted = r.samples[:i] + [(t, shrunk)] + r.samples[i + 1:]
+    chk = float_containment(r, SC, samples=planted)
+    assert any(v[0] == t and v[1] == j for v in chk["violations"])
+
+
+def test_autonomy_mode_certifies_the_barrier():
+    r = certify_case(SC, mode="auto", horizon=1.0)
+    assert r.certified and r.barrier_max_upper < 1
+    chk = float_containment(r, SC, refine=4, slack=1e-15)
+    assert chk["violations"] == []
+
+
+def test_witness_replay():
+    w = {"claim_id": "thm3.invariance.human-only/P_a1", "scenario": SC.name,
+         "variant": {"name": "human-only", "mode": "human", "clock": "restart", "blend": "consistent",
+                     "dt": 0.0025, "control_every": 1},
+         "domain": {"horizon": 3.0, "n_segments": 3, "init_offset": [0.1, 0.1, 0.1], "init_speed": [0.05] * 3},
+         "case": {"eta0": list(SC.eta0), "V0": list(SC.V0), "levers": [[1, 0, 0], [0, 1, 0], [-1, 0, 0.5]]}}
+    r = certify_witness(w)
+    assert r.certified and r.t_reached == pytest.approx(3.0)
+    assert r.scenario.endswith("human-only/P_a1")
+
+
+def test_precision_is_restored():
+    before = ctx.prec
+    certify_case(SC, mode="human", horizon=0.05, prec=96)
+    assert ctx.prec == before
