@@ -327,8 +327,9 @@ def _cmd_replay(args) -> int:
         result = c.replay(witness)
     except (KeyError, TypeError, ValueError) as err:
         raise UsageError(f"witness for {c.id!r} is malformed: {type(err).__name__}: {err}") from None
-    strength = f" [{result.strength.value}]" if result.strength is not None else ""
-    print(f"{c.id}: {result.verdict.value}{strength}: {result.summary}")
+    from usv_verify.claims.registry import default_strength
+    strength = result.strength or default_strength(c.method, result.verdict)
+    print(f"{c.id}: {result.verdict.value} [{strength.value}]: {result.summary}")
     return 0 if result.verdict.value == "falsified" else 1
 
 

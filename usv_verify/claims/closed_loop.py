@@ -513,12 +513,18 @@ def validate_thm1_input(inp: Any, *, where: str = "witness.input", t_final_max: 
     e0, v0 = np.asarray(eta0)[None, :], np.asarray(V0)[None, :]
     z_eta, z_V = initial_z(design, e0, v0, ref)
     g = design.gains
-    if not np.all(np.abs(z_eta) < g.k_eta):
-        raise WitnessError(f"{where}.eta0", f"must satisfy Remark 6, |z_eta(0)| < k_eta = {g.k_eta:g}; got "
-                                            f"max |z_eta(0)| = {float(np.nanmax(np.abs(z_eta))):.4g}")
-    if not np.all(np.abs(z_V) < g.k_V):
-        raise WitnessError(f"{where}.V0", f"must satisfy Remark 6, |z_V(0)| < k_V = {g.k_V:g}; got "
-                                          f"max |z_V(0)| = {float(np.nanmax(np.abs(z_V))):.4g}")
+    def got(z) -> str:
+        z = np.abs(np.asarray(z, dtype=float))
+        return ("a non-finite z (the error is outside the envelope)" if not np.all(np.isfinite(z))
+                else f"max |z| = {float(np.max(z)):.4g}")
+
+    with np.errstate(invalid="ignore"):
+        if not np.all(np.abs(z_eta) < g.k_eta):
+            raise WitnessError(f"{where}.eta0", f"must satisfy Remark 6, |z_eta(0)| < k_eta = {g.k_eta:g}; got "
+                                                f"{got(z_eta)}")
+        if not np.all(np.abs(z_V) < g.k_V):
+            raise WitnessError(f"{where}.V0", f"must satisfy Remark 6, |z_V(0)| < k_V = {g.k_V:g} (z_V(0) depends "
+                                              f"on eta0 and V0 through alpha(0)); got {got(z_V)}")
     return design, e0, v0, ref
 
 
