@@ -52,6 +52,28 @@ def test_results_json_validates_against_the_documented_schema(report):
     assert doc["gate"]["checked"] >= 2
 
 
+def test_every_claim_has_a_strength_and_no_proof_is_less_than_rigorous(report):
+    doc = json.loads(report.json_path.read_text())
+    assert doc["claims"]
+    for c in doc["claims"]:
+        assert c["strength"] in ("rigorous", "numerical", "sampled"), c["id"]
+        if c["verdict"] == "proved":
+            assert c["strength"] == "rigorous", c["id"]
+        if c["verdict"] == "not-refuted" and c["strength"] == "sampled":
+            ev = c["evidence"]
+            assert ev["violation_probability_upper_95"] == pytest.approx(1 - 0.05 ** (1 / ev["n_cases"]))
+
+
+def test_page_shows_strength_badges_and_the_legend(report):
+    html = report.html_path.read_text()
+    doc = json.loads(report.json_path.read_text())
+    assert 'id="legend"' in html and "Clopper-Pearson" in html and "from that distribution" in html
+    for strength in ("rigorous", "numerical", "sampled"):
+        assert f'<span class="s s-{strength}">{strength}</span>' in html
+    badges = re.findall(r'<span class="s s-(rigorous|numerical|sampled)">', html)
+    assert len(badges) >= 2 * len(doc["claims"])  # claims table + evidence heading (+ the legend's three)
+
+
 def test_scenario_strings_are_escaped(report):
     html = report.html_path.read_text()
     assert EVIL not in html and "<img src=x" not in html

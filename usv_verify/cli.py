@@ -298,10 +298,11 @@ def _cmd_claims(args) -> int:
         print(json.dumps({"schema": "usv-verify.claims/1", "profile": budget.name, "counts": counts,
                           "claims": [r.to_json() for r in runs]}))
         return 0
-    print(f"{'claim':44s} {'verdict':13s} {'expected':13s} summary")
+    print(f"{'claim':44s} {'verdict':13s} {'strength':10s} {'expected':13s} summary")
     for r in runs:
         mark = "" if r.matches_expected else "  <- differs from expected"
-        print(f"{r.claim.id:44s} {r.result.verdict.value:13s} {r.claim.expected.value:13s} "
+        strength = r.result.strength.value if r.result.strength is not None else "-"
+        print(f"{r.claim.id:44s} {r.result.verdict.value:13s} {strength:10s} {r.claim.expected.value:13s} "
               f"{r.result.summary}{mark}")
     counts = {}
     for r in runs:
@@ -386,7 +387,9 @@ def _cmd_check(args) -> int:
     if args.json:
         print(json.dumps({"schema": "usv-verify.gate/1", "profile": budget.name, **gate.to_json(),
                           "claims": [{"id": r.claim.id, "expected": r.claim.expected.value,
-                                      "verdict": r.result.verdict.value, "summary": r.result.summary}
+                                      "verdict": r.result.verdict.value,
+                                      "strength": None if r.result.strength is None else r.result.strength.value,
+                                      "summary": r.result.summary}
                                      for r in runs]}))
     else:
         for r in runs:
