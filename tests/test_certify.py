@@ -125,3 +125,12 @@ def test_precision_is_restored():
     before = ctx.prec
     certify_case(SC, mode="human", horizon=0.05, prec=96)
     assert ctx.prec == before
+
+
+def test_policy_joystick_in_arb():
+    from usv_verify.model.human import Joystick
+    js = Joystick(kind="policy", policy=np.array([0.5, 1.0, 0.1, 1.0, 0.5, 0.2, 0.5]))
+    r = certify_case(SC, mode="shared", horizon=2.0, joystick=js)
+    assert r.certified and r.status == "inside certified"
+    chk = float_containment(r, SC, joystick=js, refine=4, slack=1e-15)
+    assert chk["checked"] == len(r.samples) and chk["violations"] == []

@@ -377,7 +377,8 @@ class _Ctrl:
 class _Loop:
     """One certified run; the phases mirror ``_NumpyLoop`` of :mod:`usv_verify.sim.simulator`."""
 
-    def __init__(self, sc, mode, clock, blend, dt, control_every, horizon, eta0, V0, joystick, order):
+    def __init__(self, sc, mode, clock, blend, dt, control_every, horizon, eta0, V0, joystick, order, naive=False):
+        self.naive = naive
         self.sc, self.mode, self.clock, self.blend = sc, mode, clock, blend
         self.dt, self.ce, self.order = dt, control_every, order
         self.adt = arb(dt)
@@ -406,7 +407,7 @@ class _Loop:
         self.B = arb_mat([[1 if i == j else 0 for j in range(self.n)] for i in range(self.n)])
         self.s = arb_mat(self.n, 1)
         self.k_groups = [1.0] * len(self.rows)
-        self.k_agg, self.engaged, self.last_switch = 1.0, False, None
+        self.k_agg, self.engaged, self.last_switch_n = 1.0, False, None
         self.st = {"t0": arb(0), "psi0_eta": [arb(sc.controller.env_eta.psi0)] * 3,
                    "psi0_V": [arb(sc.controller.env_V.psi0)] * 3} if self.ctrl else {}
         self.handovers, self.width_at_handovers, self.trace, self.samples = [], [], [], []
@@ -455,10 +456,50 @@ class _Loop:
 
     # -- the human
     def levers(self, t_f, X):
+        """The lever of an exogenous joystick (the simulator's float evaluation at the float sample
+        time); for the ``policy`` kind the discrete choices (reaction window, band), decided on the
+        enclosure before this sample's switch update, and None (the lever is part of the map)."""
         js = self.js
-        if js.kind is JoystickKind.POLICY:
-            raise NotImplementedError("certify: joystick kind 'policy' (state feedback) is not supported yet")
-        return [arb(float(x)) for x in js.evaluate(t_f)[0]]
+        if js.kind is not JoystickKind.POLICY:
+            return [arb(float(x)) for x in js.evaluate(t_f)[0]]
+        P = [arb(float(x)) for x in np.asarray(js.policy, dtype=float).reshape(-1)]
+        n = int(round(t_f / self.dt))
+        window = (self.k_agg == 1.0 and self.last_switch_n is not None
+                  and arb(n - self.last_switch_n) * self.adt < P[4] + 1)
+        ms = self.face_margins(X[:3])
+        lo, hi = min(m.lower() for m in ms), min(m.upper() for m in ms)
+        m_b = (P[5] + 1) / 4
+        if hi < m_b:
+            band = P[6]
+        elif lo >= m_b:
+            band = arb(1)
+        else:
+            raise Undecided(f"policy band: signed margin vs m_b at t = {t_f:.4f} s")
+        self.policy_choice = (P, window, band)
+        return None
+
+    def policy_force(self, phi):
+        """``policy_levers`` on the pose ``phi`` (a Dual or an arb) with the decided choices, times the gain."""
+        P, window, band = self.policy_choice
+        rel = arb.pi() * P[0] - phi
+        c, s = cos(rel), sin(rel)
+        if window:
+            lev = [P[3] * c, P[3] * s, P[3] * P[2]]
+        else:
+            a = (P[1] + 1) / 2
+            lev = [a * c * band, a * s * band, P[2] * band]
+        out = []
+        for x in lev:
+            xv = value(x)
+            if abs(xv) < 1:
+                out.append(x)
+            elif xv >= 1:
+                out.append(arb(1))
+            elif xv <= -1:
+                out.append(arb(-1))
+            else:
+                raise Undecided("policy lever clip to [-1, 1]")
+        return [out[i] * self.gain[i] for i in range(3)]
 
     # -- eq. 20, 47-48 on the enclosure
     def row_safe_dangerous(self, x, xd):
@@ -477,7 +518,7 @@ class _Loop:
             cond = False
         else:
             xu = x.upper()
-            cond = None if xd.upper() >= 1 / (xu + b1) - 1 / b1 else False
+            cond = False if xd.upper() < 1 / (xu + b1) - 1 / b1 else None  # possible on (-b1, xu]
         band = le3(-b1, x)
         if self.reading is DangerousReading.PRINTED:
             band = _and3(band, lt3(x, 0))
@@ -524,7 +565,7 @@ class _Loop:
         if agg != self.k_agg:
             self.handovers.append(t_f)
             self.width_at_handovers.append([t_f, self.width_now])
-            self.last_switch = t_f
+            self.last_switch_n = int(round(t_f / self.dt))
         self.k_groups, self.k_agg = new, agg
         just = agg == 0.0 and not self.engaged
         self.engaged = agg == 0.0
@@ -634,6 +675,8 @@ class _Loop:
 
     def period(self, vals, t, u_h, just, n_plant, info, first):
         """The map of one control sample and period on ``vals`` (Duals over the hull, or the centre)."""
+        if u_h is None:
+            u_h = self.policy_force(vals[2])
         if self.ctrl is not None:
             tau, cstates = self.controller_phase(vals, t, just, first)
         else:
@@ -669,7 +712,7 @@ class _Loop:
         X = self.hull()
         self.note_sample(t_f, X)
         lever = self.levers(t_f, X)
-        u_h = [lever[i] * self.gain[i] for i in range(3)]
+        u_h = None if lever is None else [lever[i] * self.gain[i] for i in range(3)]
         just = self.switch_phase(t_f, X)
         if just:
             self.engage_params(t, X)
@@ -677,6 +720,12 @@ class _Loop:
         duals = [Dual.variable(X[i], i, self.n) for i in range(self.n)]
         out_d = self.period(duals, t, u_h, just, n_plant, info, True)
         if n_plant == 0:
+            return
+        if self.naive:  # plain interval propagation of the hull (for comparison only: it wraps)
+            vals = [value(o) for o in out_d]
+            self.c = arb_mat(self.n, 1, [v.mid() for v in vals])
+            self.B = arb_mat([[1 if i == j else 0 for j in range(self.n)] for i in range(self.n)])
+            self.s = arb_mat(self.n, 1, [v - v.mid() for v in vals])
             return
         out_c = self.period([self.c[i, 0] for i in range(self.n)], t, u_h, just, n_plant, info, False)
         self.lohner(out_d, out_c)
@@ -747,10 +796,13 @@ def _enum(cls, x):
 
 def certify_case(scenario, *, mode="shared", clock="restart", blend="consistent", dt=None, control_every=None,
                  horizon=None, eta0=None, V0=None, joystick: Joystick | None = None, prec: int = 53,
-                 order: int = 6, trace_every: int = 40, name: str | None = None) -> CertifyResult:
+                 order: int = 6, trace_every: int = 40, name: str | None = None,
+                 naive: bool = False) -> CertifyResult:
     """Certify one closed-loop run of ``scenario`` (defaults: its own step, period, horizon, initial
     state and joystick). ``prec`` arb precision (bits); ``order`` of the Taylor series; the width of
-    the position enclosure is recorded every ``trace_every`` control samples (``width_trace``)."""
+    the position enclosure is recorded every ``trace_every`` control samples (``width_trace``).
+    ``naive`` propagates the interval hull instead of ``c + B s`` (a measurement of the wrapping
+    effect, not a method to use)."""
     mode, clock, blend = _enum(Mode, mode), _enum(ClockMode, clock), _enum(BlendLaw, blend)
     dt = float(scenario.dt if dt is None else dt)
     ce = int(scenario.control_every if control_every is None else control_every)
@@ -758,14 +810,12 @@ def certify_case(scenario, *, mode="shared", clock="restart", blend="consistent"
     eta0 = np.asarray(scenario.eta0 if eta0 is None else eta0, dtype=float).reshape(3)
     V0 = np.asarray(scenario.V0 if V0 is None else V0, dtype=float).reshape(3)
     js = scenario.joystick if joystick is None else joystick
-    if js.kind is JoystickKind.POLICY:
-        raise NotImplementedError("certify: joystick kind 'policy' (state feedback) is not supported yet")
     if mode is not Mode.HUMAN and sc_filter_init_ok(scenario) is False:
         raise InvalidParameter("controller", scenario.controller.name, "needs the FTPPC design")
     saved = ctx.prec
     ctx.prec = prec
     t0 = time.perf_counter()
-    loop = _Loop(scenario, mode, clock, blend, dt, ce, horizon, eta0, V0, js, order)
+    loop = _Loop(scenario, mode, clock, blend, dt, ce, horizon, eta0, V0, js, order, naive)
     stop_status, message, undecided = None, "", {"count": 0, "first_time": None, "what": None}
     try:
         loop.run(trace_every)
@@ -773,7 +823,7 @@ def certify_case(scenario, *, mode="shared", clock="restart", blend="consistent"
         stop_status, message = "undecided", f"undecided decision: {u.what}"
         undecided = {"count": 1, "first_time": loop.samples[-1][0] if loop.samples else 0.0, "what": u.what}
     except _Stop as s:
-        stop_status, message = s.status, s.why
+        stop_status, message = s.status, f"{s.status} at t = {loop.samples[-1][0]:.4f} s: {s.why}"
     finally:
         ctx.prec = saved
     seconds = time.perf_counter() - t0
@@ -797,7 +847,7 @@ def certify_case(scenario, *, mode="shared", clock="restart", blend="consistent"
         barrier_max_upper=loop.barrier_max, enclosure_width_max=loop.width_max,
         enclosure_width_final=loop.width_now, undecided_switch_decisions=undecided,
         handovers=loop.handovers, width_at_handovers=loop.width_at_handovers,
-        method=METHOD.format(p=order, prec=prec), prec=prec, order=order, seconds=round(seconds, 3),
+        method=("NAIVE interval hull propagation; " if naive else "") + METHOD.format(p=order, prec=prec), prec=prec, order=order, seconds=round(seconds, 3),
         message=message or ("stopped: " + stop_status if stop_status else "completed"),
         width_trace=loop.trace, samples=loop.samples)
 
@@ -817,8 +867,10 @@ def certify_witness(witness: dict, *, scenario=None, **kwargs) -> CertifyResult:
     dom = AdversaryDomain(**{k: v for k, v in witness["domain"].items() if k != "__type__"})
     refine = int(witness.get("refine", 1))
     case = witness["case"]
-    levers = np.asarray(case["levers"], dtype=float)
-    js = Joystick(kind="piecewise", times=dom.times, values=levers[None])
+    if "policy" in case:  # the closed-loop policy joystick (7 unit parameters)
+        js = Joystick(kind="policy", policy=np.asarray(case["policy"], dtype=float))
+    else:
+        js = Joystick(kind="piecewise", times=dom.times, values=np.asarray(case["levers"], dtype=float)[None])
     return certify_case(
         sc, mode=var.get("mode", "shared"), clock=var.get("clock", "restart"), blend=var.get("blend", "consistent"),
         dt=float(var.get("dt", 0.0025)) / refine, control_every=int(var.get("control_every", 1)) * refine,
