@@ -168,3 +168,16 @@ def test_a_point_on_the_wrong_side_by_one_ulp_fails_exactly():
     outside = [ex.q(np.nextafter(-1.0, 0.0)), Fraction(1, 2), Fraction(0)]  # x = -1 + 1 ulp: violates x <= -1
     ok, top = ex.point_in(S, T, outside)
     assert not ok and top > 0
+
+
+@pytest.mark.parametrize("check", ["max_violated", "max_near"])
+def test_lemma1_witness_points_are_checked_exactly(check, monkeypatch):
+    P = _random_polytope(3)
+    args = (0.3,) if check == "max_near" else ()
+    r = getattr(F, check)(P, *args)
+    assert r.verdict is Verdict.FALSIFIED and r.strength is Strength.RIGOROUS, r.summary
+    # planted: the exact row values disagree with the floats (no row violated, nothing in P_a)
+    monkeypatch.setattr(ex, "row_values", lambda S, T, x: [Fraction(1) if check == "max_near" else Fraction(-1)] * len(T))
+    r = getattr(F, check)(P, *args)
+    assert r.verdict is Verdict.FALSIFIED and r.strength is Strength.NUMERICAL
+    assert any(f.startswith("witness:") for f in r.evidence["exact_verification"]["failures"])
