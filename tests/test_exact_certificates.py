@@ -177,7 +177,8 @@ def test_lemma1_witness_points_are_checked_exactly(check, monkeypatch):
     r = getattr(F, check)(P, *args)
     assert r.verdict is Verdict.FALSIFIED and r.strength is Strength.RIGOROUS, r.summary
     # planted: the exact row values disagree with the floats (no row violated, nothing in P_a)
-    monkeypatch.setattr(ex, "row_values", lambda S, T, x: [Fraction(1) if check == "max_near" else Fraction(-1)] * len(T))
+    wrong = Fraction(1) if check == "max_near" else Fraction(-1)
+    monkeypatch.setattr(ex, "row_values", lambda S, T, x: [wrong] * len(T))
     r = getattr(F, check)(P, *args)
     assert r.verdict is Verdict.FALSIFIED and r.strength is Strength.NUMERICAL
     assert any(f.startswith("witness:") for f in r.evidence["exact_verification"]["failures"])

@@ -144,4 +144,4 @@ def test_the_settled_lyapunov_certificate_is_numerical_not_a_proof():
     r = mc.check_settled_stable(None, trajectory=False)
     assert r.verdict is NR and r.strength is NUM and "not proved" in r.summary
     assert r.evidence["certificate"]["certified"] is True
-    assert mc.check_settled_stable.__module__ and math.isfinite(r.evidence["certificate"]["radius"])
+    assert math.isfinite(r.evidence["certificate"]["radius"]) and "strength_note" in r.evidence

@@ -162,7 +162,8 @@ def nonneg_solution(A: Mat, b: Vec, z_float, rel_support: float = 1e-9,
     top = float(np.max(zf)) if zf.size else 0.0
     if top <= 0.0:
         return None, "failed"
-    supports = [[j for j, v in enumerate(zf.tolist()) if v > thr] for thr in (rel_support * top, 1e-6 * top, 1e-3 * top)]
+    supports = [[j for j, v in enumerate(zf.tolist()) if v > thr]
+                for thr in (rel_support * top, 1e-6 * top, 1e-3 * top)]
     base = supports[0]
     # rows the solver left at 0 may absorb the rounding: one at a time, then all of them
     supports += [base + [j] for j in range(len(z0)) if j not in base]

@@ -616,7 +616,8 @@ def bounded(P: Polytope) -> CheckResult:
             cid, Verdict.PROVED, P, ctx,
             f"bounded: P_a within the box {_fmt(lower)} <= eta <= {_fmt(upper)}",
             {"box_lower": lower, "box_upper": upper, "certified_lower": cert_lower, "certified_upper": cert_upper,
-             "exact_bounds": exact_bound, "max_dual_residual_l1": rho, "max_duality_gap": max(gaps), "dual_multipliers": duals},
+             "exact_bounds": exact_bound, "max_dual_residual_l1": rho, "max_duality_gap": max(gaps),
+             "dual_multipliers": duals},
         )
 
     return _guarded(cid, P, body)

@@ -342,9 +342,11 @@ def _replay_gain(witness: dict) -> CheckResult:
     meas = mg.stability_measure(A, 0.0)
     cid = witness["claim_id"]
     if mg.is_stable(A, 0.0):
-        return CheckResult(claim_id=cid, verdict=Verdict.NOT_REFUTED, strength=Strength.NUMERICAL, evidence={"n_cases": 1, "measure": meas},
+        return CheckResult(claim_id=cid, verdict=Verdict.NOT_REFUTED, strength=Strength.NUMERICAL,
+                           evidence={"n_cases": 1, "measure": meas},
                            summary=f"replayed: gain factor {k:g} on {inp['channel']} keeps the loop stable")
-    return CheckResult(claim_id=cid, verdict=Verdict.FALSIFIED, strength=Strength.NUMERICAL, witness=witness, evidence={"measure": meas},
+    return CheckResult(claim_id=cid, verdict=Verdict.FALSIFIED, strength=Strength.NUMERICAL, witness=witness,
+                       evidence={"measure": meas},
                        summary=f"replayed: gain factor {k:g} on {inp['channel']}: spectral abscissa {meas:+.4g} 1/s")
 
 
@@ -420,9 +422,11 @@ def _replay_frozen(witness: dict) -> CheckResult:
     A = lin.closed_loop if dt == 0 else mg.sampled_loop(lin, dt).closed_loop()
     meas = mg.stability_measure(A, dt)
     if mg.is_stable(A, dt):
-        return CheckResult(claim_id=cid, verdict=Verdict.NOT_REFUTED, strength=Strength.NUMERICAL, evidence={"n_cases": 1, "measure": meas},
+        return CheckResult(claim_id=cid, verdict=Verdict.NOT_REFUTED, strength=Strength.NUMERICAL,
+                           evidence={"n_cases": 1, "measure": meas},
                            summary=f"replayed: the frozen loop at t = {p.t:g} s is stable")
-    return CheckResult(claim_id=cid, verdict=Verdict.FALSIFIED, strength=Strength.NUMERICAL, witness=witness, evidence={"measure": meas},
+    return CheckResult(claim_id=cid, verdict=Verdict.FALSIFIED, strength=Strength.NUMERICAL, witness=witness,
+                       evidence={"measure": meas},
                        summary=f"replayed: the frozen loop at t = {p.t:g} s (dt = {dt:g}) has measure {meas:+.4g}")
 
 
