@@ -13,6 +13,8 @@
 
 from __future__ import annotations
 
+import math
+
 from flint import arb, arb_mat
 
 __all__ = ["Dual", "Undecided", "tan", "atan", "tanh", "sin", "cos", "absval", "tan_over", "atan_over",
@@ -149,15 +151,59 @@ def absval(x):
 
 
 def _tan_over_value(v):
-    """``tan(v)/v`` (1 at 0) = ``sinc(v)/cos(v)``: arb's sinc is rigorous on balls containing 0."""
+    """``tan(v)/v`` (1 at 0): for ``|v| < 0.1`` the series ``sum a_k v^2k`` to ``_SERIES_TERMS``
+    terms plus its tail (see :func:`_tan_over_deriv`), tight on wide balls near 0; elsewhere
+    ``sinc(v)/cos(v)``."""
+    global _TAN_A
+    if abs(v) < arb(_SMALL):
+        if _TAN_A is None:
+            _TAN_A = [arb(a) for a in _tan_coeffs(_SERIES_TERMS + 1)]
+        v2 = v * v
+        acc, pw = arb(0), arb(1)
+        for k in range(_SERIES_TERMS + 1):
+            acc = acc + _TAN_A[k] * pw
+            pw = pw * v2
+        K = _SERIES_TERMS + 1
+        tail = arb(3.3) * (2 / arb.pi()) ** (2 * K + 2) * abs(pw) * 2
+        return acc + arb(0, 1) * tail
     return v.sinc() / v.cos()
 
 
+_SERIES_TERMS = 12
+_SMALL = 0.1  # below: series (tight on wide balls near 0); above: the direct formulas
+
+
+def _tan_coeffs(K: int):
+    """``a_k``, ``tan(x)/x = sum_k a_k x^2k`` (``a_k = 2^2n (2^2n - 1) |B_2n| / (2n)!``, ``n = k + 1``),
+    as exact rationals: the derivative series below uses ``2k a_k``."""
+    from flint import fmpq
+
+    out = []
+    for k in range(K + 1):
+        n = k + 1
+        out.append(fmpq(2 ** (2 * n) * (2 ** (2 * n) - 1)) * abs(fmpq.bernoulli(2 * n)) / math.factorial(2 * n))
+    return out
+
+
+_TAN_A = None
+
+
 def _tan_over_deriv(v):
-    """``d/dv tan(v)/v``. For ``|v| <= 1/2`` it lies in ``v [2/3, 1]`` (the even series
-    ``2/3 + 8/15 v^2 + ...`` has positive coefficients and is 0.823 at 1/2); elsewhere direct."""
-    if abs(v) < arb(0.5):
-        return v * arb(5 / 6, 1 / 6 + 1e-15)  # [2/3, 1], widened a hair past the float 5/6
+    """``d/dv tan(v)/v = v sum_{k>=1} 2k a_k v^(2k-2)``. For ``|v| < 0.1`` the series to
+    ``_SERIES_TERMS`` terms plus its tail (``a_k <= 3.3 (2/pi)^(2k+2)`` since ``zeta(2n) <= zeta(2)``;
+    the tail is below twice its first term); elsewhere ``(v sec^2 v - tan v)/v^2``."""
+    global _TAN_A
+    if abs(v) < arb(_SMALL):
+        if _TAN_A is None:
+            _TAN_A = [arb(a) for a in _tan_coeffs(_SERIES_TERMS + 1)]
+        v2 = v * v
+        acc, pw = arb(0), arb(1)
+        for k in range(1, _SERIES_TERMS + 1):
+            acc = acc + 2 * k * _TAN_A[k] * pw
+            pw = pw * v2
+        K = _SERIES_TERMS + 1
+        tail = 2 * K * arb(3.3) * (2 / arb.pi()) ** (2 * K + 2) * abs(pw) * 2
+        return v * (acc + arb(0, 1) * tail)
     t = v.tan()
     return (v * (1 + t * t) - t) / (v * v)
 
@@ -168,21 +214,35 @@ def tan_over(x):
 
 
 def _atan_over_value(v):
-    """``arctan(z)/z`` (1 at 0). For ``|z| < 1/10`` the alternating series gives
-    ``1 - z^2/3 + [0, z^4/5]``; elsewhere direct."""
-    if abs(v) < arb(0.1):
+    """``arctan(z)/z`` (1 at 0): for ``|z| < 0.1`` the alternating series ``sum (-1)^k z^2k/(2k + 1)``
+    to ``_SERIES_TERMS`` terms with the remainder between 0 and the next term; elsewhere direct."""
+    if abs(v) < arb(_SMALL):
         z2 = v * v
-        return 1 - z2 / 3 + arb(0, 1) * (z2 * z2 / 10) + z2 * z2 / 10
+        acc, pw = arb(0), arb(1)
+        for k in range(_SERIES_TERMS):
+            acc = acc + (pw if k % 2 == 0 else -pw) / (2 * k + 1)
+            pw = pw * z2
+        nxt = pw / (2 * _SERIES_TERMS + 1)
+        sign = 1 if _SERIES_TERMS % 2 == 0 else -1
+        return acc + sign * (arb(0, 1) + 1) * (nxt / 2)
     return v.atan() / v
 
 
 def _atan_over_deriv(v):
-    """``d/dz arctan(z)/z`` = ``z (-2/3 + 4/5 z^2 - ...)``, in ``z [-2/3, -2/3 + 4/5 z^2]`` for
-    ``|z| < 1/10``; elsewhere ``(z/(1 + z^2) - arctan z)/z^2``."""
-    if abs(v) < arb(0.1):
+    """``d/dz arctan(z)/z = z sum_{k>=1} (-1)^k 2k/(2k + 1) z^(2k-2)`` for ``|z| < 0.1`` (alternating,
+    decreasing: the remainder lies between 0 and the next term); elsewhere
+    ``(z/(1 + z^2) - arctan z)/z^2``."""
+    if abs(v) < arb(_SMALL):
         z2 = v * v
-        lo = arb(-2) / 3
-        return v * (lo + (arb(0, 1) + 1) * (z2 * 2 / 5))
+        acc, pw = arb(0), arb(1)
+        for k in range(1, _SERIES_TERMS + 1):
+            term = arb(2 * k) / (2 * k + 1) * pw
+            acc = acc + (term if k % 2 == 0 else -term)
+            pw = pw * z2
+        K = _SERIES_TERMS + 1
+        nxt = arb(2 * K) / (2 * K + 1) * pw
+        sign = 1 if K % 2 == 0 else -1
+        return v * (acc + sign * (arb(0, 1) + 1) * (nxt / 2))
     return (v / (1 + v * v) - v.atan()) / (v * v)
 
 
