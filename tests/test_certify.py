@@ -134,3 +134,14 @@ def test_policy_joystick_in_arb():
     assert r.certified and r.status == "inside certified"
     chk = float_containment(r, SC, joystick=js, refine=4, slack=1e-15)
     assert chk["checked"] == len(r.samples) and chk["violations"] == []
+
+
+def test_two_precisions_enclose_the_same_trajectory():
+    """Both enclosures hold the exact trajectory: they must overlap at every sample, and the
+    128-bit one is the tighter."""
+    lo = certify_case(SC, mode="auto", horizon=0.5, prec=53)
+    hi = certify_case(SC, mode="auto", horizon=0.5, prec=128, order=8)
+    assert len(lo.samples) == len(hi.samples)
+    for (t, a), (_, b) in zip(lo.samples, hi.samples):
+        assert all(x.overlaps(y) for x, y in zip(a, b)), t
+    assert hi.enclosure_width_max < lo.enclosure_width_max

@@ -41,7 +41,7 @@ import numpy as np
 from flint import arb, arb_mat, ctx
 
 from usv_verify.errors import InvalidParameter
-from usv_verify.model.controller import FilterInit, TermForm
+from usv_verify.model.controller import FtppcDesign, TermForm
 from usv_verify.model.human import Joystick, JoystickKind
 from usv_verify.model.performance import ExponentialEnvelope, FixedTimeEnvelope
 from usv_verify.model.shared import BlendLaw, DangerousReading
@@ -121,7 +121,7 @@ class _Plant:
         self.i32, self.i33 = -A(p.m32) / det, self.m22 / det
         self.M = [[A(x) for x in row] for row in np.asarray(p.M)]
 
-    def force_terms(self, V, a=None, b=None):
+    def force_terms(self, V):
         """``C(V) V + D V`` (the model's ``w`` of eq. 36), generic in the number type."""
         u, v, r = V
         a = self.m22 * v + self.m23 * r
@@ -444,13 +444,32 @@ class _Loop:
         self.width_max = max(self.width_max, w)
         self.samples.append((t_f, X[:6]))
 
-    def note_step(self, ms0, ms1, E2):
-        """Continuous-time lower bound over one plant step (see the module docstring)."""
-        h2 = self.adt * self.adt / 8
+    def note_step(self, x0, x1, E2):
+        """Continuous-time lower bound of every face's margin ``g`` over one plant step ``[t, t + dt]``
+        from the state boxes ``x0`` (at t), ``x1`` (at t + dt) and ``E2``, the second Taylor
+        coefficient of eta over the a-priori box (``g''/2`` in ``-(s . E2)/|s|``); the larger of
+
+        * the chord bound ``min(g(t), g(t + dt)) - dt^2/8 max(sup g'', 0)`` (``g`` minus its chord
+          has second derivative ``<= sup g''`` and vanishes at both ends), and
+        * the Taylor bound ``min over [0, dt] of g(t) + g'(t) s + (inf g''/2) s^2``."""
+        h = self.adt
+        c, sn = x0[2].cos(), x0[2].sin()
+        ed = [c * x0[3] - sn * x0[4], sn * x0[3] + c * x0[4], x0[5]]
+        ms0, ms1 = self.face_margins(x0[:3]), self.face_margins(x1[:3])
         lo = None
-        for j in range(len(self.S)):
-            g2 = 2 * (self.S[j][0] * E2[0] + self.S[j][1] * E2[1] + self.S[j][2] * E2[2]) / self.norms[j]
-            b = _lo(ms0[j].lower().min(ms1[j].lower()) - h2 * abs(g2).upper())
+        for j, row in enumerate(self.S):
+            half_g2 = -(row[0] * E2[0] + row[1] * E2[1] + row[2] * E2[2]) / self.norms[j]
+            g0, gh = ms0[j].lower(), ms1[j].lower()
+            sup2 = (2 * half_g2).upper()
+            chord = g0.min(gh) - (h * h / 8) * (sup2 if sup2 > 0 else arb(0))
+            g1 = -(row[0] * ed[0] + row[1] * ed[1] + row[2] * ed[2]) / self.norms[j]
+            a = half_g2.lower()
+            taylor = g0.min(g0 + g1 * h + a * h * h)
+            if a > 0:
+                tstar = -g1 / (2 * a)
+                if not (tstar < 0) and not (tstar > h):  # the vertex may lie in [0, dt]
+                    taylor = taylor.min(g0 - g1 * g1 / (4 * a))
+            b = max(_lo(chord), _lo(taylor.lower()))
             lo = b if lo is None else min(lo, b)
         self.min_lo = lo if self.min_lo is None else min(self.min_lo, lo)
 
@@ -668,8 +687,7 @@ class _Loop:
             R = info["R"][j]
             xn = [_horner(Xc[i], h) + R[i] for i in range(6)]
             if first:
-                self.note_step(self.face_margins(xv[:3]), self.face_margins([value(v) for v in xn[:3]]),
-                               info["E2"][j])
+                self.note_step(xv, [value(v) for v in xn], info["E2"][j])
             x = xn
         return x
 
@@ -810,8 +828,9 @@ def certify_case(scenario, *, mode="shared", clock="restart", blend="consistent"
     eta0 = np.asarray(scenario.eta0 if eta0 is None else eta0, dtype=float).reshape(3)
     V0 = np.asarray(scenario.V0 if V0 is None else V0, dtype=float).reshape(3)
     js = scenario.joystick if joystick is None else joystick
-    if mode is not Mode.HUMAN and sc_filter_init_ok(scenario) is False:
-        raise InvalidParameter("controller", scenario.controller.name, "needs the FTPPC design")
+    if mode is not Mode.HUMAN and not isinstance(scenario.controller, FtppcDesign):
+        raise InvalidParameter("controller", getattr(scenario.controller, "name", "?"),
+                               "certify supports the FTPPC design (usv_verify.model.controller.FtppcDesign)")
     saved = ctx.prec
     ctx.prec = prec
     t0 = time.perf_counter()
@@ -852,10 +871,6 @@ def certify_case(scenario, *, mode="shared", clock="restart", blend="consistent"
         width_trace=loop.trace, samples=loop.samples)
 
 
-def sc_filter_init_ok(scenario) -> bool:
-    return hasattr(scenario.controller, "gains") and hasattr(scenario.controller, "filt")
-
-
 def certify_witness(witness: dict, *, scenario=None, **kwargs) -> CertifyResult:
     """Certify an invariance witness (layout of :mod:`usv_verify.claims.invariance_claims`): its
     variant (mode, clock, blend, dt, control_every, with ``refine``), domain and case."""
@@ -885,7 +900,9 @@ def float_containment(result: CertifyResult, scenario, *, joystick: Joystick | N
     period kept), so that RK4's own truncation error (the float run integrates with RK4, the
     enclosure holds the exact flow) shrinks by ``refine^4``. Returns the number of samples checked,
     the violations (time, component, distance outside the ball) and the largest distance of a float
-    state from the ball's centre in units of its radius. ``slack`` (absolute) widens every ball
+    state from the ball's centre in units of its radius, and bounds on the float run's own error
+    (``float_error_lower <= max |x_float - x_exact| <= float_error_upper`` over the samples and
+    the six plant states, mixed units m, rad, m/s, rad/s). ``slack`` (absolute) widens every ball
     for the check: the float run carries its own rounding errors (about 1e-16 relative per
     operation), which at the start, where the enclosure is a point, exceed its radius."""
     from usv_verify.sim.simulator import SimOptions, simulate
@@ -900,7 +917,7 @@ def float_containment(result: CertifyResult, scenario, *, joystick: Joystick | N
     se = res.series
     samples = result.samples if samples is None else samples
     tmap = {round(float(t), 9): i for i, t in enumerate(se.t)}
-    bad, checked, worst = [], 0, 0.0
+    bad, checked, worst, err_hi, err_lo = [], 0, 0.0, 0.0, 0.0
     for t, X in samples:
         i = tmap.get(round(t, 9))
         if i is None:
@@ -911,8 +928,12 @@ def float_containment(result: CertifyResult, scenario, *, joystick: Joystick | N
             b = X[j]
             y = arb(float(fl[j]))
             r = float(b.rad())
+            dist = abs(y - b.mid())
             if r > 0:
-                worst = max(worst, float(abs(y - b.mid()).upper()) / r)
+                worst = max(worst, float(dist.upper()) / r)
+            err_hi = max(err_hi, _hi(dist + b.rad()))
+            err_lo = max(err_lo, _lo(dist - b.rad()))
             if not arb(b.mid(), b.rad() + slack).contains(y):
-                bad.append((t, j, float(abs(y - b.mid()).upper()) - r))
-    return {"checked": checked, "violations": bad, "worst_in_radii": worst}
+                bad.append((t, j, float(dist.upper()) - r))
+    return {"checked": checked, "violations": bad, "worst_in_radii": worst,
+            "float_error_upper": err_hi, "float_error_lower": max(err_lo, 0.0)}
