@@ -145,3 +145,31 @@ def test_two_precisions_enclose_the_same_trajectory():
     for (t, a), (_, b) in zip(lo.samples, hi.samples):
         assert all(x.overlaps(y) for x, y in zip(a, b)), t
     assert hi.enclosure_width_max < lo.enclosure_width_max
+
+
+def test_straddling_switch_row_is_undecided():
+    """A row of eq. 20 whose ball straddles the dangerous threshold cannot be decided; the same row
+    away from it is."""
+    from usv_verify.analyses.certify import _Loop
+    from usv_verify.analyses.intervals import Undecided
+    from usv_verify.model.human import Joystick
+    from usv_verify.sim.types import ClockMode, Mode
+    from usv_verify.model.shared import BlendLaw
+    loop = _Loop(SC, Mode.SHARED, ClockMode.RESTART, BlendLaw.CONSISTENT, 0.0025, 1, 1.0, SC.eta0, SC.V0,
+                 Joystick(kind="constant", level=[0.0, 0.0, 0.0]), 6)
+    # row 0 of P_a1 is x + 1 <= 0: x_row = -0.1 is inside the band (b1 = 0.3), g_b1(-0.1) = 5/3
+    eta = [arb(-1.1, 1e-9), arb(-1.0), arb(0)]
+    g1 = 1 / (arb(-0.1) + 0.3) - 1 / arb(0.3)
+    with pytest.raises(Undecided):
+        loop.switch(0.0, eta + [arb(g1.mid(), 1e-6), arb(0), arb(0)])
+    k = loop.switch(0.0, eta + [g1 + 0.01, arb(0), arb(0)])  # certainly dangerous
+    assert min(k) == 0.0
+    k = loop.switch(0.0, eta + [g1 - 0.01, arb(0), arb(0)])  # certainly not dangerous
+    assert min(k) == 1.0
+
+
+def test_autonomy_barrier_question():
+    r = certify_case(SC, mode="auto", horizon=0.5)
+    assert r.barrier_holds is True and r.barrier_max_upper < 1
+    h = certify_case(SC, mode="human", horizon=0.5)
+    assert h.barrier_holds is None and h.barrier_max_upper is None

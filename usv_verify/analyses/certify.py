@@ -62,6 +62,10 @@ class CertifyResult:
     to P_a over continuous time on ``[0, t_reached]``; ``certified``: the enclosure decides the
     question (exit: upper < 0; no exit: lower > 0 over the whole horizon; a barrier breach of the
     engaged autonomy: the loop certainly stops) with every decision along the way decided.
+    ``barrier_max_upper`` bounds ``max_i |z_i|/k_i`` over the control samples with the autonomy
+    engaged; ``barrier_holds`` (Theorem 1's question, autonomy mode): True when that bound is
+    below 1 over the whole horizon, False when the loop certainly breaks the barrier, None when
+    undecided or never engaged.
     """
 
     scenario: str
@@ -78,6 +82,7 @@ class CertifyResult:
     min_margin_upper: float
     t_min_margin_upper: float
     barrier_max_upper: float | None
+    barrier_holds: bool | None
     enclosure_width_max: float
     enclosure_width_final: float
     undecided_switch_decisions: dict[str, Any]
@@ -716,9 +721,14 @@ class _Loop:
         wts = rs / rs.max() if rs.max() > 0 else np.ones(n)
         W = Am * np.maximum(wts, 1e-12)[None, :]
         order = np.argsort(-np.linalg.norm(W, axis=0), kind="stable")
+        if not np.all(np.isfinite(W)):
+            raise Undecided("the derivative enclosure is not finite (the enclosure is lost)")
         Q, _ = np.linalg.qr(W[:, order])
         Qa = arb_mat(Q.tolist())
-        Qinv = Qa.inv()
+        try:
+            Qinv = Qa.inv()
+        except ZeroDivisionError as err:  # not reachable for an orthogonal Q; kept as a guard
+            raise Undecided("the QR basis could not be inverted rigorously") from err
         delta = arb_mat(n, 1, [Gc[i] - cn[i] for i in range(n)])
         self.s = (Qinv * A) * self.s + Qinv * delta
         self.B = Qa
@@ -863,7 +873,10 @@ def certify_case(scenario, *, mode="shared", clock="restart", blend="consistent"
         scenario=name or scenario.name, mode=mode.value, clock=clock.value, blend=blend.value, dt=dt,
         control_every=ce, horizon=horizon, t_reached=t_reached, status=status, certified=certified,
         min_margin_lower=lo, min_margin_upper=hi, t_min_margin_upper=loop.t_min_hi,
-        barrier_max_upper=loop.barrier_max, enclosure_width_max=loop.width_max,
+        barrier_max_upper=loop.barrier_max,
+        barrier_holds=(None if loop.barrier_max is None or stop_status == "undecided"
+                       else stop_status is None and loop.barrier_max < 1),
+        enclosure_width_max=loop.width_max,
         enclosure_width_final=loop.width_now, undecided_switch_decisions=undecided,
         handovers=loop.handovers, width_at_handovers=loop.width_at_handovers,
         method=("NAIVE interval hull propagation; " if naive else "") + METHOD.format(p=order, prec=prec), prec=prec, order=order, seconds=round(seconds, 3),
