@@ -19,9 +19,9 @@ real arithmetic, enclosed with python-flint ``arb`` balls:
   propagation multiplies the width by about ``1 + dt |dtau/dx|`` per step (the controller's gains
   reach tens per second near the barrier), so it explodes within seconds; the mean-value form
   follows the loop's own (contracting) sensitivity instead;
-* continuous time: on each step the margin to every face is bounded below by
-  ``min(g(t), g(t + dt)) - dt^2/8 sup |g''|`` with ``g''`` from the second Taylor coefficient over
-  ``E``; the smallest margin's upper bound is the smallest upper bound at the grid points (which
+* continuous time: on each step the margin ``g`` to every face is bounded below by the larger of
+  ``min(g(t), g(t + dt)) - dt^2/8 max(sup g'', 0)`` and ``min_s g(t) + g'(t) s + inf g''/2 s^2``,
+  with ``g''`` from the second Taylor coefficient over ``E``; the smallest margin's upper bound is the smallest upper bound at the grid points (which
   are points of the true trajectory);
 * a decision that a ball cannot make (a row of eq. 20 on its threshold, the funnel, a wrap of the
   heading, a clip) stops the run: it is ``undecided`` at that time (uncertified).
@@ -815,7 +815,8 @@ METHOD = ("per plant step: Picard-Lindelof a-priori box, Taylor series of order 
           "differentiation in arb with the Lagrange remainder over the box; per control period: "
           "mean-value form with the derivative enclosed by forward-mode duals over the enclosure, "
           "state kept as c + B s (Lohner's QR method); continuous-time margin per step: "
-          "min of the end points - dt^2/8 sup|g''| over the a-priori box; prec {prec} bits")
+          "the larger of the chord bound (end points - dt^2/8 max(sup g'', 0)) and the second-order "
+          "Taylor bound (inf g'' over the a-priori box); prec {prec} bits")
 
 
 def _enum(cls, x):
