@@ -113,16 +113,43 @@ def _objective(t: Target, per_face=False):
     return Objective(sc=get_scenario(t.scenario), family=t.family, variant=t.variant, per_face=per_face)
 
 
-def hit_rate(t: Target, n: int, batch: int = 2000):
+def uniform_runs(t: Target, seeds, per_seed: int, budget: int, batch: int = 64, chunk: int = 2048):
+    """Our uniform search for every seed, and the hit rate from the same samples.
+
+    Seed ``s`` draws ``per_seed`` points from ``np.random.default_rng(s)`` in blocks of ``batch`` -- the
+    stream :func:`falsify` with ``methods=("uniform",)`` draws -- and they are simulated in chunks of
+    ``chunk`` (the draws do not depend on the outcomes). The first counterexample within ``budget`` is
+    the seed's count; every counterexample of all ``len(seeds) * per_seed`` points counts for the hit rate.
+    """
     ob = _objective(t)
-    rng = np.random.default_rng(HIT_SEED)
-    hits = done = 0
-    t0 = time.perf_counter()
-    while done < n:
-        ev = ob(rng.uniform(-1.0, 1.0, (min(batch, n - done), t.family.dimension)))
-        hits += int((ev.simulated & (ev.robustness < 0)).sum())
-        done += int(ev.simulated.sum())
-    return {"hits": hits, "n": done, "rate": hits / done, "seconds": time.perf_counter() - t0}
+    D = t.family.dimension
+    runs, hits, n = [], 0, 0
+    for s in seeds:
+        rng = np.random.default_rng(s)
+        x = np.concatenate([rng.uniform(-1.0, 1.0, (batch, D)) for _ in range(-(-per_seed // batch))])[:per_seed]
+        t0 = time.perf_counter()
+        first, used, best, best_x, seen = None, 0, math.inf, None, 0
+        for i in range(0, per_seed, chunk):
+            ev = ob(x[i:i + chunk])
+            sim = ev.simulated
+            idx = np.cumsum(sim) + seen
+            bad = sim & (ev.robustness < 0)
+            hits += int(bad.sum())
+            if first is None and bad.any():
+                first = int(idx[np.flatnonzero(bad)[0]])
+            inb = sim & (idx <= budget)
+            if inb.any():
+                k = int(np.argmin(np.where(inb, ev.robustness, np.inf)))
+                if ev.robustness[k] < best:
+                    best, best_x = float(ev.robustness[k]), ev.x[k].tolist()
+            seen += int(sim.sum())
+        n += seen
+        secs = time.perf_counter() - t0
+        f = first if first is not None and first <= budget else None
+        runs.append({"first": f, "n": f if f is not None else min(seen, budget),
+                     "seconds": secs * min(seen, budget) / max(seen, 1), "robustness": best,
+                     "found_by": "uniform" if f else None, "x": best_x if f else None})
+    return runs, {"hits": hits, "n": n, "rate": hits / max(n, 1)}
 
 
 def run_usv(t: Target, seed: int, budget: int, methods=None):
@@ -134,38 +161,64 @@ def run_usv(t: Target, seed: int, budget: int, methods=None):
 
 
 def run_staliro(t: Target, seed: int, budget: int, kind: str):
+    """PSY-TaLiRo 3.2 on the same objective.
+
+    ``annealing``: ``staliro.staliro(costfunc, DualAnnealing(min_cost=0.0), TestOptions(...))`` -- one
+    simulation per sample, as PSY-TaLiRo evaluates, stopping at the first negative cost.
+    ``uniform``: PSY-TaLiRo's ``UniformRandom()`` optimizer driven through its ``ObjFunc`` protocol with a
+    batched ``eval_samples`` (without ``min_cost`` it asks for the whole budget in one call): the same
+    samples its sequential loop would draw, simulated in one batch; the first negative cost is read off.
+    """
     import staliro
-    from staliro.optimizers import DualAnnealing, UniformRandom
+    from staliro.optimizers import DualAnnealing, ObjFunc, Optimizer, UniformRandom
+    from staliro.signals import Interval
 
     ob = _objective(t)
     D = t.family.dimension
     log = {"n": 0, "first": None, "best": math.inf, "x": None}
 
-    @staliro.costfunc
-    def cost(inputs):
-        x = np.array([inputs.static[f"x{i}"] for i in range(D)])
-        ev = ob(x[None])
-        r = float(ev.robustness[0])
-        if ev.simulated[0]:
-            log["n"] += 1
-            if r < 0 and log["first"] is None:
-                log["first"] = log["n"]
-        if r < log["best"]:
-            log["best"], log["x"] = r, ev.x[0].tolist()
-        return r
+    def absorb(ev):
+        for k in range(len(ev.robustness)):
+            r = float(ev.robustness[k])
+            if ev.simulated[k]:
+                log["n"] += 1
+                if r < 0 and log["first"] is None:
+                    log["first"] = log["n"]
+            if r < log["best"] and (log["first"] is None or log["n"] <= log["first"]):
+                log["best"], log["x"] = r, ev.x[k].tolist()
+        return [float(r) for r in ev.robustness]
 
-    opts = staliro.TestOptions(static_inputs={f"x{i}": (-1.0, 1.0) for i in range(D)}, iterations=budget, runs=1,
-                               seed=seed + 1)
-    opt = UniformRandom(min_cost=0.0) if kind == "uniform" else DualAnnealing(min_cost=0.0)
     t0 = time.perf_counter()
-    staliro.staliro(cost, opt, opts)
-    return {"first": log["first"], "n": log["n"], "seconds": time.perf_counter() - t0, "robustness": log["best"],
+    if kind == "uniform":
+        class Batched(ObjFunc):
+            def eval_sample(self, sample):
+                return absorb(ob(np.asarray(sample.values)[None]))[0]
+
+            def eval_samples(self, samples):
+                return absorb(ob(np.array([np.asarray(smp.values) for smp in samples])))
+
+        UniformRandom().optimize(Batched(), Optimizer.Params(seed=seed + 1, budget=budget,
+                                                              input_bounds=[Interval(-1.0, 1.0)] * D))
+        secs = time.perf_counter() - t0
+        n_all = log["n"]
+        if log["first"] is not None:
+            log["n"] = log["first"]
+        secs *= log["n"] / max(n_all, 1)
+    else:
+        @staliro.costfunc
+        def cost(inputs):
+            x = np.array([inputs.static[f"x{i}"] for i in range(D)])
+            return absorb(ob(x[None]))[0]
+
+        opts = staliro.TestOptions(static_inputs={f"x{i}": (-1.0, 1.0) for i in range(D)}, iterations=budget,
+                                   runs=1, seed=seed + 1)
+        staliro.staliro(cost, DualAnnealing(min_cost=0.0), opts)
+        secs = time.perf_counter() - t0
+    return {"first": log["first"], "n": log["n"], "seconds": secs, "robustness": log["best"],
             "found_by": kind if log["first"] else None, "x": log["x"] if log["first"] else None}
 
 
 def run_method(t: Target, method: str, seed: int, budget: int):
-    if method == "uniform":
-        return run_usv(t, seed, budget, methods=("uniform",))
     if method == "usv-verify":
         return run_usv(t, seed, budget)
     if method == "psy-taliro-uniform":
@@ -193,20 +246,24 @@ def summarise(runs, budgets):
             "firsts": [r["first"] for r in big]}
 
 
-def run_part(targets, methods, seeds, budgets, hit_n, progress):
+def run_part(targets, methods, seeds, budgets, hit_n, progress, save=None):
+    """Every (target, method); ``save(part)`` after each, so that an interrupted run keeps what finished."""
     part = {"targets": {}}
     for t in targets:
         entry = part["targets"].setdefault(t.name, {"methods": {}, "raw": {}})
-        if hit_n:
-            hr = hit_rate(t, hit_n)
-            entry["uniform_hit_rate"], entry["uniform_hit_rate_n"], entry["uniform_hits"] = hr["rate"], hr["n"], hr["hits"]
-            progress(f"{t.name}: hit rate {hr['hits']}/{hr['n']} in {hr['seconds']:.0f} s")
         for m in methods:
+            t0 = time.perf_counter()
             # methods whose sample sequence does not depend on the budget: run once at the largest budget
             once = m != "usv-verify"
             runs = {}
-            for b in (budgets[-1:] if once else budgets):
-                runs[b] = [run_method(t, m, s, b) for s in seeds]
+            if m == "uniform":
+                per_seed = max(budgets[-1], -(-hit_n // len(seeds))) if hit_n else budgets[-1]
+                runs[budgets[-1]], hr = uniform_runs(t, seeds, per_seed, budgets[-1])
+                entry["uniform_hit_rate"], entry["uniform_hit_rate_n"], entry["uniform_hits"] = hr["rate"], hr["n"], hr["hits"]
+                progress(f"{t.name}: hit rate {hr['hits']}/{hr['n']}")
+            else:
+                for b in (budgets[-1:] if once else budgets):
+                    runs[b] = [run_method(t, m, s, b) for s in seeds]
             if once:
                 for b in budgets[:-1]:
                     runs[b] = runs[budgets[-1]]
@@ -214,7 +271,9 @@ def run_part(targets, methods, seeds, budgets, hit_n, progress):
             entry["raw"][m] = runs[budgets[-1]]
             s = entry["methods"][m]
             progress(f"{t.name} / {m}: median {s['median_simulations']:g}, success {s['success_rate']:.2f}, "
-                     f"{s['wall_seconds_per_simulation'] * 1e3:.2f} ms/sim")
+                     f"{s['wall_seconds_per_simulation'] * 1e3:.2f} ms/sim, {time.perf_counter() - t0:.0f} s")
+            if save is not None:
+                save(part)
     return part
 
 
@@ -304,14 +363,18 @@ def main(argv=None):
     chosen = targets + [CONTROL]
     if args.targets:
         chosen = [t for t in chosen if t.name in args.targets]
-    part = run_part(chosen, args.methods, seeds, budgets, hit_n, progress)
-    part["meta"] = {"command": command, "seeds": seeds, "budgets": budgets}
+    meta = {"command": command, "seeds": seeds, "budgets": budgets}
+
+    def save(part):
+        if args.part is not None:
+            args.part.write_text(json.dumps({**part, "meta": meta}) + "\n")
+    part = run_part(chosen, args.methods, seeds, budgets, hit_n, progress, save=save)
+    part["meta"] = meta
     if args.quick and args.part is None:
         res, _ = merge([part], [t for t in chosen if t is not CONTROL], command, seeds, budgets)
         print(table(res))
         return 0
     if args.part is not None:
-        args.part.write_text(json.dumps(part) + "\n")
         return 0
     res, rows = merge([part], targets, command, seeds, budgets)
     RESULTS.write_text(json.dumps(res, indent=1) + "\n")

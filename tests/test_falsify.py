@@ -134,7 +134,7 @@ def test_portfolio_spends_the_budget_exactly(pa1):
     r = falsify(pa1, PiecewiseFamily(horizon=1.0, n_segments=4), Variant(), budget=150, seed=0, batch=16,
                 stop_at_first=False)
     assert r.n_simulations == 150 and r.stop_reason is StopReason.BUDGET
-    assert set(r.phase_simulations) <= {"face-seed", "initial-design", "cma-es", "local"}
+    assert {p.split("/")[0] for p in r.phase_simulations} <= {"face-seed", "initial-design", "cma-es", "local"}
 
 
 def test_deterministic_by_seed(pa1):
@@ -156,7 +156,7 @@ def test_planted_easy_fault_is_found(pa1):
     r = falsify(pa1, PiecewiseFamily(horizon=6.0, n_segments=12), EASY_FAULT, budget=200, seed=0)
     assert r.falsified and r.stop_reason is StopReason.FOUND
     assert r.simulations_to_first is not None and r.simulations_to_first <= r.n_simulations <= 200
-    assert r.found_by in r.phase_simulations
+    assert r.found_by in r.phase_simulations and r.best_case["found_by"] == r.found_by
     assert r.best_case["robustness"] < 0
 
 
@@ -232,3 +232,12 @@ def test_policy_family_reacts_and_finds_easy_fault(pa1):
     assert fam.dimension == 13
     r = falsify(pa1, fam, EASY_FAULT, budget=100, seed=0)
     assert r.falsified and r.best_case["params"]["theta"] is not None
+
+
+def test_stress_is_handovers_plus_autonomy_time(pa1):
+    fam = PiecewiseFamily(horizon=H, n_segments=3)
+    ob = Objective(sc=pa1, family=fam, variant=EASY_FAULT, per_face=False)
+    push = np.concatenate([fam.face_seeds(pa1, 4), np.zeros(6)])  # full yaw at phi <= 1.57: the switch acts
+    ev = ob(np.stack([push, np.zeros(fam.dimension)]))
+    assert ev.stress[0] >= 1.0 and ev.stress[0] > ev.stress[1] >= 0.0
+    assert np.all(np.isnan(ev.faces))  # per_face off

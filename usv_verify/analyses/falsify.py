@@ -85,6 +85,8 @@ EXTREMAL_P = 0.9
 CMA_BOUND = 1.25
 #: discount of the face bandit's statistics per pull (recent progress counts, old progress fades)
 GAMMA = 0.95
+#: generations without a pay after which a face's CMA-ES instance restarts (IPOP: population doubled)
+PATIENCE = 10
 #: share of the budget of each method when run with others (the last method gets what is left)
 _SHARES = {"uniform": 0.1, "cma-es": 1.0, "annealing": 1.0, "local": 0.15}
 
@@ -101,7 +103,8 @@ class StopReason(str, enum.Enum):
 @dataclass(frozen=True)
 class Evaluation:
     """Outcome of one batch: repaired points ``x`` (B, D), ``simulated`` (B,) bool, overall robustness
-    (B,), per-face robustness (B, m) (NaN where not computed), status per row."""
+    (B,), per-face robustness (B, m) (NaN where not computed), status per row, and the switch's
+    *stress* (B,): handovers plus seconds of autonomy (0 where not simulated)."""
 
     x: np.ndarray
     simulated: np.ndarray
@@ -111,6 +114,7 @@ class Evaluation:
     t_min: np.ndarray
     status: tuple[Status | None, ...]
     messages: tuple[str, ...]
+    stress: np.ndarray
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -145,14 +149,15 @@ class Objective:
         tmin = np.full(B, np.nan)
         status: list = [None] * B
         msgs = [""] * B
+        stress = np.zeros(B)
         idx = np.flatnonzero(ok)
         if idx.size:
-            r, f, m_, t_, st, ms = self._simulate(sc, xr[idx])
-            rob[idx], faces[idx], mm[idx], tmin[idx] = r, f, m_, t_
+            r, f, m_, t_, st, ms, sx = self._simulate(sc, xr[idx])
+            rob[idx], faces[idx], mm[idx], tmin[idx], stress[idx] = r, f, m_, t_, sx
             for k, i in enumerate(idx):
                 status[i], msgs[i] = st[k], ms[k]
         return Evaluation(x=xr, simulated=ok, robustness=rob, faces=faces, min_margin=mm, t_min=tmin,
-                          status=tuple(status), messages=tuple(msgs))
+                          status=tuple(status), messages=tuple(msgs), stress=stress)
 
     def _simulate(self, sc, x):
         cases = self.family.decode(sc, x)
@@ -178,7 +183,8 @@ class Objective:
             j = np.argmin(faces, axis=1)
             faces[np.arange(B), j] = np.minimum(faces[np.arange(B), j], rob)
             faces = np.maximum(faces, rob[:, None])  # no face below the exact overall minimum
-        return rob, faces, s.min_margin, s.t_min_margin, res.status, res.messages
+        stress = s.handovers.astype(float) + s.autonomy_time
+        return rob, faces, s.min_margin, s.t_min_margin, res.status, res.messages, stress
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -254,6 +260,8 @@ class _Ledger:
         self.face_best = np.full(objective.n_faces, math.inf)
         self.face_x: list[np.ndarray | None] = [None] * objective.n_faces
         self.best_x: np.ndarray | None = None
+        self.stress_best = -math.inf  # the most handovers + autonomy seconds seen, and where
+        self.stress_x: np.ndarray | None = None
         self.phases: dict[str, int] = {}
         self.attempts = 0  # points asked for, simulated or not: bounds a search that cannot simulate
 
@@ -306,6 +314,9 @@ class _Ledger:
                          "t_min_margin": float(ev.t_min[i]), "status": ev.status[i].value,
                          "message": ev.messages[i], "found_by": phase})
             self.best_case = case
+        k = int(np.argmax(np.where(sim, ev.stress, -np.inf)))
+        if ev.stress[k] > self.stress_best:
+            self.stress_best, self.stress_x = float(ev.stress[k]), ev.x[k].copy()
         if self.objective.per_face:
             fr = np.where(sim[:, None], ev.faces, np.inf)
             for j in range(fr.shape[1]):
@@ -358,19 +369,32 @@ def _improved(old: float, new: float) -> bool:
 
 
 def _cma_bandit(ledger: _Ledger, rng: np.random.Generator, D: int, budget: int, sigma0: float = 0.5) -> None:
+    """The face bandit: arms ``0..m-1`` are the constraint rows (minimise that face's robustness), arm
+    ``m`` is the switch's stress (maximise handovers + autonomy seconds: a sampled-data switch can only
+    be overrun at a handover, so a run that chatters against a face has the most chances; Theorem 3's
+    continuous-time argument says nothing about them)."""
     import cma
 
     m = ledger.face_best.size
-    pulls = np.zeros(m)  # discounted pulls and pays per face (the bandit's arms), discount GAMMA
-    pays = np.zeros(m)
-    es: list = [None] * m
-    restarts = np.zeros(m, dtype=int)
+    arms = m + 1
+    pulls = np.zeros(arms)  # discounted pulls and pays per arm, discount GAMMA
+    pays = np.zeros(arms)
+    es: list = [None] * arms
+    restarts = np.zeros(arms, dtype=int)
+    idle = np.zeros(arms, dtype=int)  # generations of each arm's instance since it last paid
     base_pop = 4 + int(3 * math.log(D))
     start = ledger.used
+    per_face = ledger.objective.per_face
+
+    def value(j):
+        if j == m:
+            return -ledger.stress_best
+        return ledger.face_best[j] if per_face else ledger.best
 
     def new_es(j):
-        if restarts[j] == 0 and ledger.face_x[j] is not None:
-            x0 = ledger.face_x[j]
+        seen = ledger.stress_x if j == m else ledger.face_x[j]
+        if restarts[j] == 0 and seen is not None:
+            x0 = seen
         else:  # restarts alternate between an extremal and a uniform start
             x0 = _extremal(rng, 1, D)[0] if restarts[j] % 2 else rng.uniform(-1, 1, D)
         opts = {"bounds": [-CMA_BOUND, CMA_BOUND], "popsize": base_pop * 2 ** int(restarts[j]), "verbose": -9,
@@ -380,20 +404,24 @@ def _cma_bandit(ledger: _Ledger, rng: np.random.Generator, D: int, budget: int, 
 
     while ledger.used - start < budget:
         j = _ucb_arm(pays, pulls)
-        if es[j] is None or es[j].stop():
+        if es[j] is None or es[j].stop() or idle[j] >= PATIENCE:
             if es[j] is not None:
                 restarts[j] += 1
-            es[j] = new_es(j)
+            es[j], idle[j] = new_es(j), 0
         X = np.array(es[j].ask())
         X = X[: max(1, budget - (ledger.used - start))] if len(X) > budget - (ledger.used - start) else X
-        old = ledger.face_best[j] if ledger.objective.per_face else ledger.best
-        ev = ledger.run(X, "cma-es")
-        new = ledger.face_best[j] if ledger.objective.per_face else ledger.best
+        old = value(j)
+        ev = ledger.run(X, "cma-es/stress" if j == m else f"cma-es/row{j}")
+        paid = _improved(old, value(j))
         pulls *= GAMMA
         pays *= GAMMA
         pulls[j] += 1.0
-        pays[j] += float(_improved(old, new))
-        f = ev.faces[:, j] if ledger.objective.per_face else ev.robustness
+        pays[j] += float(paid)
+        idle[j] = 0 if paid else idle[j] + 1
+        if j == m:
+            f = -ev.stress
+        else:
+            f = ev.faces[:, j] if per_face else ev.robustness
         # a repaired initial state costs a tie-breaking penalty only (robustness differences are ~1e-5 m)
         moved = np.sum((ev.x - np.clip(X[: len(ev.x)], -1.0, 1.0)) ** 2, axis=1)
         f = np.where(ev.simulated, f, PENALTY) + 1e-9 * moved
