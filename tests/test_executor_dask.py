@@ -6,7 +6,8 @@ import math
 import numpy as np
 import pytest
 
-from usv_verify.claims.invariance_claims import CONSISTENT, HUMAN_ONLY, invariance_verdict
+from usv_verify.analyses.invariance import Variant
+from usv_verify.sim.types import Mode
 from usv_verify.errors import InvalidParameter
 from usv_verify.sim.executor import (ProcessExecutor, SerialExecutor, get_executor, simulate_chunked,
                                  simulate_split)
@@ -18,6 +19,8 @@ from usv_verify.sim.simulator import SimOptions, simulate
 
 SC = get_scenario("paper-fig3-pa1")
 DOMAIN = AdversaryDomain(horizon=4.0)
+CONSISTENT = Variant(name="consistent")
+HUMAN_ONLY = Variant(name="human-only", mode=Mode.HUMAN)
 VARIANTS = [CONSISTENT, HUMAN_ONLY]
 N_RANDOM, SEED = 16, 20261213
 
@@ -95,9 +98,6 @@ def _verdict_view(rep):
             "refined": (ref.min_margin.tolist(), ref.robustness.tolist(), ref.status, ref.max_speed.tolist())}
 
 
-def _verdict(variant, rep):
-    r = invariance_verdict(f"test/{variant.name}", SC, variant, get_budget("quick"), domain=DOMAIN, report=rep)
-    return r.verdict, r.summary, {k: v for k, v in r.evidence.items() if k not in ("seconds", "n_simulations")}
 
 
 @pytest.fixture(scope="module")
@@ -164,8 +164,7 @@ def test_random_campaign_on_a_dask_cluster_equals_the_serial_run(dask_executor, 
     assert set(dist) == {v.name for v in VARIANTS}
     for v in VARIANTS:
         assert _verdict_view(dist[v.name]) == _verdict_view(serial_reports[v.name]), v.name
-        assert _verdict(v, dist[v.name]) == _verdict(v, serial_reports[v.name]), v.name
-    assert _verdict(HUMAN_ONLY, dist["human-only"])[0].value == "falsified"
+    assert dist["human-only"].violated
 
 
 def test_chunked_simulation_on_a_dask_cluster(dask_executor):

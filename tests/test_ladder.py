@@ -43,6 +43,17 @@ def test_an_exit_that_stays_at_the_finest_period_persists():
     assert "not a sampling effect" in ladder.describe()
 
 
+def test_the_depth_slope_tells_proportional_from_constant_depths():
+    proportional = period_ladder(fake(lambda h: -0.15 * h)[0], dt=0.0025, control_every=1)
+    assert proportional.finding == "persists"
+    assert proportional.depth_slope == pytest.approx(1.0)
+    assert "shrinking with the period" in proportional.describe()
+    constant = period_ladder(fake(lambda h: -0.002)[0], dt=0.0025, control_every=1)
+    assert constant.depth_slope == pytest.approx(0.0, abs=1e-12)
+    assert "shrinking" not in constant.describe()
+    assert period_ladder(fake(lambda h: 0.01)[0], dt=0.0025, control_every=1).depth_slope is None
+
+
 def test_a_broken_loop_counts_as_an_exit():
     run, _ = fake(lambda h: math.nan if h > 0.001 else 0.01)
     ladder = period_ladder(run, dt=0.0025, control_every=1)

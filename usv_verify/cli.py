@@ -111,6 +111,11 @@ def build_parser() -> argparse.ArgumentParser:
     rp = sub.add_parser("replay", help="replay a witness file written by `claims --witness-dir`")
     rp.add_argument("file", type=Path, metavar="FILE")
 
+    ce = sub.add_parser("certify", help="re-run an invariance witness under validated numerics (arb balls): "
+                                        "a rigorous interval for its smallest margin to P_a over continuous time")
+    ce.add_argument("file", type=Path, metavar="FILE")
+    ce.add_argument("--json", action="store_true", help="print the certificate as one JSON object")
+
     for cmd, helptext in (("report", "run the claims and write safety-report.html and results.json"),
                           ("check", "the CI gate: run the gated claims, exit 1 on any unexpected verdict")):
         r = sub.add_parser(cmd, help=helptext)
@@ -334,6 +339,30 @@ def _cmd_replay(args) -> int:
     return 0 if result.verdict.value == "falsified" else 1
 
 
+def _cmd_certify(args) -> int:
+    """Validate the witness (exit 2), then certify its trajectory: exit 0 when the enclosure decides
+    the question (an exit, or no exit, or a certain barrier stop), 1 when it cannot."""
+    from usv_verify.claims.invariance_claims import CLAIM_READINGS, certify_claim_witness
+    from usv_verify.claims.witness import validate_witness
+    try:
+        doc = json.loads(args.file.read_text())
+    except OSError as err:
+        raise UsageError(f"cannot read witness file {str(args.file)!r}: {err.strerror}") from None
+    except json.JSONDecodeError as err:
+        raise UsageError(f"witness file {str(args.file)!r} is not JSON: {err.msg} at line {err.lineno}") from None
+    c, witness = validate_witness(doc)
+    if c.id not in CLAIM_READINGS:
+        raise UsageError(f"claim {c.id!r}: certify re-runs invariance witnesses (thm3.invariance*) only")
+    cert = certify_claim_witness(c.id, witness)
+    if args.json:
+        print(json.dumps({"claim_id": c.id, **cert}, allow_nan=False, default=str))
+    else:
+        print(f"{c.id}: certified: {str(cert['certified']).lower()} ({cert['status']}); smallest margin to P_a over "
+              f"continuous time in [{cert['min_margin_lower']:.9g}, {cert['min_margin_upper']:.9g}] m; "
+              f"enclosure width <= {cert['enclosure_width_max']:.3g} m; {cert['seconds']:.1f} s")
+    return 0 if cert["certified"] else 1
+
+
 def _load_configs(paths: list[Path]):
     from usv_verify.scenarios.config import load_scenario
     configs = [load_scenario(p) for p in paths]
@@ -429,6 +458,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                 return {"claims": _cmd_claims, "report": _cmd_report, "check": _cmd_check}[args.command](args)
         if args.command == "replay":
             return _cmd_replay(args)
+        if args.command == "certify":
+            return _cmd_certify(args)
         raise UsageError(f"unknown command {args.command!r}")
     except (UsageError, InvalidParameter, UsvVerifyError) as err:
         print(f"usv-verify: error: {err}", file=sys.stderr)

@@ -35,7 +35,10 @@ class Budget:
     per batched simulation; ``sim_batches`` batched simulations per
     simulation-backed property; ``deadline_ms`` per Hypothesis example
     (None: none, for simulation-backed examples whose cost is known);
-    ``derandomize`` fixed seeds; ``seed`` the base seed of numpy samplers.
+    ``derandomize`` fixed seeds; ``seed`` the base seed of numpy samplers;
+    ``invariance_trajectories`` the exact trajectory budget of the falsifier per invariance claim
+    on the consistent reading (the readings expected to fail stop at their first counterexample,
+    within ``invariance_trajectories // 4``).
     """
 
     name: str
@@ -46,6 +49,21 @@ class Budget:
     derandomize: bool
     seed: int = 20261213
     skip: tuple[str, ...] = ()
+    invariance_trajectories: int = 10_000
+    #: certify under validated numerics (usv_verify.analyses.certify, ~5-20 s per 15 s trajectory) the
+    #: decisive case of these invariance readings: "none", "consistent" (the gated reading) or "all"
+    certify: str = "consistent"
+
+    def __post_init__(self) -> None:
+        if isinstance(self.invariance_trajectories, bool) or not isinstance(self.invariance_trajectories, int) \
+                or self.invariance_trajectories < 16:
+            raise ValueError(f"invariance_trajectories={self.invariance_trajectories!r} must be an integer >= 16")
+        if self.certify not in ("none", "consistent", "all"):
+            raise ValueError(f"certify={self.certify!r} must be 'none', 'consistent' or 'all'")
+
+    def certifies(self, reading: str) -> bool:
+        """Whether the decisive case of an invariance claim on ``reading`` is certified."""
+        return self.certify == "all" or (self.certify == "consistent" and reading == "consistent")
 
     def skips(self, claim_id: str, gated: bool) -> bool:
         """Claims this profile does not run (never a gated one): their verdict is ``inconclusive``."""
@@ -74,11 +92,13 @@ QUICK_SKIPS = ("fig5.no-ppc", "fig5.ordering", "rem7.guard-effect", "thm1.autono
 
 PROFILES: dict[str, Budget] = {
     "quick": Budget(name="quick", max_examples=20, sim_batch=32, sim_batches=2, deadline_ms=2000, derandomize=True,
-                    skip=QUICK_SKIPS),
-    "ci": Budget(name="ci", max_examples=60, sim_batch=32, sim_batches=2, deadline_ms=2000, derandomize=True),
-    "dev": Budget(name="dev", max_examples=300, sim_batch=64, sim_batches=4, deadline_ms=5000, derandomize=False),
+                    skip=QUICK_SKIPS, invariance_trajectories=512, certify="none"),
+    "ci": Budget(name="ci", max_examples=60, sim_batch=32, sim_batches=2, deadline_ms=2000, derandomize=True,
+                 invariance_trajectories=10_000),
+    "dev": Budget(name="dev", max_examples=300, sim_batch=64, sim_batches=4, deadline_ms=5000, derandomize=False,
+                  invariance_trajectories=40_000),
     "thorough": Budget(name="thorough", max_examples=3000, sim_batch=256, sim_batches=16, deadline_ms=None,
-                       derandomize=False),
+                       derandomize=False, invariance_trajectories=1_000_000, certify="all"),
 }
 #: the report's profile names map onto these
 ALIASES = {"standard": "ci"}

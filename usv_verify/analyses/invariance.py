@@ -64,6 +64,7 @@ __all__ = [
     "evaluate_variants",
     "evaluate_pairs",
     "use_executor",
+    "current_executor",
     "replay_witness",
     "random_campaign",
 ]
@@ -260,6 +261,11 @@ def use_executor(executor):
         yield executor
     finally:
         _EXECUTOR = saved
+
+
+def current_executor():
+    """The executor :func:`use_executor` installed (None: this process)."""
+    return _EXECUTOR
 
 
 def _simulate(problem, modes, options, clocks, blends) -> SimResult:

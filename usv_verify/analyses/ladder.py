@@ -88,6 +88,21 @@ class PeriodLadder:
             period = r.period
         return period
 
+    @property
+    def depth_slope(self) -> float | None:
+        """Least-squares slope of log(exit depth) against log(period) over the rungs that leave the
+        set with a finite depth (at least two): about 1 when the depth shrinks in proportion to the
+        period (the exit would vanish in the continuous-time limit if the trend held), about 0 when
+        it does not shrink. None with fewer than two such rungs."""
+        pts = [(math.log(r.period), math.log(r.depth)) for r in self.rungs
+               if r.exits and math.isfinite(r.depth) and r.depth > 0]
+        if len(pts) < 2:
+            return None
+        mx = sum(x for x, _ in pts) / len(pts)
+        my = sum(y for _, y in pts) / len(pts)
+        sxx = sum((x - mx) ** 2 for x, _ in pts)
+        return sum((x - mx) * (y - my) for x, y in pts) / sxx if sxx > 0 else None
+
     def describe(self) -> str:
         depths = ", ".join(
             f"h = {r.period * 1e3:.3g} ms: " + (r.status if r.status != "ok" else
@@ -100,10 +115,14 @@ class PeriodLadder:
                             f"at these periods)",
                 "none": "no rung exits",
                 "appears": "exits only at finer periods"}[self.finding]
-        return f"{head}; {depths}"
+        slope = self.depth_slope
+        trend = "" if slope is None else (f"; exit depth ~ h^{slope:.2g} over the exiting rungs"
+                                          + (" (shrinking with the period: the trend, not the ladder, points to"
+                                             " a sampled-data effect)" if slope > 0.5 else ""))
+        return f"{head}; {depths}{trend}"
 
     def to_json(self) -> dict:
-        return {"finding": self.finding, "vanishes_at": self.vanishes_at,
+        return {"finding": self.finding, "vanishes_at": self.vanishes_at, "depth_slope": self.depth_slope,
                 "rungs": [r.to_json() for r in self.rungs], "description": self.describe()}
 
 

@@ -1,7 +1,10 @@
 """Theorem 3 and eq. 46-48 as claims: invariance of P_a, transparency, the latch, switching.
 
-Invariance (Theorem 3.1) is checked per paper set and per reading of the
-shared law, by the adversarial search of :mod:`usv_verify.analyses.invariance`:
+Invariance (Theorem 3.1) is checked per paper set and per reading of the shared law, by the
+falsifier of :mod:`usv_verify.analyses.falsify` over two adversaries
+(:mod:`usv_verify.analyses.adversaries`): the closed-loop ``policy`` human, who reacts to the
+state and to the switch, and open-loop piecewise-constant lever sequences (40 segments), each with
+the initial state in R_s:
 
 * ``thm3.invariance/<set>`` -- the consistent reading (envelope restarted at
   handover, ``u_s = k u_h + (1 - k) tau``); gated;
@@ -11,54 +14,232 @@ shared law, by the adversarial search of :mod:`usv_verify.analyses.invariance`:
   (Fig. 3-4's red lines): must come out falsified; gated;
 * robustness beyond the paper on P_a1: thruster saturation, a current plus a
   wave-like load, model mismatch, a slower controller.
+
+Every campaign has an exact trajectory budget (``Budget.invariance_trajectories`` for the
+consistent reading, a quarter of it for the readings expected to fail, which stop at their first
+counterexample). A counterexample is reported ``falsified`` only when it survives the plant step
+halved, and its controller-period ladder (:mod:`usv_verify.analyses.ladder`) says whether it is a
+sampling effect. A closest approach that the inter-step slack ``dt * max|V|`` cannot separate from
+zero is ``inconclusive``, never ``not-refuted`` (docs/interpretations.md, I-42).
 """
 
 from __future__ import annotations
 
-from dataclasses import replace
+import math
+import time
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from hypothesis import strategies as st
+from threadpoolctl import threadpool_limits
 
-from usv_verify.model.disturbance import Disturbance
-from usv_verify.analyses.invariance import AdversaryDomain, SearchReport, Variant, campaign, falsify, replay_witness
+from usv_verify.analyses.adversaries import PiecewiseFamily, PolicyFamily, family_from_json
+from usv_verify.analyses.certify import certify_witness
+from usv_verify.analyses.falsify import FalsificationReport
+from usv_verify.analyses.falsify import falsify as falsify_search
+from usv_verify.analyses.invariance import Variant, current_executor, in_safe_set
 from usv_verify.analyses.ladder import PeriodLadder, period_ladder
-from usv_verify.scenarios.shipped import PAPER_SCENARIOS, Scenario
+from usv_verify.model.disturbance import Disturbance
 from usv_verify.model.shared import BlendLaw, blend, classify, update_switch
-from usv_verify.sim.simulator import ClockMode, Mode, SimOptions, simulate
-from usv_verify.verdicts import CheckResult, Verdict
+from usv_verify.scenarios.shipped import PAPER_SCENARIOS, Scenario
+from usv_verify.sim.simulator import ClockMode, Mode, SimOptions, SimResult, simulate
+from usv_verify.verdicts import CheckResult, Strength, Verdict
+
 from .registry import Method, claim
 from .runner import PropertyFailed, jsonable, property_check
+from .witness import WitnessError, WitnessShape, in_range, require, vector
 
-DOMAIN = AdversaryDomain()
+#: horizon of every adversarial trajectory (s)
+HORIZON = 15.0
 
 #: CyberShip II thrust limits, order of magnitude (surge N, sway N, yaw N m); ledger I-31
 THRUST_LIMITS = np.array([2.0, 1.5, 1.5])
 
 
-def _search(sc: Scenario, variant: Variant, budget, domain: AdversaryDomain = DOMAIN) -> SearchReport:
-    return falsify(sc, domain, variant, n_random=budget.sim_batch, batch=budget.sim_batch,
-                   hypothesis_batches=budget.sim_batches - 1, de_generations=budget.sim_batches - 1,
-                   seed=budget.seed, stop_at_first=True)
+def search_families(horizon: float = HORIZON) -> tuple:
+    """The adversaries of the invariance claims, searched in this order on equal shares of the budget."""
+    return (PolicyFamily(horizon=horizon), PiecewiseFamily(horizon=horizon))
+
+
+FAMILIES_DOC = [f.to_json() for f in search_families()]
+WITNESS_SHAPE = WitnessShape.of({"claim_id", "scenario", "variant", "case"},
+                                {"seed", "replay", "refine", "search", "certified"})
+
+
+# -- the campaign -----------------------------------------------------------------------------------
+@dataclass
+class Campaign:
+    """What the falsifier saw for one reading of one scenario (the claim turns it into a verdict).
+
+    ``paper`` is the scenario's own case (its joystick on the piecewise grid, its initial state),
+    simulated first; ``reports`` one :class:`FalsificationReport` per adversary family searched.
+    """
+
+    variant: Variant
+    budget: int
+    paper_case: dict
+    paper_robustness: float
+    reports: list[FalsificationReport] = field(default_factory=list)
+    seconds: float = 0.0
+
+    @property
+    def n_trajectories(self) -> int:
+        return 1 + sum(r.n_simulations for r in self.reports)
+
+    @property
+    def n_design(self) -> int:
+        """Trajectories of the families' initial designs (independent draws of one distribution)."""
+        return sum(r.phase_simulations.get("uniform", 0) for r in self.reports)
+
+    def candidates(self) -> list[tuple[float, dict, str]]:
+        """``(robustness, case, found_by)`` of the paper's case and each family's best, smallest first."""
+        out = [(self.paper_robustness, self.paper_case, "paper-grid")]
+        out += [(r.best_robustness, r.best_case, f"{r.family}/{r.found_by}") for r in self.reports
+                if r.best_case is not None]
+        return sorted(out, key=lambda c: c[0])
+
+    def best(self) -> tuple[float, dict, str]:
+        """``(robustness, case, found_by)`` of the decisive run (the paper's case first on ties)."""
+        return self.candidates()[0]
+
+    def counterexamples(self) -> list[tuple[float, dict, str]]:
+        return [c for c in self.candidates() if c[0] < 0]
+
+    def simulations_to(self, found_by: str) -> int | None:
+        """Trajectories simulated up to and including the counterexample ``found_by`` names."""
+        if found_by == "paper-grid":
+            return 1 if self.paper_robustness < 0 else None
+        used = 1
+        for r in self.reports:
+            if found_by.startswith(f"{r.family}/"):
+                return None if r.simulations_to_first is None else used + r.simulations_to_first
+            used += r.n_simulations
+        return None
+
+    @property
+    def violated(self) -> bool:
+        return self.best()[0] < 0
+
+    @property
+    def simulations_to_first(self) -> int | None:
+        """Trajectories simulated up to and including the first counterexample (the paper's case is
+        the first trajectory; the families follow in order)."""
+        if self.paper_robustness < 0:
+            return 1
+        used = 1
+        for r in self.reports:
+            if r.simulations_to_first is not None:
+                return used + r.simulations_to_first
+            used += r.n_simulations
+        return None
+
+    def to_json(self) -> dict:
+        return {"budget": self.budget, "n_trajectories": self.n_trajectories, "n_design": self.n_design,
+                "paper_robustness": self.paper_robustness,
+                "families": [{k: v for k, v in r.to_json().items() if k != "best_case"} for r in self.reports],
+                "simulations_to_first": self.simulations_to_first, "seconds": round(self.seconds, 2)}
+
+
+def paper_point(sc: Scenario, family: PiecewiseFamily) -> np.ndarray:
+    """The scenario's own case as a point of ``family``'s box ("paper-grid"): its joystick sampled on
+    the segment grid, its initial state as offsets from ``eta_d(0)`` clipped to the box (so it is the
+    paper's case only where the box contains it; the witness says what was run)."""
+    levers = np.stack([sc.joystick.evaluate(float(t))[0] for t in family.times])
+    eta_d0, _ = sc.reference.evaluate(0.0)
+    off = np.asarray(family.init.init_offset)
+    spd = np.asarray(family.init.init_speed)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u_eta = np.where(off > 0, (sc.eta0 - eta_d0[0]) / off, 0.0)
+        u_V = np.where(spd > 0, sc.V0 / spd, 0.0)
+    return np.clip(np.concatenate([levers.reshape(-1), u_eta, u_V]), -1.0, 1.0)
+
+
+def run_campaign(sc: Scenario, variant: Variant, n_trajectories: int, seed: int) -> Campaign:
+    """The paper's case, then each family of :func:`search_families` on an equal share of the
+    remaining exact budget, each stopping at its own first counterexample (so that a violated
+    reading has up to one counterexample per family to ladder, not only the first found)."""
+    t0 = time.perf_counter()
+    fams = search_families()
+    grid = next(f for f in fams if isinstance(f, PiecewiseFamily))
+    x0 = paper_point(variant.scenario(sc), grid)
+    own = replay_run(sc, variant, grid.decode(variant.scenario(sc), x0[None]).row(0))
+    rob0 = _robustness(own)
+    paper = {**grid.decode(variant.scenario(sc), x0[None]).row(0), "robustness": rob0,
+             "min_margin": float(own.summary.min_margin[0]), "t_min_margin": float(own.summary.t_min_margin[0]),
+             "status": own.status[0].value, "message": own.messages[0], "found_by": "paper-grid"}
+    camp = Campaign(variant=variant, budget=int(n_trajectories), paper_case=paper, paper_robustness=rob0)
+    left = int(n_trajectories) - 1
+    for k, fam in enumerate(fams):
+        if left <= 0:
+            break
+        share = left // (len(fams) - k)
+        for rep in _family_search(sc, fam, variant, max(1, share), seed + 7919 * k):
+            camp.reports.append(rep)
+            left -= rep.n_simulations
+    camp.seconds = time.perf_counter() - t0
+    return camp
+
+
+#: trajectories per independent search of one family: a larger share is cut into parts with their own
+#: seeds (a fixed function of the budget, so the result does not depend on where the parts run)
+PART_TRAJECTORIES = 50_000
+
+
+def _family_search(sc: Scenario, family, variant: Variant, budget: int, seed: int) -> list[FalsificationReport]:
+    """``budget`` trajectories of ``family``: one search, or several independent ones (parts) run on
+    the executor of :func:`usv_verify.analyses.invariance.use_executor` when there is one."""
+    n_parts = max(1, math.ceil(budget / PART_TRAJECTORIES))
+    sizes = [budget // n_parts + (1 if i < budget % n_parts else 0) for i in range(n_parts)]
+    seeds = [seed + 104_729 * i for i in range(n_parts)]
+    ex = current_executor()
+    if n_parts > 1 and ex is not None and ex.workers > 1 and variant.patch is None:
+        return list(ex.map(_search_part, [sc] * n_parts, [family] * n_parts, [variant] * n_parts, sizes, seeds))
+    return [_search_part(sc, family, variant, n, s) for n, s in zip(sizes, seeds)]
+
+
+def _search_part(sc: Scenario, family, variant: Variant, budget: int, seed: int) -> FalsificationReport:
+    # CMA-ES decomposes a D x D covariance every few generations; a multi-threaded BLAS on this size
+    # only contends with the simulations (measured: eigh of 126 x 126 took 352 ms on 2 threads under
+    # load, 2.3 ms on one)
+    with threadpool_limits(limits=1, user_api="blas"):
+        return falsify_search(sc, family, variant, budget=budget, seed=seed, stop_at_first=True)
+
+
+def _robustness(res: SimResult) -> float:
+    m = float(res.summary.min_margin[0])
+    return m if res.status[0].value == "ok" else min(m, -1.0)
+
+
+def replay_run(sc: Scenario, variant: Variant, case: dict, refine: int = 1) -> SimResult:
+    """Simulate one witness case (its family and unit point) under ``variant``, plant step / refine."""
+    family = family_from_json(case["family"])
+    psc = variant.scenario(sc)
+    cases = family.decode(psc, np.asarray(case["x"], dtype=float)[None])
+    problem = psc.problem(eta0=cases.eta0, V0=cases.V0, joystick=cases.joystick, names=(f"{sc.name}#witness",))
+    return simulate(problem, variant.mode, variant.options(family.horizon, refine=refine))
 
 
 _CAMPAIGNS: dict = {}
 
 
-def scenario_campaign(sc: Scenario, budget, domain: AdversaryDomain = DOMAIN) -> dict[str, SearchReport]:
-    """The four readings of one scenario searched together (memoised per scenario object and budget)."""
-    key = (id(sc), sc.name, budget, domain)
+def scenario_campaign(sc: Scenario, budget, variants=None) -> dict[str, Campaign]:
+    """The readings of one scenario, each searched on its own budget (memoised per scenario and
+    budget: the claims of one scenario share it)."""
+    variants = [v for _, v, *_ in _VARIANTS] if variants is None else variants
+    key = (id(sc), sc.name, budget)
     if key not in _CAMPAIGNS:
-        _CAMPAIGNS.clear()  # keep one scenario's campaign at a time
-        _CAMPAIGNS[key] = campaign(
-            sc, domain, [v for _, v, *_ in _VARIANTS],
-            n_random=budget.sim_batch, batch=budget.sim_batch, hypothesis_batches=budget.sim_batches - 1,
-            de_generations=budget.sim_batches - 1, seed=budget.seed)
-    return _CAMPAIGNS[key]
+        _CAMPAIGNS.clear()  # keep one scenario's campaigns at a time
+        _CAMPAIGNS[key] = {}
+    got = _CAMPAIGNS[key]
+    for v in variants:
+        if v.name not in got:
+            n = budget.invariance_trajectories if v.name in FULL_BUDGET else max(16, budget.invariance_trajectories // 4)
+            got[v.name] = run_campaign(sc, v, n, budget.seed)
+    return got
 
 
-def paper_campaign(scenario_name: str, budget, domain: AdversaryDomain = DOMAIN) -> dict[str, SearchReport]:
-    return scenario_campaign(PAPER_SCENARIOS[scenario_name], budget, domain)
+def paper_campaign(scenario_name: str, budget) -> dict[str, Campaign]:
+    return scenario_campaign(PAPER_SCENARIOS[scenario_name], budget)
 
 
 def _variant_doc(variant: Variant) -> dict:
@@ -66,96 +247,229 @@ def _variant_doc(variant: Variant) -> dict:
             "blend": variant.blend.value, "dt": variant.dt, "control_every": variant.control_every}
 
 
-def case_ladder(sc: Scenario, domain: AdversaryDomain, variant: Variant, case: dict) -> PeriodLadder:
+def case_ladder(sc: Scenario, variant: Variant, case: dict) -> PeriodLadder:
     """The controller-period ladder of one case (:mod:`usv_verify.analyses.ladder`)."""
     def run(dt, control_every):
-        out = replay_witness(sc, domain, replace(variant, dt=dt, control_every=control_every), case)
-        return float(out.min_margin[0]), out.status[0].value, out.messages[0]
+        res = replay_run(sc, replace(variant, dt=dt, control_every=control_every), case)
+        return float(res.summary.min_margin[0]), res.status[0].value, res.messages[0]
     return period_ladder(run, dt=variant.dt, control_every=variant.control_every)
 
 
-def invariance_verdict(claim_id: str, sc: Scenario, variant: Variant, budget,
-                       domain: AdversaryDomain = DOMAIN, report: SearchReport | None = None) -> CheckResult:
-    """Search (or take ``report``), then confirm the decisive run with the plant step halved
-    (controller period kept)."""
-    rep = _search(sc, variant, budget, domain) if report is None else report
-    case = rep.best_case
-    fine = rep.refined if rep.refined is not None else replay_witness(sc, domain, variant, case, refine=2)
-    fine_margin = float(fine.min_margin[0])
-    fine_refuted = bool(fine.refuted[0])
-    slack = variant.dt * float(np.max(fine.max_speed))
+def _distribution(camp: Campaign) -> str:
+    fams = "; ".join(f.describe() for f in search_families())
+    return (f"the initial designs of the falsifier's families ({camp.n_design} independent points: each unit "
+            f"coordinate at a bound with probability 0.9, else uniform, plus one push at each face), over {fams}; "
+            f"then CMA-ES (face bandit) and local descent, which are not independent draws")
+
+
+def invariance_verdict(claim_id: str, sc: Scenario, variant: Variant, budget, campaign: Campaign | None = None
+                       ) -> CheckResult:
+    """Search (or take ``campaign``), confirm the decisive run with the plant step halved (controller
+    period kept), ladder a counterexample, and refuse to call a closest approach within the inter-step
+    slack "not refuted"."""
+    camp = run_campaign(sc, variant, budget.invariance_trajectories, budget.seed) if campaign is None else campaign
+    rob, case, found_by = camp.best()
+    coarse = replay_run(sc, variant, case)
+    if abs(_robustness(coarse) - rob) > 1e-9 * max(1.0, abs(rob)):
+        return CheckResult(claim_id=claim_id, verdict=Verdict.ERROR, evidence={"search": camp.to_json()},
+                           summary=f"the decisive case does not replay: robustness {rob:.6g} in the search, "
+                                   f"{_robustness(coarse):.6g} on replay")
+    fine = replay_run(sc, variant, case, refine=2)
+    fine_margin, fine_status = float(fine.summary.min_margin[0]), fine.status[0].value
+    fine_refuted = fine_margin < 0 or fine_status != "ok"
+    slack = variant.dt * float(coarse.summary.max_speed[0])
     evidence = {
-        "n_cases": rep.n_trajectories, "n_simulations": rep.n_simulations, "domain": domain.describe(),
-        "scenario": sc.name, "variant": _variant_doc(variant), "phases": rep.phases,
-        "smallest_margin": rep.best_robustness if rep.best_robustness > -1 else case["min_margin"],
-        "smallest_margin_phase": rep.best_phase, "halved_step_margin": fine_margin,
-        "halved_step_status": fine.status[0].value, "inter_step_slack": slack,
-        "first_violation_at": rep.first_violation_at, "seconds": round(rep.seconds, 2),
-        "margins_sample": [round(m, 6) for m in rep.margins[:400]],
-    }
-    witness = {"claim_id": claim_id, "scenario": sc.name, "variant": _variant_doc(variant),
-               "domain": jsonable(domain), "case": jsonable(case), "seed": budget.seed,
+        "n_trajectories": camp.n_trajectories, "budget": camp.budget, "n_simulations": camp.n_trajectories,
+        "scenario": sc.name, "variant": _variant_doc(variant), "families": FAMILIES_DOC,
+        "search": camp.to_json(), "found_by": found_by, "smallest_margin": float(coarse.summary.min_margin[0]),
+        "robustness": rob, "halved_step_margin": fine_margin, "halved_step_status": fine_status,
+        "inter_step_slack": slack, "first_violation_at": camp.simulations_to_first,
+        "seconds": round(camp.seconds, 2)}
+    witness = {"claim_id": claim_id, "scenario": sc.name, "variant": _variant_doc(variant), "case": jsonable(case),
+               "seed": budget.seed, "search": {"found_by": found_by, "simulations_to_first": camp.simulations_to_first,
+                                               "n_trajectories": camp.n_trajectories},
                "replay": f"usv-verify replay WITNESS.json  # claim {claim_id}"}
-    if rep.violated:
-        if not fine_refuted:
-            return CheckResult(
-                claim_id=claim_id, verdict=Verdict.INCONCLUSIVE,
-                summary=(f"a violation at dt = {variant.dt:g} s (margin {case['min_margin']:.3g}) vanishes "
-                         f"with the step halved (margin {fine_margin:.3g}): integration artefact?"),
-                evidence=evidence)
-        why = (case["message"] if case["status"] != "ok"
-               else f"leaves P_a by {-case['min_margin']:.3g} at t = {case['t_min_margin']:.4g} s")
-        ladder = case_ladder(sc, domain, variant, case)
-        evidence["period_ladder"] = ladder.to_json()
+    where = sc.polytope.name or sc.name
+    if camp.violated or fine_refuted:
+        return _falsified(claim_id, sc, variant, camp, case, found_by, fine, evidence, witness, where, budget)
+    if rob <= slack:
+        note = ""
+        if budget.certifies(variant.name):
+            cert = certified(sc, variant, witness)
+            evidence["certified_closest"] = cert
+            note = (f"; the closest run itself is certified {cert['status']} over continuous time (margin in "
+                    f"[{cert['min_margin_lower'] * 1e3:.4g}, {cert['min_margin_upper'] * 1e3:.4g}] mm, validated "
+                    f"numerics), the other trajectories are resolved only to their sampled margins")
         return CheckResult(
-            claim_id=claim_id, verdict=Verdict.FALSIFIED,
-            summary=(f"{sc.polytope.name}, {variant.name}: {why} (found by {rep.best_phase} after "
-                     f"{rep.first_violation_at} trajectories; halved step: margin {fine_margin:.3g}, "
-                     f"{fine.status[0].value}; period ladder: {ladder.finding})"),
-            evidence=evidence, witness=witness)
-    if fine_refuted:
-        ladder = case_ladder(sc, domain, variant, case)
-        evidence["period_ladder"] = ladder.to_json()
-        return CheckResult(
-            claim_id=claim_id, verdict=Verdict.FALSIFIED,
-            summary=(f"{sc.polytope.name}, {variant.name}: the closest run leaves P_a when the plant step is "
-                     f"halved (margin {fine_margin:.3g}, {fine.status[0].value}; period ladder: {ladder.finding})"),
-            evidence=evidence, witness={**witness, "refine": 2})
+            claim_id=claim_id, verdict=Verdict.INCONCLUSIVE, strength=Strength.SAMPLED, evidence=evidence,
+            summary=(f"{where}, {variant.name}: no exit in {camp.n_trajectories} adversarial trajectories, but the "
+                     f"closest approach {rob * 1e3:.3g} mm is within the inter-step slack {slack * 1e3:.3g} mm "
+                     f"(dt x max speed): a continuous-time exit between plant steps cannot be excluded{note}"))
+    evidence.update(n_cases=camp.n_design if camp.n_design else 1, distribution=_distribution(camp))
     return CheckResult(
-        claim_id=claim_id, verdict=Verdict.NOT_REFUTED,
-        summary=(f"{sc.polytope.name}, {variant.name}: no exit in {rep.n_trajectories} adversarial trajectories; "
-                 f"smallest margin {rep.best_robustness:.3g} (halved step {fine_margin:.3g}; "
-                 f"inter-step slack <= {slack:.2g})"),
-        evidence=evidence)
+        claim_id=claim_id, verdict=Verdict.NOT_REFUTED, strength=Strength.SAMPLED, evidence=evidence,
+        summary=(f"{where}, {variant.name}: no exit in {camp.n_trajectories} adversarial trajectories "
+                 f"(found_by {found_by}); smallest margin {rob * 1e3:.3g} mm > inter-step slack {slack * 1e3:.3g} mm "
+                 f"(halved step {fine_margin * 1e3:.3g} mm)"))
+
+
+def certified(sc: Scenario, variant: Variant, witness: dict) -> dict:
+    """The witness's trajectory under validated numerics (:func:`usv_verify.analyses.certify.certify_witness`),
+    as JSON without its width trace."""
+    res = certify_witness(witness, scenario=variant.scenario(sc)).to_json()
+    return {k: v for k, v in res.items() if k not in ("width_trace", "width_at_handovers")}
+
+
+def _falsified(claim_id, sc, variant, camp, case, found_by, fine, evidence, witness, where, budget) -> CheckResult:
+    fine_margin, fine_status = float(fine.summary.min_margin[0]), fine.status[0].value
+    if camp.violated and fine_margin >= 0 and fine_status == "ok":
+        return CheckResult(
+            claim_id=claim_id, verdict=Verdict.INCONCLUSIVE, strength=Strength.SAMPLED, evidence=evidence,
+            summary=(f"{where}, {variant.name}: a violation at dt = {variant.dt:g} s (margin "
+                     f"{case['min_margin']:.3g}) vanishes with the step halved (margin {fine_margin:.3g}): "
+                     f"an integration artefact?"))
+    ladder = case_ladder(sc, variant, case)
+    ladders = [{"found_by": found_by, "robustness": case.get("robustness"), **ladder.to_json()}]
+    for rob_k, case_k, by_k in camp.counterexamples():
+        if case_k is case:
+            continue
+        lad_k = case_ladder(sc, variant, case_k)
+        ladders.append({"found_by": by_k, "robustness": rob_k, **lad_k.to_json()})
+        if ladder.finding != "persists" and lad_k.finding == "persists":  # the design finding decides
+            fine_k = replay_run(sc, variant, case_k, refine=2)
+            if float(fine_k.summary.min_margin[0]) < 0 or fine_k.status[0].value != "ok":
+                case, found_by, ladder, fine = case_k, by_k, lad_k, fine_k
+                witness = {**witness, "case": jsonable(case_k),
+                           "search": {**witness["search"], "found_by": by_k}}
+                fine_margin, fine_status = float(fine.summary.min_margin[0]), fine.status[0].value
+    evidence["period_ladder"] = ladder.to_json()
+    evidence["counterexample_ladders"] = ladders
+    evidence["found_by"] = found_by
+    if not camp.violated:
+        witness = {**witness, "refine": 2}
+        why = f"the closest run leaves P_a when the plant step is halved (margin {fine_margin:.3g}, {fine_status})"
+    elif case["status"] != "ok":
+        why = case["message"]
+    else:
+        why = f"leaves P_a by {-case['min_margin'] * 1e3:.3g} mm at t = {case['t_min_margin']:.4g} s"
+    cert_note, strength = "", Strength.SAMPLED
+    if budget.certifies(variant.name):
+        cert = certified(sc, variant, witness)
+        evidence["certified"] = cert
+        exit_proved = bool(cert["certified"]) and cert["status"] in ("exit certified", "barrier")
+        witness = {**witness, "certified": exit_proved}
+        strength = Strength.RIGOROUS if exit_proved else Strength.SAMPLED
+        cert_note = (f"; certified by validated numerics: {cert['status']}, margin in "
+                     f"[{cert['min_margin_lower'] * 1e3:.4g}, {cert['min_margin_upper'] * 1e3:.4g}] mm"
+                     if exit_proved else f"; validated numerics could not certify it ({cert['status']})")
+    return CheckResult(
+        claim_id=claim_id, verdict=Verdict.FALSIFIED, strength=strength, evidence=evidence, witness=witness,
+        summary=(f"{where}, {variant.name}: {why}{cert_note} (found by {found_by} after "
+                 f"{camp.simulations_to(found_by) or camp.simulations_to_first} trajectories; halved step: margin {fine_margin:.3g}, {fine_status}; period ladder: "
+                 f"{ladder.finding})"))
+
+
+# -- replay, certification and witness validation ------------------------------------------------------
+#: claim id -> (its reading, its scenario when it is not a shipped one): for ``usv-verify certify``
+CLAIM_READINGS: dict[str, tuple[Variant, Scenario | None]] = {}
+
+
+def certify_claim_witness(claim_id: str, witness: dict) -> dict:
+    """``usv-verify certify``: the witness of an invariance claim under validated numerics (JSON)."""
+    variant, scenario = CLAIM_READINGS[claim_id]
+    sc = scenario if scenario is not None else PAPER_SCENARIOS[witness["scenario"]]
+    return certified(sc, _witness_variant(variant, witness), witness)
 
 
 def _replay_for(variant: Variant, scenario: Scenario | None = None):
     def replay(witness: dict) -> CheckResult:
         sc = scenario if scenario is not None else PAPER_SCENARIOS[witness["scenario"]]
-        domain = AdversaryDomain(**{k: val for k, val in witness["domain"].items() if k != "__type__"})
-        refine = int(witness.get("refine", 1))
-        out = replay_witness(sc, domain, variant, witness["case"], refine=refine)
+        var = _witness_variant(variant, witness)
+        res = replay_run(sc, var, witness["case"], refine=int(witness.get("refine", 1)))
         cid = witness["claim_id"]
-        if out.refuted[0]:
-            return CheckResult(claim_id=cid, verdict=Verdict.FALSIFIED,
-                               summary=f"replayed: min margin {out.min_margin[0]:.4g}, status "
-                                       f"{out.status[0].value}: {out.messages[0]}", witness=witness)
-        return CheckResult(claim_id=cid, verdict=Verdict.NOT_REFUTED, evidence={"n_cases": 1},
-                           summary=f"replayed: no violation (min margin {out.min_margin[0]:.4g})")
+        m, status = float(res.summary.min_margin[0]), res.status[0]
+        if m < 0 or status.value != "ok":
+            return CheckResult(claim_id=cid, verdict=Verdict.FALSIFIED, strength=Strength.SAMPLED,
+                               summary=f"replayed: min margin {m:.4g}, status {status.value}: {res.messages[0]}",
+                               witness=witness)
+        return CheckResult(claim_id=cid, verdict=Verdict.NOT_REFUTED, strength=Strength.SAMPLED,
+                           evidence={"n_cases": 1, "distribution": "the one witness case"},
+                           summary=f"replayed: no violation (min margin {m:.4g})")
     return replay
+
+
+def _witness_variant(variant: Variant, witness: dict) -> Variant:
+    """The claim's variant, or for a robustness ladder the level the witness names."""
+    name = witness["variant"]["name"]
+    if name == variant.name:
+        return variant
+    for _desc, levels, _unit, make in ROBUSTNESS.values():
+        for lvl in levels:
+            v = make(lvl)
+            if v.name == name:
+                return v
+    raise WitnessError("witness.variant.name", f"must be the claim's reading {variant.name!r}, got {name!r}")
+
+
+def _validator(variant: Variant, scenario: Scenario | None = None, robustness: str | None = None):
+    """The premise and domain of an invariance witness: the reading's settings, a family the claims
+    search, a unit point in its box that decodes to the witness's initial state, in P_a and R_s."""
+    allowed = None
+    if robustness:
+        _desc, levels, _unit, make_level = ROBUSTNESS[robustness]
+        allowed = {make_level(lvl).name: make_level(lvl) for lvl in levels}
+
+    def validate(w: dict) -> None:
+        doc = require(w, "variant", dict)
+        name = require(doc, "name", str, where="witness.variant")
+        var = variant
+        if allowed is not None:
+            if name not in allowed:
+                raise WitnessError("witness.variant.name", f"must be one of the ladder's levels {sorted(allowed)}")
+            var = allowed[name]
+        for key, want in _variant_doc(var).items():
+            if doc.get(key) != want:
+                raise WitnessError(f"witness.variant.{key}", f"must be {want!r} for the reading {var.name!r}, "
+                                                             f"got {doc.get(key)!r}")
+        sc = scenario if scenario is not None else PAPER_SCENARIOS[require(w, "scenario", str)]
+        _validate_case(require(w, "case", dict), var.scenario(sc))
+        if "refine" in w and w["refine"] not in (1, 2):
+            raise WitnessError("witness.refine", f"must be 1 or 2 (the halved-step confirmation), got {w['refine']!r}")
+    return validate
+
+
+def _validate_case(case: dict, sc: Scenario) -> None:
+    fam_doc = require(case, "family", dict, where="witness.case")
+    if fam_doc not in FAMILIES_DOC:
+        raise WitnessError("witness.case.family", f"must be one of the claims' adversaries {FAMILIES_DOC}, "
+                                                  f"got {fam_doc}")
+    family = family_from_json(fam_doc)
+    x = vector(case, "x", family.dimension, where="witness.case")
+    for i, u in enumerate(x):
+        in_range(u, -1.0, 1.0, f"witness.case.x[{i}]")
+    cases = family.decode(sc, np.asarray(x)[None])
+    for key, got in (("eta0", cases.eta0[0]), ("V0", cases.V0[0])):
+        given = np.asarray(vector(case, key, 3, where="witness.case"))
+        if not np.allclose(given, got, rtol=0, atol=1e-9):
+            raise WitnessError(f"witness.case.{key}", f"must be what the unit point x decodes to ({got.tolist()}), "
+                                                      f"got {given.tolist()}")
+    if not bool(in_safe_set(sc, cases.eta0, cases.V0)[0]):
+        raise WitnessError("witness.case.eta0", "the initial state must lie in P_a and in R_s (Theorem 3's premise)")
 
 
 CONSISTENT = Variant(name="consistent")
 GLOBAL_CLOCK = Variant(name="global-clock", clock=ClockMode.GLOBAL)
 PRINTED_EQ46 = Variant(name="printed-eq46", blend=BlendLaw.PRINTED_EQ46)
 HUMAN_ONLY = Variant(name="human-only", mode=Mode.HUMAN)
+#: the readings searched on the whole budget (the others stop at their first counterexample, on a quarter)
+FULL_BUDGET = ("consistent", "printed-eq46")
 
 _EXPECTED = {
-    # measured with the ci profile; see the claims table for the evidence
-    ("consistent", "P_a1"): Verdict.NOT_REFUTED, ("consistent", "P_a2"): Verdict.NOT_REFUTED,
-    ("consistent", "P_a3"): Verdict.FALSIFIED, ("consistent", "P_a4"): Verdict.NOT_REFUTED,
-    ("printed-eq46", "P_a1"): Verdict.NOT_REFUTED, ("printed-eq46", "P_a2"): Verdict.NOT_REFUTED,
-    ("printed-eq46", "P_a3"): Verdict.FALSIFIED, ("printed-eq46", "P_a4"): Verdict.NOT_REFUTED,
+    # measured with the ci (standard) profile; see docs/interpretations.md I-44 for the evidence
+    ("consistent", "P_a1"): Verdict.FALSIFIED, ("consistent", "P_a2"): Verdict.INCONCLUSIVE,
+    ("consistent", "P_a3"): Verdict.FALSIFIED, ("consistent", "P_a4"): Verdict.INCONCLUSIVE,
+    ("printed-eq46", "P_a1"): Verdict.FALSIFIED, ("printed-eq46", "P_a2"): Verdict.INCONCLUSIVE,
+    ("printed-eq46", "P_a3"): Verdict.FALSIFIED, ("printed-eq46", "P_a4"): Verdict.INCONCLUSIVE,
 }
 
 _VARIANTS = [
@@ -169,8 +483,8 @@ _VARIANTS = [
 
 def _make_inv(claim_id: str, scenario_name: str, variant: Variant):
     def check(budget):
-        report = paper_campaign(scenario_name, budget)[variant.name]
-        return invariance_verdict(claim_id, PAPER_SCENARIOS[scenario_name], variant, budget, report=report)
+        camp = paper_campaign(scenario_name, budget)[variant.name]
+        return invariance_verdict(claim_id, PAPER_SCENARIOS[scenario_name], variant, budget, campaign=camp)
     return check
 
 
@@ -193,16 +507,18 @@ def scenario_claims(sc: Scenario, families: list[str], expected: dict[str, Verdi
         cid = f"{fam}/{sc.name}"
 
         def check(budget, _cid=cid, _var=var):
-            report = scenario_campaign(sc, budget)[_var.name]
-            return invariance_verdict(_cid, sc, _var, budget, report=report)
+            camp = scenario_campaign(sc, budget)[_var.name]
+            return invariance_verdict(_cid, sc, _var, budget, campaign=camp)
 
         stmt = (f"{sc.name}: the human alone drives the vessel out of P_a" if var is HUMAN_ONLY else
                 f"{sc.name}: eta(t) stays in {sc.polytope.name or 'P_a'} for all t under the shared switch "
                 f"({var.name}), for every joystick sequence and initial state in R_s")
         exp = (expected or {}).get(fam, Verdict.FALSIFIED if var is HUMAN_ONLY else Verdict.NOT_REFUTED)
+        CLAIM_READINGS[cid] = (var, sc)
         out.append(Claim(id=cid, source=src, statement=stmt, method=Method.SIMULATION, check=check,
                          expected=Verdict(exp), reading=rd, gated=True, replay=_replay_for(var, sc),
-                         tags=("invariance", sc.name, var.name)))
+                         tags=("invariance", sc.name, var.name), validate=_validator(var, sc),
+                         context={"variant": var.name}, witness_shape=WITNESS_SHAPE))
     return out
 
 
@@ -217,9 +533,11 @@ for _scn, _sc in PAPER_SCENARIOS.items():
             _stmt = (f"{_set}: eta(t) stays in P_a for all t under the shared switch ({_var.name}), for every "
                      f"joystick sequence and initial state in R_s")
             _exp = _EXPECTED.get((_var.name, _set), Verdict.FALSIFIED)
+        CLAIM_READINGS[_id] = (_var, None)
         claim(id=_id, source=_src, statement=_stmt, method=Method.SIMULATION, expected=_exp, reading=_rd,
-              gated=_gated, replay=_replay_for(_var), tags=("invariance", _set, _var.name))(
-            _make_inv(_id, _scn, _var))
+              gated=_gated, replay=_replay_for(_var), tags=("invariance", _set, _var.name),
+              validate=_validator(_var), context={"scenario": _scn, "variant": _var.name},
+              witness_shape=WITNESS_SHAPE)(_make_inv(_id, _scn, _var))
 
 
 # -- robustness beyond the paper (on P_a1) ---------------------------------------------------
@@ -251,32 +569,42 @@ ROBUSTNESS = {
 }
 
 
+#: trajectories per level of a robustness ladder (each level stops at its first counterexample)
+ROBUST_LEVEL_SHARE = 8
+
+
 def _make_robust(claim_id: str, key: str):
     desc, levels, unit, make = ROBUSTNESS[key]
 
     def check(budget):
         sc = PAPER_SCENARIOS["paper-fig3-pa1"]
-        small = replace(budget, sim_batches=1)  # per level: the paper case and sim_batch random cases
+        n = max(16, budget.invariance_trajectories // ROBUST_LEVEL_SHARE)
         ladder, first_fail, decisive = [], None, None
         for lvl in levels:
-            res = invariance_verdict(claim_id, sc, make(lvl), small)
+            var = make(lvl)
+            res = invariance_verdict(claim_id, sc, var, budget, campaign=run_campaign(sc, var, n, budget.seed))
             ladder.append({unit: lvl, "verdict": res.verdict.value, "smallest_margin": res.evidence["smallest_margin"],
-                           "n_cases": res.evidence["n_cases"], "summary": res.summary})
+                           "n_trajectories": res.evidence["n_trajectories"], "summary": res.summary})
             if res.verdict is not Verdict.NOT_REFUTED and first_fail is None:
                 first_fail, decisive = lvl, res
                 break
-        evidence = {"n_cases": sum(r["n_cases"] for r in ladder), "domain": DOMAIN.describe(),
-                    "ladder": ladder, "stops_holding_at": first_fail, "parameter": desc}
+        total = sum(r["n_trajectories"] for r in ladder)
+        evidence = {"n_trajectories": total, "families": FAMILIES_DOC, "ladder": ladder,
+                    "stops_holding_at": first_fail, "parameter": desc}
         if decisive is not None and decisive.verdict is Verdict.FALSIFIED:
-            return CheckResult(claim_id=claim_id, verdict=Verdict.FALSIFIED,
+            return CheckResult(claim_id=claim_id, verdict=Verdict.FALSIFIED, strength=Strength.SAMPLED,
                                summary=f"invariance on P_a1 stops holding at {unit} = {first_fail:g}: {decisive.summary}",
-                               evidence=evidence, witness=decisive.witness)
+                               evidence={**evidence, **{k: decisive.evidence[k] for k in ("period_ladder",)
+                                                        if k in decisive.evidence}},
+                               witness=decisive.witness)
         if decisive is not None:
-            return CheckResult(claim_id=claim_id, verdict=decisive.verdict, evidence=evidence,
-                               summary=f"at {unit} = {first_fail:g}: {decisive.summary}")
-        return CheckResult(claim_id=claim_id, verdict=Verdict.NOT_REFUTED, evidence=evidence,
+            return CheckResult(claim_id=claim_id, verdict=decisive.verdict, strength=Strength.SAMPLED,
+                               evidence=evidence, summary=f"at {unit} = {first_fail:g}: {decisive.summary}")
+        return CheckResult(claim_id=claim_id, verdict=Verdict.NOT_REFUTED, strength=Strength.SAMPLED,
+                           evidence={**evidence, "n_cases": total,
+                                     "distribution": "the falsifier's campaigns at every level (see ladder)"},
                            summary=f"invariance on P_a1 not refuted up to {unit} = {levels[-1]:g} "
-                                   f"({evidence['n_cases']} trajectories)")
+                                   f"({total} trajectories)")
     return check
 
 
@@ -285,10 +613,13 @@ _ROBUST_EXPECTED = {"saturation": Verdict.FALSIFIED, "disturbance": Verdict.FALS
 
 for _key, (_desc, _levels, _unit, _mk) in ROBUSTNESS.items():
     _id = f"thm3.invariance.{_key}/P_a1"
+    CLAIM_READINGS[_id] = (CONSISTENT, None)
     claim(id=_id, source="Theorem 3.1, beyond the paper",
           statement=f"P_a1: invariance holds under {_desc}, for {_unit} in {_levels}",
           method=Method.SIMULATION, expected=_ROBUST_EXPECTED[_key], reading=("I-31", "I-34"),
-          tags=("invariance", "robustness", "P_a1"))(_make_robust(_id, _key))
+          tags=("invariance", "robustness", "P_a1"), replay=_replay_for(CONSISTENT),
+          validate=_validator(CONSISTENT, robustness=_key), context={"scenario": "paper-fig3-pa1"},
+          witness_shape=WITNESS_SHAPE)(_make_robust(_id, _key))
 
 
 # -- transparency, latch, switching (Theorem 3.3, eq. 46-48) ----------------------------------

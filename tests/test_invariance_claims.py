@@ -1,0 +1,154 @@
+"""The invariance claims on the falsifier (usv_verify/claims/invariance_claims.py): verdict rules,
+witnesses that replay and validate, certification, and campaigns that do not depend on where they run."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from usv_verify.analyses.invariance import in_safe_set, use_executor
+from usv_verify.claims import invariance_claims as ic
+from usv_verify.claims import run_claim
+from usv_verify.claims.witness import validate_witness
+from usv_verify.errors import WitnessError
+from usv_verify.profiles import get_budget
+from usv_verify.scenarios import get_scenario
+from usv_verify.sim import simulator
+from usv_verify.sim.executor import ProcessExecutor
+from usv_verify.verdicts import Strength, Verdict
+
+QUICK = get_budget("quick")
+
+
+@pytest.fixture(autouse=True)
+def fresh_campaigns():
+    ic._CAMPAIGNS.clear()
+    yield
+    ic._CAMPAIGNS.clear()
+
+
+@pytest.fixture(scope="module")
+def p_a3_witness():
+    run = run_claim("thm3.invariance/P_a3", QUICK)
+    assert run.result.verdict is Verdict.FALSIFIED, run.result.summary
+    return run.result.witness
+
+
+def test_a_counterexample_is_halved_laddered_and_replays(p_a3_witness):
+    run = run_claim("thm3.invariance/P_a3", QUICK)
+    ev = run.result.evidence
+    assert ev["halved_step_margin"] < 0 and ev["period_ladder"]["finding"] in ("persists", "vanishes")
+    assert len(ev["period_ladder"]["rungs"]) == 4
+    assert ev["n_trajectories"] <= QUICK.invariance_trajectories
+    replayed = ic._replay_for(ic.CONSISTENT)(p_a3_witness)
+    assert replayed.verdict is Verdict.FALSIFIED
+
+
+def test_the_witness_validates_and_each_forgery_is_refused(p_a3_witness):
+    doc = {"claim_id": "thm3.invariance/P_a3", "witness": p_a3_witness}
+    validate_witness(doc)
+    sc = get_scenario("paper-fig4-pa3")
+
+    def forged(**changes):
+        w = {**p_a3_witness, **{k: v for k, v in changes.items() if k != "case"}}
+        if "case" in changes:
+            w["case"] = {**p_a3_witness["case"], **changes["case"]}
+        return {"claim_id": "thm3.invariance/P_a3", "witness": w}
+
+    x = list(p_a3_witness["case"]["x"])
+    cases = {
+        "scenario": forged(scenario="paper-fig3-pa1"),
+        "variant.name": forged(variant={**p_a3_witness["variant"], "name": "printed-eq46"}),
+        "variant.dt": forged(variant={**p_a3_witness["variant"], "dt": 0.001}),
+        "case.x": forged(case={"x": [1.5] + x[1:]}),
+        "case.eta0": forged(case={"eta0": [0.0, 0.0, 0.0]}),
+        "case.V0": forged(case={"V0": [1.0, 1.0, 1.0]}),
+        "case.family": forged(case={"family": {**p_a3_witness["case"]["family"], "horizon": 100.0}}),
+        "refine": forged(refine=7),
+    }
+    for what, doc in cases.items():
+        with pytest.raises(WitnessError) as err:
+            validate_witness(doc)
+        assert what.split()[0].split(".")[0] in str(err.value), (what, str(err.value))
+
+
+def test_an_initial_state_outside_the_set_is_refused(p_a3_witness):
+    """The premise of Theorem 3: (eta0, V0) in P_a and R_s. On a user set whose face lies 5 cm from
+    the reference's start, a unit point at the corner of the initial box decodes outside it."""
+    sc = get_scenario("paper-fig4-pa3")
+    P = sc.polytope
+    eta_d0 = sc.reference.evaluate(0.0)[0][0]
+    T = P.T.copy()
+    j = int(np.argmin(P.row_margins(eta_d0[None])[0]))  # the nearest face, moved to 5 cm from the start
+    T[j] = -(P.S[j] @ eta_d0) - 0.05 * np.linalg.norm(P.S[j])
+    narrow = dataclasses.replace(sc, name="narrow", polytope=dataclasses.replace(P, T=T))
+    claim = ic.scenario_claims(narrow, ["thm3.invariance"])[0]
+    fam = ic.family_from_json(p_a3_witness["case"]["family"])
+    L = fam.lever_dimension
+    for signs in np.ndindex(3, 3, 3):
+        x = np.array(p_a3_witness["case"]["x"])
+        x[L:L + 3] = np.array(signs) - 1.0
+        dec = fam.decode(narrow, x[None])
+        if not in_safe_set(narrow, dec.eta0, dec.V0)[0]:
+            break
+    else:
+        pytest.fail("no corner of the initial box is outside the narrowed set")
+    w = {**p_a3_witness, "claim_id": claim.id, "scenario": "narrow",
+         "case": {**p_a3_witness["case"], "x": x.tolist(), "eta0": dec.eta0[0].tolist(), "V0": dec.V0[0].tolist()}}
+    with pytest.raises(WitnessError, match="P_a and in R_s"):
+        claim.validate(w)
+
+
+def test_a_closest_approach_within_the_slack_is_inconclusive_never_not_refuted():
+    run = run_claim("thm3.invariance/P_a2", QUICK)
+    r = run.result
+    ev = r.evidence
+    assert ev["smallest_margin"] > 0  # nothing found ...
+    assert ev["smallest_margin"] <= ev["inter_step_slack"]  # ... but closer than the step resolves
+    assert r.verdict is Verdict.INCONCLUSIVE and "cannot be excluded" in r.summary
+
+
+def test_a_human_without_force_on_a_wide_set_is_not_refuted_with_a_stated_bound():
+    sc = get_scenario("paper-fig3-pa1")
+    P = sc.polytope
+    wide = dataclasses.replace(P, T=P.T - 50.0 * P.row_norms)  # every face moved 50 m outwards
+    weak = dataclasses.replace(sc, name="no-human", joystick_gain=np.zeros(3), polytope=wide)
+    claim = ic.scenario_claims(weak, ["thm3.invariance"])[0]
+    r = claim.check(QUICK)
+    assert r.verdict is Verdict.NOT_REFUTED, r.summary
+    assert r.strength is Strength.SAMPLED
+    n = r.evidence["n_cases"]
+    assert 1 <= n < r.evidence["n_trajectories"] and r.evidence["distribution"]
+    assert r.evidence["violation_probability_upper_95"] == pytest.approx(1 - 0.05 ** (1 / n))
+
+
+def test_a_switch_that_never_hands_over_is_falsified(monkeypatch):
+    def never(k_prev, row_safe, row_dangerous, rows):  # planted fault: k_sf stays with the human
+        return np.ones_like(k_prev)
+    monkeypatch.setattr(simulator, "switch_update_rows", never)
+    r = run_claim("thm3.invariance/P_a1", QUICK).result
+    assert r.verdict is Verdict.FALSIFIED, r.summary
+    res = ic.replay_run(get_scenario("paper-fig3-pa1"), ic.CONSISTENT, r.witness["case"])
+    assert res.summary.handovers[0] == 0 and res.summary.min_margin[0] < 0
+
+
+def test_certification_proves_the_p_a3_exit(p_a3_witness):
+    cert = ic.certify_claim_witness("thm3.invariance/P_a3", p_a3_witness)
+    assert cert["certified"] and cert["status"] == "exit certified"
+    assert cert["min_margin_lower"] <= cert["min_margin_upper"] < 0
+    assert cert["enclosure_width_max"] < 1e-6
+
+
+def test_campaign_parts_give_the_same_result_serially_and_on_processes(monkeypatch):
+    monkeypatch.setattr(ic, "PART_TRAJECTORIES", 40)
+    sc = get_scenario("paper-fig3-pa2")
+    serial = ic.run_campaign(sc, ic.CONSISTENT, 241, seed=5)
+    assert len(serial.reports) == 6  # 3 parts of 40 per family
+    with ProcessExecutor(2) as ex, use_executor(ex):
+        pooled = ic.run_campaign(sc, ic.CONSISTENT, 241, seed=5)
+    assert pooled.n_trajectories == serial.n_trajectories == 241
+    assert pooled.best()[0] == serial.best()[0]
+    assert [r.to_json()["best_robustness"] for r in pooled.reports] == \
+        [r.to_json()["best_robustness"] for r in serial.reports]
