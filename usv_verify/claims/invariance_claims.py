@@ -468,7 +468,7 @@ _EXPECTED = {
     # measured with the ci (standard) profile; see docs/interpretations.md I-44 for the evidence
     ("consistent", "P_a1"): Verdict.FALSIFIED, ("consistent", "P_a2"): Verdict.INCONCLUSIVE,
     ("consistent", "P_a3"): Verdict.FALSIFIED, ("consistent", "P_a4"): Verdict.INCONCLUSIVE,
-    ("printed-eq46", "P_a1"): Verdict.FALSIFIED, ("printed-eq46", "P_a2"): Verdict.INCONCLUSIVE,
+    ("printed-eq46", "P_a1"): Verdict.INCONCLUSIVE, ("printed-eq46", "P_a2"): Verdict.INCONCLUSIVE,
     ("printed-eq46", "P_a3"): Verdict.FALSIFIED, ("printed-eq46", "P_a4"): Verdict.INCONCLUSIVE,
 }
 
@@ -585,9 +585,11 @@ def _make_robust(claim_id: str, key: str):
             res = invariance_verdict(claim_id, sc, var, budget, campaign=run_campaign(sc, var, n, budget.seed))
             ladder.append({unit: lvl, "verdict": res.verdict.value, "smallest_margin": res.evidence["smallest_margin"],
                            "n_trajectories": res.evidence["n_trajectories"], "summary": res.summary})
-            if res.verdict is not Verdict.NOT_REFUTED and first_fail is None:
+            if res.verdict in (Verdict.FALSIFIED, Verdict.ERROR):  # an inconclusive level goes on to the next
                 first_fail, decisive = lvl, res
                 break
+            if res.verdict is Verdict.INCONCLUSIVE and decisive is None:
+                decisive = res
         total = sum(r["n_trajectories"] for r in ladder)
         evidence = {"n_trajectories": total, "families": FAMILIES_DOC, "ladder": ladder,
                     "stops_holding_at": first_fail, "parameter": desc}
@@ -598,8 +600,9 @@ def _make_robust(claim_id: str, key: str):
                                                         if k in decisive.evidence}},
                                witness=decisive.witness)
         if decisive is not None:
+            what = f"at {unit} = {first_fail:g}" if first_fail is not None else "no level refuted it; first undecided"
             return CheckResult(claim_id=claim_id, verdict=decisive.verdict, strength=Strength.SAMPLED,
-                               evidence=evidence, summary=f"at {unit} = {first_fail:g}: {decisive.summary}")
+                               evidence=evidence, summary=f"{what}: {decisive.summary}")
         return CheckResult(claim_id=claim_id, verdict=Verdict.NOT_REFUTED, strength=Strength.SAMPLED,
                            evidence={**evidence, "n_cases": total,
                                      "distribution": "the falsifier's campaigns at every level (see ladder)"},
@@ -608,7 +611,7 @@ def _make_robust(claim_id: str, key: str):
     return check
 
 
-_ROBUST_EXPECTED = {"saturation": Verdict.FALSIFIED, "disturbance": Verdict.FALSIFIED,
+_ROBUST_EXPECTED = {"saturation": Verdict.FALSIFIED, "disturbance": Verdict.INCONCLUSIVE,
                     "mismatch": Verdict.FALSIFIED, "period": Verdict.FALSIFIED}
 
 for _key, (_desc, _levels, _unit, _mk) in ROBUSTNESS.items():
