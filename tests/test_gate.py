@@ -54,3 +54,24 @@ def test_gate_exits_2_on_a_missing_file(tmp_path, capsys):
 def test_report_rejects_an_unknown_profile(capsys, tmp_path):
     rc = main(["report", "--profile", "enormous", "--out", str(tmp_path)])
     assert rc == 2 and "enormous" in capsys.readouterr().err
+
+
+def test_an_inconclusive_gated_claim_is_undecided_below_the_standard_budget_and_a_mismatch_at_it():
+    from usv_verify.claims.registry import Claim, ClaimRun, Method
+    from usv_verify.output.report import gate_outcome
+    from usv_verify.profiles import get_budget
+    from usv_verify.verdicts import CheckResult, Strength, Verdict
+
+    claim = Claim(id="thm3.invariance/test", source="-", statement="-", method=Method.SIMULATION, check=None,
+                  expected=Verdict.FALSIFIED, gated=True)
+    run = ClaimRun(claim, CheckResult(claim_id=claim.id, verdict=Verdict.INCONCLUSIVE, summary="closest approach "
+                                      "within the slack", strength=Strength.SAMPLED), 0.0)
+    quick = gate_outcome([run], get_budget("quick"))
+    assert quick.status == "undecided" and not quick.passed and not quick.mismatches
+    assert "quick profile" in quick.undecided[0]["why"]
+    standard = gate_outcome([run], get_budget("standard"))
+    assert standard.status == "fail" and len(standard.mismatches) == 1 and not standard.undecided
+    holds = ClaimRun(claim, CheckResult(claim_id=claim.id, verdict=Verdict.NOT_REFUTED, summary="-",
+                                        evidence={"n_cases": 3, "distribution": "three cases"},
+                                        strength=Strength.SAMPLED), 0.0)
+    assert gate_outcome([holds], get_budget("quick")).status == "fail"  # a decided verdict is never undecided

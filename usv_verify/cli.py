@@ -395,8 +395,11 @@ def _cmd_report(args) -> int:
     print(f"wrote {out.html_path} and {out.json_path} in {out.wall_time:.1f} s")
     print("verdicts: " + ", ".join(f"{c.get(v, 0)} {v}" for v in
                                    ("proved", "not-refuted", "falsified", "inconclusive", "error")))
-    print(f"gate: {'pass' if out.gate.passed else 'FAIL'} ({out.gate.checked} gated claims, "
-          f"{len(out.gate.mismatches)} mismatches)")
+    word = {"pass": "pass", "fail": "FAIL", "undecided": "UNDECIDED"}[out.gate.status]
+    print(f"gate: {word} ({out.gate.checked} gated claims, {len(out.gate.mismatches)} mismatches, "
+          f"{len(out.gate.undecided)} undecided at the {out.results['profile']} profile's budget)")
+    for m in out.gate.undecided:
+        print(f"  undecided {m['id']}: {m['why']}")
     return 0
 
 
@@ -412,7 +415,7 @@ def _cmd_check(args) -> int:
     else:
         claims = [c for c in REGISTRY.values() if c.gated]
     runs = run_claims(claims, budget, progress=None if args.json else _bar)
-    gate = gate_outcome(runs)
+    gate = gate_outcome(runs, budget)
     if args.json:
         print(json.dumps({"schema": "usv-verify.gate/1", "profile": budget.name, **gate.to_json(),
                           "claims": [{"id": r.claim.id, "expected": r.claim.expected.value,
@@ -421,14 +424,18 @@ def _cmd_check(args) -> int:
                                       "summary": r.result.summary}
                                      for r in runs]}))
     else:
+        undecided = {m["id"] for m in gate.undecided}
         for r in runs:
-            mark = "ok      " if r.matches_expected else "MISMATCH"
+            mark = "ok      " if r.matches_expected else ("UNDECIDED" if r.claim.id in undecided else "MISMATCH")
             print(f"{mark} {r.claim.id:44s} expected {r.claim.expected.value:12s} got "
                   f"{r.result.verdict.value:12s} {r.result.summary}")
         for m in gate.mismatches:
             print(f"  replay {m['id']}: {m['command']}")
-        print(f"gate: {'pass' if gate.passed else 'FAIL'}: {gate.checked} gated claims, "
-              f"{len(gate.mismatches)} mismatches (profile {budget.name})")
+        for m in gate.undecided:
+            print(f"  undecided {m['id']}: {m['why']}")
+        word = {"pass": "pass", "fail": "FAIL", "undecided": "UNDECIDED"}[gate.status]
+        print(f"gate: {word}: {gate.checked} gated claims, {len(gate.mismatches)} mismatches, "
+              f"{len(gate.undecided)} undecided (profile {budget.name})")
     return 0 if gate.passed else 1
 
 

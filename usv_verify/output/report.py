@@ -44,17 +44,29 @@ PACKAGES = ["numpy", "scipy", "cvxpy", "hypothesis", "control", "sympy", "jinja2
 
 @dataclass(frozen=True)
 class GateOutcome:
-    """Gated claims compared with their expected verdicts (a strict comparison both ways)."""
+    """Gated claims compared with their expected verdicts (a strict comparison both ways).
+
+    ``undecided``: gated claims that came out ``inconclusive`` where a decided verdict is expected,
+    in a profile whose search budget is below the standard one the expectations were measured with
+    (e.g. the quick report's 512 trajectories against 10,000): neither a pass nor a mismatch, and the
+    gate does not pass.
+    """
 
     checked: int
     mismatches: tuple[dict, ...]
+    undecided: tuple[dict, ...] = ()
 
     @property
     def passed(self) -> bool:
-        return not self.mismatches
+        return not self.mismatches and not self.undecided
+
+    @property
+    def status(self) -> str:
+        return "fail" if self.mismatches else ("undecided" if self.undecided else "pass")
 
     def to_json(self) -> dict:
-        return {"passed": self.passed, "checked": self.checked, "mismatches": list(self.mismatches)}
+        return {"passed": self.passed, "status": self.status, "checked": self.checked,
+                "mismatches": list(self.mismatches), "undecided": list(self.undecided)}
 
 
 @dataclass(frozen=True)
@@ -78,15 +90,25 @@ def replay_command(claim_id: str) -> str:
             f"usv-verify replay witnesses/{witness_file_name(claim_id)}")
 
 
-def gate_outcome(runs: list[ClaimRun]) -> GateOutcome:
-    mismatches = []
+def gate_outcome(runs: list[ClaimRun], budget: Budget | None = None) -> GateOutcome:
+    """Compare the gated runs with their expectations; see :class:`GateOutcome` for ``undecided``
+    (only with a ``budget`` below the standard profile's invariance budget)."""
+    mismatches, undecided = [], []
+    small = budget is not None and budget.invariance_trajectories < get_budget("standard").invariance_trajectories
     gated = [r for r in runs if r.claim.gated]
     for r in gated:
         if r.result.verdict is not r.claim.expected:
-            mismatches.append({"id": r.claim.id, "anchor": _anchor(r.claim.id), "expected": r.claim.expected.value,
-                               "verdict": r.result.verdict.value, "summary": r.result.summary,
-                               "command": replay_command(r.claim.id)})
-    return GateOutcome(checked=len(gated), mismatches=tuple(mismatches))
+            row = {"id": r.claim.id, "anchor": _anchor(r.claim.id), "expected": r.claim.expected.value,
+                   "verdict": r.result.verdict.value, "summary": r.result.summary,
+                   "command": replay_command(r.claim.id)}
+            if small and r.result.verdict is Verdict.INCONCLUSIVE:
+                row["why"] = (f"inconclusive with {budget.invariance_trajectories} trajectories in the "
+                              f"{budget.name} profile; the expectation was measured with the standard budget "
+                              f"(usv-verify check --profile standard)")
+                undecided.append(row)
+            else:
+                mismatches.append(row)
+    return GateOutcome(checked=len(gated), mismatches=tuple(mismatches), undecided=tuple(undecided))
 
 
 def _anchor(claim_id: str) -> str:
@@ -368,7 +390,8 @@ def _render(doc: dict, runs, figs: list[dict], scenarios) -> str:
     return env.get_template("report.html.j2").render(
         profile=doc["profile"], generated_at=doc["generated_at"], scenarios=[s.name for s in scenarios],
         verdict_order=VERDICT_ORDER, counts=doc["counts"],
-        gate={"passed": g["passed"], "checked": g["checked"], "mismatches": g["mismatches"]},
+        gate={"passed": g["passed"], "status": g["status"], "checked": g["checked"], "mismatches": g["mismatches"],
+              "undecided": g["undecided"]},
         claims=claims, figures=figs, findings=findings, ledger_html=_ledger_html(), repro=repro,
         scenario_rows=[{"name": s.name, "figure": s.figure, "set": s.polytope.name,
                         "switch": f"{s.switch.b1:g}, {s.switch.b2:g}", "t_final": f"{s.t_final:g}",
@@ -461,7 +484,7 @@ def build_report(configs=None, profile: str | None = None, out_dir: Path | str =
         scenario_figs = [fn(*args) for fn, *args in fig_tasks]
     else:
         runs, scenario_figs = _run_parallel(claims, budget, workers, progress, fig_tasks)
-    gate = gate_outcome(runs)
+    gate = gate_outcome(runs, budget)
     figs = [f for group in scenario_figs for f in group]
     figs.extend(_claim_figures(runs))
     wall = time.perf_counter() - t0
