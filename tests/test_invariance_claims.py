@@ -152,3 +152,23 @@ def test_campaign_parts_give_the_same_result_serially_and_on_processes(monkeypat
     assert pooled.best()[0] == serial.best()[0]
     assert [r.to_json()["best_robustness"] for r in pooled.reports] == \
         [r.to_json()["best_robustness"] for r in serial.reports]
+
+
+def test_the_certify_command(p_a3_witness, tmp_path, capsys):
+    import json
+
+    from usv_verify.cli import main
+
+    good = tmp_path / "w.json"
+    good.write_text(json.dumps({"claim_id": "thm3.invariance/P_a3", "witness": p_a3_witness}))
+    assert main(["certify", str(good), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["certified"] is True and out["min_margin_upper"] < 0 and out["claim_id"] == "thm3.invariance/P_a3"
+    forged = tmp_path / "f.json"
+    forged.write_text(json.dumps({"claim_id": "thm3.invariance/P_a3",
+                                  "witness": {**p_a3_witness, "scenario": "paper-fig3-pa1"}}))
+    assert main(["certify", str(forged)]) == 2
+    assert "witness.scenario" in capsys.readouterr().err
+    other = tmp_path / "o.json"
+    other.write_text(json.dumps({"claim_id": "thm1.autonomy", "witness": {"claim_id": "thm1.autonomy"}}))
+    assert main(["certify", str(other)]) == 2

@@ -316,17 +316,21 @@ def _cmd_claims(args) -> int:
     return 0
 
 
+def _read_witness(path: Path):
+    """The JSON content of a witness file (exit 2 naming the file when it cannot be read or parsed)."""
+    try:
+        return json.loads(path.read_text())
+    except OSError as err:
+        raise UsageError(f"cannot read witness file {str(path)!r}: {err.strerror}") from None
+    except json.JSONDecodeError as err:
+        raise UsageError(f"witness file {str(path)!r} is not JSON: {err.msg} at line {err.lineno}") from None
+
+
 def _cmd_replay(args) -> int:
     """Validate the witness (exit 2 naming the field and the rule), then replay it: exit 0 when it
     reproduces the falsification, 1 when a well-formed witness does not reproduce."""
     from usv_verify.claims.witness import validate_witness
-    try:
-        doc = json.loads(args.file.read_text())
-    except OSError as err:
-        raise UsageError(f"cannot read witness file {str(args.file)!r}: {err.strerror}") from None
-    except json.JSONDecodeError as err:
-        raise UsageError(f"witness file {str(args.file)!r} is not JSON: {err.msg} at line {err.lineno}") from None
-    c, witness = validate_witness(doc)
+    c, witness = validate_witness(_read_witness(args.file))
     if c.replay is None:
         raise UsageError(f"claim {c.id!r} has no replay (its witness is the evidence itself)")
     try:
@@ -344,13 +348,7 @@ def _cmd_certify(args) -> int:
     the question (an exit, or no exit, or a certain barrier stop), 1 when it cannot."""
     from usv_verify.claims.invariance_claims import CLAIM_READINGS, certify_claim_witness
     from usv_verify.claims.witness import validate_witness
-    try:
-        doc = json.loads(args.file.read_text())
-    except OSError as err:
-        raise UsageError(f"cannot read witness file {str(args.file)!r}: {err.strerror}") from None
-    except json.JSONDecodeError as err:
-        raise UsageError(f"witness file {str(args.file)!r} is not JSON: {err.msg} at line {err.lineno}") from None
-    c, witness = validate_witness(doc)
+    c, witness = validate_witness(_read_witness(args.file))
     if c.id not in CLAIM_READINGS:
         raise UsageError(f"claim {c.id!r}: certify re-runs invariance witnesses (thm3.invariance*) only")
     cert = certify_claim_witness(c.id, witness)
