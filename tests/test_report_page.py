@@ -181,3 +181,26 @@ def test_margin_figure_marks_the_closest_approach():
     svg = figures.margin_over_time({"shared": (t, m, figures.SHARED)}, "margin")
     assert svg.startswith("<svg") and "closest -4.1e-05 at t = 4.2 s" in svg
     assert "<image" not in svg  # vector only, no raster
+
+
+def test_findings_are_labelled_by_kind():
+    from usv_verify.claims.registry import Claim, ClaimRun, Method
+    from usv_verify.output.report import finding_category
+    from usv_verify.verdicts import CheckResult, Strength, Verdict
+
+    def run(tags, summary, witness, evidence=None, method=Method.SIMULATION):
+        c = Claim(id="x/y", source="-", statement="-", method=method, check=None, expected=Verdict.FALSIFIED,
+                  tags=tags)
+        return ClaimRun(c, CheckResult(claim_id="x/y", verdict=Verdict.FALSIFIED, summary=summary, witness=witness,
+                                       evidence=evidence or {}, strength=Strength.SAMPLED), 0.0)
+
+    inv = ("invariance", "P_a1", "consistent")
+    assert finding_category(run(inv, "precondition_failed at t = 1 s", {"case": {"status": "precondition_failed"}})) \
+        == "precondition failed"
+    assert finding_category(run(inv, "barrier_breached at t = 2 s", {"case": {"status": "barrier_breached"}})) \
+        == "barrier breached"
+    assert finding_category(run(inv, "leaves P_a", {"case": {"status": "ok"}, "certified": True},
+                                {"period_ladder": {"finding": "persists"}})) == "left the set (design finding, certified)"
+    assert finding_category(run(inv, "leaves P_a", {"case": {"status": "ok"}},
+                                {"period_ladder": {"finding": "vanishes"}})) == "left the set (sampling effect)"
+    assert finding_category(run((), "typo", {"input": 1}, method=Method.SYMBOLIC)) == "printed equation"

@@ -349,6 +349,27 @@ def _json_safe(x):
     return x
 
 
+def finding_category(run: ClaimRun) -> str:
+    """What kind of finding a falsified claim is, in words: a precondition failure (Remark 6 at a
+    hand-over) is not a set exit, a barrier breach is neither, and a set exit says whether its
+    controller-period ladder shows a sampling effect or a finding about the design."""
+    r = run.result
+    w = r.witness or {}
+    case = w.get("case") if isinstance(w.get("case"), dict) else {}
+    status = f"{case.get('status', '')} {r.summary}"
+    if "precondition_failed" in status:
+        return "precondition failed"
+    if "barrier_breached" in status:
+        return "barrier breached"
+    if "invariance" in run.claim.tags:
+        ladder = (r.evidence.get("period_ladder") or {}).get("finding")
+        kind = {"persists": "design finding", "vanishes": "sampling effect"}.get(ladder, "ladder not run")
+        return f"left the set ({kind}{', certified' if w.get('certified') else ''})"
+    if run.claim.method is Method.SYMBOLIC:
+        return "printed equation"
+    return "counterexample" if r.strength is None else f"counterexample ({r.strength.value})"
+
+
 def _render(doc: dict, runs, figs: list[dict], scenarios) -> str:
     import jinja2
 
@@ -377,7 +398,7 @@ def _render(doc: dict, runs, figs: list[dict], scenarios) -> str:
         }
         claims.append(entry)
         if r.result.verdict is Verdict.FALSIFIED and "human-only" not in r.claim.id:
-            findings.append(entry)
+            findings.append({**entry, "category": finding_category(r)})
     g = doc["gate"]
     repro = [("usv-verify", doc["environment"]["usv_verify"]), ("python", doc["environment"]["python"]),
              ("platform", doc["environment"]["platform"]),
