@@ -693,8 +693,11 @@ def fig5_no_ppc(budget: Budget, design=NO_PPC_DESIGN, *, t_final: float = FIG5_T
         if m["status"] != Status.OK.value:
             msg = f"{name}, no PPC: the run stopped ({m['message']})"
         elif not m["max_pos_norm_all"] > NO_PPC_BOUND:
+            # at t = 0 the error is the scenario's initial offset, not anything the controller did
+            what = " = the initial offset, so this rests on the scenario, not on the controller" \
+                if m["t_max_pos_norm_all"] == 0.0 else ""
             msg = (f"{name}, no PPC: max |e_eta| (position norm, whole run) = {m['max_pos_norm_all']:.4g} m "
-                   f"(at t = {m['t_max_pos_norm_all']:.2f} s) <= {NO_PPC_BOUND} m")
+                   f"(at t = {m['t_max_pos_norm_all']:.2f} s{what}) <= {NO_PPC_BOUND} m")
         if msg is not None:
             fails.append({"scenario": name, "message": msg, "witness": _fig5_witness(
                 claim_id, name, {"no PPC": design}, m, NO_PPC_BOUND, msg, t_final, dt, PAPER_DESIGN.settling_time)})
