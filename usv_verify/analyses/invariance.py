@@ -1,4 +1,12 @@
-"""Forward invariance of P_a under the shared switch (Theorem 3.1) against an adversarial human.
+"""Forward invariance of P_a under the shared switch (Theorem 3.1): shared vocabulary and the first search.
+
+The claims search with :mod:`usv_verify.analyses.falsify` over the families of
+:mod:`usv_verify.analyses.adversaries`; from this module they use :class:`Variant` (the reading
+under test), :func:`in_safe_set` (Theorem 3's premise) and :func:`use_executor`. The rest below --
+the open-loop five-segment domain and its uniform / Hypothesis / differential-evolution search,
+``campaign`` and ``random_campaign`` -- is the earlier search, kept for
+``benchmarks/falsifier_efficiency.py`` and the executor tests (it is what the new falsifier was
+measured against); no claim uses it.
 
 The quantitative robustness of one closed-loop run is the minimum over time of
 the signed margin to P_a (:meth:`Polytope.signed_margin`, positive inside).
