@@ -2,13 +2,19 @@
 
 The robustness ladders (saturation, disturbance, mismatch, controller period)
 are long sweeps: they run under the dev and thorough profiles; under ci they
-are left to `usv-verify report --profile standard` (the gated invariance claims
-are also checked by `usv-verify check` in CI).
+are left to `usv-verify report --profile standard`. The gated per-set invariance
+readings (`thm3.invariance*/<set>` but printed-eq46; 10,000 trajectories on the
+consistent reading under ci) are the gate's claims: under ci and quick they are checked by `usv-verify check`, which
+`.ci/run` runs right after the tests at the same budget, and here under dev and
+thorough. The mechanics of those claims (halving, ladder, witnesses,
+certification, the slack rule) are tested at the quick budget in
+`tests/test_invariance_claims.py`.
 """
 
 import pytest
 
 from _ids import claim_params
+from usv_verify.claims import get_claim
 from usv_verify.profiles import active_profile_name
 
 ROBUSTNESS = ("thm3.invariance.saturation", "thm3.invariance.disturbance", "thm3.invariance.mismatch",
@@ -23,6 +29,10 @@ def _params():
         if cid.startswith(ROBUSTNESS):
             marks.append(pytest.mark.skipif(active_profile_name() in ("ci", "quick"),
                                             reason="long robustness sweep: run with HYPOTHESIS_PROFILE=dev"))
+        elif cid.startswith("thm3.invariance") and "/" in cid and get_claim(cid).gated:
+            marks.append(pytest.mark.skipif(active_profile_name() in ("ci", "quick"),
+                                            reason="a campaign of the gate: `usv-verify check` runs it at this budget "
+                                                   "(.ci/run, after the tests); run with HYPOTHESIS_PROFILE=dev"))
         out.append(pytest.param(cid, id=cid, marks=marks))
     return out
 

@@ -16,8 +16,8 @@ the initial state in R_s:
   wave-like load, model mismatch, a slower controller.
 
 Every campaign has an exact trajectory budget (``Budget.invariance_trajectories`` for the
-consistent reading, a quarter of it for the readings expected to fail, which stop at their first
-counterexample). A counterexample is reported ``falsified`` only when it survives the plant step
+consistent reading, a quarter of it for the other readings; every family's search stops at its
+first counterexample). A counterexample is reported ``falsified`` only when it survives the plant step
 halved, and its controller-period ladder (:mod:`usv_verify.analyses.ladder`) says whether it is a
 sampling effect. A closest approach that the inter-step slack ``dt * max|V|`` cannot separate from
 zero is ``inconclusive``, never ``not-refuted`` (docs/interpretations.md, I-42).
@@ -461,8 +461,9 @@ CONSISTENT = Variant(name="consistent")
 GLOBAL_CLOCK = Variant(name="global-clock", clock=ClockMode.GLOBAL)
 PRINTED_EQ46 = Variant(name="printed-eq46", blend=BlendLaw.PRINTED_EQ46)
 HUMAN_ONLY = Variant(name="human-only", mode=Mode.HUMAN)
-#: the readings searched on the whole budget (the others stop at their first counterexample, on a quarter)
-FULL_BUDGET = ("consistent", "printed-eq46")
+#: the readings searched on the whole budget (the others, expected to fail or not gated, on a quarter;
+#: every search stops at its first counterexample)
+FULL_BUDGET = ("consistent",)
 
 _EXPECTED = {
     # measured with the ci (standard) profile; see docs/interpretations.md I-44 for the evidence
