@@ -172,3 +172,19 @@ def test_the_certify_command(p_a3_witness, tmp_path, capsys):
     other = tmp_path / "o.json"
     other.write_text(json.dumps({"claim_id": "thm1.autonomy", "witness": {"claim_id": "thm1.autonomy"}}))
     assert main(["certify", str(other)]) == 2
+
+
+def test_trajectories_to_a_counterexample_count_every_search_before_it():
+    from types import SimpleNamespace as NS
+
+    def rep(family, n, first, rob):
+        return NS(family=family, n_simulations=n, simulations_to_first=first, best_robustness=rob,
+                  best_case={"robustness": rob}, found_by="cma-es")
+
+    camp = ic.Campaign(variant=ic.CONSISTENT, budget=301, paper_case={}, paper_robustness=0.01,
+                       reports=[rep("policy", 100, None, 0.001), rep("piecewise", 100, None, 0.002),
+                                rep("piecewise", 60, 60, -0.003)])  # the piecewise family's second part
+    assert camp.simulations_to_first == 1 + 100 + 100 + 60
+    assert camp.simulations_to("piecewise/cma-es") == 261
+    assert camp.simulations_to("policy/cma-es") is None and camp.simulations_to("paper-grid") is None
+    assert camp.best()[2] == "piecewise/cma-es"

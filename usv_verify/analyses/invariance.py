@@ -555,7 +555,7 @@ def random_campaign(scenario, domain, variants, *, n_random: int, chunk_size: in
     variants = list(variants)
     if not variants:
         raise InvalidParameter("variants", variants, "needs at least one variant")
-    names = [v.name for v in variants]
+    names = [var.name for var in variants]
     if len(set(names)) != len(names):
         raise InvalidParameter("variants", names, "variant names must be distinct")
     n_random = positive_int("n_random", n_random)
@@ -566,15 +566,15 @@ def random_campaign(scenario, domain, variants, *, n_random: int, chunk_size: in
         chunks.insert(0, ("paper", paper_case(scenario, domain)))
     n = len(chunks)
     outs = executor.map(_evaluate_chunk, [scenario] * n, [domain] * n, [variants] * n, [c for _, c in chunks])
-    reports = {v.name: SearchReport() for v in variants}
+    reports = {var.name: SearchReport() for var in variants}
     for (phase, c), per_variant in zip(chunks, outs):
-        for v, out in zip(variants, per_variant):
-            reports[v.name].absorb(phase, c, out)
+        for var, out in zip(variants, per_variant):
+            reports[var.name].absorb(phase, c, out)
     if refine:
         fine, = executor.map(_refine_cases, [scenario], [domain], [variants],
-                             [[reports[v.name].best_case for v in variants]])
-        for v, out in zip(variants, fine):
-            reports[v.name].refined = out
+                             [[reports[var.name].best_case for var in variants]])
+        for var, out in zip(variants, fine):
+            reports[var.name].refined = out
     seconds = time.perf_counter() - t0
     for rep in reports.values():
         rep.seconds = seconds

@@ -105,16 +105,22 @@ class Campaign:
     def counterexamples(self) -> list[tuple[float, dict, str]]:
         return [c for c in self.candidates() if c[0] < 0]
 
-    def simulations_to(self, found_by: str) -> int | None:
-        """Trajectories simulated up to and including the counterexample ``found_by`` names."""
-        if found_by == "paper-grid":
-            return 1 if self.paper_robustness < 0 else None
+    def _firsts(self) -> list[tuple[str, int]]:
+        """``(label, trajectories up to and including it)`` of every search that found a
+        counterexample, in search order (the paper's case is the first trajectory)."""
+        out = [("paper-grid", 1)] if self.paper_robustness < 0 else []
         used = 1
         for r in self.reports:
-            if found_by.startswith(f"{r.family}/"):
-                return None if r.simulations_to_first is None else used + r.simulations_to_first
+            if r.simulations_to_first is not None:
+                out.append((r.family, used + r.simulations_to_first))
             used += r.n_simulations
-        return None
+        return out
+
+    def simulations_to(self, found_by: str) -> int | None:
+        """Trajectories simulated up to and including the first counterexample of the search that
+        ``found_by`` names (``paper-grid`` or ``<family>/<method>``)."""
+        label = found_by.split("/", 1)[0]
+        return next((n for lab, n in self._firsts() if lab == label), None)
 
     @property
     def violated(self) -> bool:
@@ -122,16 +128,9 @@ class Campaign:
 
     @property
     def simulations_to_first(self) -> int | None:
-        """Trajectories simulated up to and including the first counterexample (the paper's case is
-        the first trajectory; the families follow in order)."""
-        if self.paper_robustness < 0:
-            return 1
-        used = 1
-        for r in self.reports:
-            if r.simulations_to_first is not None:
-                return used + r.simulations_to_first
-            used += r.n_simulations
-        return None
+        """Trajectories simulated up to and including the first counterexample of the campaign."""
+        firsts = self._firsts()
+        return firsts[0][1] if firsts else None
 
     def to_json(self) -> dict:
         return {"budget": self.budget, "n_trajectories": self.n_trajectories, "n_design": self.n_design,
@@ -162,9 +161,10 @@ def run_campaign(sc: Scenario, variant: Variant, n_trajectories: int, seed: int)
     fams = search_families()
     grid = next(f for f in fams if isinstance(f, PiecewiseFamily))
     x0 = paper_point(variant.scenario(sc), grid)
-    own = replay_run(sc, variant, grid.decode(variant.scenario(sc), x0[None]).row(0))
+    row0 = grid.decode(variant.scenario(sc), x0[None]).row(0)
+    own = replay_run(sc, variant, row0)
     rob0 = _robustness(own)
-    paper = {**grid.decode(variant.scenario(sc), x0[None]).row(0), "robustness": rob0,
+    paper = {**row0, "robustness": rob0,
              "min_margin": float(own.summary.min_margin[0]), "t_min_margin": float(own.summary.t_min_margin[0]),
              "status": own.status[0].value, "message": own.messages[0], "found_by": "paper-grid"}
     camp = Campaign(variant=variant, budget=int(n_trajectories), paper_case=paper, paper_robustness=rob0)
@@ -595,10 +595,9 @@ def _make_robust(claim_id: str, key: str):
         evidence = {"n_trajectories": total, "families": FAMILIES_DOC, "ladder": ladder,
                     "stops_holding_at": first_fail, "parameter": desc}
         if decisive is not None and decisive.verdict is Verdict.FALSIFIED:
-            return CheckResult(claim_id=claim_id, verdict=Verdict.FALSIFIED, strength=Strength.SAMPLED,
+            return CheckResult(claim_id=claim_id, verdict=Verdict.FALSIFIED, strength=decisive.strength,
                                summary=f"invariance on P_a1 stops holding at {unit} = {first_fail:g}: {decisive.summary}",
-                               evidence={**evidence, **{k: decisive.evidence[k] for k in ("period_ladder",)
-                                                        if k in decisive.evidence}},
+                               evidence={**evidence, "period_ladder": decisive.evidence.get("period_ladder")},
                                witness=decisive.witness)
         if decisive is not None:
             what = f"at {unit} = {first_fail:g}" if first_fail is not None else "no level refuted it; first undecided"
