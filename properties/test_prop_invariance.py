@@ -15,7 +15,7 @@ import pytest
 
 from _ids import claim_params
 from usv_verify.claims import get_claim
-from usv_verify.profiles import active_profile_name
+from usv_verify.profiles import active_profile_name, get_budget
 
 ROBUSTNESS = ("thm3.invariance.saturation", "thm3.invariance.disturbance", "thm3.invariance.mismatch",
               "thm3.invariance.period")
@@ -27,10 +27,10 @@ def _params():
         cid = p.values[0]
         marks = list(p.marks) + [pytest.mark.slow]
         if cid.startswith(ROBUSTNESS):
-            marks.append(pytest.mark.skipif(active_profile_name() in ("ci", "quick"),
+            marks.append(pytest.mark.skipif(get_budget(active_profile_name()).name in ("standard", "quick"),
                                             reason="long robustness sweep: run with HYPOTHESIS_PROFILE=dev"))
         elif cid.startswith("thm3.invariance") and "/" in cid and get_claim(cid).gated:
-            marks.append(pytest.mark.skipif(active_profile_name() in ("ci", "quick"),
+            marks.append(pytest.mark.skipif(get_budget(active_profile_name()).name in ("standard", "quick"),
                                             reason="a campaign of the gate: `usv-verify check` runs it at this budget "
                                                    "(.ci/run, after the tests); run with HYPOTHESIS_PROFILE=dev"))
         out.append(pytest.param(cid, id=cid, marks=marks))

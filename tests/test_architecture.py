@@ -161,7 +161,7 @@ EDGES = import_edges(SOURCES)
 def test_the_import_graph_is_read_from_every_module():
     assert len(SOURCES) > 40
     # deferred imports count: the CLI imports the report inside its command functions
-    assert "usv_verify.output.report" in EDGES["usv_verify.cli"]
+    assert "usv_verify.output.report" in EDGES["usv_verify.cli.report"]
     assert "usv_verify.sim.compiled" in EDGES["usv_verify.sim.simulator"]
 
 

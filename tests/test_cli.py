@@ -66,7 +66,10 @@ def test_simulate_json_has_the_documented_keys(capsys):
 
 
 def test_simulate_out_writes_series(capsys, tmp_path):
-    out_file = tmp_path / "sub" / "run.json"
+    rc, _, err = run(capsys, "simulate", "--scenario", "paper-fig3-pa1", "--mode", "shared",
+                     "--t-final", "1", "--out", str(tmp_path / "missing" / "run.json"))
+    assert rc == 2 and "does not exist" in err  # refused before simulating
+    out_file = tmp_path / "run.json"
     rc, _, _ = run(capsys, "simulate", "--scenario", "paper-fig3-pa1", "--mode", "shared",
                    "--t-final", "1", "--out", str(out_file), "--record-every", "10")
     assert rc == 0

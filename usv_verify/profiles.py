@@ -1,12 +1,13 @@
 """Check budgets: Hypothesis settings profiles and simulation budgets, chosen by name.
 
-Three profiles, registered once with Hypothesis and selected by the
-``HYPOTHESIS_PROFILE`` environment variable (pytest) or ``--profile`` (CLI):
+Profiles, registered once with Hypothesis and selected by the ``HYPOTHESIS_PROFILE`` environment
+variable (pytest) or ``--profile`` (CLI; the same default, ``standard``, for ``claims``, ``report`` and
+``check``):
 
-* ``quick``    -- the report's default: the ``ci`` simulation budgets (cheap with the compiled
-                  engine), fewer Hypothesis examples, the few costly checks left out; derandomized.
-* ``ci``       -- (alias ``standard``) derandomized (a fixed seed per test), small budgets, no example
-                  database: the same verdicts on every run; minutes for the suite.
+* ``quick``    -- a first look: the standard simulation budgets for the cheap checks, fewer Hypothesis
+                  examples, a 512-trajectory invariance search, the few costly checks left out; derandomized.
+* ``standard`` -- (alias ``ci``) derandomized (a fixed seed per test), no example database: the same
+                  verdicts on every run; the budget the gate's expectations were measured with.
 * ``dev``      -- random seeds, moderate budgets, the local example database.
 * ``thorough`` -- large budgets; for a night run, not for CI.
 
@@ -93,19 +94,19 @@ QUICK_SKIPS = ("fig5.no-ppc", "fig5.ordering", "rem7.guard-effect", "thm1.autono
 PROFILES: dict[str, Budget] = {
     "quick": Budget(name="quick", max_examples=20, sim_batch=32, sim_batches=2, deadline_ms=2000, derandomize=True,
                     skip=QUICK_SKIPS, invariance_trajectories=512, certify="none"),
-    "ci": Budget(name="ci", max_examples=60, sim_batch=32, sim_batches=2, deadline_ms=2000, derandomize=True,
+    "standard": Budget(name="standard", max_examples=60, sim_batch=32, sim_batches=2, deadline_ms=2000, derandomize=True,
                  invariance_trajectories=10_000),
     "dev": Budget(name="dev", max_examples=300, sim_batch=64, sim_batches=4, deadline_ms=5000, derandomize=False,
                   invariance_trajectories=40_000),
     "thorough": Budget(name="thorough", max_examples=3000, sim_batch=256, sim_batches=16, deadline_ms=None,
                        derandomize=False, invariance_trajectories=1_000_000, certify="all"),
 }
-#: the report's profile names map onto these
-ALIASES = {"standard": "ci"}
+#: older names: ``ci`` is the standard profile (what CI runs)
+ALIASES = {"ci": "standard"}
 
 
 def get_budget(name: str | None = None) -> Budget:
-    """The named budget (default: ``HYPOTHESIS_PROFILE`` or ``ci``)."""
+    """The named budget (default: ``HYPOTHESIS_PROFILE`` or ``standard``)."""
     name = name or active_profile_name()
     name = ALIASES.get(name, name)
     try:
@@ -115,10 +116,12 @@ def get_budget(name: str | None = None) -> Budget:
 
 
 def active_profile_name() -> str:
-    return os.environ.get("HYPOTHESIS_PROFILE", "ci")
+    return os.environ.get("HYPOTHESIS_PROFILE", "standard")
 
 
 def register_hypothesis_profiles() -> None:
-    """Register ``ci``, ``dev``, ``thorough`` with Hypothesis (idempotent)."""
+    """Register every profile (and alias) with Hypothesis (idempotent)."""
     for name, budget in PROFILES.items():
         settings.register_profile(name, budget.hypothesis_settings())
+    for alias, name in ALIASES.items():
+        settings.register_profile(alias, PROFILES[name].hypothesis_settings())

@@ -1,0 +1,115 @@
+"""Command-line interface: ``usv-verify COMMAND``, one module per command.
+
+Exit codes: 0 success; 1 a gate mismatch (``check``, ``report --fail-on-gate``) or a witness that does
+not reproduce (``replay``, ``certify``); 2 bad input or usage (one line on stderr naming the value and
+what is allowed), refused before any heavy import or work; 130 interrupted. An unexpected failure
+prints one line without a traceback (``USV_VERIFY_DEBUG=1`` shows it).
+
+Each command module exposes ``add_parser(subparsers)`` and ``run(args)`` and imports the scientific
+stack only inside ``run``.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from typing import Sequence
+
+from usv_verify import __version__
+from usv_verify.cli import check, claims, replay, report, scenarios, simulate
+from usv_verify.cli.common import Parser, UsageError
+from usv_verify.errors import InvalidParameter, UsvVerifyError
+
+__all__ = ["main", "build_parser", "COMMANDS"]
+
+#: command name -> (module registering the parser, function running it)
+COMMANDS = {
+    "scenarios": (scenarios.add_parser, scenarios.run),
+    "simulate": (simulate.add_parser, simulate.run),
+    "claims": (claims.add_parser, claims.run),
+    "replay": (replay.add_parser, replay.run),
+    "certify": (replay.add_certify_parser, replay.run_certify),
+    "report": (report.add_parser, report.run),
+    "check": (check.add_parser, check.run),
+}
+_OPTIONAL = ("validate",)  # command modules added when present (usv_verify/cli/<name>.py)
+
+
+def _commands() -> dict:
+    out = dict(COMMANDS)
+    for name in _OPTIONAL:
+        try:
+            mod = __import__(f"usv_verify.cli.{name}", fromlist=["run"])
+        except ImportError:
+            continue
+        out[name] = (mod.add_parser, mod.run)
+    return out
+
+
+def build_parser(commands: dict | None = None) -> Parser:
+    commands = _commands() if commands is None else commands
+    p = Parser(prog="usv-verify", description="Verification suite for FTPPC shared control of USVs.")
+    p.add_argument("--version", action="version", version=f"usv-verify {__version__}")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=Parser)
+    for add, _ in commands.values():
+        add(sub)
+    return p
+
+
+def _overview(parser: Parser) -> str:
+    """Bare ``usv-verify``: the commands, one line each."""
+    sub = next(a for a in parser._actions if a.dest == "command")
+    lines = [f"usv-verify {__version__}: verification suite for FTPPC shared control of USVs", "", "commands:"]
+    lines += [f"  {c.dest:10s} {c.help}" for c in sub._choices_actions]
+    lines += ["", "usv-verify COMMAND --help for its options"]
+    return "\n".join(lines)
+
+
+def _check_environment() -> None:
+    value = os.environ.get("USV_VERIFY_ENGINE")
+    if value:
+        from usv_verify.sim.types import ENGINES
+        if value not in ENGINES:
+            raise UsageError(f"USV_VERIFY_ENGINE={value!r}; valid: {', '.join(ENGINES)} (or unset)")
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    commands = _commands()
+    parser = build_parser(commands)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if not argv:
+        print(_overview(parser))
+        return 0
+    try:
+        args = parser.parse_args(argv)
+        _check_environment()
+        if args.command is None:
+            raise UsageError("no command given; run `usv-verify` for the list")
+        run = commands[args.command][1]
+        with _scheduled(getattr(args, "scheduler", None)):
+            return run(args)
+    except (UsageError, InvalidParameter, UsvVerifyError) as err:
+        print(f"usv-verify: error: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("usv-verify: interrupted", file=sys.stderr)
+        return 130
+    except Exception as err:  # never a traceback for users; USV_VERIFY_DEBUG shows it
+        if os.environ.get("USV_VERIFY_DEBUG"):
+            raise
+        print(f"usv-verify: unexpected failure: {type(err).__name__}: {err} "
+              f"(set USV_VERIFY_DEBUG=1 for the traceback)", file=sys.stderr)
+        return 1
+
+
+def _scheduled(spec: str | None):
+    """A context in which the invariance campaigns' simulations run on ``spec`` (None: as usual)."""
+    import contextlib
+    if spec is None:
+        return contextlib.nullcontext(None)
+    from usv_verify.analyses.invariance import use_executor
+    from usv_verify.sim.executor import get_executor
+    stack = contextlib.ExitStack()
+    ex = stack.enter_context(get_executor(spec))
+    stack.enter_context(use_executor(ex))
+    return stack

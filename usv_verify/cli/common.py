@@ -1,0 +1,193 @@
+"""What every command shares: the usage error, the parser class, argument types, formatting, progress.
+
+Nothing here imports the scientific stack, so a bad option or a bad file is refused before any heavy
+import (the commands import what they need inside ``run``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from pathlib import Path
+
+from usv_verify.errors import UsvVerifyError
+
+__all__ = ["UsageError", "Parser", "positive_float", "positive_int", "pick", "fmt", "PROFILES_HELP",
+           "add_profile", "add_scheduler", "add_config", "load_configs", "Progress"]
+
+#: one profile vocabulary for ``claims``, ``report`` and ``check`` (same default everywhere)
+PROFILES_HELP = ("quick | standard (default) | thorough; dev is a larger standard run, ci an alias of standard "
+                 "(see README, Profiles)")
+DEFAULT_PROFILE = "standard"
+
+
+class UsageError(UsvVerifyError, ValueError):
+    """Bad command-line usage (exit code 2)."""
+
+
+class Parser(argparse.ArgumentParser):
+    def error(self, message: str):  # one line, exit 2, no usage dump
+        where = self.prog.removeprefix("usv-verify").strip()
+        raise UsageError(f"{where}: {message}" if where else message)
+
+
+def positive_float(name: str):
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name}={text!r} is not a number") from None
+        if not (math.isfinite(value) and value > 0):
+            raise argparse.ArgumentTypeError(f"{name}={text!r} must be a finite number > 0")
+        return value
+    return parse
+
+
+def positive_int(name: str, maximum: int = 10**9):
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name}={text!r} is not an integer") from None
+        if not 1 <= value <= maximum:
+            raise argparse.ArgumentTypeError(f"{name}={text!r} must be an integer in [1, {maximum}]")
+        return value
+    return parse
+
+
+def pick(kind: str, value: str, enum_cls, extra: tuple[str, ...] = ()):
+    try:
+        return enum_cls(value)
+    except ValueError:
+        valid = ", ".join([m.value for m in enum_cls] + list(extra))
+        raise UsageError(f"unknown {kind} {value!r}; valid: {valid}") from None
+
+
+def fmt(x, unit="", digits=4):
+    return "n/a" if x is None else f"{x:.{digits}g}{unit}"
+
+
+def add_profile(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--profile", default=None, metavar="P", help=PROFILES_HELP)
+
+
+def add_scheduler(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--scheduler", default=None, metavar="SPEC",
+                   help="where campaign simulations run: serial | processes[:N] | local (a Dask cluster on loopback) | "
+                        "tcp://HOST:PORT (a Dask scheduler: it executes the pickled code sent to it, so use only one "
+                        "you control)")
+
+
+def add_config(p: argparse.ArgumentParser, what: str = "a scenario file (repeatable)") -> None:
+    p.add_argument("--config", type=Path, action="append", default=[], metavar="FILE", help=what)
+
+
+def load_configs(paths: list[Path]):
+    """The scenario files, loaded and validated (exit 2 naming the file and key), names unique."""
+    if not paths:
+        return []
+    from usv_verify.scenarios.config import load_scenario
+    configs = [load_scenario(p) for p in paths]
+    names = [c.scenario.name for c in configs]
+    dup = sorted({n for n in names if names.count(n) > 1})
+    if dup:
+        raise UsageError(f"--config: scenario name(s) {', '.join(map(repr, dup))} appear more than once")
+    return configs
+
+
+def budget_for(profile: str | None):
+    from usv_verify.profiles import get_budget
+    return get_budget(profile or DEFAULT_PROFILE)
+
+
+class Progress:
+    """Progress on stderr: a bar on a terminal; on anything else (a CI log) one line per finished claim
+    (``[k/n] id verdict seconds``) and a final line with totals."""
+
+    def __init__(self, stream=None, tty: bool | None = None) -> None:
+        import time
+        self.stream = stream if stream is not None else sys.stderr
+        self.tty = self.stream.isatty() if tty is None else tty
+        self._clock = time.monotonic
+        self.t0 = self.last = self._clock()
+        self.counts: dict[str, int] = {}
+
+    def __call__(self, k: int, n: int, cid: str, run=None) -> None:
+        now = self._clock()
+        seconds, self.last = now - self.last, now
+        verdict = "-" if run is None else run.result.verdict.value
+        if run is not None:
+            self.counts[verdict] = self.counts.get(verdict, 0) + 1
+        if self.tty:
+            width = 30
+            done = int(width * k / max(n, 1))
+            end = "\n" if k == n else ""
+            print(f"\r[{'#' * done}{'.' * (width - done)}] {k}/{n} {cid[:48]:<48s}", end=end, file=self.stream,
+                  flush=True)
+        else:
+            print(f"[{k}/{n}] {cid} {verdict} {seconds:.1f} s", file=self.stream, flush=True)
+        if k == n and not self.tty:
+            totals = ", ".join(f"{v} {key}" for key, v in sorted(self.counts.items()))
+            print(f"done: {n} claims in {now - self.t0:.1f} s ({totals})", file=self.stream, flush=True)
+
+
+def check_out_file(path: Path, option: str = "--out") -> None:
+    """Refuse, before any work, an output file that is a directory or a special file (FIFO, device,
+    socket), or whose folder is missing or not writable."""
+    import os
+    import stat
+    if path.exists() or path.is_symlink():
+        try:
+            mode = os.stat(path).st_mode
+        except OSError as err:
+            raise UsageError(f"{option} {str(path)!r}: {err.strerror}") from None
+        if not stat.S_ISREG(mode):
+            kind = "a directory" if stat.S_ISDIR(mode) else "a special file (FIFO, device or socket)"
+            raise UsageError(f"{option} {str(path)!r} is {kind}; give a regular file path")
+    parent = path.parent if str(path.parent) else Path(".")
+    if not parent.is_dir():
+        raise UsageError(f"{option} {str(path)!r}: folder {str(parent)!r} does not exist")
+    if not os.access(parent, os.W_OK):
+        raise UsageError(f"{option} {str(path)!r}: folder {str(parent)!r} is not writable")
+
+
+def check_out_dir(path: Path, option: str = "--out") -> None:
+    """Refuse, before any work, an output folder that is an existing file, or that cannot be created or
+    written (a missing parent, a read-only folder)."""
+    import os
+    if path.exists():
+        if not path.is_dir():
+            raise UsageError(f"{option} {str(path)!r} is an existing file, not a folder")
+        if not os.access(path, os.W_OK | os.X_OK):
+            raise UsageError(f"{option} {str(path)!r} is not writable")
+        return
+    parent = path.parent if str(path.parent) else Path(".")
+    if not parent.is_dir():
+        raise UsageError(f"{option} {str(path)!r}: folder {str(parent)!r} does not exist")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise UsageError(f"{option} {str(path)!r}: cannot create it, {str(parent)!r} is not writable")
+
+
+def user_claims(configs) -> list:
+    """Every claim family on the scenario files (:mod:`usv_verify.claims.user_claims`)."""
+    try:
+        from usv_verify.claims.user_claims import user_claims as build
+    except ImportError:  # pragma: no cover - the earlier, smaller set
+        from usv_verify.output.report import user_claims as build
+    return build(configs)
+
+
+def print_unexpected(runs, stream=None) -> None:
+    """A finding the user did not expect is loud: every claim whose verdict differs from its expectation,
+    gated or not, listed before the table."""
+    odd = [r for r in runs if not r.matches_expected]
+    if not odd:
+        return
+    out = stream if stream is not None else sys.stdout
+    print(f"UNEXPECTED: {len(odd)} claim(s) differ from their expected verdict:", file=out)
+    for r in odd:
+        gated = "gated" if r.claim.gated else "not gated"
+        print(f"  {r.claim.id}: expected {r.claim.expected.value}, got {r.result.verdict.value} ({gated}): "
+              f"{r.result.summary}", file=out)
+    print(file=out)

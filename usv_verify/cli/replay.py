@@ -1,0 +1,70 @@
+"""``usv-verify replay`` and ``usv-verify certify``: re-run a witness file written by the claims."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from usv_verify.cli.common import UsageError
+
+HELP = "replay a witness file written by `claims --witness-dir` (exit 0 when it reproduces)"
+CERTIFY_HELP = ("re-run an invariance witness under validated numerics (arb balls): a rigorous interval for its "
+                "smallest margin to P_a over continuous time")
+
+
+def add_parser(sub) -> None:
+    rp = sub.add_parser("replay", help=HELP)
+    rp.add_argument("file", type=Path, metavar="FILE")
+
+
+def add_certify_parser(sub) -> None:
+    ce = sub.add_parser("certify", help=CERTIFY_HELP)
+    ce.add_argument("file", type=Path, metavar="FILE")
+    ce.add_argument("--json", action="store_true", help="print the certificate as one JSON object")
+
+
+def read_witness(path: Path):
+    """The JSON content of a witness file (exit 2 naming the file when it cannot be read or parsed)."""
+    try:
+        return json.loads(path.read_text())
+    except OSError as err:
+        raise UsageError(f"cannot read witness file {str(path)!r}: {err.strerror}") from None
+    except UnicodeDecodeError:
+        raise UsageError(f"witness file {str(path)!r} is not UTF-8 text") from None
+    except json.JSONDecodeError as err:
+        raise UsageError(f"witness file {str(path)!r} is not JSON: {err.msg} at line {err.lineno}") from None
+
+
+def run(args) -> int:
+    """Validate the witness (exit 2 naming the field and the rule), then replay it: exit 0 when it
+    reproduces the falsification, 1 when a well-formed witness does not reproduce."""
+    from usv_verify.claims.witness import validate_witness
+    c, witness = validate_witness(read_witness(args.file))
+    if c.replay is None:
+        raise UsageError(f"claim {c.id!r} has no replay (its witness is the evidence itself)")
+    try:
+        result = c.replay(witness)
+    except (KeyError, TypeError, ValueError) as err:
+        raise UsageError(f"witness for {c.id!r} is malformed: {type(err).__name__}: {err}") from None
+    from usv_verify.claims.registry import default_strength
+    strength = result.strength or default_strength(c.method, result.verdict)
+    print(f"{c.id}: {result.verdict.value} [{strength.value}]: {result.summary}")
+    return 0 if result.verdict.value == "falsified" else 1
+
+
+def run_certify(args) -> int:
+    """Validate the witness (exit 2), then certify its trajectory: exit 0 when the enclosure decides
+    the question (an exit, or no exit, or a certain barrier stop), 1 when it cannot."""
+    from usv_verify.claims.invariance_claims import CLAIM_READINGS, certify_claim_witness
+    from usv_verify.claims.witness import validate_witness
+    c, witness = validate_witness(read_witness(args.file))
+    if c.id not in CLAIM_READINGS:
+        raise UsageError(f"claim {c.id!r}: certify re-runs invariance witnesses (thm3.invariance*) only")
+    cert = certify_claim_witness(c.id, witness)
+    if args.json:
+        print(json.dumps({"claim_id": c.id, **cert}, allow_nan=False, default=str))
+    else:
+        print(f"{c.id}: certified: {str(cert['certified']).lower()} ({cert['status']}); smallest margin to P_a over "
+              f"continuous time in [{cert['min_margin_lower']:.9g}, {cert['min_margin_upper']:.9g}] m; "
+              f"enclosure width <= {cert['enclosure_width_max']:.3g} m; {cert['seconds']:.1f} s")
+    return 0 if cert["certified"] else 1
