@@ -498,7 +498,7 @@ def build_report(configs=None, profile: str | None = None, out_dir: Path | str =
             text = resources.files("usv_verify.scenarios").joinpath("files", f"{name}.toml").read_bytes()
             cfg_docs.append({"name": name, "source": f"embedded:{name}.toml",
                              "sha256": hashlib.sha256(text).hexdigest()})
-    horizon = min(15.0, min(s.t_final for s in scenarios)) if budget.name in ("quick", "ci") else None
+    horizon = min(15.0, min(s.t_final for s in scenarios)) if budget.name in ("quick", "standard") else None
     fig_tasks = [(_scenario_figures, sc, horizon or sc.t_final) for sc in scenarios]
     if configs:  # user claims are closures: they run in this process
         runs = run_claims(claims, budget, progress=progress)
