@@ -347,7 +347,7 @@ def test_malformed_file_is_rejected(path):
 
 
 def test_text_source_is_named():
-    with pytest.raises(ConfigError, match=r"^inline: simulation\.dt = -1\.0: must be > 0$"):
+    with pytest.raises(ConfigError, match=r"^inline: simulation\.dt = -1\.0: must lie in \[1e-06, 1\] \(s; docs/limits.md\)$"):
         load_scenario(MINIMAL + "\n[simulation]\ndt = -1.0\n", source="inline")
 
 

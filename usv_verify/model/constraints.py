@@ -13,6 +13,7 @@ coordinates ``x^i = S^i eta + T^i`` (eq. 19) are what the switching logic of
 from __future__ import annotations
 
 import itertools
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -310,7 +311,8 @@ def constraint_groups(polytope: Polytope, cond_max: float = 1e8) -> GroupSet:
     Raises
     ------
     InvalidParameter
-        If ``m >= n`` and no ``n`` rows are linearly independent.
+        If ``m >= n`` and no ``n`` rows are linearly independent, or if ``m`` exceeds
+        :data:`usv_verify._validate.MAX_CONSTRAINT_ROWS` (checked before any subset is formed).
     """
     cond_max = v.finite("cond_max", cond_max)
     if not cond_max > 1.0:
@@ -318,6 +320,12 @@ def constraint_groups(polytope: Polytope, cond_max: float = 1e8) -> GroupSet:
             "cond_max", cond_max, "must be > 1 (every matrix has condition number >= 1)"
         )
     S, T, m, n = polytope.S, polytope.T, polytope.m, polytope.n
+    if m > v.MAX_CONSTRAINT_ROWS:  # refused before C(m, n) subsets are enumerated
+        raise InvalidParameter(
+            "polytope", f"{m} rows",
+            f"at most {v.MAX_CONSTRAINT_ROWS} constraint rows: the groups are every {n}-row subset "
+            f"(C({m}, {n}) = {math.comb(m, n)}), evaluated at every simulation step (docs/limits.md)",
+        )
     if m < n:
         groups = [ConstraintGroup(rows=tuple(range(m)), S=S, T=T, S_inv=None)]
     else:

@@ -75,7 +75,8 @@ from usv_verify.model.performance import PAPER_ENVELOPE, ExponentialEnvelope, Fi
 from usv_verify.model.plant import CYBERSHIP2, VesselParams, earth_to_body
 from usv_verify.model.reference import Reference
 from usv_verify.model.shared import BlendLaw, DangerousReading, SwitchParams
-from usv_verify.sim.simulator import MAX_STEPS, ClockMode, SimOptions
+from usv_verify import _validate as _limits
+from usv_verify.sim.types import MAX_STEPS, ClockMode, SimOptions
 from usv_verify.verdicts import Verdict
 
 from .scenario import INITIAL_OFFSET, PAPER_SWITCH, Scenario
@@ -101,7 +102,6 @@ GATE_CLAIMS = (
 )
 _GATE_VERDICTS = tuple(v.value for v in Verdict if v is not Verdict.ERROR)
 
-_NAME_RE = re.compile(r"[^\x00-\x1f\x7f]{1,100}")  # printable (file names derived from it are sanitised)
 _MISSING = object()
 _MAX_SHOW = 120
 
@@ -144,7 +144,7 @@ class ConfigError(InvalidParameter):
         self.name = path
         self.value = value
         self.allowed = _one_line(allowed)
-        parts = [source]
+        parts = [_limits.printable(source)]
         if path:
             parts.append(f"{path} = {_show(value)}" if show_value else path)
         elif show_value:
@@ -216,11 +216,77 @@ def _toml_type(value: object) -> str:
     return f"a {type(value).__name__}"  # dates and times
 
 
+#: the range of every number of a scenario file, by key (``[[lo, hi], lo_open, unit]``): finite, and wide
+#: enough for any vessel from a 1:70 model to a large USV, narrow enough that the controller's output
+#: and the plant's state stay finite in float64 (docs/limits.md). Keys: ``controller.model.*`` are the
+#: ``plant.*`` ones, ``envelope.eta.*``/``envelope.V.*`` the ``envelope.*`` ones; array keys apply to
+#: every entry. A key not listed is range-checked by the library's own validator only.
+PARAMETER_RANGES: dict[str, tuple[float, float, bool, str]] = {
+    **{f"plant.{k}": (0.0, 1e7, True, "kg, kg m^2") for k in ("m11", "m22", "m33")},
+    **{f"plant.{k}": (-1e7, 1e7, False, "kg m") for k in ("m23", "m32")},
+    **{f"plant.{k}": (0.0, 1e7, True, "kg/s, kg m^2/s") for k in ("d11", "d22", "d33")},
+    **{f"plant.{k}": (-1e7, 1e7, False, "kg m/s") for k in ("d23", "d32")},
+    "envelope.psi0": (0.0, 1e4, True, "m, rad (or m/s)"), "envelope.psi_inf": (0.0, 1e4, True, "m, rad"),
+    "envelope.lam": (0.0, 1e3, True, "1/s"), "envelope.rate_l": (0.0, 1e3, True, "1/s"),
+    "envelope.p": (1, 99, False, "integer"), "envelope.d": (1, 99, False, "integer"),
+    "controller.k_eta": (1e-6, 100.0, False, "dimensionless"), "controller.k_V": (1e-6, 100.0, False, "dimensionless"),
+    "controller.l_eta": (0.0, 1e4, True, "1/s"), "controller.l_V": (0.0, 1e4, True, "1/s"),
+    "controller.delta": (0.0, 1e4, True, "1/s"), "controller.rho": (0.0, 1e4, True, "1/s"),
+    "controller.sigma": (1e-12, 1.0, False, "dimensionless"),
+    "controller.filter.tau_f": (1e-6, 1e4, False, "s"), "controller.filter.m": (1e-6, 1e4, False, "m/s"),
+    "controller.filter.b": (0.0, 1e4, True, "1/s"), "controller.filter.b_bar": (0.0, 1e4, True, "1/s"),
+    "controller.filter.kappa0": (0.0, 1e4, False, "m/s"),
+    "set.S": (-1e6, 1e6, False, "1 (row scale)"), "set.T": (-1e6, 1e6, False, "m, rad"),
+    "set.lower": (-1e6, 1e6, False, "m, rad (or -inf)"), "set.upper": (-1e6, 1e6, False, "m, rad (or inf)"),
+    "switch.b1": (0.0, 1e6, True, "m, rad"), "switch.b2": (0.0, 1e6, True, "m, rad"),
+    "reference.c0": (-1e6, 1e6, False, "m, rad"), "reference.c1": (-1e3, 1e3, False, "m/s, rad/s"),
+    "reference.A": (-1e6, 1e6, False, "m, rad"), "reference.w": (-1e3, 1e3, False, "rad/s"),
+    "reference.phase": (-1e3, 1e3, False, "rad"), "reference.line.start": (-1e6, 1e6, False, "m"),
+    "reference.line.heading": (-1e3, 1e3, False, "rad"), "reference.line.speed": (-1e3, 1e3, False, "m/s"),
+    "initial.eta0": (-1e6, 1e6, False, "m, rad"), "initial.V0": (-1e3, 1e3, False, "m/s, rad/s"),
+    "initial.offset": (-1e6, 1e6, False, "m, rad"),
+    "human.level": (-1.0, 1.0, False, "lever"), "human.level2": (-1.0, 1.0, False, "lever"),
+    "human.amplitude": (-1e3, 1e3, False, "lever"), "human.omega": (-1e3, 1e3, False, "rad/s"),
+    "human.phase": (-1e3, 1e3, False, "rad"), "human.t_start": (0.0, 1e5, False, "s"),
+    "human.t_switch": (0.0, 1e5, False, "s"), "human.times": (0.0, 1e5, False, "s"),
+    "human.values": (-1.0, 1.0, False, "lever"), "human.gain": (-1e6, 1e6, False, "N, N, N m per unit lever"),
+    "simulation.t_final": (0.0, 1e5, True, "s"), "simulation.dt": (1e-6, 1.0, False, "s"),
+    "simulation.control_every": (1, _limits.MAX_RUN_STEPS, False, "plant steps"),
+    "disturbance.constant": (-1e6, 1e6, False, "N, N, N m"), "disturbance.amplitude": (-1e6, 1e6, False, "N, N, N m"),
+    "disturbance.omega": (-1e3, 1e3, False, "rad/s"), "disturbance.phase": (-1e3, 1e3, False, "rad"),
+    "actuators.limits": (0.0, 1e7, True, "N, N, N m"),
+}
+_INDEX = re.compile(r"\[\d+\]")
+
+
+def _range_key(path: str) -> str:
+    key = _INDEX.sub("", path)
+    if key.startswith("controller.model."):
+        return "plant." + key.removeprefix("controller.model.")
+    for level in ("envelope.eta.", "envelope.V."):
+        if key.startswith(level):
+            return "envelope." + key.removeprefix(level)
+    return key
+
+
+def _interval(lo: float, hi: float, lo_open: bool) -> str:
+    return f"{'(' if lo_open else '['}{lo:g}, {hi:g}]"
+
+
 class _Ctx:
     """The file being read: raises :class:`ConfigError` with its name."""
 
     def __init__(self, source: str) -> None:
         self.source = source
+
+    def in_range(self, path: str, value: object, x: float) -> None:
+        """``x`` (read from ``value`` at ``path``) within :data:`PARAMETER_RANGES` of its key."""
+        rng = PARAMETER_RANGES.get(_range_key(path))
+        if rng is None or math.isinf(x):  # inf only where it means "no bound" (allow_inf)
+            return
+        lo, hi, lo_open, unit = rng
+        if not ((x > lo if lo_open else x >= lo) and x <= hi):
+            self.fail(path, value, f"must lie in {_interval(lo, hi, lo_open)} ({unit}; docs/limits.md)")
 
     def fail(self, path: str, value: object, allowed: str, *, show_value: bool = True):
         raise ConfigError(self.source, path, value, allowed, show_value=show_value)
@@ -243,6 +309,7 @@ class _Ctx:
             self.fail(path, value, "must be a number (NaN is not allowed)")
         if math.isinf(x) and not allow_inf:
             self.fail(path, value, "must be finite")
+        self.in_range(path, value, x)
         return x
 
     def nonnegative(self, path: str, value: object) -> float:
@@ -254,7 +321,22 @@ class _Ctx:
     def integer(self, path: str, value: object) -> int:
         if isinstance(value, bool) or not isinstance(value, int):
             self.wrong_type(path, value, "an integer")
+        self.in_range(path, value, float(value) if abs(value) < 2**1000 else math.copysign(1e300, value))
         return value
+
+    def text(self, path: str, value: object, *, max_chars: int, required: bool = False) -> str:
+        """A name or description: at most ``max_chars`` characters, none of Unicode categories Cc, Cf,
+        Zl, Zp (control, format and bidirectional-override characters, line/paragraph separators)."""
+        s = self.string(path, value)
+        if required and not s:
+            self.fail(path, value, "must not be empty")
+        if len(s) > max_chars:
+            self.fail(path, value, f"must have at most {max_chars} characters, got {len(s)}")
+        bad = _limits.refused_character(s)
+        if bad is not None:
+            self.fail(path, value, f"contains {bad}; control, format, bidirectional-override and line/paragraph "
+                                   "separator characters are not allowed")
+        return s
 
     def string(self, path: str, value: object) -> str:
         if not isinstance(value, str):
@@ -375,7 +457,7 @@ def _vessel(ctx: _Ctx, path: str, value: object, default: VesselParams) -> Vesse
     kwargs: dict[str, Any] = {k: t.get(k, ctx.number) for k in _VESSEL_FLOATS if k in t}
     named = "name" in t
     if named:
-        kwargs["name"] = t.get("name", ctx.string)
+        kwargs["name"] = t.get("name", lambda p, x: ctx.text(p, x, max_chars=_limits.MAX_NAME_CHARS))
     if not kwargs:
         return default
     vessel = _build(ctx, path, _VESSEL_KEYS, lambda **kw: dataclasses.replace(default, **kw), **kwargs)
@@ -426,7 +508,7 @@ def _controller(ctx: _Ctx, top: _Table, plant: VesselParams) -> FtppcDesign:
 
 def _polytope(ctx: _Ctx, top: _Table) -> Polytope:
     s = top.get("set", lambda p, x: ctx.table(p, x, ("name", "S", "T", "lower", "upper")))
-    name = s.get("name", ctx.string, "P_a")
+    name = s.get("name", lambda p, x: ctx.text(p, x, max_chars=_limits.MAX_NAME_CHARS), "P_a")
     matrix_form = "S" in s or "T" in s
     box_form = "lower" in s or "upper" in s
     if matrix_form and box_form:
@@ -440,6 +522,10 @@ def _polytope(ctx: _Ctx, top: _Table) -> Polytope:
     rows = s.get("S", ctx.array, hint="S + T go together")
     if not rows:
         ctx.fail("set.S", rows, "must have at least one row")
+    if len(rows) > _limits.MAX_CONSTRAINT_ROWS:
+        ctx.fail("set.S", f"{len(rows)} rows", f"at most {_limits.MAX_CONSTRAINT_ROWS} constraint rows (the groups "
+                 f"of Remark 4 are every 3-row subset, C({len(rows)}, 3) = {math.comb(len(rows), 3)}, evaluated at "
+                 "every simulation step; docs/limits.md)")
     S = np.array([ctx.vector(f"set.S[{j}]", r) for j, r in enumerate(rows)])
     T = s.get("T", lambda p, x: ctx.vector(p, x, None), hint="S + T go together")
     if T.size != S.shape[0]:
@@ -447,8 +533,38 @@ def _polytope(ctx: _Ctx, top: _Table) -> Polytope:
     return _build(ctx, "set", ("S", "T"), Polytope, S=S, T=T, name=name)
 
 
-def _check_set(ctx: _Ctx, P: Polytope, form_key: str) -> None:
-    """Nonempty (one LP) and with at least one invertible constraint group (Remark 4)."""
+def _feasible_vertex(P: Polytope, groups) -> bool:
+    """Some group's vertex ``-S_inv T`` satisfies every row (so the set is nonempty); numpy only."""
+    if groups.groups[0].S_inv is None:
+        return False
+    S_inv = np.stack([g.S_inv for g in groups.groups])
+    with np.errstate(all="ignore"):
+        x = -np.einsum("gij,gj->gi", S_inv, groups.T)
+        vals = x @ P.S.T + P.T
+        scale = np.abs(x) @ np.abs(P.S).T + np.abs(P.T) + 1.0
+    return bool(np.any(np.all(np.isfinite(vals) & (vals <= 1e-9 * scale), axis=1)))
+
+
+def _check_set(ctx: _Ctx, P: Polytope, form_key: str) -> int:
+    """At most the row limit, at least one invertible constraint group (Remark 4), and nonempty.
+
+    With a group the set is pointed (rank S = n), so it is nonempty exactly when some basic solution
+    is feasible: a group's vertex that satisfies every row proves it without an LP. Otherwise (no
+    feasible vertex among the well-conditioned groups, or fewer rows than coordinates) one linear
+    program decides (scipy's HiGHS, imported only then). Returns the number of groups.
+    """
+    if P.m > _limits.MAX_CONSTRAINT_ROWS:
+        ctx.fail(form_key, f"{P.m} rows", f"at most {_limits.MAX_CONSTRAINT_ROWS} constraint rows (the groups of "
+                 f"Remark 4 are every {P.n}-row subset, C({P.m}, {P.n}) = {math.comb(P.m, P.n)}; docs/limits.md)")
+    try:
+        with np.errstate(all="ignore"):
+            groups = constraint_groups(P)
+    except InvalidParameter as err:
+        ctx.fail(form_key, P.S.tolist(), err.allowed)
+    except (ValueError, ArithmeticError) as err:  # numpy's LinAlgError is a ValueError
+        ctx.fail(form_key, P.S.tolist(), f"the constraint groups cannot be formed ({err}); rescale S and T")
+    if _feasible_vertex(P, groups):
+        return groups.n_groups
     from scipy.optimize import linprog
 
     with warnings.catch_warnings(), np.errstate(all="ignore"):
@@ -465,13 +581,7 @@ def _check_set(ctx: _Ctx, P: Polytope, form_key: str) -> None:
     if not ok:
         ctx.fail("set", P.name, f"cannot decide whether the set is nonempty (linprog status {res.status}: "
                  f"{res.message}); rescale S and T", show_value=False)
-    try:
-        with np.errstate(all="ignore"):
-            constraint_groups(P)
-    except InvalidParameter as err:
-        ctx.fail(form_key, P.S.tolist(), err.allowed)
-    except (ValueError, ArithmeticError) as err:  # numpy's LinAlgError is a ValueError
-        ctx.fail(form_key, P.S.tolist(), f"the constraint groups cannot be formed ({err}); rescale S and T")
+    return groups.n_groups
 
 
 def _switch(ctx: _Ctx, top: _Table, default: SwitchParams) -> SwitchParams:
@@ -547,6 +657,10 @@ def _joystick(ctx: _Ctx, top: _Table) -> tuple[Joystick, np.ndarray]:
         elif k in ("omega", "phase"):
             kw[k] = h.get(k, ctx.number)
         elif k == "times":
+            n_times = len(h.get(k, ctx.array))
+            if n_times > _limits.MAX_SEGMENTS:
+                ctx.fail("human.times", f"{n_times} entries", f"at most {_limits.MAX_SEGMENTS:,} segments "
+                         "(docs/limits.md)")
             kw[k] = h.get(k, lambda p, x: ctx.vector(p, x, None))
             if kw[k].size == 0:
                 ctx.fail("human.times", [], "must have at least one entry (starting at 0)")
@@ -570,6 +684,15 @@ def _simulation(ctx: _Ctx, top: _Table) -> SimOptions:
         return d
     kw = dict(t_final=s.get("t_final", ctx.number, d.t_final), dt=s.get("dt", ctx.number, d.dt),
               control_every=s.get("control_every", ctx.integer, d.control_every))
+    steps = kw["t_final"] / kw["dt"]
+    where = "simulation.t_final" if "t_final" in s else "simulation.dt"
+    if steps > _limits.MAX_RUN_STEPS:
+        ctx.fail(where, s.data.get("t_final", kw["t_final"]) if where.endswith("t_final") else s.data["dt"],
+                 f"t_final/dt = {kw['t_final']:g}/{kw['dt']:g} = {steps:.3g} steps exceeds the limit "
+                 f"{_limits.MAX_RUN_STEPS:,} steps of a run (docs/limits.md); raise dt or shorten the horizon")
+    if steps < 1.0:
+        ctx.fail(where, s.data.get("t_final", kw["t_final"]) if where.endswith("t_final") else s.data["dt"],
+                 f"t_final/dt = {kw['t_final']:g}/{kw['dt']:g} gives no step; t_final must be >= dt")
     opts = _build(ctx, "simulation", tuple(kw), SimOptions, keep_series=False, **kw)
     if opts.control_every > max(1, min(opts.n_steps, MAX_STEPS)):
         ctx.fail("simulation.control_every", opts.control_every,
@@ -678,16 +801,18 @@ def _scenario_config(ctx: _Ctx, data: dict, text: str, sha256: str) -> ScenarioC
     if schema != SCHEMA:
         ctx.fail("schema", schema, f"must be {SCHEMA!r} (this version of usv-verify reads only that schema)")
     top = _Table(ctx, "", data, _TOP_KEYS)
-    name = top.get("name", ctx.string)
-    if not _NAME_RE.fullmatch(name):
-        ctx.fail("name", name, "must be 1-100 printable characters (no control characters or newlines)")
-    description = top.get("description", ctx.string, "")
-    figure = top.get("figure", ctx.string, "")
+    name = top.get("name", lambda p, x: ctx.text(p, x, max_chars=_limits.MAX_NAME_CHARS, required=True))
+    description = top.get("description", lambda p, x: ctx.text(p, x, max_chars=_limits.MAX_DESCRIPTION_CHARS), "")
+    figure = top.get("figure", lambda p, x: ctx.text(p, x, max_chars=_limits.MAX_NAME_CHARS), "")
 
     plant = top.get("plant", lambda p, x: _vessel(ctx, p, x, CYBERSHIP2), CYBERSHIP2)
     design = _controller(ctx, top, plant)
     P = _polytope(ctx, top)
-    _check_set(ctx, P, "set.S" if "S" in top.data["set"] else "set")
+    n_groups = _check_set(ctx, P, "set.S" if "S" in top.data["set"] else "set")
+    need = _limits.run_memory_estimate(_limits.MEMORY_CHECK_BATCH, n_groups)
+    if need > _limits.MAX_RUN_BYTES:
+        ctx.fail("set", f"{n_groups} groups", f"a batch of {_limits.MEMORY_CHECK_BATCH} runs would need about "
+                 f"{need / 2**20:.0f} MiB (limit {_limits.MAX_RUN_BYTES / 2**20:.0f} MiB; docs/limits.md)")
     switch = _switch(ctx, top, PAPER_SWITCH)
     reference = _reference(ctx, top)
     eta0, V0, init_key, init_value = _initial(ctx, top, reference, INITIAL_OFFSET)
@@ -723,6 +848,26 @@ def _is_path(x: object) -> bool:
     return isinstance(x, str) and "\n" not in x
 
 
+def _parse(src: str, raw: bytes, text: str) -> dict:
+    """The TOML document, its nesting bounded before and after the parser (which recurses)."""
+    depth = _limits.text_nesting(raw, "toml")
+    if depth > _limits.MAX_NESTING:
+        raise ConfigError(src, "", None, f"arrays or inline tables are nested {depth} deep; at most "
+                          f"{_limits.MAX_NESTING} levels (docs/limits.md)", show_value=False)
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        raise ConfigError(src, "", None, f"TOML syntax error: {err}", show_value=False) from None
+    except RecursionError:
+        raise ConfigError(src, "", None, f"nested too deep for the TOML parser; at most {_limits.MAX_NESTING} "
+                          "levels (docs/limits.md)", show_value=False) from None
+    deep = _limits.tree_too_deep(data, _limits.MAX_NESTING)
+    if deep is not None:
+        raise ConfigError(src, deep, None, f"nested more than {_limits.MAX_NESTING} levels deep (docs/limits.md)",
+                          show_value=False)
+    return data
+
+
 def load_scenario(path_or_text: str | os.PathLike, *, source: str = "<file>") -> ScenarioConfig:
     """Read and validate one scenario file.
 
@@ -749,23 +894,22 @@ def load_scenario(path_or_text: str | os.PathLike, *, source: str = "<file>") ->
         path = Path(path_or_text)
         src = str(path) if source == "<file>" else source
         try:
-            raw = path.read_bytes()
-        except OSError as err:
-            raise ConfigError(src, "", None, f"cannot read the file: {err.strerror or err}",
-                              show_value=False) from err
+            raw = _limits.read_bounded(path, _limits.MAX_FILE_BYTES, "file")
+        except _limits.FileRefused as err:
+            raise ConfigError(src, "", None, err.reason, show_value=False) from None
         try:
             text = raw.decode("utf-8")
         except UnicodeDecodeError as err:
             raise ConfigError(src, "", None, f"the file is not UTF-8 ({err.reason} at byte {err.start})",
-                              show_value=False) from err
+                              show_value=False) from None
     elif isinstance(path_or_text, str):
         src, text = source, path_or_text
         raw = text.encode("utf-8", errors="surrogatepass")
+        if len(raw) > _limits.MAX_FILE_BYTES:
+            raise ConfigError(src, "", None, f"the scenario text has {len(raw)} bytes; at most "
+                              f"{_limits.MAX_FILE_BYTES} are read (docs/limits.md)", show_value=False)
     else:
         raise ConfigError(source, "", path_or_text, "load_scenario needs a path or the TOML text (a str)")
     ctx = _Ctx(src)
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as err:
-        raise ConfigError(src, "", None, f"TOML syntax error: {err}", show_value=False) from err
+    data = _parse(src, raw, text)
     return _scenario_config(ctx, data, text, hashlib.sha256(raw).hexdigest())
