@@ -206,14 +206,15 @@ def execute(c: Claim, budget: Budget | str | None = None) -> ClaimRun:
 
 
 def run_claims(ids: list | None = None, budget: Budget | str | None = None,
-               progress: Callable[[int, int, str], None] | None = None) -> list[ClaimRun]:
-    """Run claims given by id or as :class:`Claim` objects, in order."""
+               progress: Callable[..., None] | None = None) -> list[ClaimRun]:
+    """Run claims given by id or as :class:`Claim` objects (all registered ones for ``None``), in order.
+
+    ``progress(k, n, claim_id, run)`` is called after each claim with the number done so far and its run.
+    """
     items = [get_claim(i) if isinstance(i, str) else i for i in (claim_ids() if ids is None else ids)]
     runs = []
     for k, c in enumerate(items):
-        if progress is not None:
-            progress(k, len(items), c.id)
         runs.append(execute(c, budget))
-    if progress is not None:
-        progress(len(items), len(items), "")
+        if progress is not None:
+            progress(k + 1, len(items), c.id, runs[-1])
     return runs
