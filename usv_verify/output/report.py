@@ -77,6 +77,7 @@ class ReportOutcome:
     counts: dict[str, int]
     wall_time: float
     results: dict = field(repr=False)
+    runs: tuple = field(default=(), repr=False)  # the claim runs the results were built from
 
 
 def witness_file_name(claim_id: str) -> str:
@@ -518,4 +519,4 @@ def build_report(configs=None, profile: str | None = None, out_dir: Path | str =
     write_atomic(json_path, json.dumps(doc, indent=1, sort_keys=False, allow_nan=False))
     write_atomic(html_path, html_text)
     return ReportOutcome(html_path=html_path, json_path=json_path, gate=gate, counts=doc["counts"],
-                         wall_time=wall, results=doc)
+                         wall_time=wall, results=doc, runs=tuple(runs))
