@@ -33,7 +33,7 @@ def run(args) -> int:
     out = build_report(configs, budget.name, args.out, progress=Progress(),
                        workers=1 if args.scheduler is not None else None)
     from usv_verify.cli.check import publish
-    runs = getattr(out, "runs", None)
+    runs = out.runs or None
     c = out.counts
     print(f"wrote {out.html_path} and {out.json_path} in {out.wall_time:.1f} s")
     print("verdicts: " + ", ".join(f"{c.get(v, 0)} {v}" for v in
