@@ -200,3 +200,30 @@ def test_every_help_lists_the_same_profiles():
         assert r.returncode == 0
         text = " ".join(r.stdout.split())
         assert "quick | standard (default) | thorough" in text, cmd
+
+
+def test_simulate_refuses_a_series_over_the_size_limit_before_simulating(tmp_path):
+    out = tmp_path / "big.json"
+    r, seconds = _cli("simulate", "--scenario", "paper-fig3-pa1", "--mode", "auto", "--t-final", "3000",
+                      "--out", str(out))
+    assert r.returncode == 2 and "MB" in r.stderr and "--max-out-mb" in r.stderr
+    assert not out.exists()
+
+
+def test_the_series_estimate_bounds_the_written_file(tmp_path):
+    """The estimate is an upper bound of the JSON actually written (so the limit is never passed)."""
+    from usv_verify.cli.simulate import series_megabytes
+    from usv_verify.scenarios.shipped import get_scenario
+    out = tmp_path / "s.json"
+    r, _ = _cli("simulate", "--scenario", "paper-fig3-pa1", "--mode", "shared", "--t-final", "2", "--out", str(out))
+    assert r.returncode == 0
+    estimate = series_megabytes(get_scenario("paper-fig3-pa1").sim_options(t_final=2.0)) * 1e6
+    assert out.stat().st_size <= estimate < 4 * out.stat().st_size
+
+
+def test_simulate_text_says_what_the_run_did(tmp_path):
+    r, _ = _cli("simulate", "--scenario", "paper-fig3-pa1", "--mode", "human", "--t-final", "30")
+    assert r.returncode == 0
+    assert "left P_a1 at t =" in r.stdout and "settling time" not in r.stdout  # no envelope in human mode
+    r, _ = _cli("simulate", "--scenario", "paper-fig3-pa1", "--mode", "shared", "--t-final", "5")
+    assert "hand-overs (switch changes):" in r.stdout and "settling time" in r.stdout

@@ -33,6 +33,8 @@ def add_parser(sub) -> None:
                      help="write the summary and the time series as JSON to FILE")
     sim.add_argument("--record-every", type=positive_int("--record-every", 10**6), default=1, metavar="N",
                      help="keep every N-th control sample in --out (default 1)")
+    sim.add_argument("--max-out-mb", type=positive_float("--max-out-mb"), default=200.0, metavar="MB",
+                     help="refuse, before simulating, an --out series estimated above MB megabytes (default 200)")
 
 
 def _readings(args):
@@ -121,12 +123,26 @@ def _series_json(result) -> dict:
     return {n: arr(getattr(se, n) if n == "t" else getattr(se, n)[:, 0]) for n in names}
 
 
+#: floats per recorded sample in the --out series (t, 3 x eta, V, eta_d, tau, u_h, u_s, psi_eta, psi_V, e_eta,
+#: e_V, z_eta, z_V, k, margin) and bytes per float in its JSON (sign, 10 decimals, exponent, separator)
+SERIES_FLOATS, JSON_BYTES_PER_FLOAT = 1 + 3 * 12 + 2, 20
+
+
+def series_megabytes(opts) -> float:
+    """The estimated size of the --out JSON of a run with ``opts`` (recorded samples x floats x bytes)."""
+    samples = opts.n_steps // opts.control_every // opts.record_every + 1
+    return samples * SERIES_FLOATS * JSON_BYTES_PER_FLOAT / 1e6
+
+
 def _one(sc, mode, clock, law, form, args) -> int:
     from usv_verify.output.atomic import write_atomic
     from usv_verify.sim.simulator import simulate
     controller = _with_form(sc.controller, form)
     opts = _sim_options(sc, args, clock=clock, blend=law, keep_series=args.out is not None,
                         record_every=args.record_every)
+    if args.out is not None and series_megabytes(opts) > args.max_out_mb:
+        raise UsageError(f"--out: the series would be about {series_megabytes(opts):.0f} MB (limit "
+                         f"--max-out-mb {args.max_out_mb:g}); raise --record-every or --max-out-mb, or shorten --t-final")
     result = simulate(sc.problem(controller=controller), mode, opts)
     summary = result.scenario_summary(0)
     summary["form"] = form.value
