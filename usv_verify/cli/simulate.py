@@ -113,14 +113,14 @@ def _table(scenarios, modes, clock, law, form, args) -> int:
 
 
 def _series_json(result) -> dict:
-    import numpy as np
+    """The first row's series, rounded to 10 digits; non-finite values as the results' one encoding
+    (the strings "nan", "inf", "-inf": :func:`usv_verify.claims.runner.jsonable`)."""
+    from usv_verify.claims.runner import jsonable
     se = result.series
-
-    def arr(a):
-        return np.where(np.isfinite(a), a, np.nan).astype(float).round(10).tolist()
     names = ("t", "eta", "V", "eta_d", "tau", "u_h", "u_s", "k", "psi_eta", "psi_V",
              "e_eta", "e_V", "z_eta", "z_V", "margin")
-    return {n: arr(getattr(se, n) if n == "t" else getattr(se, n)[:, 0]) for n in names}
+    return {n: jsonable((getattr(se, n) if n == "t" else getattr(se, n)[:, 0]).astype(float).round(10))
+            for n in names}
 
 
 #: floats per recorded sample in the --out series (t, 3 x eta, V, eta_d, tau, u_h, u_s, psi_eta, psi_V, e_eta,
@@ -147,7 +147,7 @@ def _one(sc, mode, clock, law, form, args) -> int:
     summary = result.scenario_summary(0)
     summary["form"] = form.value
     if args.out is not None:
-        write_atomic(args.out, json.dumps({"summary": summary, "series": _series_json(result)}))
+        write_atomic(args.out, json.dumps({"summary": summary, "series": _series_json(result)}, allow_nan=False))
     if args.json:
         print(json.dumps(summary))
         return 0
@@ -165,8 +165,10 @@ def describe(s: dict, sc, mode: str) -> list[str]:
              f"  horizon {s['t_final']:g} s, dt {s['dt']:g} s, control period {s['control_period']:g} s, "
              f"clock {s['clock']}, blend {s['blend']}, form {s['form']}"]
     left = s["first_exit_time"] is not None
+    stopped = s["status"] != "ok"
+    until = f" until the run stopped at t = {fmt(s.get('t_stop'), ' s')}" if stopped else ""
     where = (f"left {sc.polytope.name} at t = {fmt(s['first_exit_time'], ' s')}" if left
-             else f"stayed in {sc.polytope.name}")
+             else f"stayed in {sc.polytope.name}{until}")
     lines.append(f"  {where}; min signed margin = {fmt(s['min_constraint_margin'], ' m/rad')}")
     if mode != "human":
         lines.append(f"  envelope: settling time T = {fmt(s['settling_time'], ' s')}; "
