@@ -87,6 +87,8 @@ CMA_BOUND = 1.25
 GAMMA = 0.95
 #: generations without a pay after which a face's CMA-ES instance restarts (IPOP: population doubled)
 PATIENCE = 10
+#: rows per simulation under a custom ``trace_robustness`` objective (its series at every control sample)
+TRACE_CHUNK = 16
 #: share of the budget of each method when run with others (the last method gets what is left)
 _SHARES = {"uniform": 0.1, "cma-es": 1.0, "annealing": 1.0, "local": 0.15}
 
@@ -123,6 +125,12 @@ class Objective:
 
     ``per_face``: also compute per-face robustness (series recorded every ``record_dt`` s, about 30 %
     slower); otherwise ``faces`` is NaN.
+
+    ``trace_robustness`` (optional): a custom per-trajectory objective ``f(res) -> (B,)`` of a
+    :class:`~usv_verify.sim.types.SimResult` simulated with the series at every controller sample (an
+    STL requirement's robustness, :mod:`usv_verify.analyses.stl`); it replaces the margin robustness,
+    must be finite, and needs ``per_face=False``. Batches are then simulated in chunks of
+    :data:`TRACE_CHUNK` rows to bound the series' memory.
     """
 
     sc: Scenario
@@ -130,10 +138,13 @@ class Objective:
     variant: Variant = field(default_factory=Variant)
     per_face: bool = True
     record_dt: float = 0.025
+    trace_robustness: Callable[[Any], np.ndarray] | None = None
 
     def __post_init__(self) -> None:
         if not self.record_dt > 0:
             raise InvalidParameter("record_dt", self.record_dt, "must be > 0 (s)")
+        if self.trace_robustness is not None and self.per_face:
+            raise InvalidParameter("per_face", True, "must be False with a trace_robustness objective")
 
     @property
     def n_faces(self) -> int:
@@ -160,18 +171,25 @@ class Objective:
                           status=tuple(status), messages=tuple(msgs), stress=stress)
 
     def _simulate(self, sc, x):
+        if self.trace_robustness is not None and x.shape[0] > TRACE_CHUNK:
+            parts = [self._simulate(sc, x[i:i + TRACE_CHUNK]) for i in range(0, x.shape[0], TRACE_CHUNK)]
+            return tuple(sum((tuple(p[k]) for p in parts), ()) if k in (4, 5) else
+                         np.concatenate([p[k] for p in parts]) for k in range(7))
         cases = self.family.decode(sc, x)
         B = cases.batch
         problem = sc.problem(eta0=cases.eta0, V0=cases.V0, joystick=cases.joystick,
                              names=tuple(f"{sc.name}#{i}" for i in range(B)))
         opts = self.variant.options(self.family.horizon)
         every = max(1, int(round(self.record_dt / opts.control_period)))
+        custom = self.trace_robustness is not None
         opts = SimOptions(t_final=opts.t_final, dt=opts.dt, control_every=opts.control_every, clock=opts.clock,
-                          blend=opts.blend, keep_series=self.per_face, record_every=every)
+                          blend=opts.blend, keep_series=self.per_face or custom, record_every=1 if custom else every)
         res = simulate(problem, [self.variant.mode] * B, opts)
         s = res.summary
         broken = np.array([st is not Status.OK for st in res.status])
         rob = np.where(broken, np.minimum(s.min_margin, -1.0), s.min_margin)
+        if custom:
+            rob = np.asarray(self.trace_robustness(res), dtype=float).reshape(B)
         m = sc.polytope.m
         faces = np.full((B, m), np.nan)
         if self.per_face:
@@ -550,7 +568,8 @@ def _shares(methods: Sequence[str], budget: int) -> list[int]:
 def falsify(sc: Scenario, family: Family, variant: Variant | None = None, *, budget: int, seed: int,
             methods: Sequence[str] = DEFAULT_METHODS, batch: int = 64, stop_at_first: bool = True,
             time_limit: float | None = None, per_face: bool = True, n_chains: int = 16,
-            progress: Callable[[str], None] | None = None) -> FalsificationReport:
+            progress: Callable[[str], None] | None = None,
+            trace_robustness: Callable[[Any], np.ndarray] | None = None) -> FalsificationReport:
     """Search ``family``'s box for a run of ``sc`` under ``variant`` that leaves P_a or breaks the loop.
 
     Parameters
@@ -570,6 +589,8 @@ def falsify(sc: Scenario, family: Family, variant: Variant | None = None, *, bud
         Seconds; checked before every batch.
     per_face : bool
         Compute per-face robustness (needed by the face bandit; ``face_robustness`` is NaN otherwise).
+    trace_robustness : callable, optional
+        A custom objective replacing the margin robustness (:class:`Objective`; needs ``per_face=False``).
     """
     if isinstance(budget, bool) or not isinstance(budget, (int, np.integer)) or budget < 1:
         raise InvalidParameter("budget", budget, "must be an integer >= 1 (simulations)")
@@ -580,7 +601,8 @@ def falsify(sc: Scenario, family: Family, variant: Variant | None = None, *, bud
         raise InvalidParameter("methods", methods, f"needs at least one of {list(METHODS)}")
     variant = variant if variant is not None else Variant()
     t0 = time.perf_counter()
-    objective = Objective(sc=sc, family=family, variant=variant, per_face=per_face)
+    objective = Objective(sc=sc, family=family, variant=variant, per_face=per_face,
+                          trace_robustness=trace_robustness)
     ledger = _Ledger(objective, int(budget), stop_at_first, None if time_limit is None else t0 + time_limit)
     rng = np.random.default_rng(seed)
     D = family.dimension

@@ -79,6 +79,7 @@ from usv_verify import _validate as _limits
 from usv_verify.sim.types import MAX_STEPS, ClockMode, SimOptions
 from usv_verify.verdicts import Verdict
 
+from .requirements import Requirement, read_requirements
 from .scenario import INITIAL_OFFSET, PAPER_SWITCH, Scenario
 
 __all__ = [
@@ -184,7 +185,8 @@ class ScenarioConfig:
 
     ``scenario`` the case itself; ``variants`` and ``gates`` what to check on
     it; ``source`` the file name; ``sha256`` the hex digest of the file's
-    bytes (UTF-8 of the text when given text); ``text`` the file's text.
+    bytes (UTF-8 of the text when given text); ``text`` the file's text;
+    ``requirements`` the ``[[requirement]]`` tables (:mod:`usv_verify.scenarios.requirements`).
     """
 
     scenario: "Scenario"
@@ -193,6 +195,7 @@ class ScenarioConfig:
     source: str
     sha256: str
     text: str
+    requirements: tuple[Requirement, ...] = ()
 
 
 # --------------------------------------------------------------------------------------
@@ -433,7 +436,8 @@ def _build(ctx: _Ctx, path: str, keys, ctor: Callable[..., Any], **kwargs) -> An
 # --------------------------------------------------------------------------------------
 
 _TOP_KEYS = ("schema", "name", "description", "figure", "plant", "envelope", "controller", "set", "switch",
-             "reference", "initial", "human", "simulation", "disturbance", "actuators", "variants", "gate")
+             "reference", "initial", "human", "simulation", "disturbance", "actuators", "variants", "gate",
+             "requirement")
 
 _VESSEL_FLOATS = tuple(f.name for f in dataclasses.fields(VesselParams) if f.init and f.name != "name")
 _VESSEL_KEYS = _VESSEL_FLOATS + ("name",)
@@ -832,8 +836,9 @@ def _scenario_config(ctx: _Ctx, data: dict, text: str, sha256: str) -> ScenarioC
         fields["disturbance"] = disturbance
     scenario = Scenario(**fields)
     _build(ctx, "", (), scenario.problem)  # the simulator's own consistency checks
+    requirements = read_requirements(top.data.get("requirement"), ctx.fail, sim.dt * sim.control_every)
     return ScenarioConfig(scenario=scenario, variants=variants, gates=gates, source=ctx.source,
-                          sha256=sha256, text=text)
+                          sha256=sha256, text=text, requirements=requirements)
 
 
 # --------------------------------------------------------------------------------------
