@@ -197,16 +197,30 @@ def test_auto_uses_the_compiled_engine_for_the_ftppc_and_numpy_otherwise():
     assert simulate(other, "auto", opts).engine == "numpy"
 
 
-def test_a_replaced_mirrored_function_sends_the_run_to_numpy(monkeypatch):
-    """A planted fault monkeypatches the numpy code: it must reach the simulation."""
+def test_a_fault_passed_as_a_value_sends_the_run_to_numpy():
+    """A planted fault is a value (a subclass, or SimOptions.faults): the kernel runs only the exact
+    types it knows, so the fault reaches the simulation (tests/test_fault_reach.py: every method)."""
+    from usv_verify.model.controller import FtppcDesign
+
+    class Subclassed(FtppcDesign):
+        pass
+
     sc = get_scenario("paper-fig3-pa1")
     opts = SimOptions(t_final=0.5, keep_series=False)
-    monkeypatch.setattr(simulator, "switch_update_rows", lambda k, s, d, r: k)
-    engine, why = compiled.choose_engine(sc.problem(), opts)
-    assert engine == "numpy" and "switch_update_rows" in why
-    assert simulate(sc.problem(), "shared", opts).engine == "numpy"
-    with pytest.raises(InvalidParameter, match="mirrors were replaced"):
-        simulate(sc.problem(), "shared", dataclasses.replace(opts, engine="compiled"))
+    problem = dataclasses.replace(sc.problem(), controller=Subclassed(**{
+        f.name: getattr(sc.controller, f.name) for f in dataclasses.fields(sc.controller) if f.init}))
+    engine, why = compiled.choose_engine(problem, opts)
+    assert engine == "numpy" and "Subclassed is not FtppcDesign" in why
+    assert simulate(problem, "shared", opts).engine == "numpy"
+    with pytest.raises(InvalidParameter, match="Subclassed"):
+        simulate(problem, "shared", dataclasses.replace(opts, engine="compiled"))
+    faulted = dataclasses.replace(opts, faults=simulator.Faults(blend=simulator.blend))
+    assert compiled.choose_engine(sc.problem(), faulted)[0] == "numpy"
+    assert simulate(sc.problem(), "shared", faulted).engine == "numpy"
+    with pytest.raises(InvalidParameter, match="faults"):
+        simulate(sc.problem(), "shared", dataclasses.replace(faulted, engine="compiled"))
+    # nothing is fingerprinted: replacing a module function does not change the choice
+    assert compiled.choose_engine(sc.problem(), opts) == ("compiled", "supported")
 
 
 def test_environment_variable_forces_the_reference_engine(monkeypatch):

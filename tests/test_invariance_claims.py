@@ -125,6 +125,7 @@ def test_a_human_without_force_on_a_wide_set_is_not_refuted_with_a_stated_bound(
 
 
 def test_a_switch_that_never_hands_over_is_falsified(monkeypatch):
+    monkeypatch.setenv("USV_VERIFY_ENGINE", "numpy")  # a monkeypatched fault runs on the numpy engine only
     def never(k_prev, row_safe, row_dangerous, rows):  # planted fault: k_sf stays with the human
         return np.ones_like(k_prev)
     monkeypatch.setattr(simulator, "switch_update_rows", never)

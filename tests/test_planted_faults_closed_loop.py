@@ -88,6 +88,7 @@ def _alpha_with_flipped_vz_sign(eta, eta_d_dot, z6, bt, common):
 @pytest.mark.slow
 @pytest.mark.parametrize("fault", ["filter-omega-sign", "virtual-control-vz-sign"])
 def test_thm1_catches_a_planted_fault(fault, monkeypatch):
+    monkeypatch.setenv("USV_VERIFY_ENGINE", "numpy")  # a monkeypatched fault runs on the numpy engine only
     if fault == "filter-omega-sign":
         monkeypatch.setattr(controller_module, "filter_derivatives", _filter_with_flipped_omega_sign)
     else:

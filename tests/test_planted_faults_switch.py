@@ -30,6 +30,7 @@ def _never_release(k_prev, row_safe, row_dangerous, rows):
 
 @pytest.mark.slow
 def test_switch_ignoring_the_dangerous_set_is_caught_within_the_ci_budget(monkeypatch):
+    monkeypatch.setenv("USV_VERIFY_ENGINE", "numpy")  # a monkeypatched fault runs on the numpy engine only
     monkeypatch.setattr(simulator, "switch_update_rows", _ignore_dangerous)
     run = run_claim("thm3.invariance/P_a1", get_budget("quick"))
     assert run.result.verdict is Verdict.FALSIFIED, run.result.summary
@@ -57,6 +58,7 @@ def test_without_the_fault_the_switch_acts_and_any_exit_is_shallow():
 
 
 def test_transparency_catches_a_blend_that_leaks_tau(monkeypatch):
+    monkeypatch.setenv("USV_VERIFY_ENGINE", "numpy")  # a monkeypatched fault runs on the numpy engine only
     from usv_verify.claims import invariance_claims as ic
 
     def leaky(k_groups, u_h, tau, law=None):
@@ -68,6 +70,7 @@ def test_transparency_catches_a_blend_that_leaks_tau(monkeypatch):
 
 
 def test_latch_claim_catches_a_switch_without_memory(monkeypatch):
+    monkeypatch.setenv("USV_VERIFY_ENGINE", "numpy")  # a monkeypatched fault runs on the numpy engine only
     from usv_verify.claims import invariance_claims as ic
 
     def forgetful(k_prev, cls):

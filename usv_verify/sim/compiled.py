@@ -13,9 +13,12 @@ evaluated by their own classes for a block of steps and handed to the kernel as 
 failure messages of stopped rows are recomputed by :meth:`FtppcDesign.output`.
 
 The engine is chosen by :func:`choose_engine`: ``numpy`` whenever the compiled loop cannot
-reproduce the run -- a controller other than :class:`FtppcDesign`, numba missing, or any of the functions the kernel mirrors replaced at run time (a planted fault in a
-test monkeypatches them: the fault must reach the simulation, so such runs go to numpy).
-``USV_VERIFY_ENGINE=numpy`` forces the reference engine everywhere.
+reproduce the run -- numba missing, or an object the kernel does not know by its exact type (a
+controller other than :class:`FtppcDesign`, or a subclassed or wrapped design, envelope, set,
+switch, plant, disturbance, reference or joystick: that is how a planted fault is passed in, as a
+value), or :attr:`SimOptions.faults` set. Nothing is fingerprinted: a test that monkeypatches a
+module function asks for ``engine="numpy"`` itself. ``USV_VERIFY_ENGINE=numpy`` forces the
+reference engine everywhere.
 """
 
 from __future__ import annotations
@@ -27,15 +30,15 @@ import numpy as np
 
 from usv_verify.errors import InvalidParameter
 from usv_verify.model import constraints as _constraints
-from usv_verify.model import controller as _controller
-from usv_verify.model import filter as _filter
-from usv_verify.model import plant as _plant
-from usv_verify.model import shared as _shared
-from usv_verify.model.constraints import constraint_groups
-from usv_verify.model.controller import ControllerState, FtppcDesign, TermForm
-from usv_verify.model.human import joystick_force
+from usv_verify.model.constraints import Polytope, constraint_groups
+from usv_verify.model.controller import ControllerState, FtppcDesign, FtppcGains, TermForm
+from usv_verify.model.disturbance import Disturbance
+from usv_verify.model.filter import FilterParams
+from usv_verify.model.human import Joystick, JoystickKind, joystick_force
 from usv_verify.model.performance import ExponentialEnvelope, FixedTimeEnvelope
-from usv_verify.model.shared import BlendLaw, DangerousReading
+from usv_verify.model.plant import VesselParams
+from usv_verify.model.reference import Reference
+from usv_verify.model.shared import BlendLaw, DangerousReading, SwitchParams
 
 from .types import ENGINES, ClockMode, Mode, Series, SimResult, Status, Summary, failure_reason
 
@@ -52,66 +55,37 @@ def available() -> bool:
     return _numba is not None
 
 
-# -- what the kernel mirrors: if any of these is replaced, the run goes to numpy --------------------
-_SIMULATOR = None  # the numpy engine's module, handed over by snapshot_mirrored (it imports this one)
-
-
-def _mirrored():
-    _sim = _SIMULATOR
-    return (
-        (_sim, "switch_update_rows"), (_sim, "row_conditions"), (_sim, "blend"), (_sim, "derivatives"),
-        (_sim, "body_to_earth"), (_sim, "rk4_step"), (_sim, "tracking_error"), (_sim, "joystick_force"),
-        (_shared, "row_conditions"), (_shared, "switch_update_rows"), (_shared, "blend"),
-        (_plant, "derivatives"), (_plant, "coriolis_times"), (_plant, "body_to_earth"),
-        (_plant, "earth_to_body"), (_plant, "wrap_angle"), (_plant, "rotation"), (_plant, "coriolis"),
-        (_controller, "barrier_terms"), (_controller, "_ev2_over_2vz"), (_controller, "_transform"),
-        (_controller, "filter_derivatives"), (_controller, "tracking_error"), (_controller, "coriolis_times"),
-        (_controller, "earth_to_body"), (_controller, "wrap_angle"),
-        (_filter, "filter_derivatives"),
-        (FtppcDesign, "output"), (FtppcDesign, "engage"), (FtppcDesign, "advance"), (FtppcDesign, "_levels"),
-        (FtppcDesign, "_alpha"), (FtppcDesign, "envelopes"), (FtppcDesign, "virtual_control"),
-        (FixedTimeEnvelope, "value_rate"), (FixedTimeEnvelope, "initial_psi0_for"),
-        (ExponentialEnvelope, "value_rate"), (ExponentialEnvelope, "initial_psi0_for"),
-        (_constraints.Polytope, "signed_margin"), (_constraints.Polytope, "row_margins"),
-        (_constraints.Polytope, "values"),
-    )
-
-
-_ORIGINALS: tuple = ()
-
-
-def _fingerprint() -> tuple:
-    return tuple(getattr(owner, name) for owner, name in _mirrored())
-
-
-def snapshot_mirrored(simulator_module) -> None:
-    """Record the functions the kernel mirrors (called once, by the numpy engine's module as it loads)."""
-    global _ORIGINALS, _SIMULATOR
-    _SIMULATOR = simulator_module
-    _ORIGINALS = _fingerprint()
-
-
-def _patched() -> list[str]:
-    """Names of mirrored functions that differ from the ones recorded by :func:`snapshot_mirrored`."""
-    return [f"{getattr(o, '__name__', o)}.{n}" for (o, n), a, b in zip(_mirrored(), _ORIGINALS, _fingerprint())
-            if a is not b]
-
-
+# -- what the kernel knows: exact types; anything else (a wrapped or subclassed object) goes to numpy --
 def unsupported_reason(problem, options) -> str | None:
-    """Why the compiled engine cannot run this simulation (None: it can)."""
+    """Why the compiled engine cannot run this simulation (None: it can).
+
+    The kernel re-implements the methods of the objects it is given, so it runs only objects it knows
+    by their *exact* type: :class:`FtppcDesign` with its gains, filter, model and one of the two
+    envelopes, a plain :class:`Polytope`, :class:`SwitchParams`, :class:`VesselParams`,
+    :class:`Disturbance`, :class:`Reference` and :class:`Joystick`. A planted fault is a value -- a
+    subclass overriding a method, or a wrapper -- and so runs on the numpy engine, which calls the
+    objects' own methods; so does a run with :attr:`SimOptions.faults` set (replaced module-level steps).
+    """
     if _numba is None:
         return "numba is not installed"
-    if type(problem.controller) is not FtppcDesign:
-        return f"controller {type(problem.controller).__name__} is not FtppcDesign"
+    if getattr(options, "faults", None):
+        return "SimOptions.faults replaces steps of the loop (only the numpy engine runs them)"
     ctrl = problem.controller
-    for env in (ctrl.env_eta, ctrl.env_V):
-        if type(env) not in (FixedTimeEnvelope, ExponentialEnvelope):
-            return f"envelope {type(env).__name__} is not supported"
-    if type(problem.polytope) is not _constraints.Polytope:
-        return "the constraint set is not a plain Polytope"
-    patched = _patched()
-    if patched:
-        return "functions the kernel mirrors were replaced at run time: " + ", ".join(patched)
+    if type(ctrl) is not FtppcDesign:
+        return f"controller {type(ctrl).__name__} is not FtppcDesign"
+    known = [("gains", ctrl.gains, (FtppcGains,)), ("filter", ctrl.filt, (FilterParams,)),
+             ("controller model", ctrl.model, (VesselParams,)),
+             ("position envelope", ctrl.env_eta, (FixedTimeEnvelope, ExponentialEnvelope)),
+             ("velocity envelope", ctrl.env_V, (FixedTimeEnvelope, ExponentialEnvelope)),
+             ("constraint set", problem.polytope, (Polytope,)),
+             ("switch", problem.switch, (SwitchParams,)), ("plant", problem.plant, (VesselParams,)),
+             ("disturbance", problem.disturbance, (Disturbance,)), ("reference", problem.reference, (Reference,)),
+             ("joystick", problem.joystick, (Joystick,))]
+    for what, obj, types in known:
+        if type(obj) not in types:
+            return f"{what} {type(obj).__name__} is not one the kernel knows ({', '.join(t.__name__ for t in types)})"
+    if type(problem.joystick.kind) is not JoystickKind:
+        return f"joystick kind {problem.joystick.kind!r} is not one the kernel knows"
     return None
 
 

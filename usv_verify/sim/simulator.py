@@ -21,8 +21,6 @@ kernel and is used in its place wherever it applies (``SimOptions.engine``, defa
 
 from __future__ import annotations
 
-import sys
-
 import numpy as np
 
 from usv_verify._fast import lastall, lastmax, lastmin
@@ -34,9 +32,9 @@ from usv_verify.model.human import joystick_force, policy_levers
 from usv_verify.model.plant import VesselParams, body_to_earth, derivatives
 from usv_verify.model.shared import BlendLaw, blend, row_conditions, switch_update_rows
 
-from .compiled import choose_engine, run_compiled, snapshot_mirrored
-from .types import (ENGINES, MAX_STEPS, ClockMode, Mode, Problem, Series, SimOptions, SimResult, Status, Summary,
-                    _enum, failure_reason)
+from .compiled import choose_engine, run_compiled
+from .types import (ENGINES, FAULTABLE_STEPS, MAX_STEPS, ClockMode, Faults, Mode, Problem, Series, SimOptions,
+                    SimResult, Status, Summary, _enum, failure_reason)
 
 __all__ = [
     "ENGINES",
@@ -44,6 +42,7 @@ __all__ = [
     "Mode",
     "ClockMode",
     "Status",
+    "Faults",
     "SimOptions",
     "Problem",
     "Summary",
@@ -54,8 +53,11 @@ __all__ = [
 ]
 
 
-def rk4_step(eta, V, u, dt, t, plant: VesselParams, disturbance: Disturbance):
-    """One classical RK4 step of eq. 2 with the input ``u`` held over the step."""
+def rk4_step(eta, V, u, dt, t, plant: VesselParams, disturbance: Disturbance, derivatives=None):
+    """One classical RK4 step of eq. 2 with the input ``u`` held over the step (``derivatives``:
+    the plant's right-hand side, :func:`usv_verify.model.plant.derivatives` unless a fault replaces it)."""
+    if derivatives is None:
+        derivatives = globals()["derivatives"]
     if disturbance.is_zero:
         d0 = dh = d1 = None
     else:
@@ -116,6 +118,13 @@ def simulate(problem: Problem, mode, options: SimOptions, *, clocks=None, blends
     return loop.result()
 
 
+def _steps(faults: Faults | None) -> dict:
+    """The module-level steps the loop calls: this module's functions (looked up when the loop
+    starts), each replaced where ``faults`` gives one."""
+    mod = globals()
+    return {name: (getattr(faults, name, None) if faults else None) or mod[name] for name in FAULTABLE_STEPS}
+
+
 def _rows_where(values, member) -> np.ndarray:
     """Rows whose value is ``member`` (numpy compares str-enums as plain strings: test identity)."""
     return np.array([x is member for x in values], dtype=bool)
@@ -130,6 +139,7 @@ class _NumpyLoop:
 
     def __init__(self, problem: Problem, modes, options: SimOptions, row_clocks, row_blends) -> None:
         self.problem, self.options = problem, options
+        self.steps = _steps(options.faults)
         self.ctrl = ctrl = problem.controller
         self.modes, self.row_clocks, self.row_blends = modes, row_clocks, row_blends
         self.B = B = problem.batch
@@ -193,7 +203,7 @@ class _NumpyLoop:
         eta_d, eta_d_dot = problem.reference.evaluate(t)
         eta_d = np.broadcast_to(eta_d, (B, 3))
         eta_d_dot = np.broadcast_to(eta_d_dot, (B, 3))
-        u_h = np.broadcast_to(joystick_force(self.levers(t), problem.joystick_gain), (B, 3))
+        u_h = np.broadcast_to(self.steps["joystick_force"](self.levers(t), problem.joystick_gain), (B, 3))
         just_engaged = self.switch_phase(n, t)
         self.engage_phase(just_engaged, t, eta_d, eta_d_dot)
         tau, out = self.control_law_phase(just_engaged, t, eta_d, eta_d_dot)
@@ -209,7 +219,7 @@ class _NumpyLoop:
         js = self.problem.joystick
         if not js.is_feedback:
             return js.evaluate(t)
-        return policy_levers(js.policy, t, self.eta, self.k_agg, self.last_switch,
+        return self.steps["policy_levers"](js.policy, t, self.eta, self.k_agg, self.last_switch,
                              self.problem.polytope.signed_margin(self.eta))
 
     def switch_phase(self, n: int, t: float) -> np.ndarray:
@@ -219,10 +229,12 @@ class _NumpyLoop:
         engaged_now = np.zeros(B, dtype=bool)
         if self.any_shared:
             shared_rows = self.shared_rows
-            row_safe, row_dangerous = row_conditions(
-                problem.polytope.values(self.eta), body_to_earth(self.eta[:, 2], self.V) @ self.S_T, problem.switch
+            steps = self.steps
+            row_safe, row_dangerous = steps["row_conditions"](
+                problem.polytope.values(self.eta), steps["body_to_earth"](self.eta[:, 2], self.V) @ self.S_T,
+                problem.switch,
             )
-            k_new = switch_update_rows(self.k_groups, row_safe, row_dangerous, self.groups.rows)
+            k_new = steps["switch_update_rows"](self.k_groups, row_safe, row_dangerous, self.groups.rows)
             k_new = np.where((alive & shared_rows)[:, None], k_new, self.k_groups)
             k_new_agg = lastmin(k_new)
             switched = (k_new_agg != self.k_agg) & alive & shared_rows
@@ -303,9 +315,10 @@ class _NumpyLoop:
         elif mode is Mode.HUMAN:
             u_s = u_h.copy()
         else:
-            u_s = blend(self.k_groups, u_h, tau, BlendLaw.CONSISTENT)[0] if self.any_consistent else None
+            blend_ = self.steps["blend"]
+            u_s = blend_(self.k_groups, u_h, tau, BlendLaw.CONSISTENT)[0] if self.any_consistent else None
             if self.any_printed:
-                printed = blend(self.k_groups, u_h, tau, BlendLaw.PRINTED_EQ46)[0]
+                printed = blend_(self.k_groups, u_h, tau, BlendLaw.PRINTED_EQ46)[0]
                 u_s = printed if u_s is None else np.where(self.printed_rows[:, None], printed, u_s)
             if mode is None:
                 u_s = np.where(self.auto_rows[:, None], tau, np.where(self.human_rows[:, None], u_h, u_s))
@@ -324,7 +337,7 @@ class _NumpyLoop:
         self.peak_u = np.fmax(self.peak_u, np.abs(self.u_s))
         if n < self.options.n_steps:
             self.autonomy_time += self.options.control_period * (alive & (self.k_agg == 0.0))
-        e_eta = tracking_error(self.eta, eta_d) if out is None else out.e_eta
+        e_eta = self.steps["tracking_error"](self.eta, eta_d) if out is None else out.e_eta
         if t >= self.settle_after - 1e-12:
             err = lastmax(np.abs(e_eta))
             self.max_err = (np.fmax(self.max_err, err) if alive.all()
@@ -351,7 +364,8 @@ class _NumpyLoop:
         """One RK4 step with ``u_s`` held; divergence stops the row; margins and speeds tracked."""
         problem, dt, alive = self.problem, self.options.dt, self.alive
         with np.errstate(over="ignore", invalid="ignore"):
-            eta_new, V_new = rk4_step(self.eta, self.V, self.u_s, dt, t, problem.plant, problem.disturbance)
+            eta_new, V_new = self.steps["rk4_step"](self.eta, self.V, self.u_s, dt, t, problem.plant,
+                                                    problem.disturbance, self.steps["derivatives"])
         finite = lastall(np.isfinite(eta_new)) & lastall(np.isfinite(V_new))
         div = alive & ~finite
         if div.any():  # keep the last finite state; the status says why it stopped
@@ -409,6 +423,3 @@ class _NumpyLoop:
             series=series,
         )
 
-
-# the compiled engine runs only while the functions it mirrors are these ones (see compiled.py)
-snapshot_mirrored(sys.modules[__name__])

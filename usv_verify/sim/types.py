@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import enum
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Any
 
 import numpy as np
@@ -22,8 +22,8 @@ from usv_verify.model.plant import CYBERSHIP2, VesselParams
 from usv_verify.model.reference import Reference
 from usv_verify.model.shared import BlendLaw, SwitchParams
 
-__all__ = ["ENGINES", "MAX_STEPS", "Mode", "ClockMode", "Status", "SimOptions", "Problem", "Summary", "Series",
-           "SimResult", "failure_reason"]
+__all__ = ["ENGINES", "MAX_STEPS", "Mode", "ClockMode", "Status", "Faults", "SimOptions", "Problem", "Summary",
+           "Series", "SimResult", "concatenate_results", "failure_reason"]
 
 #: the simulation engines ``SimOptions.engine`` may name (``auto``: compiled wherever it applies)
 ENGINES = ("auto", "numpy", "compiled")
@@ -60,6 +60,46 @@ def _enum(cls, name, value):
 
 MAX_STEPS = 20_000_000
 
+#: the module-level steps of the numpy loop that :class:`Faults` may replace
+FAULTABLE_STEPS = ("row_conditions", "switch_update_rows", "blend", "derivatives", "rk4_step", "body_to_earth",
+                   "tracking_error", "joystick_force", "policy_levers")
+
+
+@dataclass(frozen=True, kw_only=True)
+class Faults:
+    """A planted fault as a value: replacements for module-level steps of the loop.
+
+    Each field, when given, is called by the numpy engine in place of the function of the same name
+    (:data:`FAULTABLE_STEPS`, same signature; ``derivatives`` is the plant's eq. 2 used inside
+    ``rk4_step``). The compiled engine cannot run Python callables, so a run with any field set goes
+    to numpy under ``engine="auto"`` and is refused under ``engine="compiled"``. Faults in the
+    methods of the design, envelopes, set, switch or plant are passed in as those objects instead
+    (a subclass overriding the method): the compiled engine runs only the exact types it knows.
+    """
+
+    row_conditions: Any = None
+    switch_update_rows: Any = None
+    blend: Any = None
+    derivatives: Any = None
+    rk4_step: Any = None
+    body_to_earth: Any = None
+    tracking_error: Any = None
+    joystick_force: Any = None
+    policy_levers: Any = None
+
+    def __post_init__(self) -> None:
+        for name in FAULTABLE_STEPS:
+            f = getattr(self, name)
+            if f is not None and not callable(f):
+                raise InvalidParameter(f"faults.{name}", f, "must be a function (or None: the unfaulted one)")
+
+    def __bool__(self) -> bool:
+        return any(getattr(self, name) is not None for name in FAULTABLE_STEPS)
+
+    def replaced(self) -> list[str]:
+        """The names of the steps this fault replaces."""
+        return [name for name in FAULTABLE_STEPS if getattr(self, name) is not None]
+
 
 @dataclass(frozen=True, kw_only=True)
 class SimOptions:
@@ -69,7 +109,8 @@ class SimOptions:
     steps per controller sample; ``clock`` and ``blend`` select readings;
     ``keep_series`` keeps full time series, decimated by ``record_every``
     control samples; ``settle_after`` (s) start of the window of
-    ``max_abs_error_after_settling`` (default: the controller's settling time).
+    ``max_abs_error_after_settling`` (default: the controller's settling time);
+    ``engine`` one of :data:`ENGINES`; ``faults`` a planted fault (:class:`Faults`, numpy engine only).
     """
 
     t_final: float
@@ -81,6 +122,7 @@ class SimOptions:
     record_every: int = 1
     settle_after: float | None = None
     engine: str = "auto"
+    faults: Faults | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "t_final", v.positive("t_final", self.t_final))
@@ -101,6 +143,8 @@ class SimOptions:
             object.__setattr__(self, "settle_after", v.nonnegative("settle_after", self.settle_after))
         if self.engine not in ENGINES:
             raise InvalidParameter("engine", self.engine, f"must be one of {list(ENGINES)}")
+        if self.faults is not None and not isinstance(self.faults, Faults):
+            raise InvalidParameter("faults", self.faults, "must be a Faults (or None)")
 
     @property
     def n_steps(self) -> int:
@@ -279,6 +323,28 @@ class SimResult:
             "max_abs_z_V": f(s.max_abs_z_V[i]),
             "min_dwell": f(s.min_dwell[i]),
         }
+
+
+def concatenate_results(parts) -> SimResult:
+    """One :class:`SimResult` from the results of consecutive row chunks of one batch, in order.
+
+    Summaries only (no series); ``options`` and ``settling_time`` are taken from the first part
+    (every part ran with the same options). ``engine`` is the parts' engine, or the distinct
+    engines joined by ``+`` in order of first use when the parts ran on different engines.
+    """
+    parts = list(parts)
+    if not parts:
+        raise InvalidParameter("parts", parts, "needs at least one simulation result")
+    if len(parts) == 1:
+        return parts[0]
+    summary = Summary(*(np.concatenate([getattr(p.summary, f.name) for p in parts]) for f in fields(Summary)))
+    engines = list(dict.fromkeys(p.engine for p in parts))
+    return SimResult(
+        names=sum((p.names for p in parts), ()), modes=sum((p.modes for p in parts), ()),
+        clocks=sum((p.clocks for p in parts), ()), blends=sum((p.blends for p in parts), ()),
+        options=parts[0].options, status=sum((p.status for p in parts), ()),
+        t_stop=np.concatenate([p.t_stop for p in parts]), messages=sum((p.messages for p in parts), ()),
+        settling_time=parts[0].settling_time, summary=summary, series=None, engine="+".join(engines))
 
 
 def failure_reason(out, g, i: int) -> str:
