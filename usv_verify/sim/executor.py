@@ -83,25 +83,12 @@ def _require_summaries(func: str, options) -> None:
 def merge_results(parts: list) -> Any:
     """One :class:`~usv_verify.sim.simulator.SimResult` from the results of consecutive row chunks, in order.
 
-    Summaries only (no series); ``options`` and ``settling_time`` are taken
-    from the first part (every part ran with the same options).
+    Summaries only (no series); the parts' ``engine`` is kept (see
+    :func:`usv_verify.sim.types.concatenate_results`, the one place results are concatenated).
     """
-    import numpy as np
+    from .types import concatenate_results
 
-    from .simulator import SimResult, Summary
-
-    if not parts:
-        raise InvalidParameter("parts", parts, "needs at least one simulation result")
-    if len(parts) == 1:
-        return parts[0]
-    summary = Summary(*(np.concatenate([getattr(p.summary, f) for p in parts])
-                        for f in Summary.__dataclass_fields__))
-    return SimResult(
-        names=sum((p.names for p in parts), ()), modes=sum((p.modes for p in parts), ()),
-        clocks=sum((p.clocks for p in parts), ()), blends=sum((p.blends for p in parts), ()),
-        options=parts[0].options, status=sum((p.status for p in parts), ()),
-        t_stop=np.concatenate([p.t_stop for p in parts]), messages=sum((p.messages for p in parts), ()),
-        settling_time=parts[0].settling_time, summary=summary, series=None)
+    return concatenate_results(parts)
 
 
 def _simulate_row_chunks(problem, mode, options, chunks: list[list[int]], executor: "Executor",
