@@ -212,7 +212,7 @@ def _signal_arrays(formula, signals: Mapping[str, object]) -> tuple[dict[str, np
         raise InvalidParameter("signals", sorted(signals), f"must give the formula's signals {list(names)}; "
                                                             f"missing {missing}")
     arrays = {n: np.asarray(signals[n], dtype=float) for n in names}
-    shapes = {a.shape for a in arrays.values()}
+    shapes = {np.shape(a) for a in signals.values()}  # the batch's shape, also for a formula of constants
     for n, arr in arrays.items():
         if arr.ndim not in (1, 2):
             raise InvalidParameter(f"signals[{n!r}]", arr.shape, "must have shape (N,) or (B, N)")
@@ -283,7 +283,8 @@ def reference_robustness(formula, signals: Mapping[str, object], period: float) 
     """:func:`robustness` of ONE trace (signals ``(N,)``) straight from the definitions, O(N x window):
     an independent implementation to check the fast monitor against."""
     sig = {n: np.asarray(signals[n], dtype=float) for n in signals_of(formula)}
-    N = len(next(iter(sig.values()))) if sig else 1
+    given = [np.asarray(v) for v in signals.values()]
+    N = len(given[0]) if given else 1
 
     def rho(node) -> np.ndarray:
         if isinstance(node, Compare):
