@@ -40,7 +40,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from usv_verify.analyses.adversaries import PiecewiseFamily, family_from_json
+from usv_verify.analyses.adversaries import InitialDomain, PiecewiseFamily, family_from_json
 from usv_verify.analyses.falsify import FalsificationReport, Objective
 from usv_verify.analyses.falsify import falsify as falsify_search
 from usv_verify.analyses.invariance import Variant, in_safe_set
@@ -77,9 +77,21 @@ def requirement_variant(sc, req) -> Variant:
     return Variant(name=f"requirement-{req.mode}", mode=Mode(req.mode), dt=sc.dt, control_every=sc.control_every)
 
 
+def auto_domain(sc) -> InitialDomain:
+    """Initial states of an ``auto`` campaign: around the reference's start, offsets up to twice the
+    scenario's own offset from ``eta_d(0)`` and speeds up to twice its own (each at least 1e-3): the
+    autonomy's precondition (Remark 6 at t = 0) limits how far from the reference it may start."""
+    eta_d0, _ = sc.reference.evaluate(0.0)
+    off = np.maximum(2.0 * np.abs(np.asarray(sc.eta0) - eta_d0[0]), 1e-3)
+    spd = np.maximum(2.0 * np.abs(np.asarray(sc.V0)), 1e-3)
+    return InitialDomain(init_offset=tuple(float(v) for v in off), init_speed=tuple(float(v) for v in spd))
+
+
 def requirement_families(sc, req) -> tuple:
+    """``auto``: one family of initial states (its one lever segment has no effect); otherwise the
+    invariance claims' human-input families over the file's horizon."""
     if req.mode == "auto":
-        return (PiecewiseFamily(horizon=sc.t_final, n_segments=1),)
+        return (PiecewiseFamily(horizon=sc.t_final, n_segments=1, init=auto_domain(sc)),)
     return tuple(search_families(sc.t_final))
 
 
@@ -91,18 +103,27 @@ class _Tally:
     undefined: int = 0
     broken: int = 0
     vacuous: int = 0
+    outside_premise: int = 0
 
 
-def _objective(formula, tally: _Tally):
+def _objective(formula, tally: _Tally, auto: bool = False):
+    """The per-run objective. In ``auto`` mode a run whose autonomy refuses to start (precondition
+    failed at t = 0: Remark 6) is outside the claim's premise: set aside like an undefined run."""
     def f(res) -> np.ndarray:
         tr = evaluate_result(formula, res)
         val = tr.value.copy()
-        und = np.isnan(val) & ~tr.broken
+        broken = tr.broken.copy()
+        premise = np.zeros_like(broken)
+        if auto:
+            premise = np.array([st.value == "precondition_failed" for st in res.status]) & (res.t_stop <= 0.0)
+            broken &= ~premise
+        und = (np.isnan(val) & ~broken) | premise
         tally.runs += val.size
-        tally.undefined += int(und.sum())
-        tally.broken += int(tr.broken.sum())
-        tally.vacuous += int(np.sum(np.isposinf(val) & ~tr.broken))
-        val = np.where(tr.broken, np.fmin(val, -1.0), val)
+        tally.outside_premise += int(premise.sum())
+        tally.undefined += int((und & ~premise).sum())
+        tally.broken += int(broken.sum())
+        tally.vacuous += int(np.sum(np.isposinf(val) & ~broken & ~premise))
+        val = np.where(broken, np.fmin(val, -1.0), val)
         val = np.where(und, UNDEFINED, val)
         return np.clip(val, -CLIP, CLIP)
     return f
@@ -140,6 +161,7 @@ class RequirementCampaign:
                 "scenario_case_robustness": self.own_robustness,
                 "families": [{k: v for k, v in r.to_json().items() if k != "best_case"} for r in self.reports],
                 "runs_undefined": self.tally.undefined, "runs_broken": self.tally.broken,
+                "runs_outside_premise": self.tally.outside_premise,
                 "seconds": round(self.seconds, 2)}
 
 
@@ -149,7 +171,7 @@ def run_requirement_campaign(sc, req, n_trajectories: int, seed: int) -> Require
     variant = requirement_variant(sc, req)
     fams = requirement_families(sc, req)
     tally = _Tally()
-    objective_fn = _objective(req.formula, tally)
+    objective_fn = _objective(req.formula, tally, auto=req.mode == "auto")
     grid = next(f for f in fams if isinstance(f, PiecewiseFamily))
     x0 = paper_point(variant.scenario(sc), grid)
     own = Objective(sc=sc, family=grid, variant=variant, per_face=False, trace_robustness=objective_fn)(x0[None])
@@ -185,7 +207,7 @@ def replay_requirement(sc, req, case: dict, refine: int = 1):
                       blend=base.blend, keep_series=True, record_every=1)
     res = simulate(problem, variant.mode, opts)
     tr = evaluate_result(req.formula, res)
-    value = float(_objective(req.formula, _Tally())(res)[0])
+    value = float(_objective(req.formula, _Tally(), auto=req.mode == "auto")(res)[0])
     return value, float(tr.value[0]), res
 
 
@@ -243,6 +265,11 @@ def requirement_verdict(claim_id: str, sc, req, budget, *, source: str = "", sha
         return CheckResult(claim_id=claim_id, verdict=Verdict.INCONCLUSIVE, strength=Strength.SAMPLED,
                            evidence=evidence, summary=f"{what}: vacuous on the horizon {sc.t_final:g} s (robustness "
                                                       f"+inf: its windows at t = 0 hold no sample)")
+    if rob >= UNDEFINED:
+        return CheckResult(claim_id=claim_id, verdict=Verdict.INCONCLUSIVE, strength=Strength.SAMPLED,
+                           evidence=evidence, summary=(
+                               f"{what}: no run could be judged ({camp.tally.undefined} undefined, "
+                               f"{camp.tally.outside_premise} outside the autonomy's precondition at t = 0)"))
     if camp.tally.undefined:
         return CheckResult(
             claim_id=claim_id, verdict=Verdict.INCONCLUSIVE, strength=Strength.SAMPLED, evidence=evidence,
@@ -253,7 +280,9 @@ def requirement_verdict(claim_id: str, sc, req, budget, *, source: str = "", sha
         return CheckResult(claim_id=claim_id, verdict=Verdict.INCONCLUSIVE, strength=Strength.SAMPLED,
                            evidence=evidence, summary=f"{what}: robustness exactly 0 (the boundary, where the "
                                                       f"quantitative semantics decides no strict comparison)")
-    evidence.update(n_cases=max(1, camp.n_design), distribution=(
+    aside = camp.tally.outside_premise
+    note = f"; {aside} runs outside the autonomy's precondition at t = 0 (Remark 6) set aside" if aside else ""
+    evidence.update(n_cases=max(1, camp.n_design - aside), distribution=(
         f"the initial designs of the falsifier's families ({camp.n_design} independent points: each unit "
         f"coordinate at a bound with probability 0.9, else uniform, plus one push at each face), over "
         f"{'; '.join(f.describe() for f in requirement_families(sc, req))}; then CMA-ES and local descent, "
@@ -261,7 +290,8 @@ def requirement_verdict(claim_id: str, sc, req, budget, *, source: str = "", sha
     return CheckResult(
         claim_id=claim_id, verdict=Verdict.NOT_REFUTED, strength=Strength.SAMPLED, evidence=evidence,
         summary=(f"{what}: no violation in {camp.n_trajectories} adversarial runs, monitored at every controller "
-                 f"sample ({sc.dt * sc.control_every:g} s); smallest robustness {rob:.4g} (found by {found_by})"))
+                 f"sample ({sc.dt * sc.control_every:g} s); smallest robustness {rob:.4g} (found by {found_by})"
+                 f"{note}"))
 
 
 def _falsified(claim_id, sc, req, camp, case, found_by, rho, res, evidence, what, source, sha256, budget):
