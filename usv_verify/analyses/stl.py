@@ -313,10 +313,13 @@ def reference_robustness(formula, signals: Mapping[str, object], period: float) 
             phi, psi = rho(node.left), rho(node.right)
             out = np.empty(N)
             for i in range(N):
-                best = -math.inf
-                for t in range(i + a, min(i + b, N - 1) + 1):
-                    best = _nanmax([best, _nanmin([psi[t], _nanmin(phi[i:t])])])
-                out[i] = best
+                lo, hi = i + a, min(i + b, N - 1)
+                if lo > hi:
+                    out[i] = -math.inf
+                    continue
+                # before[k] = min of phi over [i, t' - 1] for t' = i + k (the empty minimum +inf at t' = i)
+                before = np.concatenate([[math.inf], np.minimum.accumulate(phi[i:hi])])
+                out[i] = _nanmax(np.minimum(psi[lo:hi + 1], before[lo - i:hi - i + 1]))
             return out
         raise TypeError(f"not an STL formula: {node!r}")
 

@@ -306,7 +306,8 @@ def _falsified(claim_id, sc, req, camp, case, found_by, rho, res, evidence, what
     witness = {"claim_id": claim_id, "scenario": sc.name, "variant": _variant_doc(requirement_variant(sc, req)),
                "requirement": {"id": req.id, "mode": req.mode, "stl": req.stl}, "case": jsonable(case),
                "seed": budget.seed,
-               "replay": f"usv-verify replay --config {source or 'FILE.toml'} WITNESS.json  # claim {claim_id}"}
+               "replay": f"usv-verify replay --config {source if source and source != '<file>' else 'FILE.toml'} "
+                         f"WITNESS.json  # claim {claim_id}"}
     if source:
         witness["source"] = source
     if sha256:
