@@ -224,3 +224,35 @@ def test_usv_verify_validate_exits_2_on_a_bad_formula(tmp_path):
 
 def test_a_file_without_requirements_has_no_requirement_claims():
     assert requirement_claims(load_scenario(SHIPPED)) == []
+
+
+def test_the_simulation_table_sets_the_runs_of_a_requirement():
+    text = SHIPPED.replace("t_final = 30.0", "t_final = 4.0").replace("control_every = 1", "control_every = 2")
+    assert text != SHIPPED
+    cfg = load_scenario(text + '\n[[requirement]]\nid = "slow"\nmode = "human"\nstl = "always (u <= 0.05)"\n')
+    c = requirement_claims(cfg)[0]
+    r = execute(c, QUICK).result
+    assert r.verdict is Verdict.FALSIFIED, r.summary  # full ahead exceeds 0.05 m/s within 4 s
+    assert r.evidence["monitor_period"] == pytest.approx(0.005) and r.evidence["horizon"] == 4.0
+    assert r.witness["variant"]["dt"] == 0.0025 and r.witness["variant"]["control_every"] == 2
+    assert r.witness["case"]["family"]["horizon"] == 4.0
+    from usv_verify.claims.requirement_claims import replay_requirement
+    _v, rho, res = replay_requirement(cfg.scenario, cfg.requirements[0], r.witness["case"])
+    assert res.options.control_period == pytest.approx(0.005) and res.series.t[-1] == pytest.approx(4.0)
+    assert rho == pytest.approx(0.05 - float(np.max(res.series.V[:, 0, 0])))
+
+
+def test_a_falsifier_that_ignores_the_requirement_is_caught(monkeypatch):
+    """Planted fault: the search optimises the margin instead of the requirement's robustness. The
+    decisive run then does not replay to the robustness the search reported: verdict error."""
+    import usv_verify.claims.requirement_claims as rc
+
+    real = rc.falsify_search
+
+    def ignores(*args, trace_robustness=None, **kw):
+        return real(*args, **kw)
+    monkeypatch.setattr(rc, "falsify_search", ignores)
+    c = next(c for c in requirement_claims(load_scenario(EXAMPLE)) if c.id.startswith("req.surge-limit/"))
+    r = execute(c, QUICK).result
+    assert r.verdict is Verdict.ERROR, r.summary
+    assert "does not replay" in r.summary
