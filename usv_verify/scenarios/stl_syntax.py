@@ -53,15 +53,15 @@ SIGNAL_DOC: dict[str, str] = {
     "x": "north position eta_x (m)", "y": "east position eta_y (m)", "phi": "heading (rad)",
     "u": "surge speed (m/s)", "v": "sway speed (m/s)", "r": "yaw rate (rad/s)",
     "e_x": "tracking error eta_x - eta_d,x (m)", "e_y": "tracking error (m)", "e_phi": "tracking error (rad)",
-    "psi_x": "position envelope psi_eta,x (m)", "psi_y": "position envelope (m)",
+    "psi_x": "position envelope psi_eta,x (m; undefined in human mode)", "psi_y": "position envelope (m)",
     "psi_phi": "heading envelope (rad)",
     "z_eta_x": "transformed position error z_eta,x (while the autonomy is engaged)",
     "z_eta_y": "transformed position error z_eta,y (while engaged)",
     "z_eta_phi": "transformed heading error z_eta,phi (while engaged)",
     "z_V_u": "transformed velocity error z_V,u (while engaged)", "z_V_v": "z_V,v (while engaged)",
     "z_V_r": "z_V,r (while engaged)",
-    "tau_u": "autonomy's surge force (N)", "tau_v": "autonomy's sway force (N)",
-    "tau_r": "autonomy's yaw moment (N m)",
+    "tau_u": "autonomy's surge force (N; 0 while it is not engaged)", "tau_v": "autonomy's sway force (N; 0 "
+    "while not engaged)", "tau_r": "autonomy's yaw moment (N m; 0 while not engaged)",
     "k": "the switch: 1 human, 0 autonomy",
 }
 SIGNALS: tuple[str, ...] = tuple(SIGNAL_DOC)
