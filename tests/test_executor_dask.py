@@ -193,5 +193,214 @@ def test_an_unreachable_scheduler_is_a_clear_error(dask_executor):
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
-    with pytest.raises(InvalidParameter, match=r"scheduler='tcp://127.0.0.1:\d+'.*no Dask scheduler answered"):
+    with pytest.raises(InvalidParameter, match=r"scheduler='tcp://127.0.0.1:\d+'.*cannot connect within 1 s"):
         DaskExecutor(f"tcp://127.0.0.1:{port}", timeout=1.0)
+
+
+# -- hostile peers, workers that die with their parent (issue 15) -------------------------------
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+
+class _Peer:
+    """A local TCP server that accepts and then stays silent (``answer=None``) or sends ``answer``."""
+
+    def __init__(self, answer: bytes | None = None) -> None:
+        self.sock = socket.socket()
+        self.sock.bind(("127.0.0.1", 0))
+        self.sock.listen(8)
+        self.port = self.sock.getsockname()[1]
+        self.answer, self.conns = answer, []
+        threading.Thread(target=self._serve, daemon=True).start()
+
+    def _serve(self) -> None:
+        while True:
+            try:
+                c, _ = self.sock.accept()
+            except OSError:
+                return
+            self.conns.append(c)
+            if self.answer is not None:
+                c.sendall(self.answer)
+
+    def close(self) -> None:
+        for c in self.conns:
+            c.close()
+        self.sock.close()
+
+
+HTTP_ANSWER = b"HTTP/1.1 400 Bad Request\r\nContent-Type: text/plain\r\nContent-Length: 11\r\n\r\nbad request"
+
+
+@pytest.mark.parametrize("answer, rule", [(None, "sent no Dask handshake within 1 s"),
+                                          (HTTP_ANSWER, "does not speak Dask's protocol: its first message announces"),
+                                          (b"\x18\x00\x00\x00\x00\x00\x00\x00" + b"\x01" + b"\x00" * 23,
+                                           "not a Dask handshake")],
+                         ids=["silent", "http", "framed-garbage"])
+def test_a_silent_or_foreign_peer_is_refused_quickly(answer, rule):
+    pytest.importorskip("distributed")
+    from usv_verify.sim.executor import DaskExecutor
+
+    peer = _Peer(answer)
+    try:
+        t0 = time.monotonic()
+        with pytest.raises(InvalidParameter, match=rule):
+            DaskExecutor(f"tcp://127.0.0.1:{peer.port}", timeout=1.0)
+        assert time.monotonic() - t0 < 5.0
+    finally:
+        peer.close()
+
+
+def test_the_probe_lets_a_real_scheduler_through(dask_executor):
+    from usv_verify.sim.executor import probe_dask_scheduler
+
+    host, port = dask_executor.client.cluster.scheduler_address.removeprefix("tcp://").rsplit(":", 1)
+    probe_dask_scheduler(host, int(port), 5.0)  # no exception: a real handshake passes
+
+
+def _cli(*args, timeout=60):
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    env.pop("USV_VERIFY_DEBUG", None)
+    return subprocess.run([sys.executable, "-m", "usv_verify.cli", *args], capture_output=True, text=True,
+                          timeout=timeout, env=env)
+
+
+@pytest.mark.parametrize("answer", [None, HTTP_ANSWER], ids=["silent", "http"])
+def test_check_exits_2_within_30_s_on_a_silent_or_foreign_peer(answer):
+    pytest.importorskip("distributed")
+    peer = _Peer(answer)
+    try:
+        t0 = time.monotonic()
+        out = _cli("check", "--profile", "quick", "--scheduler", f"tcp://127.0.0.1:{peer.port}", timeout=60)
+        took = time.monotonic() - t0
+    finally:
+        peer.close()
+    assert out.returncode == 2, out.stderr
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1 and "scheduler=" in lines[0] and "Dask" in lines[0], out.stderr
+    assert took < 30.0
+
+
+def test_the_scheduler_help_says_tcp_runs_pickled_code_and_local_is_loopback():
+    out = _cli("check", "--help")
+    text = " ".join(out.stdout.split())
+    assert "executes the pickled code sent to it" in text and "loopback" in text
+
+
+_POOL_SCRIPT = """
+import os, sys, time
+from usv_verify.sim.executor import make_pool
+from concurrent.futures import ProcessPoolExecutor
+import multiprocessing as mp
+
+def busy(_):
+    t = time.time()
+    while time.time() - t < 60:
+        pass
+
+if __name__ == "__main__":
+    planted = sys.argv[1] == "plain"  # the fault: a pool without die_with_parent
+    pool = ProcessPoolExecutor(2, mp_context=mp.get_context("fork")) if planted else make_pool(2)
+    futures = [pool.submit(busy, i) for i in range(2)]
+    time.sleep(0.5)
+    print(" ".join(str(p.pid) for p in pool._processes.values()), flush=True)
+    time.sleep(60)
+"""
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except (OSError, IndexError):
+        return False
+    return state not in ("Z", "X")  # a zombie has ended (only its exit status is left)
+
+
+def _workers_after_kill9(tmp_path, mode: str) -> list[int]:
+    script = tmp_path / "pool.py"
+    script.write_text(_POOL_SCRIPT)
+    proc = subprocess.Popen([sys.executable, str(script), mode], stdout=subprocess.PIPE, text=True)
+    try:
+        pids = [int(x) for x in proc.stdout.readline().split()]
+        assert len(pids) == 2 and all(_alive(p) for p in pids)
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+        proc.stdout.close()
+    deadline = time.monotonic() + 5.0
+    while time.monotonic() < deadline and any(_alive(p) for p in pids):
+        time.sleep(0.1)
+    return [p for p in pids if _alive(p)]
+
+
+@pytest.mark.skipif(not Path("/proc").is_dir(), reason="reads /proc")
+def test_pool_workers_end_with_a_parent_killed_by_sigkill(tmp_path):
+    assert _workers_after_kill9(tmp_path, "ours") == []
+    survivors = _workers_after_kill9(tmp_path, "plain")  # planted fault: without it they run on
+    try:
+        assert survivors, "the planted pool's workers should have outlived their parent"
+    finally:
+        for pid in survivors:
+            os.kill(pid, signal.SIGKILL)
+
+
+@pytest.mark.skipif(not Path("/proc").is_dir(), reason="reads /proc")
+def test_report_workers_end_when_the_cli_is_killed(tmp_path):
+    """``kill -9`` of a ``report`` that started its claims pool: no worker outlives it."""
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    proc = subprocess.Popen([sys.executable, "-m", "usv_verify.cli", "report", "--profile", "quick", "--out",
+                             str(tmp_path / "r")], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
+    kids: set[int] = set()
+    try:
+        deadline = time.monotonic() + 60.0
+        while time.monotonic() < deadline and len(kids) < 1:
+            time.sleep(0.2)
+            kids = {int(p.name) for p in Path("/proc").iterdir() if p.name.isdigit() and _ppid(int(p.name)) == proc.pid}
+        assert kids, "report started no worker process within 60 s"
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+    deadline = time.monotonic() + 5.0
+    while time.monotonic() < deadline and any(_alive(p) for p in kids):
+        time.sleep(0.1)
+    assert not [p for p in kids if _alive(p)]
+
+
+def _ppid(pid: int) -> int | None:
+    try:
+        return int(Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[1])
+    except (OSError, IndexError, ValueError):
+        return None
+
+
+def test_local_cluster_workers_end_with_their_parent(tmp_path):
+    pytest.importorskip("distributed")
+    script = tmp_path / "cluster.py"
+    script.write_text("""
+import os, time
+from usv_verify.sim.executor import DaskExecutor
+if __name__ == "__main__":
+    ex = DaskExecutor("local")
+    print(" ".join(str(p) for p in ex.client.run(os.getpid).values()), flush=True)
+    time.sleep(60)
+""")
+    proc = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
+                            text=True, env={**os.environ, "OMP_NUM_THREADS": "1"})
+    try:
+        pids = [int(x) for x in proc.stdout.readline().split()]
+        assert len(pids) == 2 and all(_alive(p) for p in pids)
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+        proc.stdout.close()
+    deadline = time.monotonic() + 5.0
+    while time.monotonic() < deadline and any(_alive(p) for p in pids):
+        time.sleep(0.1)
+    assert not [p for p in pids if _alive(p)]

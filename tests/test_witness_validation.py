@@ -149,7 +149,7 @@ def test_thm1_premise_and_domain(genuine, name, edit, field, rule):
 
 
 FIG5 = [
-    ("unknown-scenario", lambda i: i.update(scenario="paper-fig9"), "witness.input.scenario", "paper scenarios"),
+    ("unknown-scenario", lambda i: i.update(scenario="paper-fig9"), "witness.input.scenario", "must be one of"),
     ("designs", lambda i: i.update(designs={}), "witness.input.designs", "must hold the designs"),
     ("t-final", lambda i: i.update(t_final=-1.0), "witness.input.t_final", "must lie in"),
 ]

@@ -86,6 +86,12 @@ MAX_SERIES_SAMPLES = 100_000
 MAX_RUN_BYTES = 512 * 2**20
 #: the batch the loader's memory estimate assumes (the invariance campaigns' largest batch of one task)
 MEMORY_CHECK_BATCH = 512
+#: largest magnitude of a number under a witness's replay inputs (``input``, ``case``, ``domain``,
+#: ``integrator``): the claims' domains stay within 1e12 (the widest strategy, eps of Remark 2), and
+#: squares of it stay finite
+MAX_WITNESS_MAGNITUDE = 1e12
+#: most entries of one array of a witness's replay inputs
+MAX_WITNESS_ARRAY = 10_000
 #: longest ``name`` / ``figure`` and ``description`` of a scenario (characters)
 MAX_NAME_CHARS = 100
 MAX_DESCRIPTION_CHARS = 2_000
@@ -239,3 +245,34 @@ def tree_too_deep(obj: Any, limit: int = MAX_NESTING) -> str | None:
                                                                                else f"{path}[{k}]")
                     stack.append((val, sub, depth + 1))
     return None
+
+
+def read_json(path, what: str = "file") -> Any:
+    """The JSON document in the file ``path``: :func:`read_bounded`, UTF-8, nesting at most
+    :data:`MAX_NESTING` (checked on the text before the parser), no ``NaN``/``Infinity`` literals.
+    Every problem is a :class:`FileRefused` naming the file."""
+    import json
+
+    name = os.fsdecode(os.fspath(path))
+    raw = read_bounded(path, MAX_FILE_BYTES, what)
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as err:
+        raise FileRefused(name, f"the {what} is not UTF-8 ({err.reason} at byte {err.start})") from None
+    depth = text_nesting(raw, "json")
+    if depth > MAX_NESTING:
+        raise FileRefused(name, f"the {what} nests objects or arrays {depth} deep; at most {MAX_NESTING} levels "
+                                "(docs/limits.md)")
+
+    def constant(word: str):
+        raise ValueError(f"{word} is not a finite number")
+
+    try:
+        return json.loads(text, parse_constant=constant)
+    except json.JSONDecodeError as err:
+        raise FileRefused(name, f"the {what} is not JSON: {err.msg} at line {err.lineno} column {err.colno}") from None
+    except ValueError as err:  # NaN / Infinity literals, integers of more than 4300 digits
+        raise FileRefused(name, f"the {what} is not valid JSON here: {printable(err, 200)}") from None
+    except RecursionError:
+        raise FileRefused(name, f"the {what} is nested too deep for the JSON parser; at most {MAX_NESTING} "
+                                "levels") from None

@@ -41,14 +41,16 @@ they do), and a :class:`WitnessShape` with ``witness_shape=``.
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass
 from typing import Any
 
+from usv_verify import _validate as _limits
 from usv_verify.errors import UnknownName, WitnessError
 
 __all__ = [
     "WitnessShape", "PROPERTY_SHAPE", "INVARIANCE_SHAPE", "DEFAULT_SHAPE", "validate_witness", "claim_context",
-    "require", "number", "vector", "in_range", "WitnessError",
+    "require", "number", "vector", "in_range", "WitnessError", "read_witness_file",
 ]
 
 
@@ -71,9 +73,10 @@ class WitnessShape:
 PROPERTY_SHAPE = WitnessShape.of({"claim_id", "input"}, {"message", "profile", "seed", "replay"})
 #: what the invariance claims write (``refine`` when the violation needs the halved step)
 INVARIANCE_SHAPE = WitnessShape.of({"claim_id", "scenario", "variant", "domain", "case"}, {"seed", "replay", "refine"})
-#: claims without a shape of their own: ``claim_id`` and the fields any witness of the suite uses
-DEFAULT_SHAPE = WitnessShape.of({"claim_id"}, {
-    "input", "message", "profile", "seed", "replay", "scenario", "variant", "domain", "case", "refine",
+#: claims without a shape of their own: the fields any witness of the suite uses (the symbolic and
+#: certificate claims write theirs without ``claim_id``)
+DEFAULT_SHAPE = WitnessShape.of(set(), {
+    "claim_id", "input", "message", "profile", "seed", "replay", "scenario", "variant", "domain", "case", "refine",
     "bound", "measured", "batch_draw", "batch_index", "status", "breach", "max_abs_z_eta", "max_abs_z_V",
     "integrator", "continuous_status", "sampled_t_stop", "max_abs_error_after_T_limit_stable",
     "max_abs_error_after_T_guard", "guard_run_status", "ratio", "criterion",
@@ -81,10 +84,20 @@ DEFAULT_SHAPE = WitnessShape.of({"claim_id"}, {
     "y", "rows", "S_T_y", "T_T_y", "excluded_radius", "meaning", "direction", "point", "S_d", "eta",
     "violated_rows", "row_values", "n_violated", "n", "active_rows", "near_rows", "b2", "groups_containing",
     "rank_S", "rank_ST", "common_point", "row_values_at_point", "in_P", "uncovered_rows", "n_groups", "C(m,n)",
-    "reason", "m", "residual", "residual_value", "lhs_value", "rhs_value",
+    "reason", "m", "residual", "residual_value", "lhs_value", "rhs_value", "limit", "limit_value",
 })
 
-_REPLAY_INPUTS = ("input", "case", "domain")
+_REPLAY_INPUTS = ("input", "case", "domain", "integrator")
+
+
+def read_witness_file(path: str | os.PathLike) -> Any:
+    """The JSON content of a witness file, read with the limits of docs/limits.md
+    (:func:`usv_verify._validate.read_json`: a regular file of at most 1 MB, UTF-8, nesting bounded
+    before the parser, no NaN or infinity). Raises :class:`WitnessError` with field ``(file)``."""
+    try:
+        return _limits.read_json(path, "witness file")
+    except _limits.FileRefused as err:
+        _fail("(file)", str(err))
 
 
 def _fail(field: str, rule: str):
@@ -141,10 +154,16 @@ def _finite_tree(x: Any, field: str) -> None:
         for k, v in x.items():
             _finite_tree(v, f"{field}.{k}")
     elif isinstance(x, list):
+        if len(x) > _limits.MAX_WITNESS_ARRAY:
+            _fail(field, f"has {len(x)} entries; at most {_limits.MAX_WITNESS_ARRAY:,} (docs/limits.md)")
         for i, v in enumerate(x):
             _finite_tree(v, f"{field}[{i}]")
     elif isinstance(x, float) and not math.isfinite(x):
         _fail(field, "must be a finite number")
+    elif isinstance(x, (int, float)) and not isinstance(x, bool) and abs(x) > _limits.MAX_WITNESS_MAGNITUDE:
+        _fail(field, f"must have magnitude at most {_limits.MAX_WITNESS_MAGNITUDE:g} (no input of a claim's domain is "
+                     f"larger; docs/limits.md), got {x:.6g}" if isinstance(x, float) or abs(x) < 10**300 else
+              f"must have magnitude at most {_limits.MAX_WITNESS_MAGNITUDE:g} (docs/limits.md)")
     elif isinstance(x, str) and x.strip().lower() in ("nan", "inf", "-inf", "+inf", "infinity", "-infinity"):
         _fail(field, f"must be a finite number, got the string {x!r}")
 
@@ -180,9 +199,23 @@ def validate_witness(doc: Any, claim=None):
     """Validate a witness file's content ``doc``; returns ``(claim, witness)``.
 
     ``claim`` (optional) is the claim the witness must belong to; by default the
-    registered claim named by ``doc["claim_id"]``. Raises :class:`WitnessError`.
+    registered claim named by ``doc["claim_id"]``. Raises :class:`WitnessError`, its
+    message one bounded line (at most about 700 characters, control characters escaped).
     """
+    try:
+        return _validate_witness(doc, claim)
+    except WitnessError as err:
+        field, rule = str(err.field), str(err.rule)
+        if len(field) > 200 or len(rule) > 500 or _limits.refused_character(field + rule) is not None:
+            raise WitnessError(_limits.printable(field, 200), _limits.printable(rule, 500)) from None
+        raise
+
+
+def _validate_witness(doc: Any, claim=None):
     from .registry import get_claim
+    deep = _limits.tree_too_deep(doc, _limits.MAX_NESTING)
+    if deep is not None:
+        _fail(deep, f"is nested more than {_limits.MAX_NESTING} levels deep (docs/limits.md)")
     if not isinstance(doc, dict):
         _fail("(file)", f"must be a JSON object with keys 'claim_id' and 'witness', got {type(doc).__name__}")
     for key in ("claim_id", "witness"):
@@ -207,6 +240,9 @@ def validate_witness(doc: Any, claim=None):
     if "claim_id" in w and w["claim_id"] != cid:
         _fail("witness.claim_id", f"must equal the file's claim_id {cid!r}, got {w['claim_id']!r}")
     shape = claim_shape(claim)
+    if claim.replay is None and getattr(claim, "witness_shape", None) is None:
+        # evidence only (certificates, symbolic counterexamples): any fields; replay refuses it by name
+        shape = WitnessShape.of(set(), set(w))
     for key in sorted(shape.required):
         if key not in w:
             _fail(f"witness.{key}", f"is missing (a {claim.id} witness has {', '.join(sorted(shape.required))})")
@@ -226,7 +262,33 @@ def validate_witness(doc: Any, claim=None):
             _fail("witness.variant.name", f"must be the claim's variant {ctx['variant']!r}, got {name!r}")
     if claim.validate is not None:
         claim.validate(w)
+    rule = INPUT_RULES.get(claim.id)
+    if rule is not None:
+        rule(w)
     return claim, w
+
+
+def _margins_input(w: dict) -> None:
+    """``margins.settled``: the channel whose loop gain is scaled (surge / sway / yaw force) and the
+    factor, in (0, 1000]; the design is the paper's (the replay recomputes it)."""
+    inp = require(w, "input", dict)
+    unknown = sorted(set(inp) - {"channel", "gain_factor", "design", "phase_margin_deg"})
+    if unknown:
+        _fail(f"witness.input.{unknown[0]}", "is not a field of a margins.settled witness input")
+    from usv_verify.analyses.margins import CHANNELS
+    ch = require(inp, "channel", str, where="witness.input")
+    if ch not in CHANNELS:
+        _fail("witness.input.channel", f"must be one of {', '.join(CHANNELS)}, got {ch!r}")
+    if "phase_margin_deg" not in inp:
+        in_range(number(inp, "gain_factor", where="witness.input"), 0.0, 1e3, "witness.input.gain_factor",
+                 lo_open=True)
+    if "design" in inp and require(inp, "design", str, where="witness.input") != "FTPPC":
+        _fail("witness.input.design", f"must be 'FTPPC' (the paper design the claim linearizes), got {inp['design']!r}")
+
+
+#: witness-input rules for claims whose module gives no ``validate`` hook, by claim id (run after the
+#: generic rules; a hook of the claim's own runs first)
+INPUT_RULES: dict[str, Any] = {"margins.settled": _margins_input}
 
 
 def _generic_types(w: dict) -> None:

@@ -57,10 +57,52 @@ def default_workers() -> int:
     return max(1, min(2, os.cpu_count() or 1))
 
 
+# -- workers die with their parent -----------------------------------------------------------
+
+_PR_SET_DEATHSIG = 1  # linux/prctl.h
+#: how often a worker's watchdog thread checks that its parent is alive (s)
+WATCHDOG_PERIOD = 0.25
+
+
+def _watch_parent(parent_pid: int) -> None:
+    import time
+    while True:
+        if os.getppid() != parent_pid:  # re-parented: the parent is gone (kill -9 included)
+            os._exit(70)
+        time.sleep(WATCHDOG_PERIOD)
+
+
+def die_with_parent(parent_pid: int | None = None) -> None:
+    """Make this (worker) process end when its parent process ends, ``kill -9`` of the parent included.
+
+    Two mechanisms: on Linux ``prctl(PR_SET_DEATHSIG, SIGKILL)`` (immediate; set only when this
+    process was forked from its parent's main thread, because the kernel ties the signal to the
+    thread that forked), and everywhere a daemon watchdog thread that exits the process within
+    :data:`WATCHDOG_PERIOD` once it has been re-parented. Used as the initializer of
+    :func:`make_pool`'s workers and, through a worker plugin, of a local Dask cluster's workers.
+    """
+    import signal
+    import sys
+    import threading
+
+    parent = os.getppid() if parent_pid is None else parent_pid
+    if sys.platform.startswith("linux") and threading.current_thread().name == "MainThread":
+        try:
+            import ctypes
+            ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_DEATHSIG, int(signal.SIGKILL), 0, 0, 0)
+        except (OSError, AttributeError):  # no prctl: the watchdog alone
+            pass
+    if os.getppid() != parent:  # the parent ended before the signal was armed
+        os._exit(70)
+    threading.Thread(target=_watch_parent, args=(parent,), name="usv-verify-parent-watchdog", daemon=True).start()
+
+
 def make_pool(workers: int | None = None) -> ProcessPoolExecutor:
-    """A process pool (fork where available: the registry is already imported)."""
+    """A process pool (fork where available: the registry is already imported) whose workers end with
+    this process, ``kill -9`` included (:func:`die_with_parent`)."""
     ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
-    return ProcessPoolExecutor(max_workers=default_workers() if workers is None else workers, mp_context=ctx)
+    return ProcessPoolExecutor(max_workers=default_workers() if workers is None else workers, mp_context=ctx,
+                               initializer=die_with_parent, initargs=(os.getpid(),))
 
 
 def _simulate_rows(problem, rows, mode, options, clocks, blends):
@@ -200,17 +242,126 @@ class ProcessExecutor(Executor):
 
 
 _DASK_MISSING = "needs the optional dependency dask[distributed]: pip install 'usv-verify[dask]'"
+#: largest first message accepted from a peer before it is known to be a Dask scheduler (bytes); a
+#: scheduler's handshake is about 100 bytes
+MAX_HANDSHAKE_BYTES = 64 * 1024
+#: what a peer that is a Dask comm says in its handshake (``distributed.comm.core.Comm.handshake_info``)
+_HANDSHAKE_KEYS = (b"compression", b"pickle-protocol")
+
+
+def _recv_exactly(sock, n: int, deadline: float) -> bytes:
+    import time
+    buf = bytearray()
+    while len(buf) < n:
+        left = deadline - time.monotonic()
+        if left <= 0:
+            raise TimeoutError("no complete answer")
+        sock.settimeout(left)
+        chunk = sock.recv(n - len(buf))
+        if not chunk:
+            raise ConnectionError("the peer closed the connection")
+        buf += chunk
+    return bytes(buf)
+
+
+def probe_dask_scheduler(host: str, port: int, timeout: float) -> None:
+    """Check, before Dask is handed the address, that ``host:port`` speaks Dask's comm protocol.
+
+    Bounded in every phase: the TCP connect and the peer's first message (a Dask server sends its
+    handshake as soon as it accepts) each within ``timeout`` seconds; the message's announced length
+    is checked against :data:`MAX_HANDSHAKE_BYTES` before anything is read or allocated on its word
+    (Dask's own reader would allocate what an HTTP server's first 8 bytes spell, exabytes), and its
+    frames must carry the handshake keys. Raises :class:`InvalidParameter` (exit 2) saying which.
+    """
+    import socket
+    import struct
+    import time
+
+    spec = f"tcp://{host}:{port}"
+    try:
+        sock = socket.create_connection((host, port), timeout=timeout)
+    except OSError as err:  # refused, unreachable, timed out, unknown host
+        raise InvalidParameter("scheduler", spec, f"cannot connect within {timeout:g} s ({err})") from None
+    try:
+        deadline = time.monotonic() + timeout
+        try:
+            (n,) = struct.unpack("<Q", _recv_exactly(sock, 8, deadline))
+            if not 16 <= n <= MAX_HANDSHAKE_BYTES:
+                raise ValueError(f"its first message announces {n} bytes (a Dask handshake has 16 to "
+                                 f"{MAX_HANDSHAKE_BYTES})")
+            body = _recv_exactly(sock, n, deadline)
+        except (TimeoutError, socket.timeout):
+            raise InvalidParameter("scheduler", spec, f"the peer accepted but sent no Dask handshake within "
+                                                      f"{timeout:g} s; is it a Dask scheduler?") from None
+        except (ConnectionError, OSError) as err:
+            raise InvalidParameter("scheduler", spec, f"the peer closed the connection before a Dask handshake "
+                                                      f"({err}); is it a Dask scheduler?") from None
+        except ValueError as err:
+            raise InvalidParameter("scheduler", spec, f"the peer does not speak Dask's protocol: {err}") from None
+        (nframes,) = struct.unpack_from("<Q", body, 0)
+        lengths_ok = 8 + 8 * nframes <= n and nframes >= 1
+        if lengths_ok:
+            lengths = struct.unpack_from(f"<{nframes}Q", body, 8)
+            lengths_ok = 8 + 8 * nframes + sum(lengths) == n
+        if not lengths_ok or not all(k in body for k in _HANDSHAKE_KEYS):
+            raise InvalidParameter("scheduler", spec, "the peer does not speak Dask's protocol (its first message "
+                                                      "is not a Dask handshake)")
+    finally:
+        sock.close()
+
+
+def _die_with_parent_plugin(parent_pid: int):
+    """A Dask worker plugin: each worker process of a local cluster ends with the process that started
+    the cluster (:func:`die_with_parent`), ``kill -9`` included; restarted workers too."""
+    from distributed.diagnostics.plugin import WorkerPlugin
+
+    class DieWithParent(WorkerPlugin):
+        name = "usv-verify-die-with-parent"
+
+        def __init__(self, pid: int) -> None:
+            self.parent_pid = pid
+
+        def setup(self, worker=None) -> None:
+            if os.getpid() != self.parent_pid:  # never in the starting process itself (threaded workers)
+                die_with_parent(self.parent_pid)
+
+    return DieWithParent(parent_pid)
+
+
+def _bounded(call: Callable, timeout: float, what: str, spec: str):
+    """``call()`` in a daemon thread, given up (InvalidParameter) after ``timeout`` seconds."""
+    import threading
+
+    box: dict[str, Any] = {}
+
+    def target():
+        try:
+            box["value"] = call()
+        except BaseException as err:  # noqa: BLE001 - handed back to the caller
+            box["error"] = err
+
+    t = threading.Thread(target=target, name="usv-verify-dask-connect", daemon=True)
+    t.start()
+    t.join(timeout)
+    if t.is_alive():
+        raise InvalidParameter("scheduler", spec, f"{what} did not finish within {timeout:g} s")
+    if "error" in box:
+        raise box["error"]
+    return box["value"]
 
 
 class DaskExecutor(Executor):
     """Tasks on a Dask distributed cluster.
 
     ``address``: ``"local"`` starts a :class:`distributed.LocalCluster` of
-    ``n_workers`` single-threaded worker processes on 127.0.0.1 (scheduler and
-    HTTP endpoints on free ports, no dashboard), closed with the executor;
-    otherwise a scheduler address (``tcp://host:port``) to connect to within
-    ``timeout`` seconds (the cluster is left running). Arguments that are the
-    same object in every task (the problem, the scenario) are scattered once.
+    ``n_workers`` single-threaded worker processes bound to 127.0.0.1 only (scheduler, workers and
+    HTTP endpoints on free loopback ports, no dashboard), closed with the executor; its workers end
+    with this process, ``kill -9`` included. Otherwise a scheduler address (``tcp://host:port``):
+    probed first (:func:`probe_dask_scheduler`: a silent or foreign peer is refused within
+    ``timeout`` seconds), then connected with ``timeout`` for the client's start and its first
+    answer (the scheduler's identity must say ``Scheduler``); the cluster is left running. A Dask
+    scheduler runs the pickled functions it is sent: connect only to one you control. Arguments
+    that are the same object in every task (the problem, the scenario) are scattered once.
     """
 
     def __init__(self, address: str = "local", *, n_workers: int = 2, timeout: float = 10.0) -> None:
@@ -220,6 +371,7 @@ class DaskExecutor(Executor):
             raise InvalidParameter("scheduler", address, _DASK_MISSING) from err
         self.address = address
         self._cluster = None
+        self._client = None
         if address == "local":
             positive_int("n_workers", n_workers)
             self._cluster = LocalCluster(
@@ -229,15 +381,35 @@ class DaskExecutor(Executor):
                 worker_dashboard_address=None)
             try:
                 self._client = Client(self._cluster, set_as_default=False)
+                self._client.register_plugin(_die_with_parent_plugin(os.getpid()), name="usv-verify-die-with-parent")
             except BaseException:
-                self._cluster.close()
+                self.close()
                 raise
         else:
-            try:
-                self._client = Client(address, timeout=timeout, set_as_default=False)
-            except OSError as err:  # includes TimeoutError
-                raise InvalidParameter("scheduler", address,
-                                       f"no Dask scheduler answered there within {timeout:g} s ({err})") from err
+            parts = urlsplit(address)
+            probe_dask_scheduler(parts.hostname, parts.port, timeout)
+            self._client = _bounded(lambda: self._connect(Client, address, timeout), 2 * timeout + 5,
+                                    "connecting to the Dask scheduler", address)
+
+    @staticmethod
+    def _connect(Client, address: str, timeout: float):
+        try:
+            client = Client(address, timeout=timeout, set_as_default=False)
+        except OSError as err:  # includes TimeoutError
+            raise InvalidParameter("scheduler", address,
+                                   f"no Dask scheduler answered there within {timeout:g} s ({err})") from None
+        except Exception as err:  # noqa: BLE001 - e.g. a Dask worker's address: its identity call fails
+            raise InvalidParameter("scheduler", address, f"the peer did not answer as a Dask scheduler "
+                                                         f"({type(err).__name__}: {err})") from None
+        try:
+            info = client.scheduler_info()
+            kind = info.get("type") if isinstance(info, dict) else None
+            if kind != "Scheduler":
+                raise InvalidParameter("scheduler", address, f"the peer is a Dask {kind or 'server'}, not a scheduler")
+        except BaseException:
+            client.close()
+            raise
+        return client
 
     @property
     def client(self):
