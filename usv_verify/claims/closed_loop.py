@@ -260,13 +260,17 @@ def thm1_scenarios(draw: dict, n: int, design: FtppcDesign, max_rounds: int = 50
                      n_cand, rej_eta, rej_V)
 
 
-def _thm1_problem(design, eta0, V0, reference: Reference) -> Problem:
+def _thm1_problem(design, eta0, V0, reference: Reference, scenario=None) -> Problem:
+    """The autonomy-mode batch; with a ``scenario`` (a user file) on its vessel, actuator limits and
+    disturbance (its set, switch and joystick play no part in autonomy mode)."""
+    extra = {} if scenario is None else dict(plant=scenario.plant, actuator_limits=scenario.actuator_limits,
+                                             disturbance=scenario.disturbance)
     return Problem(controller=design, polytope=_FREE_SET, switch=_scenarios.PAPER_SWITCH, reference=reference,
-                   joystick=_NO_HUMAN, eta0=eta0, V0=V0)
+                   joystick=_NO_HUMAN, eta0=eta0, V0=V0, **extra)
 
 
-def _thm1_options(t_final: float, dt: float) -> SimOptions:
-    return SimOptions(t_final=t_final, dt=dt, keep_series=False)
+def _thm1_options(t_final: float, dt: float, control_every: int = 1) -> SimOptions:
+    return SimOptions(t_final=t_final, dt=dt, control_every=control_every, keep_series=False)
 
 
 def _thm1_row_failure(res: SimResult, i: int, design: FtppcDesign) -> str | None:
@@ -290,9 +294,13 @@ def _thm1_row_failure(res: SimResult, i: int, design: FtppcDesign) -> str | None
     return None
 
 
-def _thm1_witness_input(design, eta0, V0, reference: Reference, i: int, t_final: float, dt: float) -> dict:
-    return {"eta0": jsonable(eta0[i]), "V0": jsonable(V0[i]), "reference": _reference_json(reference, i),
-            "design": design_to_json(design), "t_final": t_final, "dt": dt}
+def _thm1_witness_input(design, eta0, V0, reference: Reference, i: int, t_final: float, dt: float,
+                        control_every: int = 1) -> dict:
+    out = {"eta0": jsonable(eta0[i]), "V0": jsonable(V0[i]), "reference": _reference_json(reference, i),
+           "design": design_to_json(design), "t_final": t_final, "dt": dt}
+    if control_every != 1:  # the controller period of the run (plant steps per sample); 1 when absent
+        out["control_every"] = int(control_every)
+    return out
 
 
 def _breach_detail(res: SimResult, i: int, reference: Reference, design: FtppcDesign) -> dict:
@@ -312,13 +320,15 @@ def _breach_detail(res: SimResult, i: int, reference: Reference, design: FtppcDe
 
 
 def thm1_autonomy(budget: Budget, design: FtppcDesign = PAPER_DESIGN, *, t_final: float = THM1_T_FINAL,
-                  dt: float = DT, refine: bool = True, claim_id: str = "thm1.autonomy") -> CheckResult:
+                  dt: float = DT, refine: bool = True, claim_id: str = "thm1.autonomy", scenario=None,
+                  control_every: int = 1) -> CheckResult:
     """Theorem 1 for ``design`` over :data:`THM1_DOMAIN` (one Hypothesis example = one batch).
 
     A falsifying batch yields its first failing scenario as the witness; with
     ``refine`` that scenario is also re-simulated alone at ``dt / 2`` (evidence
     ``witness_at_half_dt``), to tell a sampling artefact from a property of the
-    continuous-time loop.
+    continuous-time loop. ``scenario`` (a user file) supplies the vessel, actuator
+    limits and disturbance (:func:`_thm1_problem`); ``control_every`` the controller period.
     """
     B = budget.sim_batch
     T = design.settling_time
@@ -334,7 +344,8 @@ def thm1_autonomy(budget: Budget, design: FtppcDesign = PAPER_DESIGN, *, t_final
         stats[key] = rec
         if sc.batch == 0:
             return
-        res = simulate(_thm1_problem(design, sc.eta0, sc.V0, sc.reference), Mode.AUTO, _thm1_options(t_final, dt))
+        res = simulate(_thm1_problem(design, sc.eta0, sc.V0, sc.reference, scenario), Mode.AUTO,
+                       _thm1_options(t_final, dt, control_every))
         pre = [i for i, s_ in enumerate(res.status) if s_ is Status.PRECONDITION_FAILED]
         if pre:  # the same design decided Remark 6 above: a disagreement is a bug of this check
             raise RuntimeError(f"Remark 6 filter and simulator disagree on scenario {pre[0]}: {res.messages[pre[0]]}")
@@ -355,7 +366,7 @@ def thm1_autonomy(budget: Budget, design: FtppcDesign = PAPER_DESIGN, *, t_final
             i, why = fails[0]
             first_failure.clear()
             first_failure.update(
-                input=_thm1_witness_input(design, sc.eta0, sc.V0, sc.reference, i, t_final, dt),
+                input=_thm1_witness_input(design, sc.eta0, sc.V0, sc.reference, i, t_final, dt, control_every),
                 status=res.status[i].value, message=why, batch_index=i, batch_draw=draw,
                 detail=_breach_detail(res, i, sc.reference, design) if res.status[i] is not Status.OK else None,
                 max_abs_z_eta=float(res.summary.max_abs_z_eta[i]), max_abs_z_V=float(res.summary.max_abs_z_V[i]))
@@ -381,7 +392,7 @@ def thm1_autonomy(budget: Budget, design: FtppcDesign = PAPER_DESIGN, *, t_final
             "guaranteed_bound_after_T": (2.0 / np.pi) * math.atan(design.gains.k_eta) * design.env_eta.psi_inf,
             "max_err_after_T_passing": {"min": min(errs), "max": max(errs)} if errs else None,
             "peak_tau_passing_max": max((r["peak_tau"] for r in recs), default=None),
-            "t_final": t_final, "dt": dt, "design": design_to_json(design),
+            "t_final": t_final, "dt": dt, "control_every": control_every, "design": design_to_json(design),
             "shrinking": "off (phases explicit, reuse, generate): a batch is one costly simulation",
             "per_batch": [{"draw": dict(k), "n_simulated": r["n_simulated"], "n_failed": len(r["failed"]),
                            "n_redrawn": r["n_rejected_eta"] + r["n_rejected_V"]} for k, r in stats.items()],
@@ -418,7 +429,7 @@ def thm1_autonomy(budget: Budget, design: FtppcDesign = PAPER_DESIGN, *, t_final
         summary += f"; {ev['n_failed']} of {ev['n_scenarios']} simulated scenarios fail"
         if refine:
             half = dict(witness, input=dict(f["input"], dt=dt / 2.0))
-            rr = replay_thm1(half)
+            rr = replay_thm1(half, scenario=scenario, claim_id=claim_id)
             ev = dict(ev, witness_at_half_dt={"dt": dt / 2.0, "verdict": rr.verdict.value,
                                               "status": rr.evidence.get("status"),
                                               "message": rr.evidence.get("message")})
@@ -437,8 +448,9 @@ def thm1_autonomy(budget: Budget, design: FtppcDesign = PAPER_DESIGN, *, t_final
     return result
 
 
-def replay_thm1(witness: dict) -> CheckResult:
-    """Re-simulate the witness scenario alone (a batch of one)."""
+def replay_thm1(witness: dict, scenario=None, claim_id: str = "thm1.autonomy") -> CheckResult:
+    """Re-simulate the witness scenario alone (a batch of one), at the witness's own step and controller
+    period; ``scenario`` (a user file's claim) supplies the vessel, limits and disturbance."""
     w = witness["input"]
     design = design_from_json(w["design"])
     eta0 = np.asarray(w["eta0"], dtype=float)[None, :]
@@ -447,13 +459,14 @@ def replay_thm1(witness: dict) -> CheckResult:
     ok_eta, ok_V = remark6_rows(design, eta0, V0, ref)
     if not (ok_eta[0] and ok_V[0]):
         raise ValueError("the witness's initial state violates Remark 6: it is not in the claim's domain")
-    res = simulate(_thm1_problem(design, eta0, V0, ref), Mode.AUTO, _thm1_options(w["t_final"], w["dt"]))
+    res = simulate(_thm1_problem(design, eta0, V0, ref, scenario), Mode.AUTO,
+                   _thm1_options(w["t_final"], w["dt"], int(w.get("control_every", 1))))
     why = _thm1_row_failure(res, 0, design)
     ev = {"status": res.status[0].value, "message": res.messages[0],
           "max_abs_error_after_settling": jsonable(res.summary.max_abs_error_after_settling[0])}
     if res.status[0] is not Status.OK:
         ev["breach"] = _breach_detail(res, 0, ref, design)
-    return _replay_result("thm1.autonomy", witness, why, "status ok, inside psi, inside psi_T after T", ev)
+    return _replay_result(claim_id, witness, why, "status ok, inside psi, inside psi_T after T", ev)
 
 
 _REFERENCE_KEYS = ("c0", "c1", "A", "w", "phase")
@@ -486,9 +499,13 @@ def validate_thm1_input(inp: Any, *, where: str = "witness.input", t_final_max: 
         raise WitnessError(where, f"must be an object, got {type(inp).__name__}")
     for key in sorted(_THM1_INPUT_KEYS):
         require(inp, key, where=where)
-    unknown = sorted(set(inp) - _THM1_INPUT_KEYS)
+    unknown = sorted(set(inp) - _THM1_INPUT_KEYS - {"control_every"})
     if unknown:
         raise WitnessError(f"{where}.{unknown[0]}", "is not a field of a Theorem 1 witness input")
+    if "control_every" in inp:
+        every = require(inp, "control_every", int, where=where)
+        if every < 1:
+            raise WitnessError(f"{where}.control_every", f"must be an integer >= 1, got {every}")
     eta0 = vector(inp, "eta0", 3, where=where)
     V0 = vector(inp, "V0", 3, where=where)
     ref_doc = require(inp, "reference", dict, where=where)
@@ -559,23 +576,37 @@ def clear_fig5_cache() -> None:
     _FIG5_CACHE.clear()
 
 
+def ppc_bound(sc) -> float:
+    """The classic-PPC bound of a scenario: by its figure (Fig. 5 = the Fig. 3 lines, Fig. 6 = the Fig. 4
+    curves); a user file's scenario without one of those figures by its reference (a straight line
+    takes the Fig. 5 bound, anything else the Fig. 6 one; ledger I-63)."""
+    if sc.figure in PPC_BOUND:
+        return PPC_BOUND[sc.figure]
+    ref = sc.reference
+    straight = bool(np.all(ref.A == 0.0) or np.all(ref.w == 0.0))
+    return PPC_BOUND["Fig. 3"] if straight else PPC_BOUND["Fig. 4"]
+
+
 def fig5_metrics(scenario_name: str, design, *, t_final: float = FIG5_T_FINAL, dt: float = DT,
-                 settle_after: float | None = None, use_cache: bool = True) -> dict:
+                 settle_after: float | None = None, use_cache: bool = True, scenario=None,
+                 control_every: int = 1) -> dict:
     """Run one paper scenario in autonomy mode with ``design``; the tracking-error numbers of Fig. 5-6.
 
     ``settle_after`` (default: the paper FTPPC's T) starts the "after T"
     window. Position errors (m) are per component (max of |e_x|, |e_y|) and as
     the Euclidean norm; the heading error (rad) is reported on its own and
-    never compared with the metre bounds.
+    never compared with the metre bounds. ``scenario`` (a user file's) replaces the shipped scenario
+    of that name; ``control_every`` is the controller period in plant steps.
     """
     settle = PAPER_DESIGN.settling_time if settle_after is None else settle_after
-    key = (scenario_name, id(design), t_final, dt, settle)
+    key = (scenario_name, id(scenario), id(design), t_final, dt, control_every, settle)
     hit = _FIG5_CACHE.get(key)
-    if use_cache and hit is not None and hit[0] is design:
+    if use_cache and hit is not None and hit[0] is design and hit[2] is scenario:
         return hit[1]
-    sc = _scenarios.get_scenario(scenario_name)
+    sc = _scenarios.get_scenario(scenario_name) if scenario is None else scenario
     res = simulate(sc.problem(controller=design), Mode.AUTO,
-                   SimOptions(t_final=t_final, dt=dt, keep_series=True, settle_after=settle))
+                   SimOptions(t_final=t_final, dt=dt, control_every=control_every, keep_series=True,
+                              settle_after=settle))
     se = res.series
     e = se.e_eta[:, 0, :]
     after = se.t >= settle - 1e-12
@@ -594,7 +625,7 @@ def fig5_metrics(scenario_name: str, design, *, t_final: float = FIG5_T_FINAL, d
     out = {
         "scenario": scenario_name, "figure": sc.figure, "controller": design.name,
         "status": res.status[0].value, "message": res.messages[0], "t_final": t_final, "dt": dt,
-        "settle_after": settle,
+        "control_every": control_every, "settle_after": settle,
         "max_pos_after_T": nanmax(pos[after]), "t_max_pos_after_T": argmax_t(pos, after),
         "max_pos_norm_after_T": nanmax(norm[after]), "max_heading_after_T": nanmax(head[after]),
         "max_pos_all": nanmax(pos), "max_pos_norm_all": nanmax(norm),
@@ -602,12 +633,13 @@ def fig5_metrics(scenario_name: str, design, *, t_final: float = FIG5_T_FINAL, d
         "max_heading_all": nanmax(head),
     }
     if use_cache:
-        _FIG5_CACHE[key] = (design, out)
+        _FIG5_CACHE[key] = (design, out, scenario)
     return out
 
 
-def _fig5_domain(t_final: float) -> str:
-    return f"the four paper scenarios, autonomy mode, t_final = {t_final} s, dt = {DT} s"
+def _fig5_domain(t_final: float, dt: float = DT, scenarios=None) -> str:
+    which = "the four paper scenarios" if scenarios is None else "the scenario file(s) " + ", ".join(scenarios)
+    return f"{which}, autonomy mode, t_final = {t_final} s, dt = {dt} s"
 
 
 #: the fig. 5 claims run a fixed list, not a random draw (what their 95 % bound can mean)
@@ -616,15 +648,20 @@ FIG5_DISTRIBUTION = ("each of the four paper scenarios exactly once (a fixed lis
 
 
 def _fig5_witness(claim_id: str, scenario: str, designs: dict, metrics: dict, bound, message: str,
-                  t_final: float, dt: float, settle_after: float | None) -> dict:
+                  t_final: float, dt: float, settle_after: float | None, control_every: int = 1) -> dict:
+    inp = {"scenario": scenario, "designs": {k: design_to_json(d) for k, d in designs.items()},
+           "t_final": t_final, "dt": dt, "settle_after": settle_after}
+    if control_every != 1:
+        inp["control_every"] = int(control_every)
     return {"claim_id": claim_id, "message": message, "bound": bound, "measured": jsonable(metrics),
-            "input": {"scenario": scenario, "designs": {k: design_to_json(d) for k, d in designs.items()},
-                      "t_final": t_final, "dt": dt, "settle_after": settle_after},
-            "replay": f"usv-verify replay WITNESS.json  # claim {claim_id}"}
+            "input": inp, "replay": f"usv-verify replay WITNESS.json  # claim {claim_id}"}
 
 
-def _fig5_result(claim_id: str, fails: list, per: dict, ok_summary: str, t_final: float, extra: dict | None = None):
-    ev = {"n_cases": len(per), "domain": _fig5_domain(t_final), "distribution": FIG5_DISTRIBUTION,
+def _fig5_result(claim_id: str, fails: list, per: dict, ok_summary: str, t_final: float, extra: dict | None = None,
+                 dt: float = DT, scenarios=None):
+    ev = {"n_cases": len(per), "domain": _fig5_domain(t_final, dt, scenarios),
+          "distribution": FIG5_DISTRIBUTION if scenarios is None else
+          "each scenario file exactly once (a fixed list, not a random draw)",
           "per_scenario": jsonable(per), **(extra or {})}
     if fails:
         first = fails[0]
@@ -638,11 +675,12 @@ def _fig5_result(claim_id: str, fails: list, per: dict, ok_summary: str, t_final
 
 
 def _check_below(claim_id: str, design, bound_of, label: str, *, t_final: float, dt: float,
-                 settle_after: float | None, use_cache: bool) -> CheckResult:
+                 settle_after: float | None, use_cache: bool, scenarios=None, control_every: int = 1) -> CheckResult:
     """Every scenario runs to the end with max position error after T below ``bound_of(scenario)``."""
     per, fails = {}, []
-    for name, sc in _scenarios.PAPER_SCENARIOS.items():
-        m = fig5_metrics(name, design, t_final=t_final, dt=dt, settle_after=settle_after, use_cache=use_cache)
+    for name, sc in (_scenarios.PAPER_SCENARIOS if scenarios is None else scenarios).items():
+        m = fig5_metrics(name, design, t_final=t_final, dt=dt, settle_after=settle_after, use_cache=use_cache,
+                         scenario=None if scenarios is None else sc, control_every=control_every)
         bound = bound_of(sc)
         per[name] = {k: m[k] for k in ("status", "max_pos_after_T", "t_max_pos_after_T", "max_pos_norm_after_T",
                                         "max_heading_after_T", "max_pos_all")} | {"bound": bound}
@@ -654,39 +692,48 @@ def _check_below(claim_id: str, design, bound_of, label: str, *, t_final: float,
                    f"(at t = {m['t_max_pos_after_T']:.2f} s) >= {bound} m")
         if msg is not None:
             fails.append({"scenario": name, "message": msg, "witness": _fig5_witness(
-                claim_id, name, {label: design}, m, bound, msg, t_final, dt, settle_after)})
+                claim_id, name, {label: design}, m, bound, msg, t_final, dt, settle_after, control_every)})
     worst = max(per.values(), key=lambda p: p["max_pos_after_T"] if p["status"] == "ok" else math.inf)
-    ok = (f"{label}: max |e| after T <= {worst['max_pos_after_T']:.3g} m on all {len(per)} paper scenarios, "
+    which = "paper scenarios" if scenarios is None else "scenario file(s)"
+    ok = (f"{label}: max |e| after T <= {worst['max_pos_after_T']:.3g} m on all {len(per)} {which}, "
           f"below the bound(s)")
-    return _fig5_result(claim_id, fails, per, ok, t_final)
+    return _fig5_result(claim_id, fails, per, ok, t_final, dt=dt, scenarios=scenarios)
 
 
 def fig5_ftppc(budget: Budget, design: FtppcDesign = PAPER_DESIGN, *, t_final: float = FIG5_T_FINAL,
-               dt: float = DT, use_cache: bool = True) -> CheckResult:
-    """Fig. 5-6, FTPPC: max |e_eta| (position) after T below 0.001 m on every paper scenario."""
-    return _check_below("fig5.ftppc", design, lambda sc: FTPPC_BOUND, "FTPPC", t_final=t_final, dt=dt,
-                        settle_after=design.settling_time, use_cache=use_cache)
+               dt: float = DT, use_cache: bool = True, scenarios=None, control_every: int = 1,
+               claim_id: str = "fig5.ftppc") -> CheckResult:
+    """Fig. 5-6, FTPPC: max |e_eta| (position) after T below 0.001 m on every paper scenario (or on
+    ``scenarios``, a name -> Scenario mapping of scenario files)."""
+    return _check_below(claim_id, design, lambda sc: FTPPC_BOUND, "FTPPC", t_final=t_final, dt=dt,
+                        settle_after=design.settling_time, use_cache=use_cache, scenarios=scenarios,
+                        control_every=control_every)
 
 
 def fig5_ppc(budget: Budget, design: FtppcDesign = PPC_DESIGN, *, t_final: float = FIG5_T_FINAL,
-             dt: float = DT, use_cache: bool = True) -> CheckResult:
-    """Fig. 5-6, classic PPC: below 0.015 m (Fig. 5 = Fig. 3 runs) / 0.018 m (Fig. 6 = Fig. 4 runs) after T."""
-    return _check_below("fig5.ppc", design, lambda sc: PPC_BOUND[sc.figure], "classic PPC", t_final=t_final,
-                        dt=dt, settle_after=PAPER_DESIGN.settling_time, use_cache=use_cache)
+             dt: float = DT, use_cache: bool = True, scenarios=None, control_every: int = 1,
+             claim_id: str = "fig5.ppc", settle_after: float | None = None) -> CheckResult:
+    """Fig. 5-6, classic PPC: below 0.015 m (Fig. 5 = Fig. 3 runs) / 0.018 m (Fig. 6 = Fig. 4 runs) after T
+    (:func:`ppc_bound`); ``settle_after`` the FTPPC's T (default: the paper design's)."""
+    settle = PAPER_DESIGN.settling_time if settle_after is None else settle_after
+    return _check_below(claim_id, design, ppc_bound, "classic PPC", t_final=t_final,
+                        dt=dt, settle_after=settle, use_cache=use_cache, scenarios=scenarios,
+                        control_every=control_every)
 
 
 def fig5_no_ppc(budget: Budget, design=NO_PPC_DESIGN, *, t_final: float = FIG5_T_FINAL, dt: float = DT,
-                use_cache: bool = True) -> CheckResult:
+                use_cache: bool = True, scenarios=None, control_every: int = 1, claim_id: str = "fig5.no-ppc",
+                settle_after: float | None = None) -> CheckResult:
     """Fig. 5-6, no PPC: the largest position error over the whole run exceeds 0.025 m on every scenario.
 
     The largest reading is used (Euclidean norm, whole run including t = 0),
     so a ``falsified`` holds under every narrower reading too.
     """
-    claim_id = "fig5.no-ppc"
+    settle = PAPER_DESIGN.settling_time if settle_after is None else settle_after
     per, fails = {}, []
-    for name in _scenarios.PAPER_SCENARIOS:
-        m = fig5_metrics(name, design, t_final=t_final, dt=dt, settle_after=PAPER_DESIGN.settling_time,
-                         use_cache=use_cache)
+    for name, sc in (_scenarios.PAPER_SCENARIOS if scenarios is None else scenarios).items():
+        m = fig5_metrics(name, design, t_final=t_final, dt=dt, settle_after=settle,
+                         use_cache=use_cache, scenario=None if scenarios is None else sc, control_every=control_every)
         per[name] = {k: m[k] for k in ("status", "max_pos_norm_all", "t_max_pos_norm_all", "max_pos_all",
                                         "max_pos_after_T", "max_heading_all")} | {"bound": NO_PPC_BOUND}
         msg = None
@@ -700,22 +747,24 @@ def fig5_no_ppc(budget: Budget, design=NO_PPC_DESIGN, *, t_final: float = FIG5_T
                    f"(at t = {m['t_max_pos_norm_all']:.2f} s{what}) <= {NO_PPC_BOUND} m")
         if msg is not None:
             fails.append({"scenario": name, "message": msg, "witness": _fig5_witness(
-                claim_id, name, {"no PPC": design}, m, NO_PPC_BOUND, msg, t_final, dt, PAPER_DESIGN.settling_time)})
+                claim_id, name, {"no PPC": design}, m, NO_PPC_BOUND, msg, t_final, dt, settle, control_every)})
     least = min(p["max_pos_norm_all"] for p in per.values())
-    ok = f"no PPC: max |e_eta| >= {least:.3g} m > {NO_PPC_BOUND} m on all {len(per)} paper scenarios"
-    return _fig5_result(claim_id, fails, per, ok, t_final)
+    which = "paper scenarios" if scenarios is None else "scenario file(s)"
+    ok = f"no PPC: max |e_eta| >= {least:.3g} m > {NO_PPC_BOUND} m on all {len(per)} {which}"
+    return _fig5_result(claim_id, fails, per, ok, t_final, dt=dt, scenarios=scenarios)
 
 
 def fig5_ordering(budget: Budget, ftppc: FtppcDesign = PAPER_DESIGN, ppc: FtppcDesign = PPC_DESIGN,
                   no_ppc=NO_PPC_DESIGN, *, t_final: float = FIG5_T_FINAL, dt: float = DT,
-                  use_cache: bool = True) -> CheckResult:
+                  use_cache: bool = True, scenarios=None, control_every: int = 1,
+                  claim_id: str = "fig5.ordering") -> CheckResult:
     """FTPPC < classic PPC < no PPC for max |e_eta| (position) after the FTPPC's T, on every scenario."""
-    claim_id = "fig5.ordering"
     settle = ftppc.settling_time
     designs = {"FTPPC": ftppc, "classic PPC": ppc, "no PPC": no_ppc}
     per, fails = {}, []
-    for name in _scenarios.PAPER_SCENARIOS:
-        ms = {k: fig5_metrics(name, d, t_final=t_final, dt=dt, settle_after=settle, use_cache=use_cache)
+    for name, sc in (_scenarios.PAPER_SCENARIOS if scenarios is None else scenarios).items():
+        ms = {k: fig5_metrics(name, d, t_final=t_final, dt=dt, settle_after=settle, use_cache=use_cache,
+                              scenario=None if scenarios is None else sc, control_every=control_every)
               for k, d in designs.items()}
         errs = {k: m["max_pos_after_T"] if m["status"] == Status.OK.value else math.inf for k, m in ms.items()}
         per[name] = {"max_pos_after_T": errs, "status": {k: m["status"] for k, m in ms.items()}}
@@ -723,27 +772,35 @@ def fig5_ordering(budget: Budget, ftppc: FtppcDesign = PAPER_DESIGN, ppc: FtppcD
             order = " < ".join(f"{k} {errs[k]:.3g} m" for k in sorted(errs, key=errs.get))
             msg = f"{name}: max |e| after T orders as {order}, not FTPPC < classic PPC < no PPC"
             fails.append({"scenario": name, "message": msg, "witness": _fig5_witness(
-                claim_id, name, designs, {k: m for k, m in ms.items()}, None, msg, t_final, dt, settle)})
-    ok = f"FTPPC < classic PPC < no PPC after T on all {len(per)} paper scenarios"
-    return _fig5_result(claim_id, fails, per, ok, t_final)
+                claim_id, name, designs, {k: m for k, m in ms.items()}, None, msg, t_final, dt, settle,
+                control_every)})
+    which = "paper scenarios" if scenarios is None else "scenario file(s)"
+    ok = f"FTPPC < classic PPC < no PPC after T on all {len(per)} {which}"
+    return _fig5_result(claim_id, fails, per, ok, t_final, dt=dt, scenarios=scenarios)
 
 
-def _replay_fig5(claim_id: str):
+def _replay_fig5(claim_id: str, scenarios=None, family: str | None = None):
+    """``replay`` of a fig. 5 claim (``family`` its paper id when ``claim_id`` is a user file's;
+    ``scenarios`` the user files' name -> Scenario), at the witness's own step and controller period."""
+    family = family or claim_id
+
     def replay(witness: dict) -> CheckResult:
         w = witness["input"]
         name = w["scenario"]
+        sc = None if scenarios is None else scenarios[name]
         designs = {k: design_from_json(d) for k, d in w["designs"].items()}
         ms = {k: fig5_metrics(name, d, t_final=w["t_final"], dt=w["dt"], settle_after=w["settle_after"],
-                              use_cache=False) for k, d in designs.items()}
+                              use_cache=False, scenario=sc, control_every=int(w.get("control_every", 1)))
+              for k, d in designs.items()}
         ok_ = lambda m: m["status"] == Status.OK.value  # noqa: E731
-        if claim_id == "fig5.ordering":
+        if family == "fig5.ordering":
             errs = {k: m["max_pos_after_T"] if ok_(m) else math.inf for k, m in ms.items()}
             failure = None if errs["FTPPC"] < errs["classic PPC"] < errs["no PPC"] else (
                 f"{name}: max |e| after T " + ", ".join(f"{k} {v:.4g} m" for k, v in errs.items()))
             return _replay_result(claim_id, witness, failure, "ordered", {"max_pos_after_T": jsonable(errs)})
         (label, m), = ms.items()
         bound = witness["bound"]
-        if claim_id == "fig5.no-ppc":
+        if family == "fig5.no-ppc":
             value = m["max_pos_norm_all"]
             holds = ok_(m) and value > bound
         else:
@@ -760,31 +817,38 @@ FIG5_SHAPE = WitnessShape.of({"claim_id", "input", "bound"}, {"message", "measur
 _FIG5_INPUT_KEYS = {"scenario", "designs", "t_final", "dt", "settle_after"}
 
 
-def _validate_fig5(claim_id: str, labels: tuple[str, ...]):
-    """``Claim.validate`` of a fig. 5 claim: a paper scenario, the claim's designs (by label), its horizon
-    and step (t_final in (0, FIG5_T_FINAL] s, dt in (0, DT] s), a finite bound (except fig5.ordering)."""
+def _validate_fig5(claim_id: str, labels: tuple[str, ...], scenarios=None, t_final_max: float = FIG5_T_FINAL,
+                   dt_max: float = DT, family: str | None = None):
+    """``Claim.validate`` of a fig. 5 claim: a paper scenario (or one of ``scenarios``), the claim's designs
+    (by label), its horizon and step (t_final in (0, t_final_max] s, dt in (0, dt_max] s, an optional
+    ``control_every`` >= 1), a finite bound (except fig5.ordering)."""
+    family = family or claim_id
+    names = _scenarios.PAPER_SCENARIOS if scenarios is None else scenarios
+
     def validate(w: dict) -> None:
         where = "witness.input"
         inp = require(w, "input", dict)
         for key in sorted(_FIG5_INPUT_KEYS):
             require(inp, key, where=where)
-        unknown = sorted(set(inp) - _FIG5_INPUT_KEYS)
+        unknown = sorted(set(inp) - _FIG5_INPUT_KEYS - {"control_every"})
         if unknown:
             raise WitnessError(f"{where}.{unknown[0]}", f"is not a field of a {claim_id} witness input")
+        if "control_every" in inp and require(inp, "control_every", int, where=where) < 1:
+            raise WitnessError(f"{where}.control_every", "must be an integer >= 1")
         name = require(inp, "scenario", str, where=where)
-        if name not in _scenarios.PAPER_SCENARIOS:
-            raise WitnessError(f"{where}.scenario", f"must be one of the paper scenarios "
-                                                   f"({', '.join(_scenarios.PAPER_SCENARIOS)}), got {name!r}")
+        if name not in names:
+            raise WitnessError(f"{where}.scenario", f"must be one of the claim's scenarios "
+                                                   f"({', '.join(names)}), got {name!r}")
         designs = require(inp, "designs", dict, where=where)
         if sorted(designs) != sorted(labels):
             raise WitnessError(f"{where}.designs", f"must hold the designs {list(labels)}, got {sorted(designs)}")
         for k, d in designs.items():
             _decode_design(d, f"{where}.designs.{k}")
-        in_range(number(inp, "t_final", where=where), 0.0, FIG5_T_FINAL, f"{where}.t_final", lo_open=True)
-        in_range(number(inp, "dt", where=where), 0.0, DT, f"{where}.dt", lo_open=True)
+        in_range(number(inp, "t_final", where=where), 0.0, t_final_max, f"{where}.t_final", lo_open=True)
+        in_range(number(inp, "dt", where=where), 0.0, dt_max, f"{where}.dt", lo_open=True)
         if inp["settle_after"] is not None:
-            in_range(number(inp, "settle_after", where=where), 0.0, FIG5_T_FINAL, f"{where}.settle_after")
-        if claim_id != "fig5.ordering":
+            in_range(number(inp, "settle_after", where=where), 0.0, t_final_max, f"{where}.settle_after")
+        if family != "fig5.ordering":
             number(w, "bound")
     return validate
 

@@ -45,15 +45,18 @@ def n_cases_for(budget: Budget) -> int:
     return max(1, min(MAX_CASES, budget.sim_batch // 8))
 
 
-def _sampled_breaches(budget: Budget, design: FtppcDesign, t_final: float, dt: float):
+def _sampled_breaches(budget: Budget, design: FtppcDesign, t_final: float, dt: float, scenario=None,
+                      control_every: int = 1):
     """The sampled check's result and every scenario of its batches that stopped (breached), in batch order."""
-    sampled = thm1_autonomy(budget, design, t_final=t_final, dt=dt, refine=False)
+    sampled = thm1_autonomy(budget, design, t_final=t_final, dt=dt, refine=False, scenario=scenario,
+                            control_every=control_every)
     cases = []
     for b, rec in enumerate(sampled.evidence.get("per_batch", [])):
         if not rec["n_failed"]:
             continue
         sc = thm1_scenarios(rec["draw"], budget.sim_batch, design)
-        res = simulate(_thm1_problem(design, sc.eta0, sc.V0, sc.reference), Mode.AUTO, _thm1_options(t_final, dt))
+        res = simulate(_thm1_problem(design, sc.eta0, sc.V0, sc.reference, scenario), Mode.AUTO,
+                       _thm1_options(t_final, dt, control_every))
         for i in range(sc.batch):
             if res.status[i] is Status.OK:
                 continue
@@ -61,16 +64,17 @@ def _sampled_breaches(budget: Budget, design: FtppcDesign, t_final: float, dt: f
             cases.append({"batch": b, "index": i, "draw": rec["draw"], "sampled_status": res.status[i].value,
                           "sampled_message": res.messages[i], "sampled_t_stop": d["t_stop"],
                           "sampled_t_stop_minus_T": d["t_stop_minus_T"], "sampled_level": d["level"],
-                          "input": _thm1_witness_input(design, sc.eta0, sc.V0, sc.reference, i, t_final, dt)})
+                          "input": _thm1_witness_input(design, sc.eta0, sc.V0, sc.reference, i, t_final, dt,
+                                                       control_every)})
     return sampled, cases
 
 
-def _problem_of(inp: dict):
+def _problem_of(inp: dict, scenario=None):
     design = design_from_json(inp["design"])
     eta0 = np.asarray(inp["eta0"], dtype=float)[None, :]
     V0 = np.asarray(inp["V0"], dtype=float)[None, :]
     ref = Reference(**{k: np.asarray(v, dtype=float) for k, v in inp["reference"].items()})
-    return design, eta0, V0, ref, _thm1_problem(design, eta0, V0, ref)
+    return design, eta0, V0, ref, _thm1_problem(design, eta0, V0, ref, scenario)
 
 
 def _continuous_record(r) -> dict:
@@ -81,9 +85,13 @@ def _continuous_record(r) -> dict:
 
 
 def thm1_continuous(budget: Budget, design: FtppcDesign = PAPER_DESIGN, *, t_final: float = THM1_T_FINAL,
-                    dt: float = DT, n_max: int | None = None) -> CheckResult:
+                    dt: float = DT, n_max: int | None = None, scenario=None, control_every: int = 1,
+                    claim_id: str = CLAIM_ID) -> CheckResult:
+    """``scenario`` (a user file) supplies the vessel, actuator limits and disturbance of both the sampled
+    sweep and the continuous runs; ``dt``/``control_every`` are the sampled runs' step and period."""
+    CLAIM_ID = claim_id  # noqa: N806  (the results below carry the caller's id)
     n_max = n_cases_for(budget) if n_max is None else n_max
-    sampled, cases = _sampled_breaches(budget, design, t_final, dt)
+    sampled, cases = _sampled_breaches(budget, design, t_final, dt, scenario, control_every)
     base = {"sampled_claim": "thm1.autonomy", "sampled_verdict": sampled.verdict.value,
             "sampled_n_scenarios": sampled.evidence.get("n_scenarios"),
             "sampled_n_failed": sampled.evidence.get("n_failed"), "sampled_n_breached": len(cases),
@@ -99,7 +107,7 @@ def thm1_continuous(budget: Budget, design: FtppcDesign = PAPER_DESIGN, *, t_fin
                                    "nothing to integrate", evidence={"n_cases": 0, **base})
     per, first_fail = [], None
     for c in cases[:n_max]:
-        *_, problem = _problem_of(c["input"])
+        *_, problem = _problem_of(c["input"], scenario)
         r = simulate_continuous(problem, t_final=t_final, rtol=RTOL, atol=ATOL, method=METHOD)
         row = {k: c[k] for k in ("batch", "index", "sampled_status", "sampled_t_stop", "sampled_t_stop_minus_T",
                                  "sampled_level", "sampled_message")} | _continuous_record(r)
@@ -130,10 +138,11 @@ def thm1_continuous(budget: Budget, design: FtppcDesign = PAPER_DESIGN, *, t_fin
         evidence=ev, strength=Strength.SAMPLED)
 
 
-def replay_thm1_continuous(witness: dict) -> CheckResult:
-    """Integrate the witness scenario alone in continuous time."""
+def replay_thm1_continuous(witness: dict, scenario=None, claim_id: str = CLAIM_ID) -> CheckResult:
+    """Integrate the witness scenario alone in continuous time (``scenario``: a user file's vessel,
+    limits and disturbance)."""
     inp = witness["input"]
-    design, eta0, V0, ref, problem = _problem_of(inp)
+    design, eta0, V0, ref, problem = _problem_of(inp, scenario)
     ok_eta, ok_V = remark6_rows(design, eta0, V0, ref)
     if not (ok_eta[0] and ok_V[0]):
         raise ValueError("the witness's initial state violates Remark 6: it is not in the claim's domain")
@@ -142,7 +151,7 @@ def replay_thm1_continuous(witness: dict) -> CheckResult:
                             atol=integ.get("atol", ATOL), method=integ.get("method", METHOD))
     ev = _continuous_record(r) | {"status": r.status, "message": r.message}
     why = None if r.status == OK else r.message
-    return _replay_result(CLAIM_ID, witness, why, f"continuous run ok, max |z|/k = {r.max_z_over_k:.4f}", ev)
+    return _replay_result(claim_id, witness, why, f"continuous run ok, max |z|/k = {r.max_z_over_k:.4f}", ev)
 
 
 CONTINUOUS_SHAPE = WitnessShape.of({"claim_id", "input", "integrator"}, {

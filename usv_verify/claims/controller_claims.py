@@ -556,6 +556,15 @@ def v_cases(draw) -> dict:
                 psi_dot=np.asarray(draw(_floats(-10.0, 0.0, 6))))
 
 
+@st.composite
+def v_cases_at(draw, k_eta: float, k_V: float, form) -> dict:
+    """:func:`v_cases` at one design's barrier constants and Remark 7 form (a scenario file's)."""
+    u = st.floats(-1.0, 1.0, exclude_min=True, exclude_max=True)
+    return dict(form=form, k_eta=float(k_eta), k_V=float(k_V),
+                u=np.asarray([draw(u) for _ in range(6)]), psi=np.asarray(draw(_floats(1e-3, 10.0, 6))),
+                psi_dot=np.asarray(draw(_floats(-10.0, 0.0, 6))))
+
+
 _V_STATS: dict = {}
 
 
@@ -627,6 +636,30 @@ def kappa_cases(draw) -> dict:
         kappa0=np.asarray(draw(st.one_of(st.just([0.0, 0.0, 0.0]), _floats(0.0, 100.0, 3)))),
         omega=np.asarray([draw(_floats(-1e3, 1e3, 3)) for _ in range(n)]),
         durations=np.asarray(draw(st.lists(st.floats(1e-6, 10.0), min_size=n, max_size=n))),
+    )
+
+
+@st.composite
+def kappa_cases_at(draw, b: float, b_bar: float) -> dict:
+    """:func:`kappa_cases` at one filter's ``b``, ``b_bar`` (a scenario file's)."""
+    n = draw(st.integers(1, 30))
+    return dict(
+        b=float(b), b_bar=float(b_bar),
+        kappa0=np.asarray(draw(st.one_of(st.just([0.0, 0.0, 0.0]), _floats(0.0, 100.0, 3)))),
+        omega=np.asarray([draw(_floats(-1e3, 1e3, 3)) for _ in range(n)]),
+        durations=np.asarray(draw(st.lists(st.floats(1e-6, 10.0), min_size=n, max_size=n))),
+    )
+
+
+@st.composite
+def euler_cases_at(draw, h: float, b: float, b_bar: float) -> dict:
+    """:func:`euler_cases` at one controller period ``h`` and filter (a scenario file's)."""
+    n = draw(st.integers(1, 20))
+    return dict(
+        h=float(h), b=float(b), b_bar=float(b_bar),
+        kappa0=np.asarray(draw(st.one_of(st.just([0.0, 0.0, 0.0]), _floats(0.0, 100.0, 3)))),
+        omega=np.asarray([draw(_floats(-1e3, 1e3, 3)) for _ in range(n)]),
+        steps=np.asarray(draw(st.lists(st.integers(1, 50), min_size=n, max_size=n)), dtype=float),
     )
 
 

@@ -153,12 +153,14 @@ def paper_point(sc: Scenario, family: PiecewiseFamily) -> np.ndarray:
     return np.clip(np.concatenate([levers.reshape(-1), u_eta, u_V]), -1.0, 1.0)
 
 
-def run_campaign(sc: Scenario, variant: Variant, n_trajectories: int, seed: int) -> Campaign:
+def run_campaign(sc: Scenario, variant: Variant, n_trajectories: int, seed: int,
+                 horizon: float = HORIZON) -> Campaign:
     """The paper's case, then each family of :func:`search_families` on an equal share of the
     remaining exact budget, each stopping at its own first counterexample (so that a violated
-    reading has up to one counterexample per family to ladder, not only the first found)."""
+    reading has up to one counterexample per family to ladder, not only the first found).
+    ``horizon`` (s): every trajectory's (a scenario file's ``[simulation] t_final``)."""
     t0 = time.perf_counter()
-    fams = search_families()
+    fams = search_families(horizon)
     grid = next(f for f in fams if isinstance(f, PiecewiseFamily))
     x0 = paper_point(variant.scenario(sc), grid)
     row0 = grid.decode(variant.scenario(sc), x0[None]).row(0)
@@ -222,11 +224,11 @@ def replay_run(sc: Scenario, variant: Variant, case: dict, refine: int = 1) -> S
 _CAMPAIGNS: dict = {}
 
 
-def scenario_campaign(sc: Scenario, budget, variants=None) -> dict[str, Campaign]:
+def scenario_campaign(sc: Scenario, budget, variants=None, horizon: float = HORIZON) -> dict[str, Campaign]:
     """The readings of one scenario, each searched on its own budget (memoised per scenario and
     budget: the claims of one scenario share it)."""
     variants = [v for _, v, *_ in _VARIANTS] if variants is None else variants
-    key = (id(sc), sc.name, budget)
+    key = (id(sc), sc.name, budget, horizon)
     if key not in _CAMPAIGNS:
         _CAMPAIGNS.clear()  # keep one scenario's campaigns at a time
         _CAMPAIGNS[key] = {}
@@ -234,7 +236,7 @@ def scenario_campaign(sc: Scenario, budget, variants=None) -> dict[str, Campaign
     for v in variants:
         if v.name not in got:
             n = budget.invariance_trajectories if v.name in FULL_BUDGET else max(16, budget.invariance_trajectories // 4)
-            got[v.name] = run_campaign(sc, v, n, budget.seed)
+            got[v.name] = run_campaign(sc, v, n, budget.seed, horizon)
     return got
 
 
@@ -381,10 +383,13 @@ def certify_claim_witness(claim_id: str, witness: dict) -> dict:
     return certified(sc, _witness_variant(variant, witness), witness)
 
 
-def _replay_for(variant: Variant, scenario: Scenario | None = None):
+def _replay_for(variant: Variant, scenario: Scenario | None = None, levels: dict | None = None):
+    """``replay`` of an invariance claim; ``levels`` (name -> Variant) the readings of a robustness ladder
+    on a scenario file (default: the paper ladders' levels, :func:`_witness_variant`)."""
     def replay(witness: dict) -> CheckResult:
         sc = scenario if scenario is not None else PAPER_SCENARIOS[witness["scenario"]]
-        var = _witness_variant(variant, witness)
+        name = witness["variant"]["name"]
+        var = levels[name] if levels is not None and name in levels else _witness_variant(variant, witness)
         res = replay_run(sc, var, witness["case"], refine=int(witness.get("refine", 1)))
         cid = witness["claim_id"]
         m, status = float(res.summary.min_margin[0]), res.status[0]
@@ -411,13 +416,16 @@ def _witness_variant(variant: Variant, witness: dict) -> Variant:
     raise WitnessError("witness.variant.name", f"must be the claim's reading {variant.name!r}, got {name!r}")
 
 
-def _validator(variant: Variant, scenario: Scenario | None = None, robustness: str | None = None):
+def _validator(variant: Variant, scenario: Scenario | None = None, robustness: str | None = None,
+               horizon: float = HORIZON, levels: dict | None = None):
     """The premise and domain of an invariance witness: the reading's settings, a family the claims
-    search, a unit point in its box that decodes to the witness's initial state, in P_a and R_s."""
-    allowed = None
-    if robustness:
-        _desc, levels, _unit, make_level = ROBUSTNESS[robustness]
-        allowed = {make_level(lvl).name: make_level(lvl) for lvl in levels}
+    search, a unit point in its box that decodes to the witness's initial state, in P_a and R_s.
+    ``levels`` (name -> Variant) replaces the paper ladder's levels of ``robustness``."""
+    allowed = levels
+    if robustness and allowed is None:
+        _desc, lvls, _unit, make_level = ROBUSTNESS[robustness]
+        allowed = {make_level(lvl).name: make_level(lvl) for lvl in lvls}
+    fam_docs = [f.to_json() for f in search_families(horizon)]
 
     def validate(w: dict) -> None:
         doc = require(w, "variant", dict)
@@ -432,16 +440,17 @@ def _validator(variant: Variant, scenario: Scenario | None = None, robustness: s
                 raise WitnessError(f"witness.variant.{key}", f"must be {want!r} for the reading {var.name!r}, "
                                                              f"got {doc.get(key)!r}")
         sc = scenario if scenario is not None else PAPER_SCENARIOS[require(w, "scenario", str)]
-        _validate_case(require(w, "case", dict), var.scenario(sc))
+        _validate_case(require(w, "case", dict), var.scenario(sc), fam_docs)
         if "refine" in w and w["refine"] not in (1, 2):
             raise WitnessError("witness.refine", f"must be 1 or 2 (the halved-step confirmation), got {w['refine']!r}")
     return validate
 
 
-def _validate_case(case: dict, sc: Scenario) -> None:
+def _validate_case(case: dict, sc: Scenario, families_doc: list | None = None) -> None:
+    families_doc = FAMILIES_DOC if families_doc is None else families_doc
     fam_doc = require(case, "family", dict, where="witness.case")
-    if fam_doc not in FAMILIES_DOC:
-        raise WitnessError("witness.case.family", f"must be one of the claims' adversaries {FAMILIES_DOC}, "
+    if fam_doc not in families_doc:
+        raise WitnessError("witness.case.family", f"must be one of the claims' adversaries {families_doc}, "
                                                   f"got {fam_doc}")
     family = family_from_json(fam_doc)
     x = vector(case, "x", family.dimension, where="witness.case")
@@ -492,23 +501,48 @@ def _make_inv(claim_id: str, scenario_name: str, variant: Variant):
 FAMILIES = {base: (var, gated, src, rd) for base, var, gated, src, rd in _VARIANTS}
 
 
-def scenario_claims(sc: Scenario, families: list[str], expected: dict[str, Verdict] | None = None) -> list:
+def scenario_variant(variant: Variant, sc: Scenario) -> Variant:
+    """``variant`` at a scenario file's own plant step and controller period (``[simulation]``)."""
+    return replace(variant, dt=sc.dt, control_every=sc.control_every)
+
+
+def robustness_levels(key: str, sc: Scenario | None = None) -> dict[str, tuple[float, Variant]]:
+    """The levels of the robustness ladder ``key``: name -> (level, reading); on a scenario file
+    (``sc``) at its step and controller period (the period ladder: periods as multiples of its step)."""
+    _desc, levels, _unit, make = ROBUSTNESS[key]
+    out = {}
+    for lvl in levels:
+        var = make(lvl)
+        if sc is not None:
+            every = max(1, int(round(lvl / sc.dt))) if key == "period" else sc.control_every
+            var = replace(var, dt=sc.dt, control_every=every)
+        out[var.name] = (lvl, var)
+    return out
+
+
+def scenario_claims(sc: Scenario, families: list[str], expected: dict[str, Verdict] | None = None, *,
+                    horizon: float = HORIZON, own_sim: bool = False) -> list:
     """Invariance claims of ``families`` (e.g. ``"thm3.invariance"``) for a user scenario.
 
     They are not registered (ids ``<family>/<scenario name>``); ``expected``
     maps a family to the verdict the user expects (the gate compares them).
+    ``horizon`` is every trajectory's length; with ``own_sim`` every reading runs at the scenario's
+    plant step and controller period (:func:`scenario_variant`; a file's ``[simulation]``).
     """
     from .registry import Claim
 
     out = []
+    readings = [scenario_variant(v, sc) if own_sim else v for _, v, *_ in _VARIANTS]
     for fam in families:
         if fam not in FAMILIES:
             raise KeyError(fam)
         var, gated, src, rd = FAMILIES[fam]
+        if own_sim:
+            var = scenario_variant(var, sc)
         cid = f"{fam}/{sc.name}"
 
         def check(budget, _cid=cid, _var=var):
-            camp = scenario_campaign(sc, budget)[_var.name]
+            camp = scenario_campaign(sc, budget, readings, horizon)[_var.name]
             return invariance_verdict(_cid, sc, _var, budget, campaign=camp)
 
         stmt = (f"{sc.name}: the human alone drives the vessel out of P_a" if var is HUMAN_ONLY else
@@ -518,9 +552,30 @@ def scenario_claims(sc: Scenario, families: list[str], expected: dict[str, Verdi
         CLAIM_READINGS[cid] = (var, sc)
         out.append(Claim(id=cid, source=src, statement=stmt, method=Method.SIMULATION, check=check,
                          expected=Verdict(exp), reading=rd, gated=True, replay=_replay_for(var, sc),
-                         tags=("invariance", sc.name, var.name), validate=_validator(var, sc),
+                         tags=("invariance", sc.name, var.name), validate=_validator(var, sc, horizon=horizon),
                          context={"variant": var.name}, witness_shape=WITNESS_SHAPE))
     return out
+
+
+def scenario_robustness_claim(sc: Scenario, key: str, expected: Verdict = Verdict.NOT_REFUTED, *,
+                              horizon: float = HORIZON):
+    """The robustness ladder ``key`` (saturation, disturbance, mismatch, period) on a scenario file, at
+    its step and controller period (:func:`robustness_levels`), id ``thm3.invariance.<key>/<name>``."""
+    from .registry import Claim
+
+    cid = f"thm3.invariance.{key}/{sc.name}"
+    desc, lvls, unit, _make = ROBUSTNESS[key]
+    levels = robustness_levels(key, sc)
+    base = scenario_variant(CONSISTENT, sc)
+    CLAIM_READINGS[cid] = (base, sc)
+    return Claim(id=cid, source="Theorem 3.1, beyond the paper",
+                 statement=f"{sc.name}: invariance holds under {desc}, for {unit} in {lvls}",
+                 method=Method.SIMULATION, check=_make_robust(cid, key, scenario=sc, levels=levels, horizon=horizon),
+                 expected=expected, reading=("I-31", "I-34"), tags=("invariance", "robustness", sc.name),
+                 replay=_replay_for(base, sc, {n: v for n, (_, v) in levels.items()}),
+                 validate=_validator(base, sc, robustness=key, horizon=horizon,
+                                     levels={n: v for n, (_, v) in levels.items()}),
+                 context={}, witness_shape=WITNESS_SHAPE)
 
 
 for _scn, _sc in PAPER_SCENARIOS.items():
@@ -574,16 +629,19 @@ ROBUSTNESS = {
 ROBUST_LEVEL_SHARE = 8
 
 
-def _make_robust(claim_id: str, key: str):
-    desc, levels, unit, make = ROBUSTNESS[key]
+def _make_robust(claim_id: str, key: str, *, scenario: Scenario | None = None, levels: dict | None = None,
+                 horizon: float = HORIZON):
+    desc, _lvls, unit, make = ROBUSTNESS[key]
+    steps = list(levels.values()) if levels is not None else [(lvl, make(lvl)) for lvl in _lvls]
 
     def check(budget):
-        sc = PAPER_SCENARIOS["paper-fig3-pa1"]
+        sc = PAPER_SCENARIOS["paper-fig3-pa1"] if scenario is None else scenario
+        where = sc.polytope.name or sc.name
         n = max(16, budget.invariance_trajectories // ROBUST_LEVEL_SHARE)
         ladder, first_fail, decisive = [], None, None
-        for lvl in levels:
-            var = make(lvl)
-            res = invariance_verdict(claim_id, sc, var, budget, campaign=run_campaign(sc, var, n, budget.seed))
+        for lvl, var in steps:
+            res = invariance_verdict(claim_id, sc, var, budget,
+                                     campaign=run_campaign(sc, var, n, budget.seed, horizon))
             ladder.append({unit: lvl, "verdict": res.verdict.value, "smallest_margin": res.evidence["smallest_margin"],
                            "n_trajectories": res.evidence["n_trajectories"], "summary": res.summary})
             if res.verdict in (Verdict.FALSIFIED, Verdict.ERROR):  # an inconclusive level goes on to the next
@@ -596,7 +654,7 @@ def _make_robust(claim_id: str, key: str):
                     "stops_holding_at": first_fail, "parameter": desc}
         if decisive is not None and decisive.verdict is Verdict.FALSIFIED:
             return CheckResult(claim_id=claim_id, verdict=Verdict.FALSIFIED, strength=decisive.strength,
-                               summary=f"invariance on P_a1 stops holding at {unit} = {first_fail:g}: {decisive.summary}",
+                               summary=f"invariance on {where} stops holding at {unit} = {first_fail:g}: {decisive.summary}",
                                evidence={**evidence, "period_ladder": decisive.evidence.get("period_ladder")},
                                witness=decisive.witness)
         if decisive is not None:
@@ -606,7 +664,7 @@ def _make_robust(claim_id: str, key: str):
         return CheckResult(claim_id=claim_id, verdict=Verdict.NOT_REFUTED, strength=Strength.SAMPLED,
                            evidence={**evidence, "n_cases": total,
                                      "distribution": "the falsifier's campaigns at every level (see ladder)"},
-                           summary=f"invariance on P_a1 not refuted up to {unit} = {levels[-1]:g} "
+                           summary=f"invariance on {where} not refuted up to {unit} = {steps[-1][0]:g} "
                                    f"({total} trajectories)")
     return check
 
@@ -643,18 +701,18 @@ def _switch_state(draw, n_groups=3, n=3, region="safe", b1=0.3, b2=0.5):
 
 
 @st.composite
-def _safe_cases(draw):
-    x, xd = _switch_state(draw, region="safe")
+def _safe_cases(draw, b1=0.3, b2=0.5):
+    x, xd = _switch_state(draw, region="safe", b1=b1, b2=b2)
     k_prev = np.array([draw(st.sampled_from([0.0, 1.0])) for _ in range(x.shape[0])])
     u_h = np.array([draw(st.floats(-1e3, 1e3)) for _ in range(3)])
     tau = np.array([draw(st.floats(-1e6, 1e6)) for _ in range(3)])
     return x, xd, k_prev, u_h, tau
 
 
-def _transparency(case) -> None:
+def _transparency(case, switch=None) -> None:
     from usv_verify.model.shared import SwitchParams
     x, xd, k_prev, u_h, tau = case
-    cls = classify(x[None], xd[None], SwitchParams(b1=0.3, b2=0.5))
+    cls = classify(x[None], xd[None], SwitchParams(b1=0.3, b2=0.5) if switch is None else switch)
     if not cls.safe.all():
         raise PropertyFailed(f"constructed safe state classified otherwise: {cls.safe.tolist()}")
     k = update_switch(k_prev[None], cls)
@@ -674,16 +732,16 @@ def check_transparency(budget):
 
 
 @st.composite
-def _hyst_cases(draw):
-    x, xd = _switch_state(draw, region="hysteresis")
+def _hyst_cases(draw, b1=0.3, b2=0.5):
+    x, xd = _switch_state(draw, region="hysteresis", b1=b1, b2=b2)
     k_prev = np.array([draw(st.sampled_from([0.0, 1.0])) for _ in range(x.shape[0])])
     return x, xd, k_prev
 
 
-def _latch(case) -> None:
+def _latch(case, switch=None) -> None:
     from usv_verify.model.shared import SwitchParams
     x, xd, k_prev = case
-    cls = classify(x[None], xd[None], SwitchParams(b1=0.3, b2=0.5))
+    cls = classify(x[None], xd[None], SwitchParams(b1=0.3, b2=0.5) if switch is None else switch)
     if not cls.hysteresis.all():
         raise PropertyFailed("constructed hysteresis state classified otherwise")
     k = update_switch(k_prev[None], cls)[0]
@@ -698,13 +756,16 @@ def check_latch(budget):
                           domain="3 groups x 3 rows constructed in R_h (b1 = 0.3, b2 = 0.5), k_prev in {0,1}")
 
 
-@claim(id="thm3.transparency.closed-loop", source="Theorem 3.3",
-       statement="along the paper scenarios in shared mode, every sample with k = 1 has u_s = u_h bitwise",
-       method=Method.SIMULATION, expected=Verdict.NOT_REFUTED, reading=("I-28",))
-def check_transparency_loop(budget):
+def transparency_closed_loop(budget, scenarios=None, *, t_final: float = 12.0, own_sim: bool = False,
+                             claim_id: str = "thm3.transparency.closed-loop") -> CheckResult:
+    """Along each scenario (default: the paper's four; ``scenarios`` a name -> Scenario mapping of
+    scenario files) in shared mode, every sample with k = 1 has u_s = u_h bitwise; with ``own_sim`` at
+    each scenario's step, controller period and horizon."""
     n, bad = 0, None
-    for name, sc in PAPER_SCENARIOS.items():
-        res = simulate(sc.problem(), Mode.SHARED, SimOptions(t_final=12.0))
+    items = PAPER_SCENARIOS if scenarios is None else scenarios
+    for name, sc in items.items():
+        opts = sc.sim_options() if own_sim else SimOptions(t_final=t_final)
+        res = simulate(sc.problem(), Mode.SHARED, opts)
         se = res.series
         human = se.k[:, 0] == 1.0
         n += int(human.sum())
@@ -712,42 +773,127 @@ def check_transparency_loop(budget):
         if diff.size and bad is None:
             i = int(diff[0])
             bad = {"scenario": name, "t": float(se.t[i]), "u_s": se.u_s[i, 0].tolist(), "u_h": se.u_h[i, 0].tolist()}
+    which = "of the 4 paper scenarios" if scenarios is None else "of the scenario file(s)"
     if bad is not None:
-        return CheckResult(claim_id="thm3.transparency.closed-loop", verdict=Verdict.FALSIFIED,
+        return CheckResult(claim_id=claim_id, verdict=Verdict.FALSIFIED,
                            summary=f"u_s != u_h with k = 1 in {bad['scenario']} at t = {bad['t']:.4f} s",
-                           evidence={"n_cases": n}, witness={"claim_id": "thm3.transparency.closed-loop", "input": bad})
-    return CheckResult(claim_id="thm3.transparency.closed-loop", verdict=Verdict.NOT_REFUTED,
-                       summary=f"u_s == u_h bitwise at all {n} human-controlled samples of the 4 paper scenarios",
-                       evidence={"n_cases": n, "domain": "the four paper scenarios, shared mode, 12 s"})
+                           evidence={"n_cases": n}, witness={"claim_id": claim_id, "input": bad})
+    return CheckResult(claim_id=claim_id, verdict=Verdict.NOT_REFUTED,
+                       summary=f"u_s == u_h bitwise at all {n} human-controlled samples {which}",
+                       evidence={"n_cases": n, "domain": ("the four paper scenarios, shared mode, 12 s" if scenarios is None
+                                                          else f"{', '.join(items)}, shared mode")})
+
+
+def switch_properties(budget, switch, which: str, claim_id: str) -> CheckResult:
+    """``thm3.transparency`` (``which="transparency"``) or ``eq48.latch`` (``"latch"``) at the thresholds
+    of ``switch`` (a scenario file's ``[switch]``), same construction as the paper's claims."""
+    b1, b2 = float(switch.b1), float(switch.b2)
+    if which == "transparency":
+        return property_check(claim_id, _safe_cases(b1, b2), lambda c: _transparency(c, switch), budget,
+                              domain=f"3 groups x 3 rows constructed in R_s (b1 = {b1:g}, b2 = {b2:g}), k_prev in "
+                                     "{0,1}, |u_h| <= 1e3, |tau| <= 1e6")
+    return property_check(claim_id, _hyst_cases(b1, b2), lambda c: _latch(c, switch), budget,
+                          domain=f"3 groups x 3 rows constructed in R_h (b1 = {b1:g}, b2 = {b2:g}), k_prev in {{0,1}}")
+
+
+@claim(id="thm3.transparency.closed-loop", source="Theorem 3.3",
+       statement="along the paper scenarios in shared mode, every sample with k = 1 has u_s = u_h bitwise",
+       method=Method.SIMULATION, expected=Verdict.NOT_REFUTED, reading=("I-28",))
+def check_transparency_loop(budget):
+    return transparency_closed_loop(budget)
+
+
+#: the switching check's controller periods, as fractions of the first (2.5 ms on the paper's scenarios)
+SWITCH_HALVINGS = (1, 2, 4)
+
+
+def _switch_run(sc: Scenario, dt: float, control_every: int, t_final: float) -> dict:
+    res = simulate(sc.problem(), Mode.SHARED, SimOptions(t_final=t_final, dt=dt, control_every=control_every,
+                                                         keep_series=False))
+    s = res.summary
+    return {"scenario": sc.name, "control_period": dt * control_every, "dt": dt, "control_every": control_every,
+            "t_final": t_final, "handovers": int(s.handovers[0]),
+            "min_dwell": float(s.min_dwell[0]) if np.isfinite(s.min_dwell[0]) else None,
+            "status": res.status[0].value}
+
+
+def _chatters(r: list[dict]) -> bool:
+    """More than 2.5x the switches at a quarter of the controller period, each dwell one period."""
+    counts = [x["handovers"] for x in r]
+    dwell_is_one_period = all(x["min_dwell"] is not None and x["min_dwell"] <= 1.01 * x["control_period"] for x in r)
+    return counts[0] >= 4 and counts[-1] >= 2.5 * counts[0] and dwell_is_one_period
+
+
+def switching(budget, scenarios=None, *, t_final: float = 8.0, own_sim: bool = False,
+              claim_id: str = "thm3.switching") -> CheckResult:
+    """Switch counts as the controller period halves twice, on the paper's scenarios (plant step = period
+    2.5, 1.25, 0.625 ms) or on ``scenarios`` (with ``own_sim``: each file's step and controller period
+    halved twice, its horizon)."""
+    rows = []
+    items = PAPER_SCENARIOS if scenarios is None else scenarios
+    for name, sc in items.items():
+        base_dt, every = (sc.dt, sc.control_every) if own_sim else (0.0025, 1)
+        horizon = sc.t_final if own_sim else t_final
+        r = [_switch_run(sc, base_dt / h, every, horizon) for h in SWITCH_HALVINGS]
+        rows.extend(r)
+        counts = [x["handovers"] for x in r]
+        if _chatters(r):
+            periods = ", ".join(f"{x['control_period'] * 1e3:g}" for x in r)
+            return CheckResult(
+                claim_id=claim_id, verdict=Verdict.FALSIFIED,
+                summary=(f"{name}: {counts[0]} -> {counts[1]} -> {counts[2]} switches in {horizon:g} s as the control "
+                         f"period halves twice ({periods} ms); the shortest dwell is one control period every time "
+                         f"(chattering)"),
+                evidence={"n_cases": len(rows), "runs": rows}, witness={"claim_id": claim_id, "input": r})
+    return CheckResult(claim_id=claim_id, verdict=Verdict.NOT_REFUTED,
+                       summary="switch counts do not grow with the control rate",
+                       evidence={"n_cases": len(rows), "runs": rows,
+                                 "domain": (f"{', '.join(items)}, shared mode, the controller period halved twice")})
+
+
+def replay_switching(witness: dict, scenarios=None) -> CheckResult:
+    """Re-simulate the witness's runs (its scenario, step, controller period and horizon per row) and
+    apply the chattering criterion again."""
+    cid = witness["claim_id"]
+    items = PAPER_SCENARIOS if scenarios is None else scenarios
+    rows = witness["input"]
+    r = [_switch_run(items[x["scenario"]], float(x.get("dt", x["control_period"])), int(x.get("control_every", 1)),
+                     float(x.get("t_final", 8.0))) for x in rows]
+    counts = " -> ".join(str(x["handovers"]) for x in r)
+    if _chatters(r):
+        return CheckResult(claim_id=cid, verdict=Verdict.FALSIFIED, strength=Strength.SAMPLED, witness=witness,
+                           summary=f"replayed: {r[0]['scenario']}: {counts} switches as the period halves; the "
+                                   f"shortest dwell is one control period every time")
+    return CheckResult(claim_id=cid, verdict=Verdict.NOT_REFUTED, strength=Strength.SAMPLED,
+                       summary=f"replayed: {counts} switches: no chattering", evidence={"n_cases": len(r)})
+
+
+def _validate_switching(scenarios=None):
+    def validate(w: dict) -> None:
+        items = PAPER_SCENARIOS if scenarios is None else scenarios
+        rows = require(w, "input", list)
+        if len(rows) != len(SWITCH_HALVINGS):
+            raise WitnessError("witness.input", f"must hold {len(SWITCH_HALVINGS)} runs, got {len(rows)}")
+        for i, x in enumerate(rows):
+            where = f"witness.input[{i}]"
+            if not isinstance(x, dict):
+                raise WitnessError(where, "must be an object")
+            name = require(x, "scenario", str, where=where)
+            if name not in items:
+                raise WitnessError(f"{where}.scenario", f"must be one of {', '.join(items)}, got {name!r}")
+            for key in ("control_period", "dt", "t_final"):
+                if key in x:
+                    in_range(float(require(x, key, (int, float), where=where)), 0.0, 1e4, f"{where}.{key}",
+                             lo_open=True)
+            if "dt" in x and float(x.get("t_final", 8.0)) / float(x["dt"]) > 1e7:
+                raise WitnessError(f"{where}.dt", "gives more than 1e7 steps")
+    return validate
 
 
 @claim(id="thm3.switching", source="Theorem 3, eq. 47-48 (hysteresis)",
        statement="the switch changes finitely often in finite time with a dwell time bounded away from 0 "
                  "(no chattering): the number of switches does not grow as the controller period shrinks",
-       method=Method.SIMULATION, expected=Verdict.FALSIFIED, reading=("I-19", "I-27"))
+       method=Method.SIMULATION, expected=Verdict.FALSIFIED, reading=("I-19", "I-27"), replay=replay_switching,
+       validate=_validate_switching())
 def check_switching(budget):
-    rows = []
-    for name, sc in PAPER_SCENARIOS.items():
-        r = []
-        for dt in (0.0025, 0.00125, 0.000625):
-            res = simulate(sc.problem(), Mode.SHARED, SimOptions(t_final=8.0, dt=dt, keep_series=False))
-            s = res.summary
-            r.append({"scenario": name, "control_period": dt, "handovers": int(s.handovers[0]),
-                      "min_dwell": float(s.min_dwell[0]) if np.isfinite(s.min_dwell[0]) else None,
-                      "status": res.status[0].value})
-        rows.extend(r)
-        counts = [x["handovers"] for x in r]
-        dwell_is_one_period = all(x["min_dwell"] is not None and x["min_dwell"] <= 1.01 * x["control_period"]
-                                  for x in r)
-        if counts[0] >= 4 and counts[2] >= 2.5 * counts[0] and dwell_is_one_period:
-            return CheckResult(
-                claim_id="thm3.switching", verdict=Verdict.FALSIFIED,
-                summary=(f"{name}: {counts[0]} -> {counts[1]} -> {counts[2]} switches in 8 s as the control period "
-                         f"halves twice (2.5, 1.25, 0.625 ms); the shortest dwell is one control period every time "
-                         f"(chattering)"),
-                evidence={"n_cases": len(rows), "runs": rows}, witness={"claim_id": "thm3.switching", "input": r})
-    return CheckResult(claim_id="thm3.switching", verdict=Verdict.NOT_REFUTED,
-                       summary="switch counts do not grow with the control rate",
-                       evidence={"n_cases": len(rows), "runs": rows,
-                                 "domain": "the four paper scenarios, shared mode, 8 s, control period 2.5, 1.25, "
-                                           "0.625 ms"})
+    return switching(budget)

@@ -30,6 +30,9 @@ argument, so tests can inject a destabilized design.
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
+import functools
 import math
 from dataclasses import dataclass
 from functools import cached_property
@@ -152,9 +155,41 @@ def clear_cache() -> None:
     _CACHE.clear()
 
 
-def _cached(kind, design, build):
+#: the scenario the studies linearize (None: paper-fig3-pa1); set by :func:`using_scenario`
+_ACTIVE = contextvars.ContextVar("usv_verify_margins_scenario", default=None)
+
+
+@contextlib.contextmanager
+def using_scenario(scenario):
+    """Within this context the margin studies, checks and replays run on ``scenario`` (a user file's:
+    its reference, vessel, design) instead of paper-fig3-pa1; ``None`` keeps the paper's."""
+    token = _ACTIVE.set(scenario)
     try:
-        key = (kind, design)
+        yield
+    finally:
+        _ACTIVE.reset(token)
+
+
+def _on_scenario(fn):
+    """``fn(..., scenario=None)``: run ``fn`` inside :func:`using_scenario` (default: the paper's)."""
+    @functools.wraps(fn)
+    def wrapper(*args, scenario=None, **kwargs):
+        if scenario is None:
+            return fn(*args, **kwargs)
+        with using_scenario(scenario):
+            return fn(*args, **kwargs)
+    return wrapper
+
+
+def _active_design() -> FtppcDesign:
+    sc = _ACTIVE.get()
+    return PAPER_DESIGN if sc is None else sc.controller
+
+
+def _cached(kind, design, build):
+    sc = _ACTIVE.get()
+    try:
+        key = (kind, design, None if sc is None else (sc.name, id(sc)))
         hash(key)
     except TypeError:  # an unhashable design (Mhat0 given as an array): compute afresh
         return build()
@@ -164,7 +199,8 @@ def _cached(kind, design, build):
 
 
 def _scenario():
-    return _scenarios.get_scenario(SCENARIO)
+    sc = _ACTIVE.get()
+    return _scenarios.get_scenario(SCENARIO) if sc is None else sc
 
 
 def settled_study(design: FtppcDesign = PAPER_DESIGN) -> SettledStudy:
@@ -270,6 +306,7 @@ def _witness(claim_id: str, inp: dict, message: str) -> dict:
 # -- margins.settled-stable ------------------------------------------------------------------
 
 
+@_on_scenario
 def check_settled_stable(budget=None, *, design: FtppcDesign = PAPER_DESIGN, trajectory: bool = True) -> CheckResult:
     cid = "margins.settled-stable"
     st = settled_study(design)
@@ -281,7 +318,7 @@ def check_settled_stable(budget=None, *, design: FtppcDesign = PAPER_DESIGN, tra
         "spectral_abscissa": cm.stability_measure, "min_damping": cm.min_damping,
         "w_min_damping": cm.w_min_damping, "certificate": cert.to_json(),
         "jacobian_step_rel": st.linearization.step, "n_cases": 1,
-        "domain": f"{SCENARIO}, relative equilibrium at t = {SETTLED_T:g} s (psi = psi_T), 21 states",
+        "domain": f"{_scenario().name}, relative equilibrium at t = {SETTLED_T:g} s (psi = psi_T), 21 states",
     }
     if trajectory:
         ev["trajectory_check"] = _cached("trajectory", design, lambda: _trajectory_distance(design, st.point))
@@ -332,10 +369,11 @@ def _settled_stable(budget):
 # -- margins.settled --------------------------------------------------------------------------
 
 
+@_on_scenario
 def _replay_gain(witness: dict) -> CheckResult:
     """Recompute the closed-loop eigenvalues with one channel's loop gain scaled (paper design)."""
     inp = witness["input"]
-    st = settled_study(PAPER_DESIGN)
+    st = settled_study(_active_design())
     ch = st.continuous.channel(mg.CHANNELS.index(inp["channel"]))
     k = float(inp["gain_factor"])
     A = ch.closed_loop(k)
@@ -350,6 +388,7 @@ def _replay_gain(witness: dict) -> CheckResult:
                        summary=f"replayed: gain factor {k:g} on {inp['channel']}: spectral abscissa {meas:+.4g} 1/s")
 
 
+@_on_scenario
 def check_settled_targets(budget=None, *, design: FtppcDesign = PAPER_DESIGN) -> CheckResult:
     cid = "margins.settled"
     st = settled_study(design)
@@ -362,7 +401,7 @@ def check_settled_targets(budget=None, *, design: FtppcDesign = PAPER_DESIGN) ->
                                "conditionally stable, so a gain drop matters as much as a rise)"},
         "convention": "loop broken at the plant input, L = K P, negative feedback u = -y = tau; loop-at-a-time",
         "continuous": cm.to_json(), "summary_table": _margin_row(cm),
-        "n_cases": 3, "domain": f"{SCENARIO} settled at t = {SETTLED_T:g} s, 3 channels (surge, sway, yaw)",
+        "n_cases": 3, "domain": f"{_scenario().name} settled at t = {SETTLED_T:g} s, 3 channels (surge, sway, yaw)",
     }
     if not cm.stable:
         return _result(cid, Verdict.FALSIFIED, evidence=ev,
@@ -413,6 +452,7 @@ def _settled_targets(budget):
 # -- margins.frozen-time ----------------------------------------------------------------------
 
 
+@_on_scenario
 def _replay_frozen(witness: dict) -> CheckResult:
     inp = witness["input"]
     cid = witness["claim_id"]
@@ -430,6 +470,7 @@ def _replay_frozen(witness: dict) -> CheckResult:
                        summary=f"replayed: the frozen loop at t = {p.t:g} s (dt = {dt:g}) has measure {meas:+.4g}")
 
 
+@_on_scenario
 def check_frozen_time(budget=None, *, design: FtppcDesign = PAPER_DESIGN) -> CheckResult:
     cid = "margins.frozen-time"
     fs = frozen_study(design)
@@ -449,7 +490,7 @@ def check_frozen_time(budget=None, *, design: FtppcDesign = PAPER_DESIGN) -> Che
                 for (m_c, m_s), chk in zip(fs.margins, fs.checks)]
     n = len(rows)
     ev = {
-        "n_cases": 2 * n, "domain": f"{SCENARIO} autonomy-mode trajectory (h = 2.5 ms), frozen times "
+        "n_cases": 2 * n, "domain": f"{_scenario().name} autonomy-mode trajectory (h = 2.5 ms), frozen times "
                                     f"{FROZEN_SCAN[0]:g}..{FROZEN_SCAN[-1]:g} s every 0.25 s; continuous and sampled",
         "scan": rows, "margins_at": at_times,
         "unstable_continuous_times": [r["t"] for r in bad_c],
@@ -522,6 +563,7 @@ def _costs(cont: mg.LoopMargins, samp: mg.LoopMargins) -> dict:
     return out
 
 
+@_on_scenario
 def check_sampled(budget=None, *, design: FtppcDesign = PAPER_DESIGN, simulations: bool = True) -> CheckResult:
     cid = "margins.sampled"
     st = settled_study(design)
@@ -530,7 +572,7 @@ def check_sampled(budget=None, *, design: FtppcDesign = PAPER_DESIGN, simulation
         per.append({"h_ms": h * 1e3, "stable": m.stable, "certificate": cert.to_json(), "margins": _margin_row(m),
                     "cost_vs_continuous": _costs(st.continuous_margins, m)})
     h_crit = _critical_period(st.linearization, PERIODS[-1], 0.1)
-    ev = {"n_cases": len(PERIODS), "domain": f"{SCENARIO} settled at t = {SETTLED_T:g} s, h in "
+    ev = {"n_cases": len(PERIODS), "domain": f"{_scenario().name} settled at t = {SETTLED_T:g} s, h in "
                                              f"{[h * 1e3 for h in PERIODS]} ms",
           "loop": "ZOH plant (exact exp(A_p h)), controller states Euler-updated, tau from the sampled state "
                   "without computational delay (the simulator's loop)",
@@ -614,6 +656,7 @@ def _sampled(budget):
 # -- margins.crosscheck -----------------------------------------------------------------------
 
 
+@_on_scenario
 def check_crosscheck(budget=None, *, design: FtppcDesign = PAPER_DESIGN, frozen: bool = True) -> CheckResult:
     cid = "margins.crosscheck"
     st = settled_study(design)

@@ -134,9 +134,9 @@ def _energy_rate(V: np.ndarray, params: _plant.VesselParams) -> float:
     return float(V @ params.M @ V_dot)
 
 
-def _energy_decay(V) -> None:
+def _energy_decay(V, params=None) -> None:
     V = _vec3(V)
-    params = _plant.CYBERSHIP2
+    params = _plant.CYBERSHIP2 if params is None else params
     rate = _energy_rate(V, params)
     dissipation = float(V @ params.D @ V)
     scale = (float(np.max(np.abs(params.D))) + float(np.max(np.abs(params.M)) * np.max(np.abs(V)))) \
@@ -149,8 +149,8 @@ def _energy_decay(V) -> None:
                              f"(-V^T D V = {-dissipation!r})")
 
 
-def _energy_evidence() -> dict:
-    params = _plant.CYBERSHIP2
+def _energy_evidence(params=None) -> dict:
+    params = _plant.CYBERSHIP2 if params is None else params
     D = params.D
     sym = 0.5 * (D + D.T)
     eig = np.linalg.eigvalsh(sym)
@@ -180,3 +180,27 @@ def check_energy_decay(budget):
         evidence=_energy_evidence,
         **_ONE_BUG,
     )
+
+
+# -- the same properties on a given vessel (a scenario file's plant and controller model) --------------
+
+
+def c_skew_on(budget, vessels_: tuple, claim_id: str):
+    """``plant.C-skew`` on the given vessels (each drawn with every velocity)."""
+    return property_check(
+        claim_id, st.tuples(VELOCITIES, st.sampled_from(list(vessels_))), _c_skew, budget,
+        domain="V in [-100, 100]^3; the vessels " + ", ".join(v.name for v in vessels_),
+        examples=tuple(((1.0, 1.0, 1.0), v) for v in vessels_), **_ONE_BUG)
+
+
+def energy_decay_on(budget, vessel, claim_id: str):
+    """``plant.energy-decay`` on ``vessel``; the direction of the most negative eigenvalue of sym(D) is a
+    pinned example (scaled into the sampled box), so a dissipation matrix whose symmetric part is
+    indefinite is found at once."""
+    sym = 0.5 * (vessel.D + vessel.D.T)
+    worst = np.linalg.eigh(sym)[1][:, 0]
+    pinned = tuple(float(x) for x in 10.0 * worst / np.max(np.abs(worst)))
+    return property_check(
+        claim_id, FREE_V, lambda V: _energy_decay(V, vessel), budget,
+        domain=f"V in [-10, 10]^3 (m/s, m/s, rad/s), vessel {vessel.name}, tau = 0",
+        examples=(pinned,), evidence=lambda: _energy_evidence(vessel), **_ONE_BUG)

@@ -2,9 +2,14 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
+import sympy as sp
+
 from usv_verify.analyses import symbolic
-from usv_verify.verdicts import Verdict
+from usv_verify.verdicts import CheckResult, Strength, Verdict
 from .registry import Method, claim
+from .witness import WitnessShape
 
 _SPECS = [
     # (claim id, check function name, source, statement, expected, ledger)
@@ -31,11 +36,60 @@ _SPECS = [
 ]
 
 
+def run_symbolic(func_name: str, claim_id: str | None = None) -> CheckResult:
+    """The derivation check ``func_name`` of :mod:`usv_verify.analyses.symbolic`; a witness carries its claim id
+    (``claim_id``: the id to report under, default the check's own)."""
+    result = getattr(symbolic, func_name)()
+    if claim_id is not None:
+        result = replace(result, claim_id=claim_id)
+    if result.witness is not None:
+        result = replace(result, witness={"claim_id": result.claim_id, **result.witness})
+    return result
+
+
 def _make(func_name: str):
     def check(budget):
-        return getattr(symbolic, func_name)()
+        return run_symbolic(func_name)
     return check
 
 
+def _evaluate(text: str, point: dict) -> sp.Expr:
+    """``text`` (an expression this suite printed, recomputed, never the witness file's) at ``point``,
+    to 50 significant digits (the point's floats taken exactly as rationals)."""
+    expr = sp.sympify(text)
+    subs = {sp.Symbol(k): sp.Rational(float(v)) for k, v in point.items()}
+    return sp.N(expr.subs(subs), 50)
+
+
+def replay_for(func_name: str, claim_id: str | None = None):
+    """``replay(witness)`` of a printed-equation claim: recompute the derivation, require the witness's
+    residual (or limit) to be the recomputed one, and evaluate it at the witness's point to 50 digits:
+    falsified when it is not 0 there (``sym.remark7-ev-limit...``: when the recomputed limit is not 0)."""
+    def replay(witness: dict) -> CheckResult:
+        cid = claim_id or witness["claim_id"]
+        again = run_symbolic(func_name, cid)
+        if again.verdict is not Verdict.FALSIFIED or again.witness is None:
+            return CheckResult(claim_id=cid, verdict=Verdict.NOT_REFUTED, strength=Strength.NUMERICAL,
+                               summary=f"replayed: the derivation now gives {again.verdict.value}: {again.summary}",
+                               evidence={"n_cases": 1})
+        key = "residual" if "residual" in again.witness else "limit"
+        if again.witness.get(key) != witness.get(key):
+            return CheckResult(claim_id=cid, verdict=Verdict.INCONCLUSIVE, strength=Strength.NUMERICAL,
+                               summary=f"replayed: the recomputed {key} differs from the witness's", evidence={})
+        value = _evaluate(again.witness[key], witness.get("point", {}))
+        if value.is_number and value != 0 and abs(value) > sp.Float("1e-40", 50):
+            return CheckResult(claim_id=cid, verdict=Verdict.FALSIFIED, strength=Strength.NUMERICAL, witness=witness,
+                               summary=f"replayed: the recomputed {key} is {sp.N(value, 12)} at the witness's "
+                                       f"point {witness.get('point')} (50-digit evaluation), not 0")
+        return CheckResult(claim_id=cid, verdict=Verdict.NOT_REFUTED, strength=Strength.NUMERICAL,
+                           summary=f"replayed: the {key} is {value} at the witness's point", evidence={"n_cases": 1})
+    return replay
+
+
+#: what a symbolic witness holds: the residual (or limit) of a printed equation and where it is not 0
+SYMBOLIC_SHAPE = WitnessShape.of({"claim_id"}, {"residual", "point", "residual_value", "lhs_value", "rhs_value",
+                                               "limit", "limit_value", "message", "replay"})
+
 for _id, _fn, _src, _stmt, _exp, _rd in _SPECS:
-    claim(id=_id, source=_src, statement=_stmt, method=Method.SYMBOLIC, expected=_exp, reading=_rd)(_make(_fn))
+    claim(id=_id, source=_src, statement=_stmt, method=Method.SYMBOLIC, expected=_exp, reading=_rd,
+          replay=replay_for(_fn), witness_shape=SYMBOLIC_SHAPE)(_make(_fn))

@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from usv_verify.cli.common import UsageError
+from usv_verify.cli.common import UsageError, add_config
 
 HELP = "replay a witness file written by `claims --witness-dir` (exit 0 when it reproduces)"
 CERTIFY_HELP = ("re-run an invariance witness under validated numerics (arb balls): a rigorous interval for its "
@@ -15,6 +15,8 @@ CERTIFY_HELP = ("re-run an invariance witness under validated numerics (arb ball
 def add_parser(sub) -> None:
     rp = sub.add_parser("replay", help=HELP)
     rp.add_argument("file", type=Path, metavar="FILE")
+    add_config(rp, "the scenario file a user-scenario witness came from (repeatable; default: the file the "
+                   "witness carries)")
 
 
 def add_certify_parser(sub) -> None:
@@ -24,27 +26,38 @@ def add_certify_parser(sub) -> None:
 
 
 def read_witness(path: Path):
-    """The JSON content of a witness file (exit 2 naming the file when it cannot be read or parsed)."""
-    try:
-        return json.loads(path.read_text())
-    except OSError as err:
-        raise UsageError(f"cannot read witness file {str(path)!r}: {err.strerror}") from None
-    except UnicodeDecodeError:
-        raise UsageError(f"witness file {str(path)!r} is not UTF-8 text") from None
-    except json.JSONDecodeError as err:
-        raise UsageError(f"witness file {str(path)!r} is not JSON: {err.msg} at line {err.lineno}") from None
+    """The JSON content of a witness file (exit 2 naming the file when it cannot be read or parsed): the
+    bounded reader :func:`usv_verify._validate.read_json` (regular files only, 1 MB, nesting bounded;
+    docs/limits.md), light enough to refuse a bad file before the claims are imported."""
+    from usv_verify._validate import read_json
+    return read_json(path, "witness file")
+
+
+def witness_claim(doc, config_paths=()):
+    """``(claim, witness)`` of a witness file's content: a registered claim's, or a scenario file's claim
+    (from ``--config`` files, else the scenario file the witness carries), validated."""
+    from usv_verify.claims import REGISTRY
+    from usv_verify.claims.witness import validate_witness
+    cid = doc.get("claim_id") if isinstance(doc, dict) else None
+    if not isinstance(cid, str) or cid in REGISTRY:
+        return validate_witness(doc)
+    from usv_verify.cli.common import load_configs
+    from usv_verify.claims.user_claims import claim_for_witness
+    return validate_witness(doc, claim=claim_for_witness(doc, load_configs(list(config_paths))))
 
 
 def run(args) -> int:
     """Validate the witness (exit 2 naming the field and the rule), then replay it: exit 0 when it
     reproduces the falsification, 1 when a well-formed witness does not reproduce."""
-    from usv_verify.claims.witness import validate_witness
-    c, witness = validate_witness(read_witness(args.file))
+    c, witness = witness_claim(read_witness(args.file), getattr(args, "config", ()) or ())
     if c.replay is None:
         raise UsageError(f"claim {c.id!r} has no replay (its witness is the evidence itself)")
+    import warnings
     try:
-        result = c.replay(witness)
-    except (KeyError, TypeError, ValueError) as err:
+        with warnings.catch_warnings():  # a numerical warning of a hostile witness is not a second line
+            warnings.simplefilter("ignore")
+            result = c.replay(witness)
+    except (KeyError, TypeError, ValueError, ArithmeticError) as err:
         raise UsageError(f"witness for {c.id!r} is malformed: {type(err).__name__}: {err}") from None
     from usv_verify.claims.registry import default_strength
     strength = result.strength or default_strength(c.method, result.verdict)
