@@ -763,6 +763,23 @@ def _gates(ctx: _Ctx, top: _Table) -> tuple[Gate, ...]:
     return tuple(gates)
 
 
+#: the ``[variants]`` entries each gated invariance reading needs (usv_verify.claims.user_claims runs a
+#: reading only when [variants] selects it)
+_READING_NEEDS = {"thm3.invariance": (("clock", "restart"), ("blend", "consistent")),
+                  "thm3.invariance.global-clock": (("clock", "global"),),
+                  "thm3.invariance.printed-eq46": (("blend", "printed-eq46"),)}
+
+
+def _check_gated_readings(ctx: _Ctx, variants: Variants, gates: tuple[Gate, ...]) -> None:
+    """A ``[[gate]]`` may not name a reading that ``[variants]`` leaves out (claims, report and check
+    would not run it)."""
+    for i, g in enumerate(gates):
+        for table, value in _READING_NEEDS.get(g.claim, ()):
+            if value not in {m.value for m in getattr(variants, table)}:
+                ctx.fail(f"gate[{i}].claim", g.claim, f"gates a reading that [variants] leaves out: variants.{table} "
+                         f"must list {value!r} (claims, report and check run only the readings [variants] selects)")
+
+
 def _check_initial(ctx: _Ctx, key: str, shown: Any, P: Polytope, design: FtppcDesign, reference: Reference,
                    eta0: np.ndarray, V0: np.ndarray) -> None:
     """The initial state lies in P_a, and Remark 6 holds at t = 0 (``|z| < k`` at both levels)."""
@@ -826,6 +843,7 @@ def _scenario_config(ctx: _Ctx, data: dict, text: str, sha256: str) -> ScenarioC
     limits = _actuators(ctx, top)
     variants = _variants(ctx, top)
     gates = _gates(ctx, top)
+    _check_gated_readings(ctx, variants, gates)
     _check_initial(ctx, init_key, init_value, P, design, reference, eta0, V0)
 
     fields = dict(name=name, description=description, figure=figure, polytope=P, reference=reference,
