@@ -80,8 +80,12 @@ MAX_CONSTRAINT_ROWS = 24
 MAX_SEGMENTS = 10_000
 #: most plant steps ``t_final/dt`` of one run read from a file (scenario, witness) or the command line
 MAX_RUN_STEPS = 1_000_000
-#: most samples kept per run in a time series (``simulate --out``: ``n_steps / (control_every * record_every)``)
-MAX_SERIES_SAMPLES = 100_000
+#: the plant step and horizon a file or the command line may ask for (s)
+DT_RANGE = (1e-6, 1.0)
+MAX_T_FINAL = 1e5
+#: most samples kept per run in a time series (``simulate --out``: ``n_steps / (control_every * record_every)``);
+#: each costs about 3 KB while the JSON is written (45 floats as arrays, Python floats and text)
+MAX_SERIES_SAMPLES = 200_000
 #: most memory one run's arrays may need by the estimate of :func:`run_memory_estimate` (bytes)
 MAX_RUN_BYTES = 512 * 2**20
 #: the batch the loader's memory estimate assumes (the invariance campaigns' largest batch of one task)

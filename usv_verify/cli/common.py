@@ -132,6 +132,48 @@ class Progress:
             print(f"done: {n} claims in {now - self.t0:.1f} s ({totals})", file=self.stream, flush=True)
 
 
+def check_run_options(opts, given: dict, *, where: str = "") -> None:
+    """Refuse, before any work, a run the command line asks for that is outside docs/limits.md.
+
+    ``opts`` is the run's :class:`~usv_verify.sim.types.SimOptions` (the scenario's values with the
+    command line's on top); ``given`` maps the options the user gave (``{"--dt": 0.5, ...}``) so
+    that the message names the one to change. Rules: the step ``dt`` within
+    ``usv_verify._validate.DT_RANGE``, the horizon at most ``MAX_T_FINAL`` and at least one step,
+    at most ``MAX_RUN_STEPS`` steps, a controller period (``control_every`` steps) within the
+    horizon, and with ``keep_series`` at most ``MAX_SERIES_SAMPLES`` kept samples and a memory
+    estimate within ``MAX_RUN_BYTES``. Raises :class:`UsageError` (exit 2).
+    """
+    from usv_verify import _validate as lim
+
+    def blame(*names: str) -> str:
+        for n in names:
+            if n in given:
+                return f"{n} {given[n]!r}"
+        return f"the scenario{(' ' + where) if where else ''}'s {names[0].lstrip('-').replace('-', '_')}"
+
+    lo, hi = lim.DT_RANGE
+    if not lo <= opts.dt <= hi:
+        raise UsageError(f"{blame('--dt')}: the plant step must lie in [{lo:g}, {hi:g}] s (docs/limits.md)")
+    if opts.t_final > lim.MAX_T_FINAL:
+        raise UsageError(f"{blame('--t-final')}: the horizon must be at most {lim.MAX_T_FINAL:g} s (docs/limits.md)")
+    steps = opts.t_final / opts.dt
+    if steps < 1.0:
+        raise UsageError(f"{blame('--t-final', '--dt')}: t_final/dt = {opts.t_final:g}/{opts.dt:g} gives no step; "
+                         "the horizon must be at least one plant step")
+    if steps > lim.MAX_RUN_STEPS:
+        raise UsageError(f"{blame('--t-final', '--dt')}: t_final/dt = {steps:.3g} steps exceeds the limit "
+                         f"{lim.MAX_RUN_STEPS:,} of a run (docs/limits.md); raise --dt or shorten --t-final")
+    if opts.control_every > opts.n_steps:
+        raise UsageError(f"{blame('--control-every', '--t-final')}: a controller period of {opts.control_every} steps "
+                         f"({opts.control_period:g} s) is longer than the horizon ({opts.n_steps} steps, "
+                         f"{opts.t_final:g} s); the controller would sample only once, at t = 0")
+    if opts.keep_series:
+        samples = opts.n_steps // opts.control_every // opts.record_every + 1
+        if samples > lim.MAX_SERIES_SAMPLES:
+            raise UsageError(f"{blame('--record-every', '--t-final')}: the series would keep {samples:,} samples; at "
+                             f"most {lim.MAX_SERIES_SAMPLES:,} (docs/limits.md); raise --record-every")
+
+
 def check_out_file(path: Path, option: str = "--out") -> None:
     """Refuse, before any work, an output file that is a directory or a special file (FIFO, device,
     socket), or whose folder is missing or not writable."""

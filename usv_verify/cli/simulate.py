@@ -67,7 +67,11 @@ def _sim_options(sc, args, **kw):
     """The scenario's horizon, step and controller period, overridden by the command line."""
     given = {k: val for k, val in (("t_final", args.t_final), ("dt", args.dt),
                                    ("control_every", args.control_every)) if val is not None}
-    return sc.sim_options(**given, **kw)
+    opts = sc.sim_options(**given, **kw)
+    from usv_verify.cli.common import check_run_options
+    check_run_options(opts, {f"--{k.replace('_', '-')}": v for k, v in given.items()}
+                      | ({"--record-every": args.record_every} if args.record_every != 1 else {}), where=sc.name)
+    return opts
 
 
 def _with_form(controller, form):

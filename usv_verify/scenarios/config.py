@@ -253,7 +253,7 @@ PARAMETER_RANGES: dict[str, tuple[float, float, bool, str]] = {
     "human.phase": (-1e3, 1e3, False, "rad"), "human.t_start": (0.0, 1e5, False, "s"),
     "human.t_switch": (0.0, 1e5, False, "s"), "human.times": (0.0, 1e5, False, "s"),
     "human.values": (-1.0, 1.0, False, "lever"), "human.gain": (-1e6, 1e6, False, "N, N, N m per unit lever"),
-    "simulation.t_final": (0.0, 1e5, True, "s"), "simulation.dt": (1e-6, 1.0, False, "s"),
+    "simulation.t_final": (0.0, _limits.MAX_T_FINAL, True, "s"), "simulation.dt": (*_limits.DT_RANGE, False, "s"),
     "simulation.control_every": (1, _limits.MAX_RUN_STEPS, False, "plant steps"),
     "disturbance.constant": (-1e6, 1e6, False, "N, N, N m"), "disturbance.amplitude": (-1e6, 1e6, False, "N, N, N m"),
     "disturbance.omega": (-1e3, 1e3, False, "rad/s"), "disturbance.phase": (-1e3, 1e3, False, "rad"),
