@@ -761,11 +761,14 @@ def transparency_closed_loop(budget, scenarios=None, *, t_final: float = 12.0, o
     """Along each scenario (default: the paper's four; ``scenarios`` a name -> Scenario mapping of
     scenario files) in shared mode, every sample with k = 1 has u_s = u_h bitwise; with ``own_sim`` at
     each scenario's step, controller period and horizon."""
-    n, bad = 0, None
+    n, bad, per = 0, None, {}
     items = PAPER_SCENARIOS if scenarios is None else scenarios
     for name, sc in items.items():
         opts = sc.sim_options() if own_sim else SimOptions(t_final=t_final)
         res = simulate(sc.problem(), Mode.SHARED, opts)
+        per[name] = {"t_final": opts.t_final, "dt": opts.dt, "control_every": opts.control_every,
+                     "status": res.status[0].value, "handovers": int(res.summary.handovers[0]),
+                     "min_margin": float(res.summary.min_margin[0])}
         se = res.series
         human = se.k[:, 0] == 1.0
         n += int(human.sum())
@@ -780,7 +783,7 @@ def transparency_closed_loop(budget, scenarios=None, *, t_final: float = 12.0, o
                            evidence={"n_cases": n}, witness={"claim_id": claim_id, "input": bad})
     return CheckResult(claim_id=claim_id, verdict=Verdict.NOT_REFUTED,
                        summary=f"u_s == u_h bitwise at all {n} human-controlled samples {which}",
-                       evidence={"n_cases": n, "domain": ("the four paper scenarios, shared mode, 12 s" if scenarios is None
+                       evidence={"n_cases": n, "per_scenario": per, "domain": ("the four paper scenarios, shared mode, 12 s" if scenarios is None
                                                           else f"{', '.join(items)}, shared mode")})
 
 

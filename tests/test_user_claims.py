@@ -1,0 +1,180 @@
+"""Claims on a user's scenario file: every paper family, no silent key, expectations, ids.
+
+The family list comes from the registry (never hard-coded): a family added to the paper's claims
+without a scenario-file counterpart fails :func:`test_every_paper_family_has_a_user_counterpart`,
+and is still reported (inconclusive) rather than dropped.
+"""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from usv_verify.claims import REGISTRY
+from usv_verify.claims.registry import Claim, ClaimRun, Method, execute
+from usv_verify.claims.user_claims import (all_claims, builder_for, config_claims, family_of, paper_families,
+                                           unexpected, user_claims)
+from usv_verify.profiles import get_budget
+from usv_verify.scenarios.config import load_scenario
+from usv_verify.scenarios.shipped import scenario_text
+from usv_verify.verdicts import CheckResult, Strength, Verdict
+
+QUICK = get_budget("quick")
+
+
+def _text(name: str = "mine", **edits) -> str:
+    """paper-fig3-pa1 under another name, horizon 10 s (> T = 9.18 s, cheap), with ``old=new`` edits."""
+    text = scenario_text("paper-fig3-pa1").replace('name = "paper-fig3-pa1"', f'name = "{name}"')
+    text = text.replace("t_final = 30.0   # s", "t_final = 10.0   # s")
+    for old, new in edits.values():
+        assert old in text, old
+        text = text.replace(old, new)
+    return text
+
+
+def _cfg(name: str = "mine", **edits):
+    return load_scenario(_text(name, **edits))
+
+
+def _run(cfg, family: str) -> CheckResult:
+    c = next(c for c in config_claims(cfg) if c.id == f"{family}/{cfg.scenario.name}")
+    r = execute(c, QUICK)
+    assert r.result.claim_id == c.id
+    return r.result
+
+
+def test_every_paper_family_has_a_user_counterpart():
+    fams = paper_families()
+    assert len(fams) >= 40  # the registry has many families; computed, not listed here
+    missing = [f for f in fams if builder_for(f) is None]
+    assert not missing, missing
+    ids = [c.id for c in config_claims(_cfg())]
+    assert len(ids) == len(set(ids))
+    assert {family_of(i) for i in ids} >= set(fams)
+    assert all(i.endswith("/mine") for i in ids)
+
+
+def test_a_family_without_a_counterpart_is_reported_not_dropped(monkeypatch):
+    """Planted: a new registry family with no builder still appears, inconclusive with the reason."""
+    fake = Claim(id="zz.new-family", source="test", statement="new", method=Method.PROPERTY,
+                 check=lambda b: None, expected=Verdict.NOT_REFUTED)
+    monkeypatch.setitem(REGISTRY, fake.id, fake)
+    claims = {c.id: c for c in config_claims(_cfg())}
+    c = claims["zz.new-family/mine"]
+    r = execute(c, QUICK).result
+    assert r.verdict is Verdict.INCONCLUSIVE and "no scenario-file counterpart" in r.summary
+
+
+def test_all_claims_and_only_ids():
+    cfg = _cfg()
+    ids = [c.id for c in all_claims([cfg])]
+    assert set(REGISTRY) <= set(ids)
+    assert {c.id for c in user_claims([cfg])} <= set(ids)
+    assert len(ids) == len(set(ids))
+
+
+def test_claims_only_accepts_a_user_id(tmp_path, capsys):
+    from usv_verify.cli import main
+    f = tmp_path / "mine.toml"
+    f.write_text(_text())
+    assert main(["claims", "--config", str(f), "--only", "sec4.settling-time/mine", "--list"]) == 0
+    assert "sec4.settling-time/mine" in capsys.readouterr().out
+
+
+def test_gates_only_what_the_file_gates():
+    cfg = _cfg()
+    gated = {family_of(c.id): c.expected for c in config_claims(cfg) if c.gated}
+    assert gated == {g.claim: Verdict(g.expected) for g in cfg.gates}
+    claims = {family_of(c.id): c for c in config_claims(cfg)}
+    assert claims["assumption1.nonempty"].expected is Verdict.PROVED
+    assert claims["thm1.autonomy"].expected is Verdict.NOT_REFUTED
+    assert claims["sym.eq27-28.printed-2k"].expected is Verdict.FALSIFIED  # a printed equation is wrong on any file
+
+
+def test_unexpected_lists_every_differing_verdict():
+    c = Claim(id="x", source="s", statement="s", method=Method.PROPERTY, check=lambda b: None,
+              expected=Verdict.NOT_REFUTED)
+    runs = [ClaimRun(c, CheckResult(claim_id="x", verdict=v, summary="", evidence={"n_cases": 1},
+                                    strength=Strength.RIGOROUS if v is Verdict.PROVED else Strength.NUMERICAL,
+                                    witness={} if v is Verdict.FALSIFIED else None), 0.0) for v in Verdict]
+    got = unexpected(runs)
+    assert [r.result.verdict for r in got] == [v for v in Verdict if v is not Verdict.NOT_REFUTED]
+    assert unexpected(runs[:0]) == []
+
+
+# -- families that do not apply are inconclusive with the reason ---------------------------------
+
+
+def test_margins_on_a_curved_reference_are_inconclusive_with_the_reason():
+    curved = 'c0 = [-1.5, -1.0, 1.3]\nc1 = [0.0, 0.02, 0.0]\nA = [0.05, 0.0, 0.0]\nw = [0.3, 0.0, 0.0]'
+    cfg = _cfg(ref=("line = { start = [-1.75, -2.0], heading = 1.3, speed = 0.05 }   # m, rad, m/s", curved),
+               init=("offset = [0.01, -0.01, 0.01]", "offset = [0.0, 0.0, 0.0]"))
+    r = _run(cfg, "margins.settled")
+    assert r.verdict is Verdict.INCONCLUSIVE and "straight line" in r.summary
+
+
+def test_thm1_with_a_horizon_before_T_is_inconclusive():
+    cfg = _cfg(t=("t_final = 10.0   # s", "t_final = 5.0   # s"))
+    r = _run(cfg, "thm1.autonomy")
+    assert r.verdict is Verdict.INCONCLUSIVE and "settling time" in r.summary
+
+
+def test_a_reading_not_in_variants_is_reported_not_run():
+    cfg = _cfg(v=('clock = ["restart", "global"]', 'clock = ["restart"]'),
+               g=('[[gate]]\nclaim = "thm3.invariance.global-clock"\nexpected = "falsified"\n', ""))
+    r = _run(cfg, "thm3.invariance.global-clock")
+    assert r.verdict is Verdict.INCONCLUSIVE and "[variants]" in r.summary
+
+
+# -- no silent keys: a file that changes a key changes what the claims run -------------------------
+
+_SIM = 'dt = 0.0025      # s'
+
+#: (edit old -> new, the family whose result must change with it)
+KEY_EDITS = {
+    "simulation.dt": ((_SIM, "dt = 0.00125      # s"), "thm3.switching"),
+    "simulation.t_final": (("t_final = 10.0   # s", "t_final = 11.0   # s"), "thm3.switching"),
+    "simulation.control_every": (("control_every = 1", "control_every = 2"), "thm3.switching"),
+    "switch.b1": (("b1 = 0.3", "b1 = 0.25"), "thm3.transparency"),
+    "switch.b2": (("b2 = 0.45", "b2 = 0.4"), "lemma1.near-b2"),
+    "set.upper": (("upper = [-1.0, 0.5, 1.57]", "upper = [-1.05, 0.5, 1.57]"), "assumption1.nonempty"),
+    "plant.d23": (("d23 = 7.25", "d23 = 6.0"), "plant.energy-decay"),
+    "plant.m11": (("m11 = 25.8", "m11 = 27.0"), "fig5.ftppc"),
+    "envelope.eta.lam": (("lam = 0.5\np = 5\nd = 6\n\n[envelope.V]", "lam = 0.6\np = 5\nd = 6\n\n[envelope.V]"),
+                         "sec4.settling-time"),
+    "controller.k_eta": (("k_eta = 0.3", "k_eta = 0.35"), "v.controller-positive"),
+    "controller.l_eta": (("l_eta = 2.0", "l_eta = 2.5"), "fig5.ftppc"),
+    "controller.filter.b_bar": (("b_bar = 7.0", "b_bar = 8.0"), "prop1.kappa-nonneg.euler"),
+    "reference.line": (("heading = 1.3, speed = 0.05", "heading = 1.3, speed = 0.06"), "fig5.ftppc"),
+    "initial.offset": (("offset = [0.01, -0.01, 0.01]", "offset = [0.02, -0.01, 0.01]"), "fig5.ftppc"),
+    "human.level": (("level = [1.0, 0.0, 0.0]", "level = [0.5, 0.5, 0.0]"), "thm3.transparency.closed-loop"),
+    "human.gain": (("gain = [1.0, 1.0, 0.3]", "gain = [0.8, 1.0, 0.3]"), "thm3.transparency.closed-loop"),
+    "actuators.limits": (("[simulation]", "[actuators]\nlimits = [0.6, 0.6, 0.1]\n\n[simulation]"), "fig5.ftppc"),
+    "disturbance.constant": (("[simulation]", "[disturbance]\nconstant = [0.2, 0.1, 0.0]\n\n[simulation]"),
+                             "fig5.ftppc"),
+}
+
+
+def _fingerprint(r: CheckResult) -> str:
+    ev = {k: v for k, v in r.evidence.items() if k not in ("scenario_file", "seconds")}
+    return json.dumps([r.verdict.value, r.summary, ev], sort_keys=True, default=str)
+
+
+@pytest.mark.parametrize("key", sorted(KEY_EDITS))
+def test_a_changed_key_changes_what_the_claims_run(key):
+    edit, family = KEY_EDITS[key]
+    base, changed = _run(_cfg(), family), _run(_cfg(e=edit), family)
+    assert _fingerprint(base) != _fingerprint(changed), f"{key} did not change {family}"
+
+
+def test_simulation_table_is_recorded_and_used():
+    cfg = _cfg(a=(_SIM, "dt = 0.00125      # s"), b=("control_every = 1", "control_every = 2"))
+    r = _run(cfg, "thm3.switching")
+    assert r.evidence["scenario_file"]["simulation"] == {"t_final": 10.0, "dt": 0.00125, "control_every": 2,
+                                                         "control_period": 0.0025}
+    first = r.evidence["runs"][0]
+    assert (first["dt"], first["control_every"], first["t_final"]) == (0.00125, 2, 10.0)
+    inv = next(c for c in config_claims(cfg) if c.id == "thm3.invariance.human-only/mine")
+    res = execute(inv, QUICK).result
+    assert res.evidence["variant"]["dt"] == 0.00125 and res.evidence["variant"]["control_every"] == 2
