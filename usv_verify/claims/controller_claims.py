@@ -317,9 +317,10 @@ GUARD_T_FINAL = 12.0  # s; includes T = 9.18 s and the transient just after it (
 _CHUNK = 512
 
 
-def _paper_rows() -> dict:
+def _paper_rows(scenarios=None) -> dict:
+    """The fixed rows: the paper's four scenarios (or ``scenarios``, a name -> Scenario mapping)."""
     from usv_verify.scenarios.shipped import PAPER_SCENARIOS
-    sc = list(PAPER_SCENARIOS.values())
+    sc = list((PAPER_SCENARIOS if scenarios is None else scenarios).values())
     rows = {k: np.concatenate([getattr(s.reference, k) for s in sc]) for k in ("c0", "c1", "A", "w", "phase")}
     rows.update(eta0=np.stack([s.eta0 for s in sc]), V0=np.stack([s.V0 for s in sc]),
                 names=[s.name for s in sc])
@@ -376,8 +377,10 @@ def _cat_rows(a: dict, b: dict) -> dict:
     return {k: (a[k] + b[k] if k == "names" else np.concatenate([a[k], b[k]])) for k in a}
 
 
-def _simulate_rows(design: FtppcDesign, rows: dict, t_final: float):
-    """``(max |e_eta| after T (R,), status values (R,))`` in autonomy mode, chunks of at most 512 rows."""
+def _simulate_rows(design: FtppcDesign, rows: dict, t_final: float, scenario=None, dt: float | None = None,
+                   control_every: int = 1):
+    """``(max |e_eta| after T (R,), status values (R,))`` in autonomy mode, chunks of at most 512 rows;
+    with a ``scenario`` (a file's) on its vessel, actuator limits and disturbance, at ``dt``/``control_every``."""
     from usv_verify.sim.simulator import Problem, SimOptions, simulate
     from usv_verify.scenarios.shipped import PAPER_SWITCH
     R = len(rows["names"])
@@ -388,16 +391,19 @@ def _simulate_rows(design: FtppcDesign, rows: dict, t_final: float):
             controller=design, polytope=PA1, switch=PAPER_SWITCH,
             reference=Reference(**{k: rows[k][sl] for k in ("c0", "c1", "A", "w", "phase")}),
             joystick=Joystick(kind="constant"), eta0=rows["eta0"][sl], V0=rows["V0"][sl],
-            plant=design.model, names=tuple(rows["names"][sl]),
+            plant=design.model if scenario is None else scenario.plant, names=tuple(rows["names"][sl]),
+            **({} if scenario is None else dict(actuator_limits=scenario.actuator_limits,
+                                                disturbance=scenario.disturbance)),
         )
-        res = simulate(problem, "auto", SimOptions(t_final=t_final, keep_series=False))
+        opts = dict(keep_series=False) if dt is None else dict(dt=dt, control_every=control_every, keep_series=False)
+        res = simulate(problem, "auto", SimOptions(t_final=t_final, **opts))
         errs[sl] = res.summary.max_abs_error_after_settling
         status.extend(s.value for s in res.status)
     return errs, np.asarray(status, dtype=object)
 
 
-def _guard_designs(sigmas):
-    base = _controller.PAPER_DESIGN
+def _guard_designs(sigmas, base=None):
+    base = _controller.PAPER_DESIGN if base is None else base
     ls = replace(base, gains=replace(base.gains, form=TermForm.LIMIT_STABLE))
     return ls, {s: replace(base, gains=replace(base.gains, form=TermForm.SIGMA_GUARD, sigma=s)) for s in sigmas}
 
@@ -431,22 +437,24 @@ def _describe(sigma, name, e_ls, e_g, st_g, ratio) -> str:
             f"limit-stable (ratio {ratio:.3g})")
 
 
-def _replay_guard_effect(witness: dict) -> CheckResult:
-    """Re-simulate the witness row with the limit-stable form and the guard at the witness's sigma."""
+def _replay_guard_effect(witness: dict, scenario=None, claim_id: str = "rem7.guard-effect") -> CheckResult:
+    """Re-simulate the witness row with the limit-stable form and the guard at the witness's sigma (at the
+    witness's own step and controller period; ``scenario``: a file's design, vessel, limits, disturbance)."""
     inp = witness["input"]
     sigma, spec = float(inp["sigma"]), inp["row"]
     rows = {k: np.asarray([spec[k]], dtype=float) for k in ("c0", "c1", "A", "w", "phase", "eta0", "V0")}
     rows["names"] = [spec["names"]]
-    ls, guards = _guard_designs((sigma,))
+    ls, guards = _guard_designs((sigma,), None if scenario is None else scenario.controller)
     bound = _guaranteed_bound(ls)
-    e_ls, st_ls = _simulate_rows(ls, rows, float(inp["t_final"]))
-    e_g, st_g = _simulate_rows(guards[sigma], rows, float(inp["t_final"]))
+    sim = dict(scenario=scenario, dt=inp.get("dt"), control_every=int(inp.get("control_every", 1)))
+    e_ls, st_ls = _simulate_rows(ls, rows, float(inp["t_final"]), **sim)
+    e_g, st_g = _simulate_rows(guards[sigma], rows, float(inp["t_final"]), **sim)
     bad, ratio = _violations(e_ls, st_ls, e_g, st_g, bound)
     msg = _describe(sigma, spec["names"], e_ls[0], e_g[0], st_g[0], ratio[0])
     if bad[0]:
-        return CheckResult(claim_id="rem7.guard-effect", verdict=Verdict.FALSIFIED, summary=f"replayed: {msg}",
+        return CheckResult(claim_id=claim_id, verdict=Verdict.FALSIFIED, summary=f"replayed: {msg}",
                            witness=witness, strength=Strength.SAMPLED)
-    return CheckResult(claim_id="rem7.guard-effect", verdict=Verdict.NOT_REFUTED, strength=Strength.SAMPLED,
+    return CheckResult(claim_id=claim_id, verdict=Verdict.NOT_REFUTED, strength=Strength.SAMPLED,
                        summary=f"replayed: the witness no longer fails: {msg}",
                        evidence={"n_cases": 1, "distribution": "the one replayed witness"})
 
@@ -463,18 +471,29 @@ def _opt(x):
        method=Method.SIMULATION, expected=Verdict.FALSIFIED, reading=("I-14", "I-18", "I-19"),
        replay=_replay_guard_effect, tags=("simulation",))
 def check_guard_effect(budget):
-    ls, guards = _guard_designs(GUARD_SIGMAS)
+    return guard_effect(budget)
+
+
+def guard_effect(budget, scenario=None, claim_id: str = "rem7.guard-effect") -> CheckResult:
+    """Remark 7's guard against the limit-stable form on the paper's four scenarios and random references;
+    with a ``scenario`` (a file's): its design, vessel, limits and disturbance, its own case as the fixed
+    row, its step, controller period and horizon."""
+    ls, guards = _guard_designs(GUARD_SIGMAS, None if scenario is None else scenario.controller)
     n_random = budget.sim_batch * budget.sim_batches
     seed = budget.seed + sum(map(ord, "rem7.guard-effect"))
-    rows = _cat_rows(_paper_rows(), _random_rows(n_random, seed, ls))
+    fixed = _paper_rows(None if scenario is None else {scenario.name: scenario})
+    n_fixed = len(fixed["names"])
+    rows = _cat_rows(fixed, _random_rows(n_random, seed, ls))
     names = rows["names"]
     bound = _guaranteed_bound(ls)
-    e_ls, st_ls = _simulate_rows(ls, rows, GUARD_T_FINAL)
+    t_final = GUARD_T_FINAL if scenario is None else scenario.t_final
+    sim = {} if scenario is None else dict(scenario=scenario, dt=scenario.dt, control_every=scenario.control_every)
+    e_ls, st_ls = _simulate_rows(ls, rows, t_final, **sim)
     ok_ls = st_ls == "ok"
-    paper = np.arange(len(names)) < 4
+    paper = np.arange(len(names)) < n_fixed
     per_sigma, worst = {}, None
     for sigma, design in guards.items():
-        e_g, st_g = _simulate_rows(design, rows, GUARD_T_FINAL)
+        e_g, st_g = _simulate_rows(design, rows, t_final, **sim)
         ok_g = st_g == "ok"
         bad, ratio = _violations(e_ls, st_ls, e_g, st_g, bound)
         both = ok_ls & ok_g
@@ -487,7 +506,7 @@ def check_guard_effect(budget):
             "violations": int(bad.sum()),
             "violations_paper_scenarios": int((bad & paper).sum()),
             "paper": {names[i]: {"limit_stable": _opt(e_ls[i]), "guard": _opt(e_g[i]) if ok_g[i] else st_g[i],
-                                 "ratio": _opt(ratio[i])} for i in range(4)},
+                                 "ratio": _opt(ratio[i])} for i in range(n_fixed)},
         }
         # the witness: where the guard hurts most (a failed run first, then the largest ratio > 1);
         # where it only changes the error for the better, the largest deviation from 1
@@ -499,10 +518,11 @@ def check_guard_effect(budget):
     holds_paper = [k for k, v in per_sigma.items() if v["violations_paper_scenarios"] == 0]
     evidence = {
         "n_cases": int(ok_ls.sum()) * len(GUARD_SIGMAS),
-        "domain": f"autonomy mode, {GUARD_T_FINAL:g} s, dt = 2.5 ms; the 4 paper scenarios and {n_random} random "
+        "domain": f"autonomy mode, {t_final:g} s, dt = {sim.get('dt', 0.0025):g} s; "
+                  f"{'the 4 paper scenarios' if scenario is None else scenario.name} and {n_random} random "
                   "references (lines and curves, <= 0.08 m/s) with initial offsets <= 0.015 m / 0.015 rad and "
                   "|z(0)| <= 0.8 k at both levels (Remark 6); sigma in " + ", ".join(f"{s:g}" for s in GUARD_SIGMAS),
-        "distribution": f"(scenario, sigma) pairs: the 4 paper scenarios (fixed) and {n_random} references drawn "
+        "distribution": f"(scenario, sigma) pairs: {n_fixed} fixed scenario(s) and {n_random} references drawn "
                         f"i.i.d. by numpy (seed {seed}) from the ranges above, with initial offsets uniform in "
                         "them and Remark 6 enforced by redrawing; every scenario at each sigma; pairs whose "
                         "limit-stable run does not end ok are not counted",
@@ -518,24 +538,27 @@ def check_guard_effect(budget):
         "per_sigma": per_sigma,
     }
     if worst is None:
-        return CheckResult(claim_id="rem7.guard-effect", verdict=Verdict.NOT_REFUTED,
+        return CheckResult(claim_id=claim_id, verdict=Verdict.NOT_REFUTED,
                            summary=f"guard within {GUARD_REL_TOL:.0%} of limit-stable at every tested sigma over "
                                    f"{int(ok_ls.sum())} runs", evidence=evidence, strength=Strength.SAMPLED)
     _, sigma, i, e_g, st_g, ratio = worst
     spec = _row_spec(rows, i)
+    inp = {"sigma": sigma, "scenario": names[i], "row": spec, "t_final": t_final}
+    if scenario is not None:
+        inp.update(dt=scenario.dt, control_every=scenario.control_every)
     witness = {
-        "claim_id": "rem7.guard-effect",
-        "input": {"sigma": sigma, "scenario": names[i], "row": spec, "t_final": GUARD_T_FINAL},
+        "claim_id": claim_id,
+        "input": inp,
         "max_abs_error_after_T_limit_stable": float(e_ls[i]),
         "max_abs_error_after_T_guard": _opt(e_g) if st_g == "ok" else None,
         "guard_run_status": st_g,
         "ratio": _opt(ratio),
         "criterion": evidence["criterion"],
         "profile": budget.name,
-        "replay": "usv-verify replay WITNESS.json  # claim rem7.guard-effect",
+        "replay": f"usv-verify replay WITNESS.json  # claim {claim_id}",
     }
     return CheckResult(
-        claim_id="rem7.guard-effect", verdict=Verdict.FALSIFIED,
+        claim_id=claim_id, verdict=Verdict.FALSIFIED,
         summary=_describe(sigma, names[i], e_ls[i], e_g, st_g, ratio)
         + f"; criterion holds at sigma in {{{', '.join(holds)}}} (paper scenarios alone: "
           f"{{{', '.join(holds_paper)}}})",

@@ -432,8 +432,18 @@ def _b_controller(f: _File, fam: str, paper):
                                       f"pinned)")
         return _claim(f, fam, check, paper=paper, replay=paper.replay,
                       statement=f"{f.name}: {paper.statement} -- over a gain domain that contains the file's gains")
-    # rem7.guard-effect and anything else of the controller: not parameterized by the file yet
-    return _b_not_parameterized(f, fam, paper)
+    if fam == "rem7.guard-effect":
+        def check(budget):
+            if not sc.t_final > d.settling_time:
+                return _inconclusive(cid, f"the horizon t_final = {sc.t_final:g} s ends before T = "
+                                          f"{d.settling_time:.4g} s: no error after T to compare")
+            return cc.guard_effect(budget, scenario=sc, claim_id=cid)
+        return _claim(f, fam, check, paper=paper, replay=lambda w: cc._replay_guard_effect(w, scenario=sc,
+                                                                                           claim_id=cid),
+                      statement=f"{f.name}: setting the guarded terms to 0 for |z| < sigma does not affect the "
+                                f"control effect of the file's design (its own case and random references, at its "
+                                f"step, period and horizon; sigma in {{1e-3, 1e-2, 5e-2, 1e-1}})")
+    return _b_not_parameterized(f, fam, paper)  # a controller family added later
 
 
 def _b_not_parameterized(f: _File, fam: str, paper):
