@@ -23,6 +23,8 @@ def add_certify_parser(sub) -> None:
     ce = sub.add_parser("certify", help=CERTIFY_HELP)
     ce.add_argument("file", type=Path, metavar="FILE")
     ce.add_argument("--json", action="store_true", help="print the certificate as one JSON object")
+    add_config(ce, "the scenario file a user-scenario witness came from (repeatable; default: the file the "
+                   "witness carries)")
 
 
 def read_witness(path: Path):
@@ -69,11 +71,11 @@ def run_certify(args) -> int:
     """Validate the witness (exit 2), then certify its trajectory: exit 0 when the enclosure decides
     the question (an exit, or no exit, or a certain barrier stop), 1 when it cannot."""
     from usv_verify.claims.invariance_claims import CLAIM_READINGS, certify_claim_witness
-    from usv_verify.claims.witness import validate_witness
-    c, witness = validate_witness(read_witness(args.file))
+    from usv_verify.claims.user_claims import SCENARIO_FILE_KEY
+    c, witness = witness_claim(read_witness(args.file), getattr(args, "config", ()) or ())
     if c.id not in CLAIM_READINGS:
         raise UsageError(f"claim {c.id!r}: certify re-runs invariance witnesses (thm3.invariance*) only")
-    cert = certify_claim_witness(c.id, witness)
+    cert = certify_claim_witness(c.id, {k: v for k, v in witness.items() if k != SCENARIO_FILE_KEY})
     if args.json:
         print(json.dumps({"claim_id": c.id, **cert}, allow_nan=False, default=str))
     else:
