@@ -197,6 +197,55 @@ def test_known_values_by_hand():
     np.testing.assert_array_equal(r("x >= 0 implies y >= 0"), [-3, 1, -2, -0.5, -4])
 
 
+def boolean(f, sig: dict, period: float) -> np.ndarray:
+    """Boolean satisfaction straight from the definitions (strict comparisons strict), one trace."""
+    N = len(next(iter(sig.values())))
+
+    def val(e, i):
+        return stl._ref_expr(e, sig, i)
+
+    def sat(node) -> np.ndarray:
+        if isinstance(node, Compare):
+            ops = {">=": np.greater_equal, ">": np.greater, "<=": np.less_equal, "<": np.less}
+            return np.array([bool(ops[node.op](val(node.left, i), val(node.right, i))) for i in range(N)])
+        if isinstance(node, Not):
+            return ~sat(node.arg)
+        if isinstance(node, And):
+            return sat(node.left) & sat(node.right)
+        if isinstance(node, Or):
+            return sat(node.left) | sat(node.right)
+        if isinstance(node, Implies):
+            return ~sat(node.left) | sat(node.right)
+        a, b = (0, N) if node.hi is None else sample_bounds(node.lo, node.hi, period)
+        if isinstance(node, Always):
+            x = sat(node.arg)
+            return np.array([bool(np.all(x[i + a: i + b + 1])) for i in range(N)])
+        if isinstance(node, Eventually):
+            x = sat(node.arg)
+            return np.array([bool(np.any(x[i + a: i + b + 1])) for i in range(N)])
+        p, q = sat(node.left), sat(node.right)
+        return np.array([any(q[t] and p[i:t].all() for t in range(i + a, min(i + b, N - 1) + 1)) for i in range(N)])
+
+    return sat(f)
+
+
+def test_the_sign_of_the_robustness_is_the_boolean_verdict():
+    """Soundness of the quantitative semantics: robustness > 0 means satisfied, < 0 violated (0 decides
+    nothing), against a Boolean evaluator written from the definitions."""
+    rng = np.random.default_rng(3)
+    checked = 0
+    for k in range(300):
+        f = random_formula(rng, period=0.1, integer=k % 2 == 0)
+        N = int(rng.integers(1, 20))
+        sig = {"x": rng.normal(size=N), "y": rng.normal(size=N)}
+        rho = stl.robustness(f, sig, 0.1)[0]
+        truth = boolean(f, sig, 0.1)
+        decided = rho != 0
+        assert np.array_equal(rho[decided] > 0, truth[decided]), to_text(f)
+        checked += int(decided.sum())
+    assert checked > 1000
+
+
 # -- rtamt ------------------------------------------------------------------------------------------------
 def _rtamt_expr(e) -> str:
     if isinstance(e, Const):
