@@ -229,21 +229,34 @@ def boolean(f, sig: dict, period: float) -> np.ndarray:
     return sat(f)
 
 
-def test_the_sign_of_the_robustness_is_the_boolean_verdict():
-    """Soundness of the quantitative semantics: robustness > 0 means satisfied, < 0 violated (0 decides
-    nothing), against a Boolean evaluator written from the definitions."""
-    rng = np.random.default_rng(3)
-    checked = 0
-    for k in range(300):
+def sign_mismatches(n_formulas: int, seed: int) -> tuple[list, int]:
+    """Formulas where the robustness's sign and the Boolean verdict disagree, and the samples decided."""
+    rng = np.random.default_rng(seed)
+    bad, checked = [], 0
+    for k in range(n_formulas):
         f = random_formula(rng, period=0.1, integer=k % 2 == 0)
         N = int(rng.integers(1, 20))
         sig = {"x": rng.normal(size=N), "y": rng.normal(size=N)}
         rho = stl.robustness(f, sig, 0.1)[0]
         truth = boolean(f, sig, 0.1)
         decided = rho != 0
-        assert np.array_equal(rho[decided] > 0, truth[decided]), to_text(f)
+        if not np.array_equal(rho[decided] > 0, truth[decided]):
+            bad.append(to_text(f))
         checked += int(decided.sum())
-    assert checked > 1000
+    return bad, checked
+
+
+def test_the_sign_of_the_robustness_is_the_boolean_verdict():
+    """Soundness of the quantitative semantics: robustness > 0 means satisfied, < 0 violated (0 decides
+    nothing), against a Boolean evaluator written from the definitions."""
+    bad, checked = sign_mismatches(300, seed=3)
+    assert bad == [] and checked > 1000
+
+
+def test_the_sign_check_catches_an_until_that_needs_its_left_operand_at_the_meeting_sample(monkeypatch):
+    real = stl._until_unbounded
+    monkeypatch.setattr(stl, "_until_unbounded", lambda phi, psi: real(phi, np.minimum(phi, psi)))
+    assert len(sign_mismatches(300, seed=3)[0]) > 0
 
 
 # -- rtamt ------------------------------------------------------------------------------------------------
@@ -297,16 +310,10 @@ def rtamt_robustness(f, x: np.ndarray, y: np.ndarray) -> np.ndarray:
     return np.array([v for _, v in out], dtype=float)
 
 
-def test_the_monitor_equals_rtamt_on_1000_random_formulas_and_traces():
-    """rtamt's discrete-time offline monitor (period 1 s, integer bounds: rtamt requires bounds that are
-    multiples of the period) at every sample of the trace, the last ones included: both truncate the
-    windows at the trace's end (always +inf, eventually/until -inf on an empty window), and both read
-    ``until``'s left operand strictly before the sample that meets the right one. Traces are longer
-    than every bound (rtamt pads a shorter trace in place)."""
-    pytest.importorskip("rtamt")
-    rng = np.random.default_rng(2026)
-    checked, bad = 0, []
-    while checked < 1000:
+def rtamt_mismatches(n: int, seed: int) -> list:
+    rng = np.random.default_rng(seed)
+    bad = []
+    for _ in range(n):
         f = random_formula(rng)
         N = int(rng.integers(16, 32))
         x, y = rng.normal(size=N), rng.normal(size=N)
@@ -314,9 +321,26 @@ def test_the_monitor_equals_rtamt_on_1000_random_formulas_and_traces():
         got = stl.robustness(f, {"x": x, "y": y}, 1.0)[0]
         if not _same(got, want, 1e-9):
             bad.append((rtamt_text(f), x.tolist(), y.tolist(), got.tolist(), want.tolist()))
-        checked += 1
-    assert checked >= 1000
+    return bad
+
+
+def test_the_monitor_equals_rtamt_on_1000_random_formulas_and_traces():
+    """rtamt's discrete-time offline monitor (period 1 s, integer bounds: rtamt requires bounds that are
+    multiples of the period) at every sample of the trace, the last ones included: both truncate the
+    windows at the trace's end (always +inf, eventually/until -inf on an empty window), and both read
+    ``until``'s left operand strictly before the sample that meets the right one. Each of the 1,000
+    pairs has its own random formula and trace; traces are longer than every bound (rtamt pads a
+    shorter trace in place)."""
+    pytest.importorskip("rtamt")
+    bad = rtamt_mismatches(1000, seed=2026)
     assert bad == [], bad[:1]
+
+
+def test_the_rtamt_check_catches_a_window_off_by_one(monkeypatch):
+    pytest.importorskip("rtamt")
+    real = stl._window
+    monkeypatch.setattr(stl, "_window", lambda x, a, b, op, neutral: real(x, a, b + 1, op, neutral))
+    assert len(rtamt_mismatches(60, seed=2026)) > 0
 
 
 # -- the simulator's series -------------------------------------------------------------------------------
