@@ -87,8 +87,16 @@ CMA_BOUND = 1.25
 GAMMA = 0.95
 #: generations without a pay after which a face's CMA-ES instance restarts (IPOP: population doubled)
 PATIENCE = 10
-#: rows per simulation under a custom ``trace_robustness`` objective (its series at every control sample)
+#: rows per simulation under a custom ``trace_robustness`` objective (its series at every control sample),
+#: fewer on long horizons so that a chunk's series stay within TRACE_MEMORY bytes (about 40 doubles a sample)
 TRACE_CHUNK = 16
+TRACE_MEMORY = 64e6
+
+
+def trace_chunk(horizon: float, period: float) -> int:
+    """Rows per simulation of a ``trace_robustness`` objective on ``horizon`` s sampled every ``period`` s."""
+    samples = horizon / period + 1.0
+    return max(1, min(TRACE_CHUNK, int(TRACE_MEMORY / (samples * 40 * 8))))
 #: share of the budget of each method when run with others (the last method gets what is left)
 _SHARES = {"uniform": 0.1, "cma-es": 1.0, "annealing": 1.0, "local": 0.15}
 
@@ -129,8 +137,8 @@ class Objective:
     ``trace_robustness`` (optional): a custom per-trajectory objective ``f(res) -> (B,)`` of a
     :class:`~usv_verify.sim.types.SimResult` simulated with the series at every controller sample (an
     STL requirement's robustness, :mod:`usv_verify.analyses.stl`); it replaces the margin robustness,
-    must be finite, and needs ``per_face=False``. Batches are then simulated in chunks of
-    :data:`TRACE_CHUNK` rows to bound the series' memory.
+    must be finite, and needs ``per_face=False``. Batches are then simulated in chunks of at most
+    :data:`TRACE_CHUNK` rows (:func:`trace_chunk`) to bound the series' memory.
     """
 
     sc: Scenario
@@ -171,8 +179,9 @@ class Objective:
                           status=tuple(status), messages=tuple(msgs), stress=stress)
 
     def _simulate(self, sc, x):
-        if self.trace_robustness is not None and x.shape[0] > TRACE_CHUNK:
-            parts = [self._simulate(sc, x[i:i + TRACE_CHUNK]) for i in range(0, x.shape[0], TRACE_CHUNK)]
+        rows = trace_chunk(self.family.horizon, self.variant.dt * self.variant.control_every)
+        if self.trace_robustness is not None and x.shape[0] > rows:
+            parts = [self._simulate(sc, x[i:i + rows]) for i in range(0, x.shape[0], rows)]
             return tuple(sum((tuple(p[k]) for p in parts), ()) if k in (4, 5) else
                          np.concatenate([p[k] for p in parts]) for k in range(7))
         cases = self.family.decode(sc, x)
