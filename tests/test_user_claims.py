@@ -178,3 +178,10 @@ def test_simulation_table_is_recorded_and_used():
     inv = next(c for c in config_claims(cfg) if c.id == "thm3.invariance.human-only/mine")
     res = execute(inv, QUICK).result
     assert res.evidence["variant"]["dt"] == 0.00125 and res.evidence["variant"]["control_every"] == 2
+
+
+def test_margins_sample_at_the_files_controller_period():
+    cfg = _cfg(a=(_SIM, "dt = 0.00125      # s"))
+    r = _run(cfg, "margins.sampled")
+    assert [row["h_ms"] for row in r.evidence["sampled"]] == pytest.approx([1.25, 2.5, 5.0])
+    assert set(r.evidence["simulations"]) == {"1.25 ms", "2.5 ms", "5 ms"}

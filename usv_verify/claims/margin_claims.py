@@ -86,6 +86,8 @@ class SettledStudy:
     point: mg.OperatingPoint
     linearization: mg.Linearization
     continuous: mg.LoopModel
+    #: the sampling periods of the sampled loops (a scenario file's: its controller period, twice, four times)
+    periods: tuple[float, ...] = PERIODS
 
     @cached_property
     def continuous_margins(self) -> mg.LoopMargins:
@@ -102,7 +104,7 @@ class SettledStudy:
 
     @cached_property
     def sampled(self) -> tuple[mg.LoopModel, ...]:
-        return tuple(mg.sampled_loop(self.linearization, h) for h in PERIODS)
+        return tuple(mg.sampled_loop(self.linearization, h) for h in self.periods)
 
     @cached_property
     def sampled_margins(self) -> tuple[mg.LoopMargins, ...]:
@@ -181,6 +183,21 @@ def _on_scenario(fn):
     return wrapper
 
 
+def _periods() -> tuple[float, ...]:
+    """The sampling periods studied: :data:`PERIODS`, or a scenario file's controller period h, 2h and 4h."""
+    sc = _ACTIVE.get()
+    if sc is None:
+        return PERIODS
+    h = sc.dt * sc.control_every
+    return (h, 2.0 * h, 4.0 * h)
+
+
+def _sim_step() -> float:
+    """The plant step of the accompanying simulations: 2.5 ms, or a scenario file's ``dt``."""
+    sc = _ACTIVE.get()
+    return 0.0025 if sc is None else sc.dt
+
+
 def _active_design() -> FtppcDesign:
     sc = _ACTIVE.get()
     return PAPER_DESIGN if sc is None else sc.controller
@@ -209,7 +226,7 @@ def settled_study(design: FtppcDesign = PAPER_DESIGN) -> SettledStudy:
     def build():
         point = mg.equilibrium_point(_scenario(), SETTLED_T, design=design)
         lin = mg.linearize(point)
-        return SettledStudy(point=point, linearization=lin, continuous=mg.continuous_loop(lin))
+        return SettledStudy(point=point, linearization=lin, continuous=mg.continuous_loop(lin), periods=_periods())
 
     return _cached("settled", design, build)
 
@@ -228,13 +245,16 @@ def frozen_study(design: FtppcDesign = PAPER_DESIGN) -> FrozenStudy:
     def build():
         sc = _scenario()
         times = sorted(set(FROZEN_SCAN) | set(FROZEN_TIMES))
-        pts = mg.trajectory_points(sc, times, design=design)
+        active = _ACTIVE.get()
+        opts = None if active is None else SimOptions(t_final=max(times), dt=active.dt,
+                                                      control_every=active.control_every)
+        pts = mg.trajectory_points(sc, times, design=design, options=opts)
         rows, margins, checks = [], [], []
         for p in pts:
             lin = mg.linearize(p)
             A = lin.closed_loop
             ev = np.linalg.eigvals(A)
-            samp = mg.sampled_loop(lin, PERIODS[0])
+            samp = mg.sampled_loop(lin, _periods()[0])
             Ak = _kappa_frozen(A, design.filt.b_bar)
             rows.append(FrozenRow(
                 t=p.t, continuous=float(ev.real.max()), sampled=mg.stability_measure(samp.closed_loop(), samp.dt),
@@ -342,7 +362,9 @@ def check_settled_stable(budget=None, *, design: FtppcDesign = PAPER_DESIGN, tra
 def _trajectory_distance(design: FtppcDesign, point: mg.OperatingPoint) -> dict:
     """How far the simulated trajectory (h = 2.5 ms) is from the equilibrium at SETTLED_T."""
     sc = _scenario()
-    res = simulate(sc.problem(controller=design), Mode.AUTO, SimOptions(t_final=SETTLED_T, keep_series=False))
+    every = 1 if _ACTIVE.get() is None else sc.control_every
+    res = simulate(sc.problem(controller=design), Mode.AUTO,
+                   SimOptions(t_final=SETTLED_T, dt=_sim_step(), control_every=every, keep_series=False))
     if res.status[0].value != "ok":
         return {"status": res.status[0].value, "message": res.messages[0]}
     eta, V = res.summary.final_eta[0], res.summary.final_V[0]
@@ -456,7 +478,10 @@ def _settled_targets(budget):
 def _replay_frozen(witness: dict) -> CheckResult:
     inp = witness["input"]
     cid = witness["claim_id"]
-    p, = mg.trajectory_points(_scenario(), [float(inp["t"])])
+    active = _ACTIVE.get()
+    opts = None if active is None else SimOptions(t_final=max(float(inp["t"]), 0.01), dt=active.dt,
+                                                  control_every=active.control_every)
+    p, = mg.trajectory_points(_scenario(), [float(inp["t"])], options=opts)
     lin = mg.linearize(p)
     dt = float(inp["dt"])
     A = lin.closed_loop if dt == 0 else mg.sampled_loop(lin, dt).closed_loop()
@@ -503,7 +528,7 @@ def check_frozen_time(budget=None, *, design: FtppcDesign = PAPER_DESIGN) -> Che
         return _result(cid, Verdict.NOT_REFUTED, evidence=ev,
                        summary=f"every frozen-time loop stable at {n} times (continuous and 2.5 ms)")
     first = (bad_c or bad_s)[0]
-    dt = 0.0 if bad_c else PERIODS[0]
+    dt = 0.0 if bad_c else _periods()[0]
     z = first["worst_pole"]
     summary = (f"frozen-time loops unstable at {len(bad_c)}/{n} times (continuous: {_span(bad_c)}) and "
                f"{len(bad_s)}/{n} (2.5 ms: {_span(bad_s)}); first at t = {first['t']:g} s, eigenvalue "
@@ -568,12 +593,13 @@ def check_sampled(budget=None, *, design: FtppcDesign = PAPER_DESIGN, simulation
     cid = "margins.sampled"
     st = settled_study(design)
     per = []
-    for h, m, cert in zip(PERIODS, st.sampled_margins, st.sampled_certificates):
+    periods = st.periods
+    for h, m, cert in zip(periods, st.sampled_margins, st.sampled_certificates):
         per.append({"h_ms": h * 1e3, "stable": m.stable, "certificate": cert.to_json(), "margins": _margin_row(m),
                     "cost_vs_continuous": _costs(st.continuous_margins, m)})
-    h_crit = _critical_period(st.linearization, PERIODS[-1], 0.1)
-    ev = {"n_cases": len(PERIODS), "domain": f"{_scenario().name} settled at t = {SETTLED_T:g} s, h in "
-                                             f"{[h * 1e3 for h in PERIODS]} ms",
+    h_crit = _critical_period(st.linearization, periods[-1], max(0.1, 2 * periods[-1]))
+    ev = {"n_cases": len(periods), "domain": f"{_scenario().name} settled at t = {SETTLED_T:g} s, h in "
+                                             f"{[h * 1e3 for h in periods]} ms",
           "loop": "ZOH plant (exact exp(A_p h)), controller states Euler-updated, tau from the sampled state "
                   "without computational delay (the simulator's loop)",
           "continuous": _margin_row(st.continuous_margins), "sampled": per,
@@ -583,7 +609,7 @@ def check_sampled(budget=None, *, design: FtppcDesign = PAPER_DESIGN, simulation
         ev["frozen_near_T_at_5ms"] = _cached("frozen-5ms", design, lambda: _frozen_near_T(design))
     bad = [i for i, p in enumerate(per) if not p["stable"]]
     if bad:
-        h, m = PERIODS[bad[0]], st.sampled_margins[bad[0]]
+        h, m = periods[bad[0]], st.sampled_margins[bad[0]]
         z = m.closed_loop_poles[int(np.argmax(np.abs(m.closed_loop_poles)))]
         return _result(cid, Verdict.FALSIFIED, evidence=ev,
                        summary=f"the settled sampled loop is unstable at h = {h * 1e3:g} ms (|z| = {abs(z):.6f})",
@@ -594,7 +620,7 @@ def check_sampled(budget=None, *, design: FtppcDesign = PAPER_DESIGN, simulation
     sims = ev.get("simulations", {})
     sim_txt = "; simulator: " + ", ".join(f"{k} {v['status']}" + (f" at {v['t_stop']:.3f} s" if v.get("t_stop") else "")
                                           for k, v in sims.items()) if sims else ""
-    summary = ("stable at h = " + ", ".join(f"{h * 1e3:g}" for h in PERIODS) + " ms (critical period "
+    summary = ("stable at h = " + ", ".join(f"{h * 1e3:g}" for h in periods) + " ms (critical period "
                + ("> 100 ms" if h_crit is None else f"{h_crit * 1e3:.2f} ms") + "); at 2.5 ms sampling costs "
                + ", ".join(f"{c.channel} {c.phase_margin_deg - s.phase_margin_deg:.1f} deg PM, lower GM "
                            f"{c.gain_margin_low:.3f}->{s.gain_margin_low:.3f}" for c, s in zip(c0, s0))
@@ -611,10 +637,12 @@ def check_sampled(budget=None, *, design: FtppcDesign = PAPER_DESIGN, simulation
 def _simulations(design: FtppcDesign) -> dict:
     sc = _scenario()
     out = {}
-    for h in PERIODS:
-        every = int(round(h / 0.0025))
+    dt = _sim_step()
+    t_final = SIM_T_FINAL if _ACTIVE.get() is None else sc.t_final
+    for h in _periods():
+        every = max(1, int(round(h / dt)))
         r = simulate(sc.problem(controller=design), Mode.AUTO,
-                     SimOptions(t_final=SIM_T_FINAL, dt=0.0025, control_every=every, keep_series=False))
+                     SimOptions(t_final=t_final, dt=dt, control_every=every, keep_series=False))
         t_stop = float(r.t_stop[0])
         out[f"{h * 1e3:g} ms"] = jsonable({
             "status": r.status[0].value, "message": r.messages[0],

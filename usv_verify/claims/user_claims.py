@@ -536,7 +536,15 @@ def _b_margins(f: _File, fam: str, paper):
     rp = replays.get(fam)
     return _claim(f, fam, check, paper=paper,
                   replay=None if rp is None else (lambda w: rp(w, scenario=sc)),
-                  statement=f"{f.name}: {paper.statement.replace('paper-fig3-pa1', f.name)}")
+                  statement=_margin_statement(f, fam, paper))
+
+
+def _margin_statement(f: _File, fam: str, paper) -> str:
+    text = paper.statement.replace("paper-fig3-pa1", f.name)
+    h = f.sc.dt * f.sc.control_every
+    ms = ", ".join(f"{x * 1e3:g}" for x in (h, 2 * h, 4 * h))
+    text = text.replace("h = 2.5, 5 and 10 ms", f"h = {ms} ms (the file's controller period, twice, four times)")
+    return f"{f.name}: " + text.replace("(h = 2.5 ms)", f"(h = {h * 1e3:g} ms)")
 
 
 #: builders by family, then by prefix (the longest prefix that matches)
