@@ -185,3 +185,27 @@ def test_margins_sample_at_the_files_controller_period():
     r = _run(cfg, "margins.sampled")
     assert [row["h_ms"] for row in r.evidence["sampled"]] == pytest.approx([1.25, 2.5, 5.0])
     assert set(r.evidence["simulations"]) == {"1.25 ms", "2.5 ms", "5 ms"}
+
+
+# -- planted faults: the file's values decide the verdict ------------------------------------------
+
+
+def test_a_fast_filter_at_the_files_period_makes_kappa_negative():
+    """h b_bar = 0.0025 * 500 = 1.25 > 1: the Euler update of eq. 22 overshoots below 0 (found)."""
+    assert _run(_cfg(), "prop1.kappa-nonneg.euler").verdict is Verdict.NOT_REFUTED
+    r = _run(_cfg(b=("b_bar = 7.0", "b_bar = 500.0")), "prop1.kappa-nonneg.euler")
+    assert r.verdict is Verdict.FALSIFIED and "kappa_hat" in r.summary
+
+
+def test_energy_decay_follows_the_files_damping():
+    """CyberShip II's D has an indefinite symmetric part (found); a symmetric positive D is not refuted."""
+    assert _run(_cfg(), "plant.energy-decay").verdict is Verdict.FALSIFIED
+    sym = _cfg(a=("d23 = 7.25", "d23 = 0.0"), b=("d32 = -0.0313", "d32 = 0.0"))
+    assert _run(sym, "plant.energy-decay").verdict is Verdict.NOT_REFUTED
+
+
+def test_a_file_whose_set_is_unbounded_is_found_not_compact():
+    box = ("lower = [-2.0, -2.5, -1.57]", "lower = [-2.0, -2.5, -1.57]")
+    cfg = _cfg(a=box, b=("upper = [-1.0, 0.5, 1.57]", "upper = [inf, 0.5, 1.57]"))
+    r = _run(cfg, "assumption.compact")
+    assert r.verdict is Verdict.FALSIFIED and r.witness["scenario_file"]["name"] == "mine"

@@ -99,9 +99,36 @@ FINITE_EXAMPLES = tuple(
 )
 
 
-def _build_case(x: dict):
-    """``(design, args for design.output)`` for one case (batch 1)."""
-    design = FtppcDesign(gains=FtppcGains(k_eta=x["k_eta"], k_V=x["k_V"], form=x["form"]))
+@st.composite
+def controller_cases_at(draw, design: FtppcDesign) -> dict:
+    """:func:`controller_cases` for one design (a scenario file's): its k_eta, k_V, form and envelopes'
+    psi0 (restart widths also drawn in [1e-3, 10]), t in [0, 2.5 T] of its envelope."""
+    g = design.gains
+    T = getattr(design.env_eta, "settling_time", PAPER_T)
+    u = st.floats(-1.0, 1.0, exclude_min=True, exclude_max=True)
+    return dict(
+        form=g.form, k_eta=g.k_eta, k_V=g.k_V,
+        t=draw(st.one_of(st.just(0.0), st.just(T), st.floats(0.0, 2.5 * T))),
+        psi0_eta=draw(st.one_of(st.just(design.env_eta.psi0), st.floats(1e-3, 10.0))),
+        psi0_V=draw(st.one_of(st.just(design.env_V.psi0), st.floats(1e-3, 10.0))),
+        z_eta=np.asarray([g.k_eta * draw(u) for _ in range(3)]),
+        z_V=np.asarray([g.k_V * draw(u) for _ in range(3)]),
+        eta_d=np.asarray(draw(_floats(-10.0, 10.0, 2)) + draw(_floats(-math.pi, math.pi, 1))),
+        eta_d_dot=np.asarray(draw(_floats(-1.0, 1.0, 3))),
+        alpha_c=np.asarray(draw(_floats(-5.0, 5.0, 3))),
+        kappa_hat=np.asarray(draw(_floats(0.0, 100.0, 3))),
+        dMhat=np.asarray(draw(_floats(-0.5, 0.5, 9))),
+    )
+
+
+def _build_case(x: dict, base: FtppcDesign | None = None):
+    """``(design, args for design.output)`` for one case (batch 1); ``base``: the design whose gains,
+    envelopes, filter and model the case uses apart from its k_eta, k_V and form (default: the paper's
+    gains with those)."""
+    if base is None:
+        design = FtppcDesign(gains=FtppcGains(k_eta=x["k_eta"], k_V=x["k_V"], form=x["form"]))
+    else:
+        design = replace(base, gains=replace(base.gains, k_eta=x["k_eta"], k_V=x["k_V"], form=TermForm(x["form"])))
     psi0_eta = np.full((1, 3), x["psi0_eta"])
     psi0_V = np.full((1, 3), x["psi0_V"])
     t = float(x["t"])
@@ -130,8 +157,8 @@ def _reset_finite_stats():
                          max_abs_z_over_k=0.0, max_abs_tau=0.0, forms=[])
 
 
-def _finite(x: dict) -> None:
-    design, args = _build_case(x)
+def _finite(x: dict, base: FtppcDesign | None = None) -> None:
+    design, args = _build_case(x, base)
     out = design.output(*args)
     g = design.gains
     z6 = np.concatenate([out.z_eta[0], out.z_V[0]])
@@ -189,6 +216,20 @@ def check_finite(budget):
 # == Remark 7: the guarded terms vanish as z -> 0 ===============================================
 
 _PINNED_SMALL_Z = (0.0, _TINY_SUB, -_TINY_SUB, 1e-310, -1e-200, 1e-155)
+
+
+@st.composite
+def small_z_cases_at(draw, design: FtppcDesign) -> dict:
+    """:func:`small_z_cases` at one design's (k, l) pairs of both levels, its sigma and form."""
+    g = design.gains
+    form = g.form
+    k, l = draw(st.sampled_from([(g.k_eta, g.l_eta), (g.k_V, g.l_V)]))
+    sigma = g.sigma
+    span = k * 1e-3 if form is TermForm.LIMIT_STABLE else 2.0 * sigma
+    u = draw(_floats(-1.0, 1.0, 12))
+    return dict(form=form, k=k, sigma=sigma, l=l, psi=draw(st.floats(1e-3, 10.0)),
+                psi_dot=draw(st.one_of(st.just(0.0), st.floats(-10.0, -1e-3))),
+                z=np.asarray([span * ui for ui in u]))
 
 
 @st.composite

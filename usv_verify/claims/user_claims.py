@@ -415,23 +415,22 @@ def _b_controller(f: _File, fam: str, paper):
             paper=paper, replay=predicate_replay(cid, cc._kappa_euler, cc._decode_dict),
             statement=f"{f.name}: the implementation's explicit Euler of eq. 22 at the file's controller period and "
                       f"filter keeps kappa_hat >= 0")
-    # rem7.finite, rem7.guarded-terms-vanish: the paper's sampled domain; the file's gains must lie in it
-    domains = {"rem7.finite": (("k_eta", 0.05, 3.0), ("k_V", 0.05, 3.0)),
-               "rem7.guarded-terms-vanish": (("k_eta", 0.05, 10.0), ("k_V", 0.05, 10.0),
-                                             ("l_eta", 0.1, 10.0), ("l_V", 0.1, 10.0))}
-    if fam in domains:
-        outside = [(k, getattr(g, k), lo, hi) for k, lo, hi in domains[fam]
-                   if not (lo <= getattr(g, k) <= hi or getattr(g, k) == 0.3)]
-
-        def check(budget):
-            if outside:
-                return _inconclusive(cid, "the file's gains lie outside the domain the property samples: " + ", ".join(
-                    f"{k} = {v:g} not in [{lo:g}, {hi:g}]" for k, v, lo, hi in outside))
-            r = paper.check(budget)
-            return replace(r, summary=f"{r.summary} (the sampled domain contains the file's gains; they are not "
-                                      f"pinned)")
-        return _claim(f, fam, check, paper=paper, replay=paper.replay,
-                      statement=f"{f.name}: {paper.statement} -- over a gain domain that contains the file's gains")
+    if fam == "rem7.finite":
+        pred = lambda x: cc._finite(x, d)  # noqa: E731
+        return _claim(f, fam, lambda budget: property_check(
+            cid, cc.controller_cases_at(d), pred, budget,
+            domain=f"the file's design (k_eta = {g.k_eta:g}, k_V = {g.k_V:g}, form {g.form.value}, its envelopes, "
+                   f"filter and model); |z| < k drawn per DOF; t in [0, 2.5 T]; restart widths psi0 the file's or in "
+                   f"[1e-3, 10]; |eta_d| <= 10, |alpha_c| <= 5, kappa in [0, 100], Mhat' = M^-1 + perturbation"),
+            paper=paper, replay=predicate_replay(cid, pred, cc._decode_dict),
+            statement=f"{f.name}: the file's controller outputs are finite for every state inside the barrier")
+    if fam == "rem7.guarded-terms-vanish":
+        return _claim(f, fam, lambda budget: property_check(
+            cid, cc.small_z_cases_at(d), cc._vanish, budget,
+            domain=f"the file's (k, l) at both levels ({g.k_eta:g}, {g.l_eta:g}), ({g.k_V:g}, {g.l_V:g}), sigma = "
+                   f"{g.sigma:g}, form {g.form.value}; psi in [1e-3, 10], psi_dot = 0 or in [-10, -1e-3]; 12 small z"),
+            paper=paper, replay=predicate_replay(cid, cc._vanish, cc._decode_dict),
+            statement=f"{f.name}: the guarded terms of eq. 31/36 tend to 0 as z -> 0 with the file's gains and form")
     if fam == "rem7.guard-effect":
         def check(budget):
             if not sc.t_final > d.settling_time:
