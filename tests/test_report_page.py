@@ -71,14 +71,16 @@ def test_page_shows_strength_badges_and_the_legend(report):
     for strength in ("rigorous", "numerical", "sampled"):
         assert f'<span class="s s-{strength}">{strength}</span>' in html
     badges = re.findall(r'<span class="s s-(rigorous|numerical|sampled)">', html)
-    assert len(badges) >= 2 * len(doc["claims"])  # claims table + evidence heading (+ the legend's three)
+    assert len(badges) >= len(doc["claims"]) + 3  # every claim's row (+ the legend's three)
 
 
 def test_scenario_strings_are_escaped(report):
     html = report.html_path.read_text()
     assert EVIL not in html and "<img src=x" not in html
     assert "&lt;script&gt;alert(1)&lt;/script&gt;" in html
-    assert len(re.findall(r"<script", html, flags=re.I)) == 0  # the page has no script at all
+    scripts = re.findall(r"<script\b[^>]*>(.*?)</script>", html, flags=re.I | re.S)
+    assert len(scripts) == 1 and "the claim filter" in scripts[0]  # only the page's own inline script
+    assert "alert" not in scripts[0]
 
 
 def test_page_is_self_contained(report):
@@ -106,10 +108,9 @@ def test_page_renders_in_headless_chromium(report, tmp_path):
                       if "CONSOLE" in line and ("ERROR" in line or "Uncaught" in line)]
     assert not console_errors, console_errors
     dom = subprocess.run([chromium, *flags, "--dump-dom", url], capture_output=True, text=True, timeout=120).stdout
-    assert 'id="claims-table"' in dom
-    rows = re.findall(r"<tr[ >]", dom[dom.index('id="claims-table"'):dom.index("</table>", dom.index('id="claims-table"'))])
-    assert len(rows) >= 8  # header + the user scenario's claims
-    assert dom.count("<svg") >= 4  # x-y paths, margin, k_sf, error vs envelope
+    doc = json.loads(report.json_path.read_text())
+    assert len(re.findall(r'<details class="claim[ "]', dom)) == len(doc["claims"]) >= 7
+    assert dom.count("<svg") >= 3  # x-y paths, margin and k_sf, error over the envelope
     assert "<script>alert" not in dom and "&lt;script&gt;alert(1)&lt;/script&gt;" in dom
 
 
@@ -188,11 +189,12 @@ def test_findings_are_labelled_by_kind():
     from usv_verify.output.report import finding_category
     from usv_verify.verdicts import CheckResult, Strength, Verdict
 
-    def run(tags, summary, witness, evidence=None, method=Method.SIMULATION):
-        c = Claim(id="x/y", source="-", statement="-", method=method, check=None, expected=Verdict.FALSIFIED,
+    def run(tags, summary, witness, evidence=None, method=Method.SIMULATION, source="-", strength=Strength.SAMPLED,
+            verdict=Verdict.FALSIFIED):
+        c = Claim(id="x/y", source=source, statement="-", method=method, check=None, expected=Verdict.FALSIFIED,
                   tags=tags)
-        return ClaimRun(c, CheckResult(claim_id="x/y", verdict=Verdict.FALSIFIED, summary=summary, witness=witness,
-                                       evidence=evidence or {}, strength=Strength.SAMPLED), 0.0)
+        return ClaimRun(c, CheckResult(claim_id="x/y", verdict=verdict, summary=summary, witness=witness,
+                                       evidence=evidence or {}, strength=strength), 0.0)
 
     inv = ("invariance", "P_a1", "consistent")
     assert finding_category(run(inv, "precondition_failed at t = 1 s", {"case": {"status": "precondition_failed"}})) \
@@ -203,4 +205,315 @@ def test_findings_are_labelled_by_kind():
                                 {"period_ladder": {"finding": "persists"}})) == "left the set (design finding, certified)"
     assert finding_category(run(inv, "leaves P_a", {"case": {"status": "ok"}},
                                 {"period_ladder": {"finding": "vanishes"}})) == "left the set (sampling effect)"
-    assert finding_category(run((), "typo", {"input": 1}, method=Method.SYMBOLIC)) == "printed equation"
+    assert finding_category(run((), "typo", {"input": 1}, method=Method.SYMBOLIC)) == "printed typo"
+    assert finding_category(run((), "max |e| = 0.003 m >= 0.001 m", {"bound": 0.001, "measured": {}})) \
+        == "numerical: stated bound not met"
+    assert finding_category(run((), "unstable", {"x": 1}, method=Method.LINEARIZATION,
+                                strength=Strength.NUMERICAL)) == "numerical evidence"
+    assert finding_category(run(("invariance", "robustness", "P_a1"), "barrier_breached at t = 3 s",
+                                {"case": {"status": "barrier_breached"}}, source="Theorem 3.1, beyond the paper")) \
+        == "not in the paper: barrier breached"
+    assert finding_category(run((), "no exit", None, verdict=Verdict.INCONCLUSIVE)) == "unexpected verdict"
+
+
+# -- the paper's report as a reader sees it: layout, collapsed evidence, the filter --------------------
+
+#: the page budget of issue 14: at most 12 screens of 1400 x 900 with the evidence collapsed
+WIDTH, SCREEN, SCREENS = 1400, 900, 12
+
+
+class Browser:
+    """Headless Chromium driven over the DevTools protocol on a pipe (``--remote-debugging-pipe``: the
+    browser reads commands on fd 3 and writes replies on fd 4, NUL-terminated JSON). Standard library
+    only: no websocket client, no Playwright."""
+
+    def __init__(self, chromium: str, profile: Path, width: int = WIDTH, height: int = SCREEN):
+        r_in, self._w = os.pipe()  # we write, the browser reads (its fd 3)
+        self._r, w_out = os.pipe()  # the browser writes (its fd 4), we read
+
+        def fds():  # in the child: the pipe ends onto fds 3 and 4 (via high copies, so dup2 never meets itself)
+            a, b = os.dup(r_in), os.dup(w_out)
+            os.dup2(a, 3)
+            os.dup2(b, 4)
+
+        flags = ["--headless", "--no-sandbox", "--disable-gpu", "--no-first-run", "--disable-background-networking",
+                 "--disable-component-update", "--disable-sync", "--remote-debugging-pipe",
+                 f"--user-data-dir={profile}", f"--window-size={width},{height}", "about:blank"]
+        self.proc = subprocess.Popen([chromium, *flags], preexec_fn=fds, close_fds=False, stdin=subprocess.DEVNULL,
+                                     stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        os.close(r_in)
+        os.close(w_out)
+        self.size, self._buf, self._n, self.session = (width, height), b"", 0, None
+
+    def send(self, method: str, params: dict | None = None, timeout: float = 90.0) -> dict:
+        import time
+
+        self._n += 1
+        msg = {"id": self._n, "method": method, "params": params or {}}
+        if self.session:
+            msg["sessionId"] = self.session
+        os.write(self._w, json.dumps(msg).encode() + b"\0")
+        end = time.monotonic() + timeout
+        while True:
+            while b"\0" not in self._buf:
+                assert time.monotonic() < end, f"no reply to {method} within {timeout} s"
+                chunk = os.read(self._r, 1 << 20)
+                assert chunk, "Chromium closed the DevTools pipe"
+                self._buf += chunk
+            raw, self._buf = self._buf.split(b"\0", 1)
+            reply = json.loads(raw)
+            if reply.get("id") == self._n:
+                assert "error" not in reply, f"{method}: {reply['error']}"
+                return reply.get("result", {})
+
+    def open(self, url: str) -> None:
+        import time
+
+        self.session = None
+        target = self.send("Target.createTarget", {"url": "about:blank"})["targetId"]
+        self.session = self.send("Target.attachToTarget", {"targetId": target, "flatten": True})["sessionId"]
+        w, h = self.size
+        self.send("Emulation.setDeviceMetricsOverride", {"width": w, "height": h, "deviceScaleFactor": 1,
+                                                         "mobile": False})
+        self.send("Page.navigate", {"url": url})
+        for _ in range(600):
+            if self.eval("document.readyState") == "complete":
+                return
+            time.sleep(0.1)
+        raise AssertionError(f"{url} did not finish loading")
+
+    def eval(self, expr: str):
+        r = self.send("Runtime.evaluate", {"expression": expr, "returnByValue": True})
+        assert "exceptionDetails" not in r, r["exceptionDetails"]
+        return r["result"].get("value")
+
+    def screenshot(self, path: Path, full: bool = False) -> None:
+        import base64
+
+        params: dict = {"format": "png"}
+        if full:
+            params.update(captureBeyondViewport=True, clip={"x": 0, "y": 0, "width": self.size[0], "scale": 1,
+                                                            "height": self.eval("document.documentElement.scrollHeight")})
+        path.write_bytes(base64.b64decode(self.send("Page.captureScreenshot", params, timeout=180)["data"]))
+
+    def close(self) -> None:
+        try:
+            self.send("Browser.close", timeout=15)
+        except (AssertionError, OSError):
+            self.proc.kill()
+        self.proc.wait(timeout=60)
+        os.close(self._w)
+        os.close(self._r)
+
+
+@pytest.fixture(scope="module")
+def paper_report(tmp_path_factory):
+    """The quick report on the paper's four scenarios (the page the issue measures)."""
+    return build_report(None, "quick", tmp_path_factory.mktemp("paper") / "out")
+
+
+@pytest.fixture(scope="module")
+def browser(tmp_path_factory):
+    chromium = _chromium()
+    if chromium is None:
+        if os.environ.get("CI"):
+            pytest.fail("Chromium is missing in CI: .ci/run installs Debian's chromium package")
+        pytest.skip("Chromium is not installed here (Debian package 'chromium'; .ci/run installs it)")
+    b = Browser(chromium, tmp_path_factory.mktemp("chromium-profile"))
+    yield b
+    b.close()
+
+
+_VISIBLE = "Array.from(document.querySelectorAll('details.claim')).filter(d => d.offsetParent !== null)"
+
+
+@pytest.mark.slow
+def test_page_fits_twelve_screens_with_findings_first_and_evidence_collapsed(paper_report, browser):
+    browser.open(paper_report.html_path.resolve().as_uri())
+    height = browser.eval("document.documentElement.scrollHeight")
+    browser.screenshot(paper_report.html_path.parent / "page-top.png")
+    browser.screenshot(paper_report.html_path.parent / "page-full.png", full=True)
+    assert height <= SCREENS * SCREEN, f"page is {height} px tall: {height / SCREEN:.1f} screens of {SCREEN} px"
+    order = browser.eval("Array.from(document.querySelectorAll('main > section')).map(s => s.id)")
+    assert order[:3] == ["summary", "findings", "claims"], order
+    doc = json.loads(paper_report.json_path.read_text())
+    assert browser.eval("document.querySelectorAll('details.claim').length") == len(doc["claims"])
+    assert browser.eval("document.querySelectorAll('details.claim[open]').length") == 0
+    assert not browser.eval("Array.from(document.querySelectorAll('details.claim .body'))"
+                            ".some(b => b.checkVisibility())")  # no evidence body is shown
+    assert browser.eval("Array.from(document.querySelectorAll('details.claim')).every(d => "
+                        "d.getBoundingClientRect().height - d.querySelector('summary').getBoundingClientRect().height"
+                        " < 3)")  # each claim is as tall as its one row
+    findings = browser.eval("document.querySelectorAll('#findings-table tr').length") - 1
+    assert findings == len([c for c in doc["claims"] if c["verdict"] == "falsified" and ".human-only/" not in c["id"]
+                            or c["verdict"] != c["expected"] and "skipped_by_profile" not in c["evidence"]])
+    # the budget is a real constraint: the same page with every claim opened is far taller
+    opened = browser.eval("document.querySelectorAll('details').forEach(d => d.open = true); "
+                          "document.documentElement.scrollHeight")
+    assert opened > 3 * SCREENS * SCREEN
+
+
+@pytest.mark.slow
+def test_filter_by_verdict_and_search_from_the_url(paper_report, browser):
+    doc = json.loads(paper_report.json_path.read_text())
+    falsified = [c["id"] for c in doc["claims"] if c["verdict"] == "falsified"]
+    url = paper_report.html_path.resolve().as_uri()
+    browser.open(url)
+    assert browser.eval(f"{_VISIBLE}.length") == len(doc["claims"])  # no filter: every claim
+    assert browser.eval("document.getElementById('filter').hidden") is False
+    browser.open(url + "?verdict=falsified")
+    shown = browser.eval(f"{_VISIBLE}.map(d => d.id)")
+    assert sorted(shown) == sorted(f"c-{re.sub(r'[^A-Za-z0-9_-]+', '-', i)}" for i in falsified)
+    groups = browser.eval("Array.from(document.querySelectorAll('#claims .group')).filter(g => !g.hidden)"
+                          ".map(g => g.querySelectorAll('details.claim[data-verdict=falsified]').length)")
+    assert groups and all(n > 0 for n in groups)  # a group without a shown claim is hidden
+    browser.open(url + "?verdict=falsified,inconclusive&q=p_a3")
+    want = [c["id"] for c in doc["claims"] if c["verdict"] in ("falsified", "inconclusive")
+            and "p_a3" in " ".join([c["id"], c["source"], c["statement"], c["summary"]]).lower()]
+    assert want and browser.eval(f"{_VISIBLE}.length") == len(want)
+    # typing in the search box filters (with the verdict boxes as they are) and goes into the address
+    word = next(c["id"] for c in doc["claims"] if c["verdict"] == "proved")
+    text = {c["id"]: " ".join([c["id"], c["source"], c["statement"], c["summary"]]).lower() for c in doc["claims"]}
+    n = browser.eval(f"const q = document.getElementById('q'); q.value = {json.dumps(word)}; "
+                     f"q.dispatchEvent(new Event('input')); {_VISIBLE}.length")
+    assert n == sum(word.lower() in text[c["id"]] for c in doc["claims"] if c["verdict"] in ("falsified", "inconclusive"))
+    n = browser.eval("document.querySelectorAll('#filter input[name=verdict]').forEach(b => { b.checked = true; "
+                     f"b.dispatchEvent(new Event('change')); }}); {_VISIBLE}.length")
+    assert n == sum(word.lower() in t for t in text.values()) >= 1
+    assert "q=" in browser.eval("location.search") and "verdict=" not in browser.eval("location.search")
+
+
+@pytest.mark.slow
+def test_the_filter_test_fails_without_the_script_and_a_link_opens_its_claim(paper_report, browser, tmp_path):
+    html = paper_report.html_path.read_text()
+    bare = tmp_path / "no-script.html"
+    bare.write_text(re.sub(r"<script>.*?</script>", "", html, flags=re.S))
+    doc = json.loads(paper_report.json_path.read_text())
+    browser.open(bare.resolve().as_uri() + "?verdict=falsified")
+    # without the script every claim stays shown (the filter test above would fail) and the controls are hidden
+    assert browser.eval(f"{_VISIBLE}.length") == len(doc["claims"])
+    assert browser.eval("document.getElementById('filter').hidden") is True
+    target = next(c["id"] for c in doc["claims"] if c["verdict"] == "falsified")
+    anchor = "c-" + re.sub(r"[^A-Za-z0-9_-]+", "-", target)
+    browser.open(paper_report.html_path.resolve().as_uri() + "#" + anchor)
+    assert browser.eval(f"document.getElementById('{anchor}').open") is True
+    assert browser.eval("document.querySelectorAll('details.claim[open]').length") == 1
+
+
+# -- what the page says: groups, witnesses, captions, numbers -------------------------------------------
+
+
+def test_every_registered_claim_has_a_group_of_the_paper_and_new_families_are_ready():
+    from usv_verify.claims import REGISTRY
+    from usv_verify.claims.registry import Claim, Method
+    from usv_verify.output.report import CLAIM_GROUPS, claim_group
+    from usv_verify.verdicts import Verdict
+
+    def c(cid, tags=()):
+        return Claim(id=cid, source="-", statement="-", method=Method.SIMULATION, check=None,
+                     expected=Verdict.PROVED, tags=tags)
+
+    assert all(claim_group(cl) in CLAIM_GROUPS for cl in REGISTRY.values()), \
+        [cl.id for cl in REGISTRY.values() if claim_group(cl) not in CLAIM_GROUPS]
+    for cid in ("thm3.autonomy-after-handover/P_a1", "thm3.handover-effort/P_a2", "thm3.dwell/P_a3"):
+        assert claim_group(c(cid)) == "theorem3"
+    assert claim_group(c("req.r1/paper-fig3-pa1")) == "requirements"
+    assert claim_group(c("fig5.ftppc/mine")) == "fig5-6"  # a scenario file's claim of a paper family
+    assert claim_group(c("zzz.new/x")) == "other"  # never dropped
+    assert claim_group(c("zzz.new/x", tags=("group:plant",))) == "plant"  # a family tag wins
+
+
+def test_headline_is_the_first_clause_outside_brackets():
+    from usv_verify.output.report import headline
+
+    assert headline("P_a3: leaves P_a by 0.797 mm at t = 3.2 s (found by policy after 2 trajectories; halved)") \
+        == "P_a3: leaves P_a by 0.797 mm at t = 3.2 s"
+    assert headline("breach: |z[x]| = 0.3 [t - T = -0.02 s; ratio 0.19]; 24 of 64 fail") \
+        == "breach: |z[x]| = 0.3 [t - T = -0.02 s; ratio 0.19]"
+    assert headline("no clause mark here") == "no clause mark here"
+
+
+def test_numbers_carry_units_and_fields_readable_labels():
+    from usv_verify.output.report import evidence_rows, fmt_length, fmt_value
+
+    assert fmt_length(0.00315) == "3.15 mm" and fmt_length(-2.51) == "-2.51 m" and fmt_length(-0.0008) == "-0.8 mm"
+    rows = dict(evidence_rows({"smallest_margin": -0.0007973, "n_cases": 10000, "seconds": 1.5,
+                               "critical_period_ms": 17.67, "some_new_field": "x", "margins_sample": [1.0]}))
+    assert rows == {"closest approach to the boundary": "-0.797 mm", "distinct cases": "10,000",
+                    "wall time": "1.5 s", "critical controller period": "17.67 ms", "some new field": "x"}
+    assert fmt_value("rungs", list(range(20))) == "20 values from 0 to 19"
+
+
+@pytest.mark.slow
+def test_witnesses_beside_results_json_are_linked_and_replayable(paper_report):
+    from usv_verify.claims.witness import validate_witness
+    from usv_verify.output.report import witness_file_name
+
+    doc = json.loads(paper_report.json_path.read_text())
+    html = paper_report.html_path.read_text()
+    folder = paper_report.json_path.parent / "witnesses"
+    falsified = [c for c in doc["claims"] if c["verdict"] == "falsified" and c["witness"] is not None]
+    assert falsified and sorted(p.name for p in folder.glob("*.json")) == \
+        sorted(witness_file_name(c["id"]) for c in falsified)
+    for c in falsified:
+        w = json.loads((folder / witness_file_name(c["id"])).read_text())
+        assert w == {"claim_id": c["id"], "witness": c["witness"]}
+        validate_witness(w)  # what `usv-verify replay` reads first
+        assert f'href="witnesses/{witness_file_name(c["id"])}"' in html
+    assert paper_report.witnesses == {c["id"]: folder / witness_file_name(c["id"]) for c in falsified}
+
+
+def test_a_stale_witness_file_is_removed(tmp_path):
+    from usv_verify.claims.registry import Claim, ClaimRun, Method
+    from usv_verify.output.report import write_witnesses
+    from usv_verify.verdicts import CheckResult, Strength, Verdict
+
+    c = Claim(id="x.y/z", source="-", statement="-", method=Method.SIMULATION, check=None, expected=Verdict.FALSIFIED)
+    run = ClaimRun(c, CheckResult(claim_id=c.id, verdict=Verdict.FALSIFIED, summary="-", witness={"a": 1.5},
+                                  strength=Strength.SAMPLED), 0.0)
+    (tmp_path / "witnesses").mkdir()
+    (tmp_path / "witnesses" / "old_claim.json").write_text("{}")
+    (tmp_path / "witnesses" / "notes.txt").write_text("kept")
+    written = write_witnesses([run], tmp_path)
+    assert sorted(p.name for p in (tmp_path / "witnesses").iterdir()) == ["notes.txt", "x.y_z.json"]
+    assert json.loads(written["x.y/z"].read_text()) == {"claim_id": "x.y/z", "witness": {"a": 1.5}}
+
+
+@pytest.mark.slow
+def test_raw_evidence_is_complete_and_the_default_view_has_no_field_names(paper_report):
+    import html as _html
+
+    doc = json.loads(paper_report.json_path.read_text())
+    page = paper_report.html_path.read_text()
+    raws = re.findall(r"<summary>raw evidence \(JSON, as in results.json\)</summary><pre>(.*?)</pre>", page, flags=re.S)
+    def canonical(evs):
+        return sorted(json.dumps(e, sort_keys=True) for e in evs)
+
+    assert canonical(json.loads(_html.unescape(r)) for r in raws) == canonical(c["evidence"] for c in doc["claims"])
+    heads = re.findall(r'<details class="claim[^"]*"[^>]*>\s*<summary>(.*?)</summary>', page, flags=re.S)
+    labels = re.findall(r"<div class=\"body\">.*?</div>", page, flags=re.S)
+    assert len(heads) == len(doc["claims"]) and labels
+    fields = {k for c in doc["claims"] for k in c["evidence"] if "_" in k}  # internal names (snake_case)
+    assert fields
+    for body in labels:
+        for th in re.findall(r"<tr><th>(.*?)</th>", body):
+            assert _html.unescape(th) not in fields, th  # evidence fields under readable labels
+
+
+@pytest.mark.slow
+def test_figures_use_the_scenarios_horizon_and_captions_match_simulate(paper_report):
+    import html as _html
+
+    from usv_verify.scenarios.shipped import PAPER_SCENARIOS
+    from usv_verify.sim.simulator import Mode, simulate
+
+    page = paper_report.html_path.read_text()
+    for name, sc in PAPER_SCENARIOS.items():
+        res = simulate(sc.problem(), Mode.SHARED, sc.sim_options())  # what `usv-verify simulate` runs
+        fig = re.search(rf'<figure id="fig-{name}-margin">.*?<figcaption>(.*?)</figcaption>', page, flags=re.S)
+        assert fig, name
+        caption = _html.unescape(fig.group(1))
+        assert f"{sc.t_final:g} s (the scenario's horizon)" in caption
+        assert f"switches {int(res.summary.handovers[0])} times" in caption, (name, caption)
+    for fig in ("Fig. 3", "Fig. 4", "Fig. 5 and 6"):
+        assert f"<h3 id=\"paper-" in page and fig in page

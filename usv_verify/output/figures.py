@@ -28,15 +28,36 @@ from matplotlib import ticker  # noqa: E402
 
 from usv_verify.model.constraints import Polytope  # noqa: E402
 
-__all__ = ["trajectory_xy", "error_vs_envelope", "switch_signal", "margin_over_time", "closest_approach_hist",
-           "bar_chart", "bode_plot", "decimate", "step_points", "BUCKETS"]
+__all__ = ["trajectory_xy", "error_vs_envelope", "error_ratio", "switch_signal", "margin_over_time",
+           "margin_and_switch", "tracking_error_strategies", "closest_approach_hist", "closest_approach_dots",
+           "margins_chart", "bar_chart", "bode_plot", "decimate", "step_points", "series_colours", "BUCKETS",
+           "HALF", "FULL"]
 
 _RC = {"svg.hashsalt": "usv-verify", "svg.fonttype": "none", "font.size": 9, "axes.grid": True,
        "grid.alpha": 0.3, "figure.dpi": 100, "path.simplify": True}
 HUMAN, SHARED, AUTO, ENV = "#c0392b", "#1f5fa8", "#2e8b57", "#7f7f7f"
+#: a qualitative palette (Okabe-Ito, colour-blind safe) for figures with several series: one colour each
+PALETTE = ("#0072B2", "#D55E00", "#009E73", "#CC79A7", "#E69F00", "#56B4E9", "#000000", "#999933", "#882255",
+           "#44AA99")
+#: figure widths (inches at 100 dpi) for two figures per row and for one full-width figure of the report
+HALF, FULL = 6.4, 12.8
 #: buckets per plotted line (longer series only): a bucket keeps its first and last sample and the minimum
 #: and maximum of each decimated quantity, so a line has at most 4 (a path decimated on x and y: 6) per bucket
 BUCKETS = 400
+
+
+def series_colours(labels) -> dict[str, str]:
+    """One distinct colour per label, in order (labels beyond the palette cycle, with a warning in the
+    legend impossible to miss: they get the palette again; callers keep series per axes below its size)."""
+    return {label: PALETTE[i % len(PALETTE)] for i, label in enumerate(dict.fromkeys(labels))}
+
+
+def _legend_outside(ax, *, ncol: int = 3, where: str = "below", **kw) -> None:
+    """The legend outside the data: under the axes (``below``) or to their right (``right``)."""
+    if where == "right":
+        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, frameon=False, **kw)
+    else:
+        ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.22), ncol=ncol, fontsize=8, frameon=False, **kw)
 
 
 def _svg(fig) -> str:
@@ -161,19 +182,22 @@ def _xy_region(ax, P: Polytope, xlim, ylim):
 
 
 def trajectory_xy(P: Polytope, title: str, runs: dict[str, tuple[np.ndarray, str]],
-                  reference: np.ndarray | None = None) -> str:
+                  reference: np.ndarray | None = None, focus: tuple[str, ...] | None = None) -> str:
     """x-y paths (``runs``: label -> (eta (N, 3), colour)) over the x-y section of P_a.
 
-    Each path is decimated (:func:`decimate`) on x and y together: every
-    bucket keeps the samples of its extreme x and extreme y.
+    The view covers the runs named in ``focus`` (default: all) and the reference, padded; other runs
+    are drawn clipped to it (a human-only path that leaves far away shows where it leaves). Each path is
+    decimated (:func:`decimate`) on x and y together: every bucket keeps the samples of its extreme x and
+    extreme y.
     """
+    focus = tuple(runs) if focus is None else focus
     with plt.rc_context(_RC):
-        fig, ax = plt.subplots(figsize=(4.6, 4.0))
-        allxy = np.concatenate([np.asarray(e)[:, :2] for e, _ in runs.values()]
-                               + ([reference[:, :2]] if reference is not None else []))
+        fig, ax = plt.subplots(figsize=(HALF * 0.62, 3.5))
+        seen = [np.asarray(runs[k][0])[:, :2] for k in focus] + ([reference[:, :2]] if reference is not None else [])
+        allxy = np.concatenate(seen)
         allxy = allxy[np.all(np.isfinite(allxy), axis=1)]
         lo, hi = allxy.min(axis=0), allxy.max(axis=0)
-        pad = 0.15 * max(hi - lo) + 0.2
+        pad = 0.3 * max(hi - lo) + 0.3
         xlim, ylim = (lo[0] - pad, hi[0] + pad), (lo[1] - pad, hi[1] + pad)
         _xy_region(ax, P, xlim, ylim)
         if reference is not None:
@@ -187,11 +211,12 @@ def trajectory_xy(P: Polytope, title: str, runs: dict[str, tuple[np.ndarray, str
             ax.plot(eta[0, 0], eta[0, 1], "o", color=colour, ms=3)
         ax.set_xlim(*xlim)
         ax.set_ylim(*ylim)
-        ax.set_aspect("equal", adjustable="box")
+        ax.set_aspect("equal", adjustable="datalim")
         ax.set_xlabel("x (m)")
         ax.set_ylabel("y (m)")
         ax.set_title(title)
-        ax.legend(loc="best", fontsize=7)
+        ax.plot([], [], "s", color="#2e8b57", alpha=0.3, label=f"{P.name or 'P_a'} (x-y section)")
+        _legend_outside(ax, where="right")
         return _svg(fig)
 
 
@@ -262,27 +287,36 @@ def margin_over_time(series: dict[str, tuple[np.ndarray, np.ndarray, str]], titl
         return _svg(fig)
 
 
-def closest_approach_hist(margins: dict[str, list[float]], title: str) -> str:
-    """Distribution of the smallest margin of each adversarial trajectory, per claim."""
+def closest_approach_hist(margins: dict[str, dict[str, list[float]]], title: str) -> str:
+    """Distribution of the smallest margin of each adversarial trajectory: one panel per scenario
+    (scenario -> {series label -> margins}), one colour per series label across panels."""
+    colours = series_colours(lbl for per in margins.values() for lbl in per)
+    data = {sc: {k: np.asarray(v, dtype=float) for k, v in per.items() if len(v)} for sc, per in margins.items()}
+    data = {sc: per for sc, per in data.items() if per}
+    allm = np.concatenate([m for per in data.values() for m in per.values()]) if data else np.zeros(0)
+    lo = max(1e-6, float(np.min(np.abs(allm[allm != 0])))) if np.any(allm != 0) else 1e-6
+    bins = np.unique(np.sort(np.concatenate([-np.logspace(1, np.log10(lo), 15), np.logspace(np.log10(lo), 1, 15)])))
+    cols = 2 if len(data) > 1 else 1
+    rows = max(1, -(-len(data) // cols))
     with plt.rc_context(_RC):
-        fig, ax = plt.subplots(figsize=(9.0, 2.6))
-        data = {k: np.asarray(v, dtype=float) for k, v in margins.items() if len(v)}
-        if data:
-            allm = np.concatenate(list(data.values()))
-            lo = max(1e-6, float(np.min(np.abs(allm[allm != 0])))) if np.any(allm != 0) else 1e-6
-            bins = np.concatenate([-np.logspace(1, np.log10(lo), 15), np.logspace(np.log10(lo), 1, 15)])
-            bins = np.unique(np.sort(bins))
-            for label, m in data.items():
-                ax.hist(np.clip(m, bins[0], bins[-1]), bins=bins, histtype="step", lw=1.2, label=label)
+        fig, axes = plt.subplots(rows, cols, figsize=(FULL, 2.2 * rows + 0.6), squeeze=False, sharex=True)
+        for ax, (sc, per) in zip(axes.flat, data.items()):
+            for label, m in per.items():
+                ax.hist(np.clip(m, bins[0], bins[-1]), bins=bins, histtype="step", lw=1.2, color=colours[label],
+                        label=label)
             ax.set_xscale("symlog", linthresh=lo)
-            ticks = [-1.0, -lo, 0.0, lo, 1e-3, 1e-2, 1e-1, 1.0]
-            ax.set_xticks(sorted(set(t for t in ticks if bins[0] <= t <= bins[-1])))
             _log_ticks(ax.xaxis)
             ax.axvline(0.0, color="k", lw=0.8)
-            ax.legend(fontsize=6, ncol=1, loc="upper left", bbox_to_anchor=(1.01, 1.0))
-        ax.set_xlabel("smallest signed margin of a trajectory (m/rad; < 0: left P_a)")
-        ax.set_ylabel("trajectories")
-        ax.set_title(title)
+            ax.set_title(sc, fontsize=9)
+            ax.set_ylabel("trajectories")
+        for ax in list(axes.flat)[len(data):]:
+            ax.set_visible(False)
+        for ax in axes[-1]:
+            ax.set_xlabel("smallest signed margin of a trajectory (m/rad; < 0: left P_a)")
+        handles = [plt.Line2D([], [], color=c, lw=1.2) for c in colours.values()]
+        fig.legend(handles, list(colours), loc="upper center", bbox_to_anchor=(0.5, 0.0), ncol=min(len(colours), 5),
+                   fontsize=8, frameon=False)
+        fig.suptitle(title, fontsize=10)
         return _svg(fig)
 
 
@@ -321,4 +355,154 @@ def bode_plot(w: np.ndarray, curves: dict[str, tuple[np.ndarray, np.ndarray]], t
         a2.set_xlabel("frequency (rad/s)")
         a1.legend(fontsize=7)
         a1.set_title(title)
+        return _svg(fig)
+
+
+def error_ratio(t: np.ndarray, e: np.ndarray, psi: np.ndarray, k: float, title: str) -> str:
+    """|e_i(t)| / psi_i(t) per degree of freedom against the barrier's guarantee (2/pi) arctan(k), log scale.
+
+    Theorem 1's claim is ``|e_i| < psi_i (2/pi) arctan(k)``: on this scale it is one horizontal line for all
+    three degrees of freedom.
+    """
+    t = np.asarray(t)
+    bound = (2 / np.pi) * np.arctan(k)
+    labels = ("x", "y", "phi")
+    colours = series_colours(labels)
+    with plt.rc_context(_RC):
+        fig, ax = plt.subplots(figsize=(HALF, 2.7))
+        for i, label in enumerate(labels):
+            r = np.maximum(np.abs(e[:, i]) / psi[:, i], 1e-9)
+            j = decimate(r)
+            ax.semilogy(t[j], r[j], color=colours[label], lw=1.0, label=f"|e_{label}| / psi_{label}")
+        ax.axhline(bound, color="k", ls="--", lw=0.9, label=f"barrier guarantee {bound:.3g}")
+        ax.axhline(1.0, color=ENV, ls=":", lw=0.9, label="envelope (1)")
+        _log_ticks(ax.yaxis)
+        ax.set_xlabel("t (s)")
+        ax.set_ylabel("|e| / psi")
+        ax.set_title(title)
+        _legend_outside(ax, ncol=5)
+        return _svg(fig)
+
+
+def margin_and_switch(t: np.ndarray, series: dict[str, tuple[np.ndarray, str]], k: np.ndarray, title: str,
+                      minima: dict[str, tuple[float, float]] | None = None) -> str:
+    """The signed margin to P_a (label -> (margin, colour), symlog) above the shared run's switch k_sf.
+
+    Each run's closest approach is marked: ``minima`` (label -> (t, margin), e.g. the simulator's summary
+    over every plant step) or else the smallest plotted sample.
+    """
+    t, k = np.asarray(t), np.asarray(k)
+    minima = dict(minima or {})
+    with plt.rc_context(_RC):
+        fig, (a1, a2) = plt.subplots(2, 1, figsize=(HALF, 3.0), sharex=True,
+                                     gridspec_kw={"height_ratios": [3, 1]})
+        for label, (m, colour) in series.items():
+            m = np.asarray(m, dtype=float)
+            i = decimate(m)
+            a1.plot(t[i], m[i], color=colour, lw=1.1, label=label)
+            if label not in minima and np.any(np.isfinite(m)):
+                j = int(np.nanargmin(m))
+                minima[label] = (float(t[j]), float(m[j]))
+            if label in minima and all(math.isfinite(x) for x in minima[label]):
+                tm, mm = minima[label]
+                a1.plot([tm], [mm], "v", color=colour, ms=5, label=f"{label}: closest {mm:.3g} at t = {tm:.4g} s")
+        a1.axhline(0.0, color="k", lw=0.8)
+        a1.set_yscale("symlog", linthresh=1e-3)
+        _log_ticks(a1.yaxis)
+        a1.set_ylabel("margin (m/rad)")
+        a1.set_title(title)
+        i = step_points(k)
+        a2.step(t[i], k[i], where="post", color=SHARED, lw=0.9)
+        a2.set_ylim(-0.15, 1.15)
+        a2.set_yticks([0, 1], ["autonomy", "human"])
+        a2.set_ylabel("k_sf")
+        a2.set_xlabel("t (s)")
+        handles, labels = a1.get_legend_handles_labels()  # the margin's legend, under both axes
+        a2.legend(handles, labels, loc="upper center", bbox_to_anchor=(0.5, -0.75), ncol=2, fontsize=8,
+                  frameon=False)
+        return _svg(fig)
+
+
+def tracking_error_strategies(t: np.ndarray, errors: dict[str, tuple[np.ndarray, str]],
+                              bounds: dict[str, tuple[float, str]], settle: float, title: str) -> str:
+    """Position tracking error (label -> (max(|e_x|, |e_y|) (m), colour)) of several controllers, log scale,
+    with the paper's stated bounds (label -> (m, colour), dashed) and the settling time T (dotted)."""
+    t = np.asarray(t)
+    with plt.rc_context(_RC):
+        fig, ax = plt.subplots(figsize=(HALF, 2.9))
+        for label, (err, colour) in errors.items():
+            err = np.maximum(np.asarray(err, dtype=float), 1e-9)
+            j = decimate(err)
+            ax.semilogy(t[j], err[j], color=colour, lw=1.1, label=label)
+        for label, (b, colour) in bounds.items():
+            ax.axhline(b, color=colour, ls="--", lw=0.9, label=label)
+        ax.axvline(settle, color=ENV, ls=":", lw=0.9, label=f"T = {settle:.4g} s")
+        _log_ticks(ax.yaxis)
+        ax.set_xlabel("t (s)")
+        ax.set_ylabel("max(|e_x|, |e_y|) (m)")
+        ax.set_title(title)
+        _legend_outside(ax, ncol=3)
+        return _svg(fig)
+
+
+def closest_approach_dots(rows: dict[str, list[tuple[str, float, float, bool]]], title: str) -> str:
+    """Closest approach of each invariance claim, grouped by scenario (one row each; label ->
+    [(variant, smallest margin (m), inter-step slack (m), no exit found)]); one colour per variant across
+    rows; for a campaign that found no exit a grey bar spans +-slack around 0 (a closest approach inside it
+    cannot exclude an exit between plant steps)."""
+    variants = series_colours(v for pts in rows.values() for v, _, _, _ in pts)
+    with plt.rc_context(_RC):
+        fig, ax = plt.subplots(figsize=(HALF, 0.55 * len(rows) + 1.3))
+        names = list(rows)
+        slack_drawn = False
+        for y, name in enumerate(names):
+            pts = rows[name]
+            for j, (variant, m, slack, undecided) in enumerate(pts):
+                off = y + 0.6 * (j - (len(pts) - 1) / 2) / max(len(pts), 1)
+                if undecided and math.isfinite(slack) and slack > 0:  # the zone where an exit is not excluded
+                    ax.plot([-slack, slack], [off, off], color="#bbbbbb", lw=3, solid_capstyle="butt",
+                            label=None if slack_drawn else "+- inter-step slack (dt max|V|)")
+                    slack_drawn = True
+                if math.isfinite(m):
+                    ax.plot([m], [off], "o", color=variants[variant], ms=5)
+        for variant, colour in variants.items():
+            ax.plot([], [], "o", color=colour, ms=5, label=variant)
+        ax.axvline(0.0, color="k", lw=0.8)
+        ax.set_xscale("symlog", linthresh=1e-4)
+        lo, hi = ax.get_xlim()
+        ax.set_xticks([x for x in (-1e2, -1.0, -1e-2, -1e-4, 0.0, 1e-4, 1e-2, 1.0, 1e2) if lo <= x <= hi])
+        _log_ticks(ax.xaxis)
+        ax.set_yticks(range(len(names)), names)
+        ax.set_ylim(-0.6, len(names) - 0.4)
+        ax.invert_yaxis()
+        ax.set_xlabel("closest approach to the boundary of P_a (m; < 0: left the set)")
+        ax.set_title(title)
+        _legend_outside(ax, ncol=3)
+        return _svg(fig)
+
+
+def margins_chart(channels: list[str], loops: dict[str, tuple[list[float], list[float]]], title: str,
+                  gain_target: float | None = None, phase_target: float | None = None) -> str:
+    """Lower gain margin (factor) and phase margin (deg) per channel for each loop (label -> (gain factors,
+    phase margins), one value per channel), as grouped horizontal bars with the targets dashed."""
+    colours = series_colours(loops)
+    with plt.rc_context(_RC):
+        fig, (a1, a2) = plt.subplots(1, 2, figsize=(HALF, 0.22 * len(channels) * max(len(loops), 1) + 1.0),
+                                     sharey=True)
+        y = np.arange(len(channels))
+        h = 0.8 / max(len(loops), 1)
+        for i, (label, (gm, pm)) in enumerate(loops.items()):
+            off = y - 0.4 + h * (i + 0.5)
+            a1.barh(off, np.nan_to_num(np.asarray(gm, dtype=float)), height=h, color=colours[label], label=label)
+            a2.barh(off, np.nan_to_num(np.asarray(pm, dtype=float)), height=h, color=colours[label])
+        if gain_target is not None:
+            a1.axvline(gain_target, color="k", ls="--", lw=0.9, label=f"target {gain_target:g}")
+        if phase_target is not None:
+            a2.axvline(phase_target, color="k", ls="--", lw=0.9)
+        a1.set_yticks(y, channels)
+        a1.invert_yaxis()
+        a1.set_xlabel("lowest stable gain factor")
+        a2.set_xlabel("phase margin (deg)")
+        a1.set_title(title, loc="left")
+        _legend_outside(a1, ncol=2)
         return _svg(fig)
