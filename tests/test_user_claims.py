@@ -153,6 +153,23 @@ KEY_EDITS = {
     "actuators.limits": (("[simulation]", "[actuators]\nlimits = [0.6, 0.6, 0.1]\n\n[simulation]"), "fig5.ftppc"),
     "disturbance.constant": (("[simulation]", "[disturbance]\nconstant = [0.2, 0.1, 0.0]\n\n[simulation]"),
                              "fig5.ftppc"),
+    "disturbance.amplitude": (("[simulation]", "[disturbance]\namplitude = [0.2, 0.1, 0.0]\nomega = 0.5\n\n"
+                                               "[simulation]"), "fig5.ftppc"),
+    "controller.form": (('form = "limit-stable"', 'form = "sigma-guard"'), "rem7.finite"),
+    "controller.model": (("[controller.filter]", "[controller.model]\nm11 = 27.0\n\n[controller.filter]"),
+                         "fig5.ftppc"),
+    "switch.dangerous_reading": (('dangerous_reading = "consistent"', 'dangerous_reading = "printed"'),
+                                 "thm3.invariance"),
+    "variants.blend": (('blend = ["consistent", "printed-eq46"]', 'blend = ["consistent"]'),
+                       "thm3.invariance.printed-eq46"),
+    "figure": (('figure = "Fig. 3"', 'figure = "Fig. 4"'), "fig5.ppc"),
+    "initial.eta0+V0": (("offset = [0.01, -0.01, 0.01]",
+                         "eta0 = [-1.74, -2.0, 1.3]\nV0 = [0.05, 0.0, 0.0]"), "fig5.ftppc"),
+    "reference.c0+c1+A+w": (("line = { start = [-1.75, -2.0], heading = 1.3, speed = 0.05 }   # m, rad, m/s",
+                             "c0 = [-1.75, -2.0, 1.3]\nc1 = [0.0, 0.05, 0.0]\nA = [0.02, 0.0, 0.0]\n"
+                             "w = [0.2, 0.0, 0.0]"), "fig5.ftppc"),
+    "human.kind": (('kind = "constant"\nlevel = [1.0, 0.0, 0.0]', 'kind = "step"\nlevel = [1.0, 0.0, 0.0]\n'
+                    'level2 = [0.0, 1.0, 0.0]\nt_switch = 3.0'), "thm3.transparency.closed-loop"),
 }
 
 
@@ -209,3 +226,58 @@ def test_a_file_whose_set_is_unbounded_is_found_not_compact():
     cfg = _cfg(a=box, b=("upper = [-1.0, 0.5, 1.57]", "upper = [inf, 0.5, 1.57]"))
     r = _run(cfg, "assumption.compact")
     assert r.verdict is Verdict.FALSIFIED and r.witness["scenario_file"]["name"] == "mine"
+
+
+# -- every numeric key of the plant, controller, filter and envelope tables (derived from the loader) --
+
+def _derived_keys() -> list[tuple[str, str]]:
+    from usv_verify.scenarios import config as C
+    keys = [("plant", k) for k in C._VESSEL_FLOATS if k not in ("m32",)]  # m23 = m32 is edited as one pair
+    keys += [("controller", k) for k in C._GAIN_KEYS]
+    keys += [("controller.filter", k) for k in C._FILTER_KEYS]
+    keys += [(f"envelope.{lv}", k) for lv in ("eta", "V") for k in C._FIXED_TIME_KEYS]
+    return keys
+
+
+_PROBES = ("fig5.ftppc", "rem7.guarded-terms-vanish", "prop1.kappa-nonneg", "sec4.settling-time",
+           "plant.energy-decay", "v.controller-positive")
+
+
+def _edit_table_key(text: str, table: str, key: str) -> str:
+    """``text`` with ``key`` of ``[table]`` changed to another valid value."""
+    import re
+    head = f"[{table}]\n"
+    start = text.index(head) + len(head)
+    end = text.find("\n[", start)
+    end = len(text) if end < 0 else end
+    body = text[start:end]
+    m = re.search(rf"^{re.escape(key)} = ([-0-9.e]+)", body, re.M)
+    assert m, (table, key)
+    old = m.group(1)
+    if key == "p":
+        new = "3"
+    elif key == "d":
+        new = "7"
+    elif float(old) == 0.0:
+        new = "0.1"
+    else:
+        new = repr(float(old) * 1.1)
+    body = body[:m.start(1)] + new + body[m.end(1):]
+    if table == "plant" and key == "m23":
+        body = re.sub(r"^m32 = [-0-9.e]+", f"m32 = {new}", body, flags=re.M)
+    return text[:start] + body + text[end:]
+
+
+def _probe(cfg) -> str:
+    claims = {c.id: c for c in config_claims(cfg)}
+    return json.dumps([_fingerprint(execute(claims[f"{p}/mine"], QUICK).result) for p in _PROBES])
+
+
+def test_every_design_and_vessel_key_changes_what_the_claims_run():
+    base = _probe(_cfg())
+    silent = []
+    for table, key in _derived_keys():
+        changed = load_scenario(_edit_table_key(_text(), table, key))
+        if _probe(changed) == base:
+            silent.append(f"{table}.{key}")
+    assert not silent, f"keys that change no claim: {silent}"
