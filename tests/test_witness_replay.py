@@ -131,3 +131,33 @@ def test_every_printed_replay_command_runs(written, tmp_path):
                 if codes[-1] != 0:
                     failures.append((cmd, codes))
     assert not failures, failures
+
+
+# -- the replays decide from the witness (planted witnesses) ---------------------------------------
+
+
+def test_sampled_margin_replay_follows_the_witness_period():
+    from usv_verify.claims import REGISTRY
+    c = REGISTRY["margins.sampled"]
+    unstable = c.replay({"claim_id": c.id, "input": {"h": 0.02, "design": "FTPPC"}})  # above h_crit = 17.7 ms
+    stable = c.replay({"claim_id": c.id, "input": {"h": 0.0025, "design": "FTPPC"}})
+    assert unstable.verdict.value == "falsified" and stable.verdict.value == "not-refuted"
+
+
+def test_compact_replay_checks_the_ray_exactly():
+    from usv_verify.claims import REGISTRY
+    c = REGISTRY["assumption.compact/P_a2"]
+    good = c.check(None).witness
+    assert c.replay(good).verdict.value == "falsified"
+    bad = dict(good, direction=[-1.0, 0.0, 0.0])  # leaves the quadrant
+    r = c.replay(bad)
+    assert r.verdict.value != "falsified" and "leaves" in r.summary
+
+
+def test_symbolic_replay_evaluates_the_residual_at_the_witness_point():
+    from usv_verify.claims import REGISTRY
+    c = REGISTRY["sym.eq26-ev.printed-z-over-pi"]
+    w = c.check(None).witness
+    assert c.replay(w).verdict.value == "falsified"
+    assert c.replay(dict(w, point={"z": 0.0})).verdict.value == "not-refuted"  # the residual vanishes at z = 0
+    assert c.replay(dict(w, residual="z")).verdict.value == "inconclusive"  # not the derivation's residual

@@ -130,7 +130,8 @@ def check_rate(budget):
 @claim(id="sec4.settling-time", source="Section IV",
        statement="the paper's parameters (psi0 = 5, psi_T = 0.02, lam = 0.5, p = 5, d = 6) give "
                  "T = 9.1767 s as printed",
-       method=Method.SYMBOLIC, expected=Verdict.PROVED, reading=("I-05",))
+       method=Method.SYMBOLIC, expected=Verdict.PROVED, reading=("I-05",),
+       replay=lambda w: check_paper_T(None))
 def check_paper_T(budget):
     import sympy as sp
     a = sp.Rational(5, 6)

@@ -46,7 +46,7 @@ from usv_verify.sim.simulator import ClockMode, Mode, SimOptions, SimResult, sim
 from usv_verify.verdicts import CheckResult, Strength, Verdict
 
 from .registry import Method, claim
-from .runner import PropertyFailed, jsonable, property_check
+from .runner import PropertyFailed, jsonable, predicate_replay, property_check
 from .witness import WitnessError, WitnessShape, in_range, require, vector
 
 #: horizon of every adversarial trajectory (s)
@@ -722,9 +722,21 @@ def _transparency(case, switch=None) -> None:
             raise PropertyFailed(f"in R_s, {law.value}: u_s = {u_s[0].tolist()} != u_h = {u_h.tolist()}")
 
 
+def _decode_case(w) -> tuple:
+    """A switch-property witness input (lists) back to the arrays of the case."""
+    return tuple(np.asarray(a, dtype=float) for a in w)
+
+
+def switch_replay(claim_id: str, which: str, switch=None):
+    """``replay`` of thm3.transparency / eq48.latch (at ``switch``'s thresholds, default the paper's)."""
+    pred = (lambda c: _transparency(c, switch)) if which == "transparency" else (lambda c: _latch(c, switch))
+    return predicate_replay(claim_id, pred, _decode_case)
+
+
 @claim(id="thm3.transparency", source="Theorem 3.3, eq. 46-48",
        statement="while the state is in R_s, u_s = u_h exactly (both the consistent and the printed eq. 46)",
-       method=Method.PROPERTY, expected=Verdict.NOT_REFUTED, reading=("I-27", "I-28"))
+       method=Method.PROPERTY, expected=Verdict.NOT_REFUTED, reading=("I-27", "I-28"),
+       replay=switch_replay("thm3.transparency", "transparency"))
 def check_transparency(budget):
     return property_check("thm3.transparency", _safe_cases(), _transparency, budget,
                           domain="3 groups x 3 rows constructed in R_s (b1 = 0.3, b2 = 0.5), k_prev in {0,1}, "
@@ -750,7 +762,8 @@ def _latch(case, switch=None) -> None:
 
 
 @claim(id="eq48.latch", source="eq. 47-48", statement="in R_h the switch keeps its previous value k(t-)",
-       method=Method.PROPERTY, expected=Verdict.NOT_REFUTED, reading=("I-27",))
+       method=Method.PROPERTY, expected=Verdict.NOT_REFUTED, reading=("I-27",),
+       replay=switch_replay("eq48.latch", "latch"))
 def check_latch(budget):
     return property_check("eq48.latch", _hyst_cases(), _latch, budget,
                           domain="3 groups x 3 rows constructed in R_h (b1 = 0.3, b2 = 0.5), k_prev in {0,1}")
@@ -801,7 +814,8 @@ def switch_properties(budget, switch, which: str, claim_id: str) -> CheckResult:
 
 @claim(id="thm3.transparency.closed-loop", source="Theorem 3.3",
        statement="along the paper scenarios in shared mode, every sample with k = 1 has u_s = u_h bitwise",
-       method=Method.SIMULATION, expected=Verdict.NOT_REFUTED, reading=("I-28",))
+       method=Method.SIMULATION, expected=Verdict.NOT_REFUTED, reading=("I-28",),
+       replay=lambda w: transparency_closed_loop(None))
 def check_transparency_loop(budget):
     return transparency_closed_loop(budget)
 

@@ -379,11 +379,27 @@ def _trajectory_distance(design: FtppcDesign, point: mg.OperatingPoint) -> dict:
     })
 
 
+@_on_scenario
+def _replay_settled_stable(witness: dict) -> CheckResult:
+    """Recompute the settled linearization's closed-loop eigenvalues (the active scenario's design)."""
+    cid = witness["claim_id"]
+    cm = settled_study(_active_design()).continuous_margins
+    z = mg._sorted_poles(cm.closed_loop_poles)[0]
+    if cm.stable:
+        return CheckResult(claim_id=cid, verdict=Verdict.NOT_REFUTED, strength=Strength.NUMERICAL,
+                           evidence={"n_cases": 1, "spectral_abscissa": cm.stability_measure},
+                           summary=f"replayed: the settled loop is stable (spectral abscissa {cm.stability_measure:+.4g})")
+    return CheckResult(claim_id=cid, verdict=Verdict.FALSIFIED, strength=Strength.NUMERICAL, witness=witness,
+                       evidence={"spectral_abscissa": cm.stability_measure},
+                       summary=f"replayed: the settled linearized loop is unstable: eigenvalue {z.real:+.4g} "
+                               f"{z.imag:+.4g}j 1/s")
+
+
 @claim(id="margins.settled-stable", source="Theorem 1 (linearized about the settled motion of paper-fig3-pa1)",
        statement="the closed loop of plant and FTPPC controller (21 states), linearized about the settled "
                  "straight-line motion of paper-fig3-pa1 (t = 30 s > T, psi = psi_T), is asymptotically "
                  "stable; a Lyapunov certificate covers every matrix within its radius of the computed Jacobian",
-       method=Method.LINEARIZATION, expected=Verdict.NOT_REFUTED, reading=READING)
+       method=Method.LINEARIZATION, expected=Verdict.NOT_REFUTED, reading=READING, replay=_replay_settled_stable)
 def _settled_stable(budget):
     return check_settled_stable(budget)
 
@@ -672,11 +688,47 @@ def _frozen_near_T(design: FtppcDesign) -> dict:
                                   "positive measures: the local loop is unstable where |e|/psi grows"}
 
 
+@_on_scenario
+def _replay_sampled(witness: dict) -> CheckResult:
+    """Re-sample the settled linearization at the witness's period ``h`` and test stability again."""
+    cid = witness["claim_id"]
+    h = float(witness["input"]["h"])
+    st = settled_study(_active_design())
+    A = mg.sampled_loop(st.linearization, h).closed_loop()
+    meas = mg.stability_measure(A, h)
+    if mg.is_stable(A, h):
+        return CheckResult(claim_id=cid, verdict=Verdict.NOT_REFUTED, strength=Strength.NUMERICAL,
+                           evidence={"n_cases": 1, "measure": meas},
+                           summary=f"replayed: the settled sampled loop is stable at h = {h * 1e3:g} ms")
+    return CheckResult(claim_id=cid, verdict=Verdict.FALSIFIED, strength=Strength.NUMERICAL, witness=witness,
+                       evidence={"measure": meas},
+                       summary=f"replayed: the settled sampled loop is unstable at h = {h * 1e3:g} ms "
+                               f"(max |z| - 1 = {meas:+.4g})")
+
+
+@_on_scenario
+def _replay_crosscheck(witness: dict) -> CheckResult:
+    """Recompute every cross-check and look for the witness's disagreement (loop, channel, quantity)."""
+    cid = witness["claim_id"]
+    inp = witness["input"]
+    again = check_crosscheck(None, design=_active_design())
+    rows = again.evidence.get("disagreements", []) if again.verdict is Verdict.FALSIFIED else []
+    hit = [r for r in rows if (r.get("loop"), r.get("channel"), r.get("quantity")) ==
+           (inp.get("loop"), inp.get("channel"), inp.get("quantity"))]
+    if hit:
+        return CheckResult(claim_id=cid, verdict=Verdict.FALSIFIED, strength=Strength.NUMERICAL, witness=witness,
+                           evidence={"disagreement": hit[0]},
+                           summary=f"replayed: {inp.get('loop')} {inp.get('channel')} {inp.get('quantity')} still "
+                                   f"disagrees with the eigenvalues")
+    return CheckResult(claim_id=cid, verdict=Verdict.NOT_REFUTED, strength=Strength.NUMERICAL,
+                       evidence={"n_cases": 1}, summary="replayed: that margin now agrees with the eigenvalues")
+
+
 @claim(id="margins.sampled", source="implementation (I-19: sampled at 2.5 ms, ZOH, Euler)",
        statement="the loop the simulator runs (ZOH plant, Euler-updated controller), linearized about the settled "
                  "straight line of paper-fig3-pa1, is stable at h = 2.5, 5 and 10 ms; the evidence gives its "
                  "margins and what sampling costs against the continuous loop",
-       method=Method.LINEARIZATION, expected=Verdict.NOT_REFUTED, reading=READING)
+       method=Method.LINEARIZATION, expected=Verdict.NOT_REFUTED, reading=READING, replay=_replay_sampled)
 def _sampled(budget):
     return check_sampled(budget)
 
@@ -734,6 +786,6 @@ def check_crosscheck(budget=None, *, design: FtppcDesign = PAPER_DESIGN, frozen:
                  "continuous and sampled loops, stable frozen-time loops) agrees with closed-loop eigenvalues: "
                  "stable just inside the margin, on or over the boundary just outside, and the eigenvalue-only "
                  "boundary within the stated tolerance",
-       method=Method.LINEARIZATION, expected=Verdict.NOT_REFUTED, reading=())
+       method=Method.LINEARIZATION, expected=Verdict.NOT_REFUTED, reading=(), replay=_replay_crosscheck)
 def _crosscheck(budget):
     return check_crosscheck(budget)

@@ -365,7 +365,7 @@ def _b_settling(f: _File, fam: str, paper):
         return CheckResult(claim_id=cid, verdict=Verdict.FALSIFIED, evidence=ev, witness={"input": ev},
                            summary=f"the implementation's settling time differs from the exact T: {rows}")
 
-    return _claim(f, fam, check, paper=paper, method=Method.SYMBOLIC,
+    return _claim(f, fam, check, paper=paper, method=Method.SYMBOLIC, replay=lambda w: check(None),
                   statement=f"{f.name}: the file's fixed-time envelope(s) settle at T = psi0^a/(a lam), a = p/d "
                             f"(exact), and the implementation's settling_time agrees")
 
@@ -498,6 +498,7 @@ def _b_switch(f: _File, fam: str, paper):
     if fam in ("thm3.transparency", "eq48.latch"):
         which = "transparency" if fam == "thm3.transparency" else "latch"
         return _claim(f, fam, lambda budget: ic.switch_properties(budget, sc.switch, which, cid), paper=paper,
+                      replay=ic.switch_replay(cid, which, sc.switch),
                       statement=f"{f.name}: {paper.statement} (at the file's b1 = {sc.switch.b1:g}, "
                                 f"b2 = {sc.switch.b2:g})")
     if fam == "thm3.transparency.closed-loop":
@@ -531,7 +532,9 @@ def _b_margins(f: _File, fam: str, paper):
         except InvalidParameter as err:
             return _inconclusive(cid, f"no operating point to linearize about: {err}")
 
-    replays = {"margins.settled": mc._replay_gain, "margins.frozen-time": mc._replay_frozen}
+    replays = {"margins.settled": mc._replay_gain, "margins.frozen-time": mc._replay_frozen,
+               "margins.settled-stable": mc._replay_settled_stable, "margins.sampled": mc._replay_sampled,
+               "margins.crosscheck": mc._replay_crosscheck}
     rp = replays.get(fam)
     return _claim(f, fam, check, paper=paper,
                   replay=None if rp is None else (lambda w: rp(w, scenario=sc)),
