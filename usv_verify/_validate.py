@@ -220,8 +220,14 @@ _JSON_STRINGS = re.compile(rb'"(?:[^"\\]|\\.)*"', re.S)
 _TOML_SKIP = re.compile(rb'"""[\s\S]*?"""|\'\'\'[\s\S]*?\'\'\'|"(?:[^"\\\n]|\\.)*"|\'[^\'\n]*\'|#[^\n]*')
 
 
+#: a run of dotted-key parts (``a.b."c".d``, the strings already removed); floats give runs of one dot
+_TOML_DOTS = re.compile(rb"(?<![A-Za-z0-9_-])(?:[A-Za-z0-9_-]*+[ \t]*+\.[ \t]*+)++")
+
+
 def text_nesting(data: bytes, kind: str) -> int:
-    """The deepest bracket nesting of a JSON or TOML text (``kind``), strings and comments left out.
+    """The deepest nesting of a JSON or TOML text (``kind``), strings and comments left out: brackets,
+    and for TOML also dotted keys (``a.b.c = 1`` is three tables deep; tomllib needs quadratic time
+    for thousands of parts).
 
     A linear scan (regular expressions and numpy), run before the parser so that a file nested
     thousands deep never reaches its recursion.
@@ -231,7 +237,10 @@ def text_nesting(data: bytes, kind: str) -> int:
     if b.size == 0:
         return 0
     step = ((b == ord("[")) | (b == ord("{"))).astype(np.int32) - ((b == ord("]")) | (b == ord("}")))
-    return int(max(0, np.cumsum(step).max()))
+    depth = int(max(0, np.cumsum(step).max()))
+    if kind != "json":
+        depth = max(depth, max((m.group().count(b".") + 1 for m in _TOML_DOTS.finditer(stripped)), default=0))
+    return depth
 
 
 def tree_too_deep(obj: Any, limit: int = MAX_NESTING) -> str | None:

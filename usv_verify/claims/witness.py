@@ -262,9 +262,9 @@ def _validate_witness(doc: Any, claim=None):
             _fail("witness.variant.name", f"must be the claim's variant {ctx['variant']!r}, got {name!r}")
     if claim.validate is not None:
         claim.validate(w)
-    rule = INPUT_RULES.get(claim.id)
-    if rule is not None:
-        rule(w)
+    for key, rule in INPUT_RULES.items():
+        if claim.id == key or (key.endswith((".", "/")) and claim.id.startswith(key)):
+            rule(w)
     return claim, w
 
 
@@ -286,9 +286,34 @@ def _margins_input(w: dict) -> None:
         _fail("witness.input.design", f"must be 'FTPPC' (the paper design the claim linearizes), got {inp['design']!r}")
 
 
-#: witness-input rules for claims whose module gives no ``validate`` hook, by claim id (run after the
-#: generic rules; a hook of the claim's own runs first)
-INPUT_RULES: dict[str, Any] = {"margins.settled": _margins_input}
+_SYMBOL = __import__("re").compile(r"[A-Za-z_][A-Za-z0-9_]{0,31}")
+
+
+def _symbolic_point(w: dict) -> None:
+    """``sym.*``: the point where the residual is evaluated is an object of at most 16 symbols (names
+    of at most 32 characters), each a finite number."""
+    if "point" not in w:
+        return
+    point = require(w, "point", dict)
+    if len(point) > 16:
+        _fail("witness.point", f"has {len(point)} entries; a residual of this suite has at most 16 symbols")
+    for k in point:
+        if not _SYMBOL.fullmatch(k):
+            _fail("witness.point", f"key {k[:40]!r} is not a symbol name (letters, digits, _; at most 32)")
+        number(point, k, where="witness.point")
+
+
+def _ray(w: dict) -> None:
+    """``assumption.compact/*``: an unboundedness ray is a point and a direction, 3 finite numbers each."""
+    if "direction" in w:
+        vector(w, "direction", 3)
+        vector(w, "point", 3)
+
+
+#: witness-input rules for claims whose module gives no ``validate`` hook, by claim id or id prefix
+#: (ending in "." or "/"); run after the generic rules and the claim's own hook
+INPUT_RULES: dict[str, Any] = {"margins.settled": _margins_input, "sym.": _symbolic_point,
+                               "assumption.compact/": _ray}
 
 
 def _generic_types(w: dict) -> None:

@@ -59,7 +59,7 @@ def run(args) -> int:
         with warnings.catch_warnings():  # a numerical warning of a hostile witness is not a second line
             warnings.simplefilter("ignore")
             result = c.replay(witness)
-    except (KeyError, TypeError, ValueError, ArithmeticError) as err:
+    except (LookupError, TypeError, ValueError, ArithmeticError, AttributeError) as err:
         raise UsageError(f"witness for {c.id!r} is malformed: {type(err).__name__}: {err}") from None
     from usv_verify.claims.registry import default_strength
     strength = result.strength or default_strength(c.method, result.verdict)

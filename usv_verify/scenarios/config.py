@@ -520,6 +520,10 @@ def _polytope(ctx: _Ctx, top: _Table) -> Polytope:
     if box_form:
         lower = s.get("lower", lambda p, x: ctx.vector(p, x, allow_inf=True), hint="lower + upper go together")
         upper = s.get("upper", lambda p, x: ctx.vector(p, x, allow_inf=True), hint="lower + upper go together")
+        for key, arr, wrong in (("lower", lower, math.inf), ("upper", upper, -math.inf)):
+            for i in (i for i, x in enumerate(arr) if x == wrong):
+                ctx.fail(f"set.{key}[{i}]", float(arr[i]), f"must be finite or {-wrong} (no {key} bound on that "
+                                                            "coordinate)")
         return _build(ctx, "set", ("lower", "upper"), Polytope.box, lower=lower, upper=upper, name=name)
     if not matrix_form:
         ctx.missing("set.S", "give S + T (S eta + T <= 0) or lower + upper")

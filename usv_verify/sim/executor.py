@@ -53,6 +53,10 @@ __all__ = ["default_workers", "make_pool", "simulate_split", "positive_int", "ch
            "Executor", "SerialExecutor", "ProcessExecutor", "DaskExecutor", "get_executor",
            "simulate_chunked", "merge_results"]
 
+#: most worker processes a spec may ask for (each one is a full copy of the suite, about 150 MB)
+MAX_WORKERS = 64
+
+
 def default_workers() -> int:
     return max(1, min(2, os.cpu_count() or 1))
 
@@ -453,8 +457,9 @@ class DaskExecutor(Executor):
         return f"dask {where} ({self.workers} threads)" if self._client is not None else f"dask {where} (closed)"
 
 
-_SPEC_ALLOWED = ("must be 'serial', 'processes', 'processes:N' (N >= 1), 'local' (a local Dask cluster) "
-                 "or a Dask scheduler address 'tcp://HOST:PORT'")
+_SPEC_ALLOWED = ("must be 'serial', 'processes', 'processes:N' (1 <= N <= 64), 'local' (a local Dask cluster "
+                 "on loopback) or the address 'tcp://HOST:PORT' of a Dask scheduler you control (it runs the "
+                 "pickled code it is sent)")
 
 
 def get_executor(spec: str | None = None) -> Executor:
@@ -476,9 +481,9 @@ def get_executor(spec: str | None = None) -> Executor:
         return ProcessExecutor()
     if low.startswith("processes:"):
         n = low.split(":", 1)[1].strip()
-        if not n.isdigit() or int(n) < 1:
-            raise InvalidParameter("scheduler", spec, f"the worker count of 'processes:N' must be an integer >= 1; "
-                                                      f"{_SPEC_ALLOWED}")
+        if not n.isdigit() or len(n) > 6 or not 1 <= int(n) <= MAX_WORKERS:
+            raise InvalidParameter("scheduler", spec, f"the worker count of 'processes:N' must be an integer in "
+                                                      f"[1, {MAX_WORKERS}]; {_SPEC_ALLOWED}")
         return ProcessExecutor(int(n))
     if low == "local":
         return DaskExecutor("local")
