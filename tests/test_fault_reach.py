@@ -295,6 +295,5 @@ def test_the_structure_check_can_fail():
     assert [n for n, _, _ in _oversized(src)] == ["long", "wide"]
 
 
-@pytest.mark.xfail(strict=True, reason="the kernel's namedtuple refactor follows in the next commit")
 def test_no_kernel_function_is_over_60_lines_or_12_parameters():
     assert _oversized(KERNEL.read_text()) == []

@@ -25,11 +25,11 @@ from __future__ import annotations
 
 import math
 import os
+from typing import NamedTuple
 
 import numpy as np
 
 from usv_verify.errors import InvalidParameter
-from usv_verify.model import constraints as _constraints
 from usv_verify.model.constraints import Polytope, constraint_groups
 from usv_verify.model.controller import ControllerState, FtppcDesign, FtppcGains, TermForm
 from usv_verify.model.disturbance import Disturbance
@@ -40,7 +40,8 @@ from usv_verify.model.plant import VesselParams
 from usv_verify.model.reference import Reference
 from usv_verify.model.shared import BlendLaw, DangerousReading, SwitchParams
 
-from .types import ENGINES, ClockMode, Mode, Series, SimResult, Status, Summary, failure_reason
+from .types import (ENGINES, STOP_CODES, ClockMode, Mode, Series, StopCode, failure_reason, initial_accumulators,
+                    make_result, stop_message)
 
 __all__ = ["ENGINES", "available", "requested_engine", "choose_engine", "unsupported_reason", "run_compiled"]
 
@@ -113,18 +114,27 @@ def choose_engine(problem, options) -> tuple[str, str]:
 # -- the kernel -------------------------------------------------------------------------------------
 # Functions at module level so that numba's on-disk cache (``cache=True``) can keep them between
 # processes; they compile on first call, not at import.
+#
+# Without numba's reference counting (``_nrt=False``): the kernel allocates nothing (the work arrays
+# are made by the driver, :func:`_work`) and only reads and writes arrays whose owners the driver
+# holds for the whole call, so there is nothing to count -- an allocation in a kernel function would
+# fail to compile, not leak. With counting on, every phase that takes the namedtuples counted each
+# of their ~80 arrays in and out per row and step: 19x slower on benchmarks/bench_sweep.py (3.2 s
+# against 0.17 s for 200 x 5 s, human mode), where the unsplit kernel with 68 array arguments had
+# its counts pruned by the compiler.
 if _numba is not None:
-    _njit = _numba.njit(cache=True, nogil=True, error_model="numpy")
-    #: the phases of the loop body: inlined into the kernel at numba's IR level, so that splitting the
-    #: loop into short functions costs nothing at run time (a call per row and step otherwise)
-    _phase = _numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+    _njit = _numba.njit(cache=True, nogil=True, error_model="numpy", _nrt=False)
+    #: the per-step phases of the loop body: inlined into the row loop at numba's IR level
+    _phase = _numba.njit(cache=True, nogil=True, error_model="numpy", inline="always", _nrt=False)
 else:  # pragma: no cover
     def _njit(f):
         return f
     _phase = _njit
 
-#: status codes the kernel stops a row with (mapped onto :class:`usv_verify.sim.simulator.Status`)
-OK, DIVERGED, BREACHED, PRECONDITION, PLANT_DIVERGED = 0, 1, 2, 3, 4
+#: the stop codes a row's status is kept as (:class:`StopCode`, mapped onto :class:`Status` by
+#: :data:`usv_verify.sim.types.STOP_CODES`), as plain ints for numba
+OK, DIVERGED, BREACHED, PRECONDITION, PLANT_DIVERGED = (int(StopCode[name]) for name in (
+    "OK", "DIVERGED", "BREACHED", "PRECONDITION", "PLANT_DIVERGED"))
 #: row modes
 AUTO, HUMAN, SHARED = 0, 1, 2
 #: controller scalars, packed into one float array: indices
@@ -309,82 +319,220 @@ def _signed_margin(eta_i, S, T, norms):
 (R_ETA, R_V, R_ED, R_TAU, R_UH, R_US, R_PE, R_PV, R_EE, R_EV, R_ZE, R_ZV, N_REC3) = range(13)
 
 
+# -- what the kernel is given: namedtuples of arrays (numba passes them as one struct) -------------
+class Params(NamedTuple):
+    """What a run reads and never writes: the options, the per-row readings (``mode``, ``restart``,
+    ``printed``), the joystick, the controller scalars ``g`` and matrices (``Cm``: m11, m22, m23 of
+    the controller's model, ``CM``, ``CD`` its M and D), the plant (``Pm``, ``PD``, ``PMinv``), the
+    thruster limits, the set (``S``, ``T``, ``norms``, ``groups``) and the switch (``b1``, ``b2``)."""
+
+    n_steps: int
+    dt: float
+    ce: int
+    h: float
+    settle_after: float
+    mode: np.ndarray
+    restart: np.ndarray
+    printed: np.ndarray
+    per_ref: bool
+    per_joy: bool
+    has_policy: bool
+    pol: np.ndarray
+    jgain: np.ndarray
+    g: np.ndarray
+    Cm: np.ndarray
+    CM: np.ndarray
+    CD: np.ndarray
+    Pm: np.ndarray
+    PD: np.ndarray
+    PMinv: np.ndarray
+    lim: np.ndarray
+    has_lim: bool
+    S: np.ndarray
+    T: np.ndarray
+    norms: np.ndarray
+    groups: np.ndarray
+    b1: float
+    b2: float
+    printed_band: bool
+    rec: bool
+    rec_every: int
+    all_human: bool
+
+
+class State(NamedTuple):
+    """What the loop advances, per row: plant, controller state, switch, status (a :class:`StopCode`),
+    the held input ``u_s`` and ``n_last``, the step at which the numpy loop would stop for the row."""
+
+    eta: np.ndarray
+    V: np.ndarray
+    alpha_c: np.ndarray
+    kappa: np.ndarray
+    Mhat: np.ndarray
+    t0: np.ndarray
+    psi0e: np.ndarray
+    psi0v: np.ndarray
+    alive: np.ndarray
+    status: np.ndarray
+    t_stop: np.ndarray
+    engaged: np.ndarray
+    kg: np.ndarray
+    kagg: np.ndarray
+    u_s: np.ndarray
+    n_last: np.ndarray
+
+
+class Record(NamedTuple):
+    """The series: ``Rf`` (samples, B, N_REC3, 3) the 3-vectors, ``Rs`` (samples, B, 2) ``k`` and the
+    margin, ``Rb`` (samples, B) ``engaged``."""
+
+    Rf: np.ndarray
+    Rs: np.ndarray
+    Rb: np.ndarray
+
+
+class Exogenous(NamedTuple):
+    """One block of the signals evaluated by their own classes: reference ``ed``, ``edd`` and joystick
+    force ``uh`` per step, disturbance ``d`` at ``t``, ``t + dt/2``, ``t + dt``."""
+
+    ed: np.ndarray
+    edd: np.ndarray
+    uh: np.ndarray
+    d: np.ndarray
+
+
+class Work(NamedTuple):
+    """Per-row work arrays (separate allocations, so that the compiler sees that they do not alias):
+    the control law's levels and rates, the regressor, tau, u, e_V, the policy's force, the RK4
+    stages, the envelope starts (see :func:`_envelope`), NaNs, and the switch's per-row conditions."""
+
+    ee: np.ndarray
+    pse: np.ndarray
+    ze: np.ndarray
+    ve: np.ndarray
+    ce: np.ndarray
+    tmp: np.ndarray
+    psv: np.ndarray
+    zv: np.ndarray
+    vv: np.ndarray
+    cv: np.ndarray
+    acd: np.ndarray
+    kd: np.ndarray
+    w: np.ndarray
+    tau: np.ndarray
+    u: np.ndarray
+    ev: np.ndarray
+    uhp: np.ndarray
+    k1e: np.ndarray
+    k1v: np.ndarray
+    k2e: np.ndarray
+    k2v: np.ndarray
+    k3e: np.ndarray
+    k3v: np.ndarray
+    k4e: np.ndarray
+    k4v: np.ndarray
+    se: np.ndarray
+    sv: np.ndarray
+    p0e: np.ndarray
+    p0v: np.ndarray
+    rsafe: np.ndarray
+    rdang: np.ndarray
+
+
+def _work(m: int) -> Work:
+    n3 = len(Work._fields) - 2
+    return Work(*(np.empty(3) for _ in range(n3)), np.empty(m, dtype=np.bool_), np.empty(m, dtype=np.bool_))
+
+
+# -- the phases (the numpy loop's, :class:`usv_verify.sim.simulator._NumpyLoop`, row by row) -------
+@_phase
+def _human_input(i, j, t, P, St, A, X, W):
+    """The human's force: the joystick's, or the policy's reaction (:func:`_policy_uh`)."""
+    hi = i if P.per_joy else 0
+    if P.has_policy:
+        return _policy_uh(P.pol, hi, t, St.eta, i, St.kagg[i], A.last_switch[i], P.S, P.T, P.norms, P.jgain,
+                          W.uhp)
+    return X.uh[j, hi]
+
+
+@_phase
+def _switch_phase(i, n, t, P, St, A, W):
+    """The switch of row ``i`` (:meth:`_NumpyLoop.switch_phase`): eq. 20 per constraint row and
+    eq. 47-48 per group on a shared row, k = 0 on an autonomy row; ``(just engaged, engaged)``."""
+    md = P.mode[i]
+    just = False
+    eng = False
+    if md == SHARED:
+        b1, b2, S, T, eta, V, rsafe, rdang = P.b1, P.b2, P.S, P.T, St.eta, St.V, W.rsafe, W.rdang
+        c, s = math.cos(eta[i, 2]), math.sin(eta[i, 2])
+        w0, w1, w2 = c * V[i, 0] - s * V[i, 1], s * V[i, 0] + c * V[i, 1], V[i, 2]
+        for r in range(S.shape[0]):
+            x = eta[i, 0] * S[r, 0] + eta[i, 1] * S[r, 1] + eta[i, 2] * S[r, 2] + T[r]
+            xd = w0 * S[r, 0] + w1 * S[r, 1] + w2 * S[r, 2]
+            g2 = 1.0 / (x + b2) - 1.0 / b2 if x > -b2 else _INF
+            g1 = 1.0 / (x + b1) - 1.0 / b1 if x > -b1 else _INF
+            rsafe[r] = (x < -b2) or (xd <= g2)
+            rdang[r] = (x >= -b1) and ((not P.printed_band) or x < 0.0) and (xd >= g1)
+        groups, kg = P.groups, St.kg
+        kmin = _INF
+        for q in range(groups.shape[0]):
+            dang = False
+            safe = True
+            for p in range(groups.shape[1]):
+                dang = dang or rdang[groups[q, p]]
+                safe = safe and rsafe[groups[q, p]]
+            kg[i, q] = 0.0 if dang else (1.0 if safe else kg[i, q])
+            kmin = min(kmin, kg[i, q])
+        if kmin != St.kagg[i]:
+            A.handovers[i] += 1
+            A.min_dwell[i] = _fmin(A.min_dwell[i], t - A.last_switch[i])
+            A.last_switch[i] = t
+        eng = kmin == 0.0
+        just = eng and not St.engaged[i]
+        St.kagg[i] = kmin
+    elif md == AUTO:
+        just = n == 0
+        eng = True
+        St.kagg[i] = 0.0
+        for q in range(St.kg.shape[1]):
+            St.kg[i, q] = 0.0
+    St.engaged[i] = eng
+    return just, eng
+
+
 @_njit
-def _record(Rf, Rs, Rb, r, i, live, eng, eta_i, V_i, ed, tau, uh, us, k, ev, ze, zv,
-            g, p0e, p0v, t, t0_i, S, T, norms, all_human):
-    """Row ``i``'s sample ``r`` of the series, masked as the numpy engine masks them.
-
-    Stopped rows read NaN but for the envelopes and ``e_V`` (the controller's view of its frozen
-    state); envelopes and ``e_V`` are NaN in a batch without any controller (all human).
-    """
-    nan = np.nan
-    tloc = max(t - t0_i, 0.0)
-    for p in range(3):
-        Rf[r, i, R_ED, p] = ed[p]
-        Rf[r, i, R_UH, p] = uh[p]
-        if all_human:
-            Rf[r, i, R_PE, p] = nan
-            Rf[r, i, R_PV, p] = nan
-            Rf[r, i, R_EV, p] = nan
-        else:
-            Rf[r, i, R_PE, p] = _envelope(g[EE_KIND], p0e[p], g[EE_INF], g[EE_RATE], g[EE_A], tloc)[0]
-            Rf[r, i, R_PV, p] = _envelope(g[EV_KIND], p0v[p], g[EV_INF], g[EV_RATE], g[EV_A], tloc)[0]
-            Rf[r, i, R_EV, p] = ev[p]
-        if live:
-            e = _tracking_error(eta_i, ed, p)
-            Rf[r, i, R_ETA, p] = eta_i[p]
-            Rf[r, i, R_V, p] = V_i[p]
-            Rf[r, i, R_TAU, p] = tau[p]
-            Rf[r, i, R_US, p] = us[p]
-            Rf[r, i, R_EE, p] = e
-        else:
-            for q in (R_ETA, R_V, R_TAU, R_US, R_EE):
-                Rf[r, i, q, p] = nan
-        Rf[r, i, R_ZE, p] = ze[p] if eng else nan
-        Rf[r, i, R_ZV, p] = zv[p] if eng else nan
-    if live:
-        Rs[r, i, 0] = k
-        Rs[r, i, 1] = _signed_margin(eta_i, S, T, norms)
-    else:
-        Rs[r, i, 0] = nan
-        Rs[r, i, 1] = nan
-    Rb[r, i] = eng
-
-
-@_njit
-def _engage_row(i, md, t, restart_i, g, eta, V, ed, edd, alpha_c, t0, psi0e, psi0v, p0e, p0v, sc):
+def _engage_row(i, t, ed, edd, P, St, W):
     """Engagement of row ``i`` (:meth:`FtppcDesign.engage`): the filter's initial value and the
-    envelope clock. ``sc`` is the row's scratch (:func:`_scratch`)."""
-    ee, pse, ze, ve, ce_, tmp = sc[0], sc[1], sc[2], sc[3], sc[4], sc[5]
-    if md == AUTO:  # FilterInit.ALPHA on the global clock
-        t0[i] = 0.0
-        _position_level(g, max(t, 0.0), p0e, eta[i], ed, ee, pse, ze, ve, ce_)
-        _alpha(eta[i], edd, ze, ve, ce_, tmp)
+    envelope clock."""
+    g = P.g
+    if P.mode[i] == AUTO:  # FilterInit.ALPHA on the global clock
+        St.t0[i] = 0.0
+        _position_level(g, max(t, 0.0), W.p0e, St.eta[i], ed, W.ee, W.pse, W.ze, W.ve, W.ce)
+        _alpha(St.eta[i], edd, W.ze, W.ve, W.ce, W.tmp)
         for p in range(3):
-            alpha_c[i, p] = _nan_to_num(tmp[p])
+            St.alpha_c[i, p] = _nan_to_num(W.tmp[p])
         return
     # FilterInit.VELOCITY, restarted clock per row
-    if restart_i:
-        t0[i] = t
+    if P.restart[i]:
+        St.t0[i] = t
         for p in range(3):
-            e = _tracking_error(eta[i], ed, p)
+            e = _tracking_error(St.eta[i], ed, p)
             need = _PI * abs(e) / (2.0 * math.atan(0.5 * g[G_KETA]))
             width_p = max(g[EE_PSI0] + g[EE_INF], need)
-            psi0e[i, p] = width_p - g[EE_INF]
-            psi0v[i, p] = g[EV_PSI0]
-            p0e[p] = _envelope_start(g[EE_KIND], psi0e[i, p], g[EE_A])
-            p0v[p] = _envelope_start(g[EV_KIND], psi0v[i, p], g[EV_A])
+            St.psi0e[i, p] = width_p - g[EE_INF]
+            St.psi0v[i, p] = g[EV_PSI0]
+            W.p0e[p] = _envelope_start(g[EE_KIND], St.psi0e[i, p], g[EE_A])
+            W.p0v[p] = _envelope_start(g[EV_KIND], St.psi0v[i, p], g[EV_A])
     else:
-        t0[i] = 0.0
+        St.t0[i] = 0.0
     for p in range(3):
-        alpha_c[i, p] = V[i, p]
+        St.alpha_c[i, p] = St.V[i, p]
 
 
 @_njit
-def _velocity_level(g, tloc, p0e, p0v, pe, pe_dot, same_env, V_i, alpha_i, sc):
+def _velocity_level(g, tloc, p0e, p0v, pe, pe_dot, same_env, V_i, alpha_i, W):
     """Step 2 of :meth:`FtppcDesign._levels` for one row: the velocity envelopes, ``z_V``, ``v``
-    and the shared terms into the scratch; returns whether every ``|z_V| < k_V``."""
-    psv, zv, vv, cv_ = sc[6], sc[7], sc[8], sc[9]
+    and the shared terms into ``W``; returns whether every ``|z_V| < k_V``."""
     ok = True
     # the velocity envelopes share the position's power when their starts agree
     if same_env and p0v[0] == p0e[2]:
@@ -394,303 +542,236 @@ def _velocity_level(g, tloc, p0e, p0v, pe, pe_dot, same_env, V_i, alpha_i, sc):
     for p in range(3):
         if p > 0 and p0v[p] != p0v[p - 1]:
             pv, pv_dot = _envelope(g[EV_KIND], p0v[p], g[EV_INF], g[EV_RATE], g[EV_A], tloc)
-        psv[p] = pv
+        W.psv[p] = pv
         z, inside, v, common = _level(V_i[p] - alpha_i[p], pv, pv_dot, g[G_KV], g[G_LV], g[G_FORM], g[G_SIGMA])
         ok = ok and inside and abs(z) < g[G_KV]
-        zv[p], vv[p], cv_[p] = z, v, common
+        W.zv[p], W.vv[p], W.cv[p] = z, v, common
     return ok
 
 
 @_njit
-def _control_law_row(i, t, g, Cm, CM, CD, eta, V, ed, edd, alpha_c, kappa, Mhat, t0, p0e, p0v, same_env,
-                     sc, tau):
-    """The control law of row ``i`` (eq. 31, 36, 21-22, 37) into ``tau``; the filter and adaptive
-    rates into the scratch. Returns whether the row is inside both barriers and ``tau`` is finite."""
-    ee, pse, ze, ve, ce_, tmp = sc[0], sc[1], sc[2], sc[3], sc[4], sc[5]
-    psv, zv, vv, cv_, acd, kd, w = sc[6], sc[7], sc[8], sc[9], sc[10], sc[11], sc[12]
-    tloc = max(t - t0[i], 0.0)
-    ok, pe, pe_dot = _position_level(g, tloc, p0e, eta[i], ed, ee, pse, ze, ve, ce_)
-    ok = _velocity_level(g, tloc, p0e, p0v, pe, pe_dot, same_env, V[i], alpha_c[i], sc) and ok
-    _alpha(eta[i], edd, ze, ve, ce_, tmp)
+def _regressor(V_i, Cm, CD, w):
+    """``w = C(V) V + D V`` of the controller's model into ``w`` (eq. 36)."""
+    a_ = Cm[1] * V_i[1] + Cm[2] * V_i[2]
+    b_ = Cm[0] * V_i[0]
+    w[0] = -a_ * V_i[2] + (V_i[0] * CD[0, 0] + V_i[1] * CD[0, 1] + V_i[2] * CD[0, 2])
+    w[1] = b_ * V_i[2] + (V_i[0] * CD[1, 0] + V_i[1] * CD[1, 1] + V_i[2] * CD[1, 2])
+    w[2] = (a_ * V_i[0] - b_ * V_i[1]) + (V_i[0] * CD[2, 0] + V_i[1] * CD[2, 1] + V_i[2] * CD[2, 2])
+
+
+@_njit
+def _control_law_row(i, t, ed, edd, same_env, P, St, W):
+    """The control law of row ``i`` (eq. 31, 36, 21-22, 37) into ``W.tau``; the filter and adaptive
+    rates into ``W``. Returns whether the row is inside both barriers and whether ``tau`` is finite."""
+    g, V_i = P.g, St.V[i]
+    tloc = max(t - St.t0[i], 0.0)
+    ok, pe, pe_dot = _position_level(g, tloc, W.p0e, St.eta[i], ed, W.ee, W.pse, W.ze, W.ve, W.ce)
+    ok = _velocity_level(g, tloc, W.p0e, W.p0v, pe, pe_dot, same_env, V_i, St.alpha_c[i], W) and ok
+    _alpha(St.eta[i], edd, W.ze, W.ve, W.ce, W.tmp)
     for p in range(3):
-        om = alpha_c[i, p] - tmp[p]
-        kp = kappa[i, p]
-        acd[p] = -(1.0 / g[F_TAU] + 0.5) * om - kp * math.tanh(kp * om / g[F_M])
-        kd[p] = g[F_B] * abs(om) - g[F_BBAR] * kp
-    a_ = Cm[1] * V[i, 1] + Cm[2] * V[i, 2]
-    b_ = Cm[0] * V[i, 0]
-    w[0] = -a_ * V[i, 2] + (V[i, 0] * CD[0, 0] + V[i, 1] * CD[0, 1] + V[i, 2] * CD[0, 2])
-    w[1] = b_ * V[i, 2] + (V[i, 0] * CD[1, 0] + V[i, 1] * CD[1, 1] + V[i, 2] * CD[1, 2])
-    w[2] = (a_ * V[i, 0] - b_ * V[i, 1]) + (V[i, 0] * CD[2, 0] + V[i, 1] * CD[2, 1] + V[i, 2] * CD[2, 2])
+        om = St.alpha_c[i, p] - W.tmp[p]
+        kp = St.kappa[i, p]
+        W.acd[p] = -(1.0 / g[F_TAU] + 0.5) * om - kp * math.tanh(kp * om / g[F_M])
+        W.kd[p] = g[F_B] * abs(om) - g[F_BBAR] * kp
+    _regressor(V_i, P.Cm, P.CD, W.w)
+    Mhat, w = St.Mhat, W.w
     for p in range(3):
         mw = Mhat[i, p, 0] * w[0] + Mhat[i, p, 1] * w[1] + Mhat[i, p, 2] * w[2]
-        T4 = _ev2_over_2vz(zv[p], psv[p], vv[p], g[G_FORM], g[G_SIGMA])
-        tmp[p] = cv_[p] - T4 + mw + acd[p]
+        T4 = _ev2_over_2vz(W.zv[p], W.psv[p], W.vv[p], g[G_FORM], g[G_SIGMA])
+        W.tmp[p] = W.cv[p] - T4 + mw + W.acd[p]
     finite = True
+    CM, tmp = P.CM, W.tmp
     for p in range(3):
-        tau[p] = tmp[0] * CM[p, 0] + tmp[1] * CM[p, 1] + tmp[2] * CM[p, 2]
-        finite = finite and math.isfinite(tau[p])
+        W.tau[p] = tmp[0] * CM[p, 0] + tmp[1] * CM[p, 1] + tmp[2] * CM[p, 2]
+        finite = finite and math.isfinite(W.tau[p])
     return ok, finite
 
 
 @_njit
-def _advance_row(i, h, g, alpha_c, kappa, Mhat, sc):
+def _advance_row(i, P, St, W):
     """Explicit Euler over one period of the filter and adaptive states (:meth:`FtppcDesign.advance`)."""
-    zv, vv, acd, kd, w = sc[7], sc[8], sc[10], sc[11], sc[12]
+    g, h, Mhat = P.g, P.h, St.Mhat
     for p in range(3):
-        vz = vv[p] * zv[p]
+        vz = W.vv[p] * W.zv[p]
         for q in range(3):
-            Mhat[i, p, q] = Mhat[i, p, q] + h * (-g[G_RHO] * Mhat[i, p, q] - g[G_DELTA] * vz * w[q])
-        alpha_c[i, p] = alpha_c[i, p] + h * acd[p]
-        kappa[i, p] = kappa[i, p] + h * kd[p]
+            Mhat[i, p, q] = Mhat[i, p, q] + h * (-g[G_RHO] * Mhat[i, p, q] - g[G_DELTA] * vz * W.w[q])
+        St.alpha_c[i, p] = St.alpha_c[i, p] + h * W.acd[p]
+        St.kappa[i, p] = St.kappa[i, p] + h * W.kd[p]
+
+
+@_njit
+def _stop_row(i, n, t, just, ok, St, A, W):
+    """Row ``i`` stops at a control sample whose output is invalid: the precondition failed at
+    engagement (Remark 6), the barrier was breached, or tau is not finite inside the barrier."""
+    St.status[i] = PRECONDITION if just else (DIVERGED if ok else BREACHED)
+    St.t_stop[i] = t
+    St.alive[i] = False
+    St.engaged[i] = False
+    outside = False
+    for p in range(3):
+        outside = outside or not (abs(W.ee[p]) < W.pse[p])
+    if outside:
+        A.funnel_viol[i] += 1
+    St.n_last[i] = n
 
 
 @_phase
-def _scratch():
-    """Per-row work arrays of the control law: e_eta, psi_eta, z_eta, v_eta, common_eta, tmp,
-    psi_V, z_V, v_V, common_V, alpha_c rate, kappa rate, the regressor w (13 separate 3-vectors:
-    separate allocations let the compiler see that they do not alias)."""
-    return (np.empty(3), np.empty(3), np.empty(3), np.empty(3), np.empty(3), np.empty(3), np.empty(3),
-            np.empty(3), np.empty(3), np.empty(3), np.empty(3), np.empty(3), np.empty(3))
+def _control_law_phase(i, n, t, just, ed, edd, same_env, P, St, A, W):
+    """The control law of row ``i`` where engaged (tau 0 elsewhere), the stop of an invalid output and
+    the controller's states advanced by one period; returns whether the row still runs."""
+    W.tau[0] = W.tau[1] = W.tau[2] = 0.0
+    for p in range(3):
+        W.ev[p] = St.V[i, p] - St.alpha_c[i, p]
+    if not St.engaged[i]:
+        return True
+    ok, finite = _control_law_row(i, t, ed, edd, same_env, P, St, W)
+    if not (ok and finite):
+        _stop_row(i, n, t, just, ok, St, A, W)
+        return False
+    _advance_row(i, P, St, W)
+    ze, zv = W.ze, W.zv
+    A.max_z_eta[i] = _fmax(A.max_z_eta[i], max(abs(ze[0]), abs(ze[1]), abs(ze[2])))
+    A.max_z_V[i] = _fmax(A.max_z_V[i], max(abs(zv[0]), abs(zv[1]), abs(zv[2])))
+    return True
 
 
-@_njit
-def _run_block(n0, n1, n_steps, dt, ce, h, settle_after, mode, restart, printed,
-               ed_blk, edd_blk, uh_blk, d_blk, per_row_ref, per_row_joy, pol, jgain, has_policy,
-               g, Cm, CM, CD, Pm, PD, PMinv, lim, has_lim,
-               S, T, norms, groups, b1, b2, printed_band,
-               eta, V, alpha_c, kappa, Mhat, t0, psi0e, psi0v, alive, status, t_stop,
-               engaged, kg, kagg, u_s,
-               min_margin, t_min, first_exit, max_err, funnel_viol, handovers, peak_tau, peak_u,
-               autonomy_time, max_ze, max_zv, last_switch, max_speed, min_dwell,
-               rec, rec_every, all_human, Rf, Rs, Rb, n_last):
-    """Steps ``n0 <= n < n1`` of :func:`usv_verify.sim.simulator.simulate` for every row, in place.
-
-    The exogenous signals of step ``n`` are ``*_blk[n - n0]``. Row by row (:func:`_run_row`), step
-    by step, this is the numpy loop's body: the switch (eq. 47-48), engagement
-    (:func:`_engage_row`), the control law with its barrier checks (:func:`_control_law_row`,
-    :func:`_advance_row`, :func:`_stop_row`), the blend (eq. 46) and saturation, the summaries, and
-    one RK4 step of the plant with the input held. With ``rec``, every ``rec_every``-th step is
-    written to the series arrays (:func:`_record`), stopped rows included, and ``n_last`` gets the
-    step at which the numpy loop would have stopped for the row.
-
-    The per-step work of the shared rows (switch, blend, summaries, RK4) stays in :func:`_run_row`'s
-    loop: every call with array arguments inside it costs reference counts per row and step (the
-    split into phase functions measured 2.1x slower on ``benchmarks/bench_sweep.py``); the phases
-    that run only while the autonomy is engaged, or once per row, are functions.
-    """
-    sc = _scratch()
-    for i in range(eta.shape[0]):
-        if alive[i] or rec:
-            _run_row(i, sc, n0, n1, n_steps, dt, ce, h, settle_after, mode, restart, printed,
-                 ed_blk, edd_blk, uh_blk, d_blk, per_row_ref, per_row_joy, pol, jgain, has_policy,
-                 g, Cm, CM, CD, Pm, PD, PMinv, lim, has_lim,
-                 S, T, norms, groups, b1, b2, printed_band,
-                 eta, V, alpha_c, kappa, Mhat, t0, psi0e, psi0v, alive, status, t_stop,
-                 engaged, kg, kagg, u_s,
-                 min_margin, t_min, first_exit, max_err, funnel_viol, handovers, peak_tau, peak_u,
-                 autonomy_time, max_ze, max_zv, last_switch, max_speed, min_dwell,
-                 rec, rec_every, all_human, Rf, Rs, Rb, n_last)
-
-
-@_njit
-def _run_row(i, sc, n0, n1, n_steps, dt, ce, h, settle_after, mode, restart, printed,
-               ed_blk, edd_blk, uh_blk, d_blk, per_row_ref, per_row_joy, pol, jgain, has_policy,
-               g, Cm, CM, CD, Pm, PD, PMinv, lim, has_lim,
-               S, T, norms, groups, b1, b2, printed_band,
-               eta, V, alpha_c, kappa, Mhat, t0, psi0e, psi0v, alive, status, t_stop,
-               engaged, kg, kagg, u_s,
-               min_margin, t_min, first_exit, max_err, funnel_viol, handovers, peak_tau, peak_u,
-               autonomy_time, max_ze, max_zv, last_switch, max_speed, min_dwell,
-               rec, rec_every, all_human, Rf, Rs, Rb, n_last):
-    """Row ``i`` of :func:`_run_block`: the control samples and plant steps ``n0 <= n < n1``."""
-    m = S.shape[0]
-    n_groups, width = groups.shape
-    rsafe = np.empty(m, dtype=np.bool_)
-    rdang = np.empty(m, dtype=np.bool_)
-    ze, zv = sc[2], sc[7]
-    tau, u, ev, uhp = np.empty(3), np.empty(3), np.empty(3), np.empty(3)
-    k1e, k1v, k2e, k2v = np.empty(3), np.empty(3), np.empty(3), np.empty(3)
-    k3e, k3v, k4e, k4v = np.empty(3), np.empty(3), np.empty(3), np.empty(3)
-    se, sv = np.empty(3), np.empty(3)
-    p0e, p0v = np.empty(3), np.empty(3)  # envelope starts of the current row (see _envelope)
-    nan3 = np.full(3, np.nan)
-    same_env = _row_setup(i, g, psi0e, psi0v, p0e, p0v)
-    ri = i if per_row_ref else 0
-    hi = i if per_row_joy else 0
-    md = mode[i]
-    for n in range(n0, n1):
-        j = n - n0
-        t = n * dt
-        if n % ce == 0 and not alive[i]:  # stopped: only its series go on
-            if rec and n % rec_every == 0:
-                uh = _policy_uh(pol, hi, t, eta, i, kagg[i], last_switch[i], S, T, norms, jgain, uhp) \
-                    if has_policy else uh_blk[j, hi]
-                _record_stopped(Rf, Rs, Rb, n // rec_every, i, eta, V, alpha_c, ed_blk[j, ri], uh,
-                                g, p0e, p0v, t, t0, S, T, norms, all_human, ev, nan3)
-            continue
-        if not alive[i]:
-            continue
-        if n % ce == 0:
-            ed = ed_blk[j, ri]
-            edd = edd_blk[j, ri]
-            uh = _policy_uh(pol, hi, t, eta, i, kagg[i], last_switch[i], S, T, norms, jgain, uhp) \
-                if has_policy else uh_blk[j, hi]
-            just = False
-            eng = False
-            if md == SHARED:  # eq. 20 per constraint row, eq. 47-48 per group
-                c, s = math.cos(eta[i, 2]), math.sin(eta[i, 2])
-                w0 = c * V[i, 0] - s * V[i, 1]
-                w1 = s * V[i, 0] + c * V[i, 1]
-                w2 = V[i, 2]
-                for r in range(m):
-                    x = eta[i, 0] * S[r, 0] + eta[i, 1] * S[r, 1] + eta[i, 2] * S[r, 2] + T[r]
-                    xd = w0 * S[r, 0] + w1 * S[r, 1] + w2 * S[r, 2]
-                    g2 = 1.0 / (x + b2) - 1.0 / b2 if x > -b2 else _INF
-                    g1 = 1.0 / (x + b1) - 1.0 / b1 if x > -b1 else _INF
-                    rsafe[r] = (x < -b2) or (xd <= g2)
-                    band = (x >= -b1) and ((not printed_band) or x < 0.0)
-                    rdang[r] = band and (xd >= g1)
-                kmin = _INF
-                for q in range(n_groups):
-                    dang = False
-                    safe = True
-                    for p in range(width):
-                        dang = dang or rdang[groups[q, p]]
-                        safe = safe and rsafe[groups[q, p]]
-                    kn = 0.0 if dang else (1.0 if safe else kg[i, q])
-                    kg[i, q] = kn
-                    kmin = min(kmin, kn)
-                if kmin != kagg[i]:
-                    handovers[i] += 1
-                    min_dwell[i] = _fmin(min_dwell[i], t - last_switch[i])
-                    last_switch[i] = t
-                eng = kmin == 0.0
-                just = eng and not engaged[i]
-                kagg[i] = kmin
-            elif md == AUTO:
-                just = n == 0
-                eng = True
-                kagg[i] = 0.0
-                for q in range(n_groups):
-                    kg[i, q] = 0.0
-            engaged[i] = eng
-            if just:
-                _engage_row(i, md, t, restart[i], g, eta, V, ed, edd, alpha_c, t0, psi0e, psi0v, p0e, p0v, sc)
-            tau[0] = tau[1] = tau[2] = 0.0
-            for p in range(3):
-                ev[p] = V[i, p] - alpha_c[i, p]
-            if eng:
-                ok, finite = _control_law_row(i, t, g, Cm, CM, CD, eta, V, ed, edd, alpha_c, kappa, Mhat, t0,
-                                              p0e, p0v, same_env, sc, tau)
-                if not (ok and finite):
-                    _stop_row(i, n, t, just, ok, sc, alive, engaged, status, t_stop, funnel_viol, n_last)
-                    if not rec:
-                        break
-                    if n % rec_every == 0:
-                        _record(Rf, Rs, Rb, n // rec_every, i, False, False, eta[i], V[i], ed,
-                                nan3, uh, nan3, np.nan, ev, nan3, nan3,
-                                g, p0e, p0v, t, t0[i], S, T, norms, all_human)
-                    continue
-                _advance_row(i, h, g, alpha_c, kappa, Mhat, sc)
-                max_ze[i] = _fmax(max_ze[i], max(abs(ze[0]), abs(ze[1]), abs(ze[2])))
-                max_zv[i] = _fmax(max_zv[i], max(abs(zv[0]), abs(zv[1]), abs(zv[2])))
-            k = kagg[i]
-            if md == AUTO:  # eq. 46
-                for p in range(3):
-                    u[p] = tau[p]
-            elif md == HUMAN:
-                for p in range(3):
-                    u[p] = uh[p]
-            elif printed[i]:  # eq. 46 as printed: tau times the number of autonomy groups
-                wsum = 0.0
-                for q in range(n_groups):
-                    wsum += 1.0 - kg[i, q]
-                for p in range(3):
-                    u[p] = k * uh[p] + wsum * tau[p]
-            else:
-                for p in range(3):
-                    u[p] = k * uh[p] + (1.0 - k) * tau[p]
-            for p in range(3):
-                if has_lim:
-                    u[p] = min(max(u[p], -lim[p]), lim[p])
-                u_s[i, p] = u[p]
-                peak_tau[i, p] = _fmax(peak_tau[i, p], abs(tau[p]))
-                peak_u[i, p] = _fmax(peak_u[i, p], abs(u[p]))
-            if n < n_steps and k == 0.0:
-                autonomy_time[i] += h
-            if t >= settle_after - 1e-12:
-                err = -_INF
-                for p in range(3):
-                    err = max(err, abs(_tracking_error(eta[i], ed, p)))
-                max_err[i] = _fmax(max_err[i], err)
-            if rec and n % rec_every == 0:
-                _record(Rf, Rs, Rb, n // rec_every, i, True, eng, eta[i], V[i], ed, tau, uh, u, k, ev, ze, zv,
-                        g, p0e, p0v, t, t0[i], S, T, norms, all_human)
-        if n == n_steps:
-            break
-        fin = _rk4_row(i, j, eta, V, u_s, d_blk, dt, Pm, PD, PMinv, k1e, k1v, k2e, k2v, k3e, k3v, k4e, k4v, se, sv)
-        if not fin:
-            status[i] = PLANT_DIVERGED
-            t_stop[i] = t + dt
-            alive[i] = False
-            n_last[i] = n + 1
-            if not rec:
-                break
-            continue
+@_phase
+def _blend_phase(i, uh, P, St, W):
+    """Eq. 46 (either reading) and the thruster saturation: ``W.u`` and ``St.u_s[i]``."""
+    md, k, tau, u = P.mode[i], St.kagg[i], W.tau, W.u
+    if md == AUTO:
         for p in range(3):
-            eta[i, p] = se[p]
-            V[i, p] = sv[p]
-        _track_margin(i, t + dt, eta, V, S, T, norms, min_margin, t_min, first_exit, max_speed)
+            u[p] = tau[p]
+    elif md == HUMAN:
+        for p in range(3):
+            u[p] = uh[p]
+    elif P.printed[i]:  # eq. 46 as printed: tau times the number of autonomy groups
+        wsum = 0.0
+        for q in range(St.kg.shape[1]):
+            wsum += 1.0 - St.kg[i, q]
+        for p in range(3):
+            u[p] = k * uh[p] + wsum * tau[p]
+    else:
+        for p in range(3):
+            u[p] = k * uh[p] + (1.0 - k) * tau[p]
+    for p in range(3):
+        if P.has_lim:
+            u[p] = min(max(u[p], -P.lim[p]), P.lim[p])
+        St.u_s[i, p] = u[p]
 
 
 @_phase
-def _rk4_row(i, j, eta, V, u_s, d_blk, dt, Pm, PD, PMinv, k1e, k1v, k2e, k2v, k3e, k3v, k4e, k4v, se, sv):
-    """One RK4 step of eq. 2 for row ``i`` with ``u_s[i]`` held (:func:`usv_verify.sim.simulator.rk4_step`)
-    into ``se``, ``sv`` (the ``k*`` are scratch); returns whether the new state is finite."""
+def _accumulate_phase(i, n, t, ed, P, St, A, W):
+    """The running summaries of one control sample (:meth:`_NumpyLoop.accumulate_phase`)."""
+    for p in range(3):
+        A.peak_tau[i, p] = _fmax(A.peak_tau[i, p], abs(W.tau[p]))
+        A.peak_u[i, p] = _fmax(A.peak_u[i, p], abs(W.u[p]))
+    if n < P.n_steps and St.kagg[i] == 0.0:
+        A.autonomy_time[i] += P.h
+    if t >= P.settle_after - 1e-12:
+        err = -_INF
+        for p in range(3):
+            err = max(err, abs(_tracking_error(St.eta[i], ed, p)))
+        A.max_err[i] = _fmax(A.max_err[i], err)
+
+
+@_njit
+def _record(i, r, t, live, eng, ed, uh, k, P, St, R, W):
+    """Row ``i``'s sample ``r`` of the series, masked as the numpy engine masks them: ``W.tau``,
+    ``W.u`` where ``live``, ``W.ze``, ``W.zv`` where ``eng``. Stopped rows read NaN but for the
+    envelopes and ``e_V`` (the controller's view of its frozen state); envelopes and ``e_V`` are NaN
+    in a batch without any controller (all human)."""
+    nan, g, Rf = np.nan, P.g, R.Rf
+    tloc = max(t - St.t0[i], 0.0)
+    eta_i = St.eta[i]
+    for p in range(3):
+        Rf[r, i, R_ED, p] = ed[p]
+        Rf[r, i, R_UH, p] = uh[p]
+        if P.all_human:
+            Rf[r, i, R_PE, p] = Rf[r, i, R_PV, p] = Rf[r, i, R_EV, p] = nan
+        else:
+            Rf[r, i, R_PE, p] = _envelope(g[EE_KIND], W.p0e[p], g[EE_INF], g[EE_RATE], g[EE_A], tloc)[0]
+            Rf[r, i, R_PV, p] = _envelope(g[EV_KIND], W.p0v[p], g[EV_INF], g[EV_RATE], g[EV_A], tloc)[0]
+            Rf[r, i, R_EV, p] = W.ev[p]
+        if live:
+            Rf[r, i, R_ETA, p] = eta_i[p]
+            Rf[r, i, R_V, p] = St.V[i, p]
+            Rf[r, i, R_TAU, p] = W.tau[p]
+            Rf[r, i, R_US, p] = W.u[p]
+            Rf[r, i, R_EE, p] = _tracking_error(eta_i, ed, p)
+        else:
+            for q in (R_ETA, R_V, R_TAU, R_US, R_EE):
+                Rf[r, i, q, p] = nan
+        Rf[r, i, R_ZE, p] = W.ze[p] if eng else nan
+        Rf[r, i, R_ZV, p] = W.zv[p] if eng else nan
+    R.Rs[r, i, 0] = k if live else nan
+    R.Rs[r, i, 1] = _signed_margin(eta_i, P.S, P.T, P.norms) if live else nan
+    R.Rb[r, i] = eng
+
+
+@_njit
+def _record_stopped(i, n, j, t, P, St, A, R, X, W):
+    """Sample ``n`` of the series of row ``i`` after it stopped (NaN but for the controller's view)."""
+    uh = _human_input(i, j, t, P, St, A, X, W)
+    for p in range(3):
+        W.ev[p] = St.V[i, p] - St.alpha_c[i, p]
+    _record(i, n // P.rec_every, t, False, False, X.ed[j, i if P.per_ref else 0], uh, np.nan, P, St, R, W)
+
+
+@_phase
+def _rk4_row(i, j, P, St, X, W):
+    """One RK4 step of eq. 2 for row ``i`` with ``St.u_s[i]`` held (:func:`usv_verify.sim.simulator.rk4_step`)
+    into ``W.se``, ``W.sv``; returns whether the new state is finite."""
+    dt, d, eta, V, u = P.dt, X.d, St.eta, St.V, St.u_s[i]
+    se, sv = W.se, W.sv
     half = 0.5 * dt
-    _derivs(eta[i], V[i], u_s[i], d_blk[j, 0], Pm, PD, PMinv, k1e, k1v)
+    _derivs(eta[i], V[i], u, d[j, 0], P.Pm, P.PD, P.PMinv, W.k1e, W.k1v)
     for p in range(3):
-        se[p] = eta[i, p] + half * k1e[p]
-        sv[p] = V[i, p] + half * k1v[p]
-    _derivs(se, sv, u_s[i], d_blk[j, 1], Pm, PD, PMinv, k2e, k2v)
+        se[p] = eta[i, p] + half * W.k1e[p]
+        sv[p] = V[i, p] + half * W.k1v[p]
+    _derivs(se, sv, u, d[j, 1], P.Pm, P.PD, P.PMinv, W.k2e, W.k2v)
     for p in range(3):
-        se[p] = eta[i, p] + half * k2e[p]
-        sv[p] = V[i, p] + half * k2v[p]
-    _derivs(se, sv, u_s[i], d_blk[j, 1], Pm, PD, PMinv, k3e, k3v)
+        se[p] = eta[i, p] + half * W.k2e[p]
+        sv[p] = V[i, p] + half * W.k2v[p]
+    _derivs(se, sv, u, d[j, 1], P.Pm, P.PD, P.PMinv, W.k3e, W.k3v)
     for p in range(3):
-        se[p] = eta[i, p] + dt * k3e[p]
-        sv[p] = V[i, p] + dt * k3v[p]
-    _derivs(se, sv, u_s[i], d_blk[j, 2], Pm, PD, PMinv, k4e, k4v)
+        se[p] = eta[i, p] + dt * W.k3e[p]
+        sv[p] = V[i, p] + dt * W.k3v[p]
+    _derivs(se, sv, u, d[j, 2], P.Pm, P.PD, P.PMinv, W.k4e, W.k4v)
     c6 = dt / 6.0
     fin = True
     for p in range(3):
-        se[p] = eta[i, p] + c6 * (k1e[p] + 2.0 * (k2e[p] + k3e[p]) + k4e[p])
-        sv[p] = V[i, p] + c6 * (k1v[p] + 2.0 * (k2v[p] + k3v[p]) + k4v[p])
+        se[p] = eta[i, p] + c6 * (W.k1e[p] + 2.0 * (W.k2e[p] + W.k3e[p]) + W.k4e[p])
+        sv[p] = V[i, p] + c6 * (W.k1v[p] + 2.0 * (W.k2v[p] + W.k3v[p]) + W.k4v[p])
         fin = fin and math.isfinite(se[p]) and math.isfinite(sv[p])
     return fin
 
 
 @_phase
-def _track_margin(i, t_next, eta, V, S, T, norms, min_margin, t_min, first_exit, max_speed):
-    """The smallest signed margin, its time, the first exit and the peak speed after a plant step."""
-    mg = _signed_margin(eta[i], S, T, norms)
-    max_speed[i] = _fmax(max_speed[i], math.sqrt(V[i, 0] * V[i, 0] + V[i, 1] * V[i, 1] + V[i, 2] * V[i, 2]))
-    if mg < min_margin[i]:
-        min_margin[i] = mg
-        t_min[i] = t_next
-        if mg < 0.0 and math.isnan(first_exit[i]):
-            first_exit[i] = t_next
+def _track_margin(i, t_next, P, St, A, W):
+    """The new state of row ``i`` (from ``W.se``, ``W.sv``) after a plant step; the smallest signed
+    margin, its time, the first exit and the peak speed."""
+    V = St.V
+    for p in range(3):
+        St.eta[i, p] = W.se[p]
+        V[i, p] = W.sv[p]
+    mg = _signed_margin(St.eta[i], P.S, P.T, P.norms)
+    A.max_speed[i] = _fmax(A.max_speed[i], math.sqrt(V[i, 0] * V[i, 0] + V[i, 1] * V[i, 1] + V[i, 2] * V[i, 2]))
+    if mg < A.min_margin[i]:
+        A.min_margin[i] = mg
+        A.t_min_margin[i] = t_next
+        if mg < 0.0 and math.isnan(A.first_exit[i]):
+            A.first_exit[i] = t_next
 
 
 @_njit
-def _record_stopped(Rf, Rs, Rb, r, i, eta, V, alpha_c, ed, uh, g, p0e, p0v, t, t0, S, T, norms, all_human,
-                    ev, nan3):
-    """Sample ``r`` of the series of row ``i`` after it stopped (NaN but for the controller's view)."""
-    for p in range(3):
-        ev[p] = V[i, p] - alpha_c[i, p]
-    _record(Rf, Rs, Rb, r, i, False, False, eta[i], V[i], ed, nan3, uh, nan3, np.nan, ev, nan3, nan3,
-            g, p0e, p0v, t, t0[i], S, T, norms, all_human)
+def _plant_diverged(i, n, t, P, St):
+    """Row ``i``'s plant state is not finite after the step from ``t``: it stops (its last finite
+    state kept, as :meth:`_NumpyLoop.plant_step` does)."""
+    St.status[i] = PLANT_DIVERGED
+    St.t_stop[i] = t + P.dt
+    St.alive[i] = False
+    St.n_last[i] = n + 1
 
 
 @_njit
@@ -728,20 +809,65 @@ def _policy_uh(pol, hi, t, eta, i, k_prev, t_last, S, T, norms, gain, out):
 
 
 @_njit
-def _stop_row(i, n, t, just, ok, sc, alive, engaged, status, t_stop, funnel_viol, n_last):
-    """Row ``i`` stops at a control sample whose output is invalid: the precondition failed at
-    engagement (Remark 6), the barrier was breached, or tau is not finite inside the barrier."""
-    ee, pse = sc[0], sc[1]
-    status[i] = PRECONDITION if just else (DIVERGED if ok else BREACHED)
-    t_stop[i] = t
-    alive[i] = False
-    engaged[i] = False
-    outside = False
-    for p in range(3):
-        outside = outside or not (abs(ee[p]) < pse[p])
-    if outside:
-        funnel_viol[i] += 1
-    n_last[i] = n
+def _run_row(i, n0, n1, P, St, A, R, X, W):
+    """Row ``i`` of :func:`_run_block`: the control samples and plant steps ``n0 <= n < n1``.
+
+    The phases are inlined here, one level deep (an inlined phase taking the namedtuples inside
+    another one measured 15x slower: the tuples' reference counts are then not pruned)."""
+    same_env = _row_setup(i, P.g, St.psi0e, St.psi0v, W.p0e, W.p0v)
+    for n in range(n0, n1):
+        j = n - n0
+        t = n * P.dt
+        if not St.alive[i]:  # stopped: only its series go on
+            if P.rec and n % P.ce == 0 and n % P.rec_every == 0:
+                _record_stopped(i, n, j, t, P, St, A, R, X, W)
+            continue
+        if n % P.ce == 0:  # one control sample: the phases of _NumpyLoop.control_sample
+            ri = i if P.per_ref else 0
+            ed, edd = X.ed[j, ri], X.edd[j, ri]
+            uh = _human_input(i, j, t, P, St, A, X, W)
+            just, eng = _switch_phase(i, n, t, P, St, A, W)
+            if just:
+                _engage_row(i, t, ed, edd, P, St, W)
+            recording = P.rec and n % P.rec_every == 0
+            if not _control_law_phase(i, n, t, just, ed, edd, same_env, P, St, A, W):
+                if recording:
+                    _record(i, n // P.rec_every, t, False, False, ed, uh, np.nan, P, St, R, W)
+                if not P.rec:
+                    break
+                continue
+            _blend_phase(i, uh, P, St, W)
+            _accumulate_phase(i, n, t, ed, P, St, A, W)
+            if recording:
+                _record(i, n // P.rec_every, t, True, eng, ed, uh, St.kagg[i], P, St, R, W)
+        if n == P.n_steps:
+            break
+        if not _rk4_row(i, j, P, St, X, W):  # one plant step: _NumpyLoop.plant_step
+            _plant_diverged(i, n, t, P, St)
+            if not P.rec:
+                break
+            continue
+        _track_margin(i, t + P.dt, P, St, A, W)
+
+
+@_njit
+def _run_block(n0, n1, P, St, A, R, X, W):
+    """Steps ``n0 <= n < n1`` of :func:`usv_verify.sim.simulator.simulate` for every row, in place.
+
+    The exogenous signals of step ``n`` are ``X.*[n - n0]``. Row by row (:func:`_run_row`), step by
+    step, this is the numpy loop's body in its phases: the switch (eq. 47-48, :func:`_switch_phase`),
+    engagement (:func:`_engage_row`), the control law with its barrier checks
+    (:func:`_control_law_phase`), the blend (eq. 46) and saturation (:func:`_blend_phase`), the
+    summaries (:func:`_accumulate_phase`), the series (:func:`_record`) and one RK4 step of the plant
+    with the input held (:func:`_rk4_row`, :func:`_track_margin`). The per-step phases are inlined
+    into the row loop at numba's IR level (``inline="always"``), the phases that run only while the
+    autonomy is engaged, or once per row, are calls. With ``P.rec``, every ``P.rec_every``-th step is
+    written to the series, stopped rows included, and ``St.n_last`` gets the step at which the numpy
+    loop would have stopped for the row.
+    """
+    for i in range(St.eta.shape[0]):
+        if St.alive[i] or P.rec:
+            _run_row(i, n0, n1, P, St, A, R, X, W)
 
 
 # -- the driver -------------------------------------------------------------------------------------
@@ -766,7 +892,7 @@ def _block_length(problem) -> int:
     return int(min(4096, max(64, 350_000 // rows)))
 
 
-def _exogenous(problem, n0: int, n1: int, dt: float):
+def _exogenous(problem, n0: int, n1: int, dt: float) -> Exogenous:
     """Reference, joystick force and disturbance of steps ``n0 <= n < n1``, as arrays.
 
     Evaluated by their own classes (the single source of those signals) at ``t = n dt`` for the
@@ -782,8 +908,77 @@ def _exogenous(problem, n0: int, n1: int, dt: float):
         for c_i, c in enumerate((0.0, 0.5, 1.0)):
             d[:, c_i] = problem.disturbance.evaluate((t + c * dt)[:, None])
     shape = (t.size, problem.reference.batch, 3)
-    return (np.ascontiguousarray(np.broadcast_to(ed, shape)), np.ascontiguousarray(np.broadcast_to(edd, shape)),
-            np.ascontiguousarray(uh), d)
+    return Exogenous(np.ascontiguousarray(np.broadcast_to(ed, shape)),
+                     np.ascontiguousarray(np.broadcast_to(edd, shape)), np.ascontiguousarray(uh), d)
+
+
+def _f64(a) -> np.ndarray:
+    return np.ascontiguousarray(a, dtype=float)
+
+
+def _params(problem, modes, options, row_clocks, row_blends, settle_after: float) -> Params:
+    ctrl, plant = problem.controller, problem.plant
+    model, poly, js = ctrl.model, problem.polytope, problem.joystick
+    code = {Mode.AUTO: AUTO, Mode.HUMAN: HUMAN, Mode.SHARED: SHARED}
+    mode = np.array([code[m] for m in modes], dtype=np.int64)
+    lim = problem.actuator_limits
+    return Params(
+        n_steps=int(options.n_steps), dt=float(options.dt), ce=int(options.control_every),
+        h=float(options.control_period), settle_after=float(settle_after), mode=mode,
+        restart=np.array([c is ClockMode.RESTART for c in row_clocks], dtype=np.bool_),
+        printed=np.array([b is BlendLaw.PRINTED_EQ46 for b in row_blends], dtype=np.bool_),
+        per_ref=problem.reference.batch > 1, per_joy=js.batch > 1, has_policy=bool(js.is_feedback),
+        pol=_f64(js.policy), jgain=_f64(problem.joystick_gain), g=_controller_scalars(ctrl),
+        Cm=np.array([model.m11, model.m22, model.m23]), CM=_f64(model.M), CD=_f64(model.D),
+        Pm=np.array([plant.m11, plant.m22, plant.m23]), PD=_f64(plant.D), PMinv=_f64(plant.Minv),
+        lim=np.zeros(3) if lim is None else _f64(lim), has_lim=lim is not None,
+        S=_f64(poly.S), T=_f64(poly.T), norms=_f64(poly.row_norms),
+        groups=np.ascontiguousarray(constraint_groups(poly).rows, dtype=np.int64),
+        b1=float(problem.switch.b1), b2=float(problem.switch.b2),
+        printed_band=problem.switch.dangerous_reading is DangerousReading.PRINTED,
+        rec=bool(options.keep_series), rec_every=int(options.control_every * options.record_every),
+        all_human=bool(np.all(mode == HUMAN)),
+    )
+
+
+def _initial_state(problem, P: Params) -> State:
+    B = problem.batch
+    st = problem.controller.initial_state(B)
+    return State(
+        eta=problem.eta0.copy(), V=problem.V0.copy(), alpha_c=st.alpha_c.copy(), kappa=st.kappa_hat.copy(),
+        Mhat=np.ascontiguousarray(st.Mhat), t0=st.t0.copy(), psi0e=st.psi0_eta.copy(), psi0v=st.psi0_V.copy(),
+        alive=np.ones(B, dtype=np.bool_), status=np.full(B, int(StopCode.OK), dtype=np.int64),
+        t_stop=np.full(B, np.nan), engaged=np.zeros(B, dtype=np.bool_), kg=np.ones((B, P.groups.shape[0])),
+        kagg=np.ones(B), u_s=np.zeros((B, 3)), n_last=np.full(B, P.n_steps, dtype=np.int64),
+    )
+
+
+def _series(P: Params, St: State, R: Record) -> Series | None:
+    """The recorded series, up to where the numpy loop stops recording (once every row has stopped)."""
+    if not P.rec:
+        return None
+    n = int(St.n_last.max()) // P.rec_every + 1
+    Rf, Rs = R.Rf[:n], R.Rs[:n]
+    return Series(
+        t=np.arange(n) * P.rec_every * P.dt, eta=Rf[:, :, R_ETA], V=Rf[:, :, R_V], eta_d=Rf[:, :, R_ED],
+        tau=Rf[:, :, R_TAU], u_h=Rf[:, :, R_UH], u_s=Rf[:, :, R_US], k=Rs[:, :, 0], psi_eta=Rf[:, :, R_PE],
+        psi_V=Rf[:, :, R_PV], e_eta=Rf[:, :, R_EE], e_V=Rf[:, :, R_EV], z_eta=Rf[:, :, R_ZE],
+        z_V=Rf[:, :, R_ZV], margin=Rs[:, :, 1], engaged=R.Rb[:n],
+    )
+
+
+def _statuses(problem, St: State) -> tuple[list, list]:
+    """Each row's :class:`Status` and message, from its stop code (:data:`STOP_CODES`)."""
+    statuses, messages = [], []
+    for i in range(problem.batch):
+        code = StopCode(int(St.status[i]))
+        status, message = STOP_CODES[code]
+        statuses.append(status)
+        if code is not StopCode.OK:  # the reference engine's wording, from the controller's own output
+            t = float(St.t_stop[i])
+            message = stop_message(status, t, message or _stop_reason(problem, St, i, t))
+        messages.append(message)
+    return statuses, messages
 
 
 def run_compiled(problem, modes, options, row_clocks, row_blends):
@@ -792,125 +987,35 @@ def run_compiled(problem, modes, options, row_clocks, row_blends):
     Arguments as there, already one per row; returns the same :class:`SimResult`, with
     ``engine="compiled"``.
     """
-    ctrl: FtppcDesign = problem.controller
-    B = problem.batch
-    dt, h, every = options.dt, options.control_period, options.control_every
-    n_steps = options.n_steps
+    ctrl = problem.controller
     settle_after = ctrl.settling_time if options.settle_after is None else options.settle_after
-    code = {Mode.AUTO: AUTO, Mode.HUMAN: HUMAN, Mode.SHARED: SHARED}
-    mode = np.array([code[m] for m in modes], dtype=np.int64)
-    restart = np.array([c is ClockMode.RESTART for c in row_clocks], dtype=np.bool_)
-    printed = np.array([b is BlendLaw.PRINTED_EQ46 for b in row_blends], dtype=np.bool_)
-    poly = problem.polytope
-    groups = constraint_groups(poly)
-    g = _controller_scalars(ctrl)
-    model, plant = ctrl.model, problem.plant
-    Cm = np.array([model.m11, model.m22, model.m23])
-    Pm = np.array([plant.m11, plant.m22, plant.m23])
-    lim = np.zeros(3) if problem.actuator_limits is None else np.asarray(problem.actuator_limits, dtype=float)
-
-    eta, V = problem.eta0.copy(), problem.V0.copy()
-    st = ctrl.initial_state(B)
-    alpha_c, kappa, Mhat = st.alpha_c.copy(), st.kappa_hat.copy(), np.ascontiguousarray(st.Mhat)
-    t0, psi0e, psi0v = st.t0.copy(), st.psi0_eta.copy(), st.psi0_V.copy()
-    alive = np.ones(B, dtype=np.bool_)
-    status = np.zeros(B, dtype=np.int64)
-    t_stop = np.full(B, np.nan)
-    engaged = np.zeros(B, dtype=np.bool_)
-    kg = np.ones((B, groups.n_groups))
-    kagg = np.ones(B)
-    u_s = np.zeros((B, 3))
-    margin0 = poly.signed_margin(eta)
-    min_margin, t_min = margin0.copy(), np.zeros(B)
-    first_exit = np.where(margin0 < 0, 0.0, np.nan)
-    max_err = np.full(B, np.nan)
-    funnel_viol = np.zeros(B, dtype=np.int64)
-    handovers = np.zeros(B, dtype=np.int64)
-    peak_tau, peak_u = np.zeros((B, 3)), np.zeros((B, 3))
-    autonomy_time = np.zeros(B)
-    max_ze, max_zv = np.zeros(B), np.zeros(B)
-    last_switch = np.full(B, np.nan)
-    max_speed = np.linalg.norm(V, axis=1)
-    min_dwell = np.full(B, np.nan)
-
-    S = np.ascontiguousarray(poly.S, dtype=float)
-    T = np.ascontiguousarray(poly.T, dtype=float)
-    norms = np.ascontiguousarray(poly.row_norms, dtype=float)
-    rows = np.ascontiguousarray(groups.rows, dtype=np.int64)
-    printed_band = problem.switch.dangerous_reading is DangerousReading.PRINTED
-    per_ref, per_joy = problem.reference.batch > 1, problem.joystick.batch > 1
-    has_policy = problem.joystick.is_feedback
-    pol = np.ascontiguousarray(problem.joystick.policy, dtype=float)
-    jgain = np.ascontiguousarray(problem.joystick_gain, dtype=float)
-    rec = bool(options.keep_series)
-    rec_every = every * options.record_every
-    n_rec = n_steps // rec_every + 1 if rec else 0
-    Rf = np.zeros((n_rec, B, N_REC3, 3))
-    Rs = np.zeros((n_rec, B, 2))
-    Rb = np.zeros((n_rec, B), dtype=np.bool_)
-    n_last = np.full(B, n_steps, dtype=np.int64)
-    all_human = bool(np.all(mode == HUMAN))
+    P = _params(problem, modes, options, row_clocks, row_blends, settle_after)
+    St = _initial_state(problem, P)
+    A = initial_accumulators(problem.polytope, St.eta, St.V)
+    n_rec = P.n_steps // P.rec_every + 1 if P.rec else 0
+    B = problem.batch
+    R = Record(np.zeros((n_rec, B, N_REC3, 3)), np.zeros((n_rec, B, 2)), np.zeros((n_rec, B), dtype=np.bool_))
+    W = _work(P.S.shape[0])
     nb = _block_length(problem)
     with np.errstate(all="ignore"):
-        for n0 in range(0, n_steps + 1, nb):
-            if not alive.any() and (not rec or n_last.max() < n0):
+        for n0 in range(0, P.n_steps + 1, nb):
+            if not St.alive.any() and (not P.rec or St.n_last.max() < n0):
                 break
-            n1 = min(n0 + nb, n_steps + 1)
-            ed, edd, uh, d = _exogenous(problem, n0, n1, dt)
-            _run_block(n0, n1, n_steps, dt, every, h, settle_after, mode, restart, printed,
-                       ed, edd, uh, d, per_ref, per_joy, pol, jgain, has_policy,
-                       g, Cm, model.M, model.D, Pm, plant.D, plant.Minv, lim, problem.actuator_limits is not None,
-                       S, T, norms, rows, float(problem.switch.b1), float(problem.switch.b2), printed_band,
-                       eta, V, alpha_c, kappa, Mhat, t0, psi0e, psi0v, alive, status, t_stop,
-                       engaged, kg, kagg, u_s,
-                       min_margin, t_min, first_exit, max_err, funnel_viol, handovers, peak_tau, peak_u,
-                       autonomy_time, max_ze, max_zv, last_switch, max_speed, min_dwell,
-                       rec, rec_every, all_human, Rf, Rs, Rb, n_last)
-
-    statuses, messages = [], []
-    names = {OK: Status.OK, DIVERGED: Status.DIVERGED, BREACHED: Status.BARRIER_BREACHED,
-             PRECONDITION: Status.PRECONDITION_FAILED, PLANT_DIVERGED: Status.DIVERGED}
-    for i in range(B):
-        s = names[int(status[i])]
-        statuses.append(s)
-        if status[i] == OK:
-            messages.append("completed")
-            continue
-        t = float(t_stop[i])
-        if status[i] == PLANT_DIVERGED:
-            reason = "non-finite plant state"
-        else:  # the reference engine's wording, from the controller's own output at the stop
-            reason = _stop_reason(problem, i, t, eta, V, alpha_c, kappa, Mhat, t0, psi0e, psi0v, failure_reason)
-        messages.append(f"{s.value} at t = {t:.4f} s: {reason}")
-
-    summary = Summary(
-        min_margin=min_margin, t_min_margin=t_min, max_abs_error_after_settling=max_err,
-        funnel_violations=funnel_viol, handovers=handovers, peak_tau=peak_tau, peak_u_s=peak_u,
-        autonomy_time=autonomy_time, first_exit_time=first_exit, max_abs_z_eta=max_ze, max_abs_z_V=max_zv,
-        min_dwell=min_dwell, last_switch_time=last_switch, max_speed=max_speed, final_eta=eta, final_V=V,
-    )
-    series = None
-    if rec:  # the numpy loop stops recording once every row has stopped
-        n = int(n_last.max()) // rec_every + 1
-        series = Series(
-            t=np.arange(n) * rec_every * dt, eta=Rf[:n, :, R_ETA], V=Rf[:n, :, R_V], eta_d=Rf[:n, :, R_ED],
-            tau=Rf[:n, :, R_TAU], u_h=Rf[:n, :, R_UH], u_s=Rf[:n, :, R_US], k=Rs[:n, :, 0],
-            psi_eta=Rf[:n, :, R_PE], psi_V=Rf[:n, :, R_PV], e_eta=Rf[:n, :, R_EE], e_V=Rf[:n, :, R_EV],
-            z_eta=Rf[:n, :, R_ZE], z_V=Rf[:n, :, R_ZV], margin=Rs[:n, :, 1], engaged=Rb[:n],
-        )
-    return SimResult(
-        names=problem.names, modes=tuple(modes), clocks=tuple(row_clocks), blends=tuple(row_blends),
-        options=options, status=tuple(statuses), t_stop=t_stop, messages=tuple(messages),
-        settling_time=float(settle_after), summary=summary, series=series, engine="compiled",
-    )
+            n1 = min(n0 + nb, P.n_steps + 1)
+            _run_block(n0, n1, P, St, A, R, _exogenous(problem, n0, n1, P.dt), W)
+    statuses, messages = _statuses(problem, St)
+    return make_result(problem, (modes, row_clocks, row_blends), options, status=statuses, t_stop=St.t_stop,
+                       messages=messages, settle_after=settle_after, acc=A, eta=St.eta, V=St.V,
+                       series=_series(P, St, R), engine="compiled")
 
 
-def _stop_reason(problem, i, t, eta, V, alpha_c, kappa, Mhat, t0, psi0e, psi0v, failure_reason) -> str:
+def _stop_reason(problem, St: State, i: int, t: float) -> str:
+    """Why row ``i`` stopped at ``t``: :func:`failure_reason` of the controller's own output there."""
     ctrl = problem.controller
     ri = i if problem.reference.batch > 1 else 0
     ed, edd = (a[ri:ri + 1] for a in problem.reference.evaluate(t))
     sl = slice(i, i + 1)
-    state = ControllerState(alpha_c=alpha_c[sl], kappa_hat=kappa[sl], Mhat=Mhat[sl], t0=t0[sl],
-                            psi0_eta=psi0e[sl], psi0_V=psi0v[sl])
-    out = ctrl.output(t, eta[sl], V[sl], ed, edd, state)
+    state = ControllerState(alpha_c=St.alpha_c[sl], kappa_hat=St.kappa[sl], Mhat=St.Mhat[sl], t0=St.t0[sl],
+                            psi0_eta=St.psi0e[sl], psi0_V=St.psi0v[sl])
+    out = ctrl.output(t, St.eta[sl], St.V[sl], ed, edd, state)
     return failure_reason(out, ctrl.gains, 0)

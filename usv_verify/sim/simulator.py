@@ -26,15 +26,16 @@ import numpy as np
 from usv_verify._fast import lastall, lastmax, lastmin
 from usv_verify.errors import InvalidParameter
 from usv_verify.model.constraints import constraint_groups
-from usv_verify.model.controller import FilterInit, tracking_error
+from usv_verify.model.controller import FilterInit, tracking_error  # noqa: F401 (a step, see _steps)
 from usv_verify.model.disturbance import Disturbance
-from usv_verify.model.human import joystick_force, policy_levers
-from usv_verify.model.plant import VesselParams, body_to_earth, derivatives
-from usv_verify.model.shared import BlendLaw, blend, row_conditions, switch_update_rows
+from usv_verify.model.human import joystick_force, policy_levers  # noqa: F401
+from usv_verify.model.plant import VesselParams, body_to_earth, derivatives  # noqa: F401
+from usv_verify.model.shared import BlendLaw, blend, row_conditions, switch_update_rows  # noqa: F401
 
 from .compiled import choose_engine, run_compiled
-from .types import (ENGINES, FAULTABLE_STEPS, MAX_STEPS, ClockMode, Faults, Mode, Problem, Series, SimOptions,
-                    SimResult, Status, Summary, _enum, failure_reason)
+from .types import (COMPLETED, ENGINES, FAULTABLE_STEPS, MAX_STEPS, NON_FINITE_PLANT, Accumulators, ClockMode, Faults,
+                    Mode, Problem, Series, SimOptions, SimResult, Status, Summary, _enum, failure_reason,
+                    initial_accumulators, make_result, stop_message)
 
 __all__ = [
     "ENGINES",
@@ -53,19 +54,19 @@ __all__ = [
 ]
 
 
-def rk4_step(eta, V, u, dt, t, plant: VesselParams, disturbance: Disturbance, derivatives=None):
-    """One classical RK4 step of eq. 2 with the input ``u`` held over the step (``derivatives``:
-    the plant's right-hand side, :func:`usv_verify.model.plant.derivatives` unless a fault replaces it)."""
-    if derivatives is None:
-        derivatives = globals()["derivatives"]
+def rk4_step(eta, V, u, dt, t, plant: VesselParams, disturbance: Disturbance, rhs=None):
+    """One classical RK4 step of eq. 2 with the input ``u`` held over the step (``rhs``: the plant's
+    right-hand side, :func:`usv_verify.model.plant.derivatives` unless a fault replaces it)."""
+    if rhs is None:
+        rhs = derivatives
     if disturbance.is_zero:
         d0 = dh = d1 = None
     else:
         d0, dh, d1 = (disturbance.evaluate(t + c * dt) for c in (0.0, 0.5, 1.0))
-    k1e, k1v = derivatives(eta, V, u, plant, d0)
-    k2e, k2v = derivatives(eta + 0.5 * dt * k1e, V + 0.5 * dt * k1v, u, plant, dh)
-    k3e, k3v = derivatives(eta + 0.5 * dt * k2e, V + 0.5 * dt * k2v, u, plant, dh)
-    k4e, k4v = derivatives(eta + dt * k3e, V + dt * k3v, u, plant, d1)
+    k1e, k1v = rhs(eta, V, u, plant, d0)
+    k2e, k2v = rhs(eta + 0.5 * dt * k1e, V + 0.5 * dt * k1v, u, plant, dh)
+    k3e, k3v = rhs(eta + 0.5 * dt * k2e, V + 0.5 * dt * k2v, u, plant, dh)
+    k4e, k4v = rhs(eta + dt * k3e, V + dt * k3v, u, plant, d1)
     c = dt / 6.0
     return eta + c * (k1e + 2.0 * (k2e + k3e) + k4e), V + c * (k1v + 2.0 * (k2v + k3v) + k4v)
 
@@ -119,8 +120,8 @@ def simulate(problem: Problem, mode, options: SimOptions, *, clocks=None, blends
 
 
 def _steps(faults: Faults | None) -> dict:
-    """The module-level steps the loop calls: this module's functions (looked up when the loop
-    starts), each replaced where ``faults`` gives one."""
+    """The module-level steps the loop calls (:data:`FAULTABLE_STEPS`): this module's functions of
+    those names, looked up by name when the loop starts, each replaced where ``faults`` gives one."""
     mod = globals()
     return {name: (getattr(faults, name, None) if faults else None) or mod[name] for name in FAULTABLE_STEPS}
 
@@ -175,25 +176,14 @@ class _NumpyLoop:
         self.u_s = np.zeros((B, 3))
 
     def _init_summaries(self, B: int) -> None:
-        margin0 = self.problem.polytope.signed_margin(self.eta)
-        self.min_margin, self.t_min_margin = margin0.copy(), np.zeros(B)
-        self.first_exit = np.where(margin0 < 0, 0.0, np.nan)
-        self.max_err = np.full(B, np.nan)
-        self.funnel_viol = np.zeros(B, dtype=np.int64)
-        self.handovers = np.zeros(B, dtype=np.int64)
-        self.peak_tau = np.zeros((B, 3))
-        self.peak_u = np.zeros((B, 3))
-        self.autonomy_time = np.zeros(B)
-        self.max_z_eta = np.zeros(B)
-        self.max_z_V = np.zeros(B)
-        self.last_switch = np.full(B, np.nan)
-        self.max_speed = np.linalg.norm(self.V, axis=1)
-        self.min_dwell = np.full(B, np.nan)
+        """The running summaries, one attribute each (``self.min_margin``, ...: :class:`Accumulators`)."""
+        for name, value in zip(Accumulators._fields, initial_accumulators(self.problem.polytope, self.eta, self.V)):
+            setattr(self, name, value)
 
     def stop(self, rows, new_status: Status, t: float, reasons) -> None:
         for i, msg in zip(np.flatnonzero(rows), reasons):
             self.status[i] = new_status
-            self.messages[i] = f"{new_status.value} at t = {t:.4f} s: {msg}"
+            self.messages[i] = stop_message(new_status, t, msg)
             self.t_stop[i] = t
         self.alive[rows] = False
 
@@ -369,7 +359,7 @@ class _NumpyLoop:
         finite = lastall(np.isfinite(eta_new)) & lastall(np.isfinite(V_new))
         div = alive & ~finite
         if div.any():  # keep the last finite state; the status says why it stopped
-            self.stop(div, Status.DIVERGED, t + dt, ["non-finite plant state"] * int(div.sum()))
+            self.stop(div, Status.DIVERGED, t + dt, [NON_FINITE_PLANT] * int(div.sum()))
         if alive.all():
             self.eta, self.V = eta_new, V_new
         else:
@@ -387,39 +377,13 @@ class _NumpyLoop:
 
     # -- the result --------------------------------------------------------------------------------
     def result(self) -> SimResult:
-        summary = Summary(
-            min_margin=self.min_margin,
-            t_min_margin=self.t_min_margin,
-            max_abs_error_after_settling=self.max_err,
-            funnel_violations=self.funnel_viol,
-            handovers=self.handovers,
-            peak_tau=self.peak_tau,
-            peak_u_s=self.peak_u,
-            autonomy_time=self.autonomy_time,
-            first_exit_time=self.first_exit,
-            max_abs_z_eta=self.max_z_eta,
-            max_abs_z_V=self.max_z_V,
-            min_dwell=self.min_dwell,
-            last_switch_time=self.last_switch,
-            max_speed=self.max_speed,
-            final_eta=self.eta,
-            final_V=self.V,
-        )
         series = None
         if self.rec is not None:
             cols = list(zip(*self.rec))
             series = Series(*(np.asarray(c) for c in cols))
-        return SimResult(
-            names=self.problem.names,
-            modes=tuple(self.modes),
-            clocks=tuple(self.row_clocks),
-            blends=tuple(self.row_blends),
-            options=self.options,
-            status=tuple(self.status),
-            t_stop=self.t_stop,
-            messages=tuple(m or "completed" for m in self.messages),
-            settling_time=float(self.settle_after),
-            summary=summary,
-            series=series,
+        acc = Accumulators(*(getattr(self, name) for name in Accumulators._fields))
+        return make_result(
+            self.problem, (self.modes, self.row_clocks, self.row_blends), self.options, status=self.status,
+            t_stop=self.t_stop, messages=[m or COMPLETED for m in self.messages], settle_after=self.settle_after,
+            acc=acc, eta=self.eta, V=self.V, series=series, engine="numpy",
         )
-

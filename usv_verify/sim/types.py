@@ -9,7 +9,7 @@ from __future__ import annotations
 import enum
 import math
 from dataclasses import dataclass, field, fields
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -22,8 +22,9 @@ from usv_verify.model.plant import CYBERSHIP2, VesselParams
 from usv_verify.model.reference import Reference
 from usv_verify.model.shared import BlendLaw, SwitchParams
 
-__all__ = ["ENGINES", "MAX_STEPS", "Mode", "ClockMode", "Status", "Faults", "SimOptions", "Problem", "Summary",
-           "Series", "SimResult", "concatenate_results", "failure_reason"]
+__all__ = ["ENGINES", "MAX_STEPS", "Mode", "ClockMode", "Status", "StopCode", "STOP_CODES", "stop_message", "Faults",
+           "SimOptions", "Problem", "Summary", "Series", "SimResult", "Accumulators", "initial_accumulators",
+           "make_result", "concatenate_results", "failure_reason"]
 
 #: the simulation engines ``SimOptions.engine`` may name (``auto``: compiled wherever it applies)
 ENGINES = ("auto", "numpy", "compiled")
@@ -45,10 +46,43 @@ class ClockMode(str, enum.Enum):
 
 
 class Status(str, enum.Enum):
+    """How a scenario's run ended (the one vocabulary of both engines; see :data:`STOP_CODES`)."""
+
     OK = "ok"
     DIVERGED = "diverged"
     BARRIER_BREACHED = "barrier_breached"
     PRECONDITION_FAILED = "precondition_failed"
+
+
+class StopCode(enum.IntEnum):
+    """The integer a row's status is kept as inside the compiled kernel (numba has no str enums)."""
+
+    OK = 0
+    DIVERGED = 1  # the control output is not finite although inside the barrier
+    BREACHED = 2  # |z| >= k while the autonomy is engaged
+    PRECONDITION = 3  # |z| >= k at the moment the autonomy engages (Remark 6)
+    PLANT_DIVERGED = 4  # the plant state is not finite after an RK4 step
+
+
+#: every stop code: its :class:`Status` and its message (``None``: the controller's own reason at the
+#: stop, :func:`failure_reason`), the table both engines word their messages from (as scipy's
+#: ``integrate`` keeps one ``MESSAGES`` table for its solvers' integer statuses)
+STOP_CODES = {
+    StopCode.OK: (Status.OK, "completed"),
+    StopCode.DIVERGED: (Status.DIVERGED, None),
+    StopCode.BREACHED: (Status.BARRIER_BREACHED, None),
+    StopCode.PRECONDITION: (Status.PRECONDITION_FAILED, None),
+    StopCode.PLANT_DIVERGED: (Status.DIVERGED, "non-finite plant state"),
+}
+#: the message of a run that reached its horizon
+COMPLETED = STOP_CODES[StopCode.OK][1]
+#: the message of a row whose plant state stopped being finite
+NON_FINITE_PLANT = STOP_CODES[StopCode.PLANT_DIVERGED][1]
+
+
+def stop_message(status: Status, t: float, reason: str) -> str:
+    """The message of a row stopped at ``t`` (s) with ``status`` for ``reason``."""
+    return f"{status.value} at t = {t:.4f} s: {reason}"
 
 
 def _enum(cls, name, value):
@@ -323,6 +357,58 @@ class SimResult:
             "max_abs_z_V": f(s.max_abs_z_V[i]),
             "min_dwell": f(s.min_dwell[i]),
         }
+
+
+class Accumulators(NamedTuple):
+    """The running summaries (each (B,) or (B, 3)) while a simulation runs; both engines start
+    from :func:`initial_accumulators` and end in :func:`make_result`. See :class:`Summary`."""
+
+    min_margin: np.ndarray
+    t_min_margin: np.ndarray
+    first_exit: np.ndarray
+    max_err: np.ndarray
+    funnel_viol: np.ndarray
+    handovers: np.ndarray
+    peak_tau: np.ndarray
+    peak_u: np.ndarray
+    autonomy_time: np.ndarray
+    max_z_eta: np.ndarray
+    max_z_V: np.ndarray
+    last_switch: np.ndarray
+    max_speed: np.ndarray
+    min_dwell: np.ndarray
+
+
+def initial_accumulators(polytope: Polytope, eta0: np.ndarray, V0: np.ndarray) -> Accumulators:
+    """The summaries before the first step: the initial margin and speed, NaN where nothing happened yet."""
+    B = eta0.shape[0]
+    margin0 = polytope.signed_margin(eta0)
+    return Accumulators(
+        min_margin=margin0.copy(), t_min_margin=np.zeros(B), first_exit=np.where(margin0 < 0, 0.0, np.nan),
+        max_err=np.full(B, np.nan), funnel_viol=np.zeros(B, dtype=np.int64), handovers=np.zeros(B, dtype=np.int64),
+        peak_tau=np.zeros((B, 3)), peak_u=np.zeros((B, 3)), autonomy_time=np.zeros(B), max_z_eta=np.zeros(B),
+        max_z_V=np.zeros(B), last_switch=np.full(B, np.nan), max_speed=np.linalg.norm(V0, axis=1),
+        min_dwell=np.full(B, np.nan),
+    )
+
+
+def make_result(problem, rows, options, *, status, t_stop, messages, settle_after, acc: Accumulators, eta, V,
+                series, engine: str) -> SimResult:
+    """The :class:`SimResult` of a run (both engines build theirs here); ``rows`` is
+    ``(modes, clocks, blends)``, one per scenario."""
+    modes, clocks, blends = rows
+    summary = Summary(
+        min_margin=acc.min_margin, t_min_margin=acc.t_min_margin, max_abs_error_after_settling=acc.max_err,
+        funnel_violations=acc.funnel_viol, handovers=acc.handovers, peak_tau=acc.peak_tau,
+        peak_u_s=acc.peak_u, autonomy_time=acc.autonomy_time, first_exit_time=acc.first_exit,
+        max_abs_z_eta=acc.max_z_eta, max_abs_z_V=acc.max_z_V, min_dwell=acc.min_dwell,
+        last_switch_time=acc.last_switch, max_speed=acc.max_speed, final_eta=eta, final_V=V,
+    )
+    return SimResult(
+        names=problem.names, modes=tuple(modes), clocks=tuple(clocks), blends=tuple(blends), options=options,
+        status=tuple(status), t_stop=t_stop, messages=tuple(messages), settling_time=float(settle_after),
+        summary=summary, series=series, engine=engine,
+    )
 
 
 def concatenate_results(parts) -> SimResult:
