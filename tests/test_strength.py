@@ -145,3 +145,14 @@ def test_the_settled_lyapunov_certificate_is_numerical_not_a_proof():
     assert r.verdict is NR and r.strength is NUM and "not proved" in r.summary
     assert r.evidence["certificate"]["certified"] is True
     assert math.isfinite(r.evidence["certificate"]["radius"]) and "strength_note" in r.evidence
+
+
+def test_an_invariance_campaign_counts_its_initial_design_as_its_independent_cases():
+    """The falsifier labels its design phase ``initial-design``: those points are the campaign's independent
+    draws (a count of 0 made every not-refuted invariance verdict state n_cases = 1)."""
+    from usv_verify.claims.invariance_claims import paper_campaign
+    from usv_verify.profiles import get_budget
+    camp = paper_campaign("paper-fig4-pa4", get_budget("quick"))["consistent"]
+    designs = sum(r.phase_simulations.get("initial-design", 0) for r in camp.reports)
+    assert designs > 0 and camp.n_design == designs
+    assert camp.n_design < camp.n_trajectories

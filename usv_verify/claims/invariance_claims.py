@@ -35,7 +35,7 @@ from threadpoolctl import threadpool_limits
 
 from usv_verify.analyses.adversaries import PiecewiseFamily, PolicyFamily, family_from_json
 from usv_verify.analyses.certify import certify_witness
-from usv_verify.analyses.falsify import FalsificationReport
+from usv_verify.analyses.falsify import EXTREMAL_P, FalsificationReport
 from usv_verify.analyses.falsify import falsify as falsify_search
 from usv_verify.analyses.invariance import Variant, current_executor, in_safe_set
 from usv_verify.analyses.ladder import PeriodLadder, period_ladder
@@ -88,8 +88,10 @@ class Campaign:
 
     @property
     def n_design(self) -> int:
-        """Trajectories of the families' initial designs (independent draws of one distribution)."""
-        return sum(r.phase_simulations.get("uniform", 0) for r in self.reports)
+        """Trajectories of the families' initial designs (independent draws: the falsifier labels them
+        ``initial-design``, or ``uniform`` when its uniform method runs without the extremal half)."""
+        return sum(r.phase_simulations.get("initial-design", 0) + r.phase_simulations.get("uniform", 0)
+                   for r in self.reports)
 
     def candidates(self) -> list[tuple[float, dict, str]]:
         """``(robustness, case, found_by)`` of the paper's case and each family's best, smallest first."""
@@ -259,9 +261,10 @@ def case_ladder(sc: Scenario, variant: Variant, case: dict) -> PeriodLadder:
 
 def _distribution(camp: Campaign) -> str:
     fams = "; ".join(f.describe() for f in search_families())
-    return (f"the initial designs of the falsifier's families ({camp.n_design} independent points: each unit "
-            f"coordinate at a bound with probability 0.9, else uniform, plus one push at each face), over {fams}; "
-            f"then CMA-ES (face bandit) and local descent, which are not independent draws")
+    return (f"the initial designs of the falsifier's families ({camp.n_design} independent points, half uniform "
+            f"on the unit cube and half with each unit coordinate at a bound with probability {EXTREMAL_P:g}, else "
+            f"uniform; with no violation among them the bound holds for the even mixture of the two), over {fams}; "
+            f"plus one push at each face, then CMA-ES (face bandit) and local descent, which are not independent draws")
 
 
 def invariance_verdict(claim_id: str, sc: Scenario, variant: Variant, budget, campaign: Campaign | None = None
