@@ -65,3 +65,46 @@ def test_bad_input_raises():
         simulate_continuous(_problem(NOMINAL), t_final=1.0, mode="shared")
     with pytest.raises(InvalidParameter):
         simulate_continuous(_problem(NOMINAL), t_final=-1.0)
+
+
+# -- the one closed loop (usv_verify/sim/closed_loop.py) --------------------------------------------
+def test_the_state_vector_packs_and_unpacks_in_the_documented_order():
+    from usv_verify.sim import closed_loop as cl
+
+    rng = np.random.default_rng(0)
+    parts = [rng.normal(size=(4, 3)) for _ in range(4)] + [rng.normal(size=(4, 3, 3))]
+    x = cl.pack(*parts)
+    assert x.shape == (4, cl.N_STATE) and cl.N_STATE == cl.N_PLANT + cl.N_CONTROLLER == 21
+    np.testing.assert_array_equal(x[:, 12:21], parts[4].reshape(4, 9))  # Mhat row-major, last
+    for a, b in zip(cl.unpack(x), parts):
+        np.testing.assert_array_equal(a, b)
+    one = cl.pack(*(p[0] for p in parts))
+    np.testing.assert_array_equal(one, x[0])
+    np.testing.assert_array_equal(cl.pack_plant(parts[0], parts[1]), x[:, :cl.N_PLANT])
+
+
+def test_every_continuous_path_uses_the_one_right_hand_side(monkeypatch):
+    """A fault planted in ``closed_loop.plant_rhs`` reaches the continuous loop, the solve_ivp
+    reference and the margins' linearization: none of them packs or integrates eq. 2 itself."""
+    from usv_verify.analyses import margins as mg
+    from usv_verify.claims.margin_claims import settled_study
+    from usv_verify.scenarios.shipped import get_scenario
+    from usv_verify.sim import closed_loop as cl
+    from usv_verify.sim.ivp_reference import simulate_reference
+
+    problem = _problem(NOMINAL)
+    sc = get_scenario("paper-fig3-pa1")
+    opts = SimOptions(t_final=0.05, keep_series=False)
+    point = settled_study(PAPER_DESIGN).point
+
+    def evaluate():
+        loop = ClosedLoop(problem)
+        return (loop.rhs(0.1, loop.y0).copy(), simulate_reference(sc.problem(), "human", opts).eta[-1].copy(),
+                mg._closed_loop_rhs(point, point.state[None], point.design, point.plant)[0][0].copy())
+
+    clean = evaluate()
+    good = cl.plant_rhs
+    monkeypatch.setattr(cl, "plant_rhs", lambda x, tau, plant, d=None: 1.5 * good(x, tau, plant, d))
+    faulty = evaluate()
+    for name, a, b in zip(("continuous", "ivp_reference", "margins"), clean, faulty):
+        assert not np.allclose(a, b, rtol=1e-9, atol=1e-12), f"{name} does not use closed_loop.plant_rhs"

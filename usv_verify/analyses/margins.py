@@ -80,6 +80,7 @@ from usv_verify.model.controller import ControllerState, FilterInit, FtppcDesign
 from usv_verify.errors import InvalidParameter
 from usv_verify.model.plant import VesselParams, derivatives, earth_to_body
 from usv_verify.scenarios.shipped import Scenario
+from usv_verify.sim import closed_loop as loop
 from usv_verify.sim.simulator import Mode, SimOptions, Status, simulate
 
 __all__ = [
@@ -127,8 +128,7 @@ STATE_NAMES = (
     "kappa_u", "kappa_v", "kappa_r",
     *(f"Mhat_{i}{j}" for i in range(3) for j in range(3)),
 )
-N_PLANT, N_CTRL = 6, 15
-N_STATE = N_PLANT + N_CTRL
+N_PLANT, N_CTRL, N_STATE = loop.N_PLANT, loop.N_CONTROLLER, loop.N_STATE  # the loop's one packing
 
 #: relative probe on either side of a gain margin in the eigenvalue cross-check
 GAIN_TOL = 1e-3
@@ -195,8 +195,8 @@ class OperatingPoint:
 
     @property
     def state(self) -> np.ndarray:
-        """The 21-vector ``x`` (see the module docstring for the order)."""
-        return np.concatenate([self.eta, self.V, self.alpha_c, self.kappa_hat, self.Mhat.ravel()])
+        """The 21-vector ``x`` (see the module docstring for the order; :func:`usv_verify.sim.closed_loop.pack`)."""
+        return loop.pack(self.eta, self.V, self.alpha_c, self.kappa_hat, self.Mhat)
 
     @property
     def e_eta(self) -> np.ndarray:
@@ -204,25 +204,23 @@ class OperatingPoint:
 
     def controller_state(self, x: np.ndarray) -> ControllerState:
         """A batched :class:`ControllerState` for states ``x`` (B, 21) with this point's clock."""
-        B = x.shape[0]
-        return ControllerState(
-            alpha_c=x[:, 6:9], kappa_hat=x[:, 9:12], Mhat=x[:, 12:21].reshape(B, 3, 3),
-            t0=np.full(B, self.t0), psi0_eta=np.broadcast_to(self.psi0_eta, (B, 3)).copy(),
-            psi0_V=np.broadcast_to(self.psi0_V, (B, 3)).copy(),
-        )
+        return loop.controller_state(x, self.clock)
+
+    @property
+    def clock(self) -> ControllerState:
+        """This point's controller state (batch 1), whose envelope clock the loop runs with."""
+        return ControllerState(alpha_c=self.alpha_c[None], kappa_hat=self.kappa_hat[None], Mhat=self.Mhat[None],
+                               t0=np.array([float(self.t0)]), psi0_eta=np.asarray(self.psi0_eta, float)[None],
+                               psi0_V=np.asarray(self.psi0_V, float)[None])
 
 
 def _closed_loop_rhs(point: OperatingPoint, x: np.ndarray, design: FtppcDesign, plant: VesselParams,
                      tau_override: np.ndarray | None = None):
-    """``(x_dot (B, 21), out)`` of the frozen-time closed loop at states ``x`` (B, 21)."""
-    B = x.shape[0]
-    eta_d = np.broadcast_to(point.eta_d, (B, 3))
-    eta_d_dot = np.broadcast_to(point.eta_d_dot, (B, 3))
-    out = design.output(point.t, x[:, :3], x[:, 3:6], eta_d, eta_d_dot, point.controller_state(x))
-    tau = out.tau if tau_override is None else tau_override
-    eta_dot, V_dot = derivatives(x[:, :3], x[:, 3:6], tau, plant)
-    xdot = np.concatenate([eta_dot, V_dot, out.alpha_c_dot, out.kappa_dot, out.Mhat_dot.reshape(B, 9)], axis=1)
-    return xdot, out
+    """``(x_dot (B, 21), out)`` of the frozen-time closed loop at states ``x`` (B, 21): the loop's one
+    right-hand side (:func:`usv_verify.sim.closed_loop.closed_loop_rhs`) at the point's frozen time
+    and reference."""
+    return loop.closed_loop_rhs(point.t, x, design, plant, point.eta_d, point.eta_d_dot, point.clock,
+                                tau=tau_override)
 
 
 def _residual(point: OperatingPoint, design: FtppcDesign, plant: VesselParams) -> float:
@@ -451,7 +449,7 @@ def _jacobians(point, design, plant, rel):
     T[0::2] += np.diag(tsteps)
     T[1::2] -= np.diag(tsteps)
     xs = np.repeat(x0[None], 6, axis=0)
-    fp = np.concatenate(derivatives(xs[:, :3], xs[:, 3:6], T, plant), axis=1)
+    fp = loop.plant_rhs(xs, T, plant)
     B_p = ((fp[0::2] - fp[1::2]) / (2 * tsteps[:, None])).T
     D_c, C_c = dG[:3, :N_PLANT], dG[:3, N_PLANT:]
     B_c, A_c = dG[3:, :N_PLANT], dG[3:, N_PLANT:]

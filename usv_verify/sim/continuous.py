@@ -15,9 +15,11 @@ this module integrates that loop for one scenario:
   ``z`` is NaN and the controller output is invalid, the event function is -1,
   so leaving the funnel is a breach too, never a silent NaN).
 
-:class:`ClosedLoop` (``rhs``, ``barrier``, ``y0``) is the one definition of the
-right-hand side; :func:`simulate_continuous` wraps it with the event and the
-metrics. Plant disturbance and actuator limits of the problem are honoured
+:class:`ClosedLoop` (``rhs``, ``barrier``, ``y0``) binds one scenario to the
+loop's single definition, :mod:`usv_verify.sim.closed_loop` (the 21 states and
+the right-hand side shared with :mod:`usv_verify.sim.ivp_reference` and
+:mod:`usv_verify.analyses.margins`); :func:`simulate_continuous` wraps it with
+the event and the metrics. Plant disturbance and actuator limits of the problem are honoured
 like in the simulator (the disturbance is evaluated at the RHS time).
 
 Caveat: on a step that crosses the barrier, the solver's trial stages beyond
@@ -27,14 +29,15 @@ dense output that is first-order accurate in that last step only.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.integrate import solve_ivp
 
 from usv_verify.model.controller import FilterInit, FtppcDesign, tracking_error
 from usv_verify.errors import InvalidParameter
-from usv_verify.model.plant import derivatives
+
+from . import closed_loop as _loop
 
 __all__ = ["ClosedLoop", "ContinuousResult", "simulate_continuous", "OK", "BARRIER_BREACHED",
            "PRECONDITION_FAILED", "SOLVER_FAILED"]
@@ -68,7 +71,7 @@ class ClosedLoop:
         self.state0 = self.design.engage(self.design.initial_state(1), np.array([True]), 0.0, eta0, V0,
                                          eta_d, eta_d_dot, restart_clock=False, init=FilterInit.ALPHA)
         s = self.state0
-        self.y0 = np.concatenate([eta0[0], V0[0], s.alpha_c[0], s.kappa_hat[0], s.Mhat[0].ravel()])
+        self.y0 = _loop.pack(eta0[0], V0[0], s.alpha_c[0], s.kappa_hat[0], s.Mhat[0])
         self.invalid = 0
         self.nfev = 0
         g = self.design.gains
@@ -76,21 +79,19 @@ class ClosedLoop:
 
     def output(self, t, y):
         """The controller output at ``(t, y)`` (a batch of one)."""
-        s = replace(self.state0, alpha_c=y[None, 6:9], kappa_hat=y[None, 9:12], Mhat=y[12:21].reshape(1, 3, 3))
+        x = y[None, :]
         eta_d, eta_d_dot = self.reference.evaluate(t)
-        return self.design.output(t, y[None, 0:3], y[None, 3:6], eta_d, eta_d_dot, s)
+        state = _loop.controller_state(x, self.state0)
+        return self.design.output(t, x[:, 0:3], x[:, 3:6], eta_d, eta_d_dot, state)
 
     def rhs(self, t, y):
-        out = self.output(t, y)
+        eta_d, eta_d_dot = self.reference.evaluate(t)
+        d = None if self.disturbance is None else self.disturbance.evaluate(t)
+        xdot, out = _loop.closed_loop_rhs(t, y[None, :], self.design, self.plant, eta_d, eta_d_dot, self.state0,
+                                    limits=self.limits, disturbance=d)
         if not out.valid[0]:
             self.invalid += 1
-        tau = out.tau
-        if self.limits is not None:
-            tau = np.clip(tau, -self.limits, self.limits)
-        d = None if self.disturbance is None else self.disturbance.evaluate(t)
-        eta_dot, V_dot = derivatives(y[None, 0:3], y[None, 3:6], tau, self.plant, d)
-        return np.concatenate([eta_dot[0], V_dot[0], out.alpha_c_dot[0], out.kappa_dot[0],
-                               out.Mhat_dot[0].ravel()])
+        return xdot[0]
 
     def margin(self, out) -> float:
         """``min_j (k - |z_j|)`` over both levels; -1 when the output is invalid (outside the funnel)."""

@@ -29,8 +29,9 @@ from usv_verify.model.constraints import constraint_groups
 from usv_verify.model.controller import FilterInit
 from usv_verify.errors import InvalidParameter
 from usv_verify.model.human import joystick_force
-from usv_verify.model.plant import derivatives
 from usv_verify.model.shared import blend, classify, update_switch
+
+from . import closed_loop as _loop
 from .simulator import ClockMode, Mode, Problem, SimOptions, Status
 
 __all__ = ["ReferenceRun", "simulate_reference"]
@@ -97,9 +98,8 @@ def simulate_reference(
     groups = constraint_groups(problem.polytope)
     one = np.ones(1, dtype=bool)
 
-    def rhs(t, y, u):
-        eta_dot, V_dot = derivatives(y[:3], y[3:], u, plant, None if dist.is_zero else dist.evaluate(t))
-        return np.concatenate([eta_dot, V_dot])
+    def rhs(t, y, u):  # the plant part of the loop's one right-hand side (sim/closed_loop.py)
+        return _loop.plant_rhs(y, u, plant, None if dist.is_zero else dist.evaluate(t))
 
     eta, V = problem.eta0.copy(), problem.V0.copy()  # (1, 3)
     cstate = ctrl.initial_state(1)
@@ -159,7 +159,7 @@ def simulate_reference(
         t_next = min(n + every, n_steps) * dt  # the last interval may be shorter
         with np.errstate(over="ignore", invalid="ignore"):
             sol = solve_ivp(
-                rhs, (t, t_next), np.concatenate([eta[0], V[0]]), method=method,
+                rhs, (t, t_next), _loop.pack_plant(eta[0], V[0]), method=method,
                 rtol=rtol, atol=atol, args=(np.asarray(u_s[0], dtype=float),),
             )
         y = sol.y[:, -1]
