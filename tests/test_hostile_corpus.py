@@ -175,10 +175,19 @@ def test_the_toml_writer_round_trips_the_shipped_file():
 # --------------------------------------------------------------------------------------
 
 
+#: a witness's design objects are compared whole with the claim's design (one rule for every entry):
+#: two of their tables stand for the others
+_DESIGN_TABLES = ("gains", "model")
+
+
 def _paths(x, p=()):
     yield p
     if isinstance(x, dict):
+        in_design = len(p) >= 1 and (p[-1] == "design" or (len(p) >= 2 and p[-2] == "designs"))
         for k, v in x.items():
+            if in_design and isinstance(v, dict) and k not in _DESIGN_TABLES:
+                yield p + (k,)  # the table itself is still mutated, not its entries
+                continue
             yield from _paths(v, p + (k,))
     elif isinstance(x, list):
         for i in (range(len(x)) if len(x) <= 4 else (0, len(x) - 1)):
@@ -471,7 +480,7 @@ def test_every_field_of_every_witness_family_mutated(witness_dir, tmp_path):
             cases.append(["replay", str(f)])
             meta[str(f)] = (w.stem, _dotted(p), label)
     assert len(cases) > 2000
-    n = 3
+    n = POOL._max_workers
     parts = [cases[i::n] for i in range(n)]
     for k, part in enumerate(parts):
         (tmp_path / f"cases{k}.json").write_text(json.dumps(part))
@@ -542,13 +551,29 @@ def test_the_issues_witness_cases(witness_dir, tmp_path):
     cases["NaN literal"] = (_forged(tmp_path, json.dumps(thm1).replace('"dt": 0.0025', '"dt": NaN'), "nan.json"),
                             "NaN")
 
+    # refused while reading (no claim imported): one process each, timed
+    at_read = ("non-UTF-8", "deep JSON", "2 MB", "FIFO", "/dev/zero", "NaN literal")
+
     def one(item):
         label, (path, rule) = item
         return label, rule, run_cli("replay", str(path), timeout=60)
 
-    for label, rule, r in POOL.map(one, cases.items()):
+    for label, rule, r in POOL.map(one, [(k, cases[k]) for k in at_read]):
         assert_input_error(r, rule)
-        assert r.seconds < 30, (label, r.seconds)
+        assert r.seconds < 10, (label, r.seconds)
+    # refused by the validators: through usv_verify.cli.main in one driver process (the claims registry
+    # is imported once)
+    rest = [k for k in cases if k not in at_read]
+    (tmp_path / "cases.json").write_text(json.dumps([["replay", str(cases[k][0])] for k in rest]))
+    r = run_cli(str(tmp_path / "cases.json"), code=_DRIVER, timeout=300)
+    assert r.rc == 0 and r.maxrss_kb < MAX_RSS_KB, r.err[-2000:]
+    results = [json.loads(ln) for ln in r.out.splitlines() if ln.startswith('{"argv"')]
+    assert len(results) == len(rest)
+    for label, d in zip(rest, results):
+        err = [ln for ln in d["err"].splitlines() if ln.strip()]
+        assert d["rc"] == 2 and len(err) == 1 and err[0].startswith(ERROR), (label, d)
+        assert cases[label][1] in err[0], (label, err[0])
+        assert d["s"] < 10, (label, d["s"])
 
 
 def test_a_continuous_witness_with_zero_tolerances_is_refused(witness_dir, tmp_path):
