@@ -71,3 +71,47 @@ def test_run_claims_with_no_ids_runs_every_claim_and_reports_progress(monkeypatc
     seen = {a[2] for a in calls if len(a) > 2}
     assert set(ids) <= seen
     assert all(a[1] == len(ids) for a in calls)  # the total is the number of registered claims
+
+
+# -- one enum coercion, one status vocabulary -------------------------------------------------------
+def test_coerce_enum_takes_members_and_values_and_names_what_is_allowed():
+    from usv_verify.errors import InvalidChoice, UnknownName, coerce_enum
+    from usv_verify.sim.types import ClockMode
+
+    assert coerce_enum(ClockMode, "clock", ClockMode.GLOBAL) is ClockMode.GLOBAL
+    assert coerce_enum(ClockMode, "clock", "restart") is ClockMode.RESTART
+    for bad in ("sometimes", None, ["restart"]):
+        with pytest.raises(InvalidParameter) as err:
+            coerce_enum(ClockMode, "clock", bad)
+        e = err.value
+        assert isinstance(e, InvalidChoice) and isinstance(e, UnknownName)  # callers of either still catch it
+        assert e.name == "clock" and e.value == bad and e.valid == ["restart", "global"]
+        assert "clock=" in str(e) and "restart, global" in str(e)
+
+
+@pytest.mark.parametrize("make", [
+    lambda: SimOptions(t_final=1.0, clock="sometimes"),
+    lambda: SimOptions(t_final=1.0, blend="average"),
+    lambda: simulate(_batch(1), "copilot", SimOptions(t_final=0.1)),
+    lambda: __import__("usv_verify.model.human", fromlist=["Joystick"]).Joystick(kind="telepathic"),
+    lambda: __import__("usv_verify.model.controller", fromlist=["FtppcGains"]).FtppcGains(form="other"),
+    lambda: __import__("usv_verify.model.shared", fromlist=["blend"]).blend(np.ones((1, 1)), np.zeros(3),
+                                                                           np.zeros(3), "average"),
+], ids=["clock", "blend", "mode", "joystick-kind", "term-form", "blend-law"])
+def test_every_enum_parameter_goes_through_the_one_coercion(make):
+    from usv_verify.errors import InvalidChoice
+
+    with pytest.raises(InvalidChoice):
+        make()
+
+
+def test_the_status_table_covers_every_stop_code_and_status():
+    from usv_verify.sim import compiled as c
+    from usv_verify.sim.types import STOP_CODES, Status, StopCode, stop_message
+
+    assert set(STOP_CODES) == set(StopCode)
+    assert {s for s, _ in STOP_CODES.values()} == set(Status)
+    # the kernel's integer constants are the table's codes
+    assert [c.OK, c.DIVERGED, c.BREACHED, c.PRECONDITION, c.PLANT_DIVERGED] == [int(k) for k in StopCode]
+    assert STOP_CODES[StopCode.OK][1] == "completed"
+    assert stop_message(Status.DIVERGED, 1.23456, "why") == "diverged at t = 1.2346 s: why"

@@ -11,6 +11,8 @@ __all__ = [
     "InvalidParameter",
     "UnknownName",
     "WitnessError",
+    "InvalidChoice",
+    "coerce_enum",
 ]
 
 
@@ -56,3 +58,28 @@ class WitnessError(InvalidParameter):
         self.rule = rule
         UsvVerifyError.__init__(self, f"witness field {field!r}: {rule}")
         self.name, self.value, self.allowed = field, None, rule
+
+
+class InvalidChoice(InvalidParameter, UnknownName):
+    """A value that is not one of an enumeration's members: an :class:`InvalidParameter` (naming
+    the parameter, the value and the members) that is also an :class:`UnknownName`, so that callers
+    catching either keep working."""
+
+    def __init__(self, name: str, value: object, valid: list[str]) -> None:
+        self.name, self.value, self.allowed = name, value, f"must be one of {', '.join(valid)}"
+        self.kind, self.valid = name, list(valid)
+        UsvVerifyError.__init__(self, f"{name}={value!r} is invalid: {self.allowed}")
+
+
+def coerce_enum(cls, name: str, value):
+    """``value`` as a member of the enum ``cls``: a member as it is, else ``cls(value)`` (its value).
+
+    The one enum coercion of the package. Anything else raises :class:`InvalidChoice` (an
+    :class:`InvalidParameter`) naming ``name``, the value and the members' values.
+    """
+    if isinstance(value, cls):
+        return value
+    try:
+        return cls(value)
+    except (ValueError, TypeError) as err:
+        raise InvalidChoice(name, value, [str(m.value) for m in cls]) from err

@@ -40,7 +40,7 @@ from typing import Any
 import numpy as np
 from flint import arb, arb_mat, ctx
 
-from usv_verify.errors import InvalidParameter
+from usv_verify.errors import InvalidParameter, coerce_enum
 from usv_verify.model.controller import FtppcDesign, TermForm
 from usv_verify.model.human import Joystick, JoystickKind
 from usv_verify.model.performance import ExponentialEnvelope, FixedTimeEnvelope
@@ -819,10 +819,6 @@ METHOD = ("per plant step: Picard-Lindelof a-priori box, Taylor series of order 
           "Taylor bound (inf g'' over the a-priori box); prec {prec} bits")
 
 
-def _enum(cls, x):
-    return x if isinstance(x, cls) else cls(x)
-
-
 def certify_case(scenario, *, mode="shared", clock="restart", blend="consistent", dt=None, control_every=None,
                  horizon=None, eta0=None, V0=None, joystick: Joystick | None = None, prec: int = 53,
                  order: int = 6, trace_every: int = 40, name: str | None = None,
@@ -832,7 +828,8 @@ def certify_case(scenario, *, mode="shared", clock="restart", blend="consistent"
     the position enclosure is recorded every ``trace_every`` control samples (``width_trace``).
     ``naive`` propagates the interval hull instead of ``c + B s`` (a measurement of the wrapping
     effect, not a method to use)."""
-    mode, clock, blend = _enum(Mode, mode), _enum(ClockMode, clock), _enum(BlendLaw, blend)
+    mode = coerce_enum(Mode, "mode", mode)
+    clock, blend = coerce_enum(ClockMode, "clock", clock), coerce_enum(BlendLaw, "blend", blend)
     dt = float(scenario.dt if dt is None else dt)
     ce = int(scenario.control_every if control_every is None else control_every)
     horizon = float(scenario.t_final if horizon is None else horizon)

@@ -43,7 +43,7 @@ import numpy as np
 
 from usv_verify._fast import lastall
 from usv_verify import _validate as v
-from usv_verify.errors import InvalidParameter
+from usv_verify.errors import InvalidParameter, coerce_enum
 from .filter import PAPER_FILTER, FilterParams, filter_derivatives
 from .performance import PAPER_ENVELOPE, Envelope
 from .plant import CYBERSHIP2, VesselParams, coriolis_times, earth_to_body, wrap_angle
@@ -103,12 +103,7 @@ class FtppcGains:
         for key in ("k_eta", "k_V"):  # k^2 must not underflow (the barrier angle divides by it)
             if getattr(self, key) < 1e-150:
                 raise InvalidParameter(key, getattr(self, key), "must be >= 1e-150 (k^2 underflows below)")
-        try:
-            object.__setattr__(self, "form", TermForm(self.form))
-        except ValueError as err:
-            raise InvalidParameter(
-                "form", self.form, f"must be one of {[f.value for f in TermForm]}"
-            ) from err
+        object.__setattr__(self, "form", coerce_enum(TermForm, "form", self.form))
 
     @property
     def v_positive_guaranteed(self) -> bool:

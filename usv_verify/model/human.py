@@ -29,7 +29,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from usv_verify import _validate as v
-from usv_verify.errors import InvalidParameter
+from usv_verify.errors import InvalidParameter, coerce_enum
 
 __all__ = [
     "DEFAULT_GAIN",
@@ -108,12 +108,7 @@ class Joystick:
     policy: np.ndarray = field(default_factory=lambda: np.zeros((1, POLICY_DIM)))
 
     def __post_init__(self) -> None:
-        try:
-            object.__setattr__(self, "kind", JoystickKind(self.kind))
-        except ValueError as err:
-            raise InvalidParameter(
-                "kind", self.kind, f"must be one of {[k.value for k in JoystickKind]}"
-            ) from err
+        object.__setattr__(self, "kind", coerce_enum(JoystickKind, "kind", self.kind))
         object.__setattr__(self, "level", _lever("level", self.level))
         object.__setattr__(self, "level2", _lever("level2", self.level2))
         amp = v.finite_array("amplitude", np.atleast_2d(np.asarray(self.amplitude, dtype=float)))

@@ -20,7 +20,7 @@ import numpy as np
 
 from usv_verify._fast import lastall, lastany, lastmin
 from usv_verify import _validate as v
-from usv_verify.errors import InvalidParameter, UnknownName
+from usv_verify.errors import InvalidParameter, UnknownName, coerce_enum
 
 __all__ = [
     "DangerousReading",
@@ -41,12 +41,7 @@ __all__ = [
 
 
 def _member(kind: str, enum_cls: type[enum.Enum], value) -> enum.Enum:
-    if isinstance(value, enum_cls):
-        return value
-    try:
-        return enum_cls(value)
-    except ValueError as err:
-        raise UnknownName(kind, value, [m.value for m in enum_cls]) from err
+    return coerce_enum(enum_cls, kind, value)  # an InvalidParameter that is also an UnknownName
 
 
 class DangerousReading(str, enum.Enum):

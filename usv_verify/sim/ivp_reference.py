@@ -27,7 +27,7 @@ from scipy.integrate import solve_ivp
 
 from usv_verify.model.constraints import constraint_groups
 from usv_verify.model.controller import FilterInit
-from usv_verify.errors import InvalidParameter
+from usv_verify.errors import InvalidParameter, coerce_enum
 from usv_verify.model.human import joystick_force
 from usv_verify.model.shared import blend, classify, update_switch
 
@@ -89,10 +89,7 @@ def simulate_reference(
     """
     if problem.batch != 1:
         raise InvalidParameter("problem", f"batch {problem.batch}", "simulate_reference needs batch 1")
-    try:
-        mode = Mode(mode)
-    except ValueError as err:
-        raise InvalidParameter("mode", mode, f"must be one of {[m.value for m in Mode]}") from err
+    mode = coerce_enum(Mode, "mode", mode)
     ctrl, plant, dist = problem.controller, problem.plant, problem.disturbance
     dt, h, every, n_steps = options.dt, options.control_period, options.control_every, options.n_steps
     groups = constraint_groups(problem.polytope)

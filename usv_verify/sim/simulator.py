@@ -24,7 +24,7 @@ from __future__ import annotations
 import numpy as np
 
 from usv_verify._fast import lastall, lastmax, lastmin
-from usv_verify.errors import InvalidParameter
+from usv_verify.errors import InvalidParameter, coerce_enum
 from usv_verify.model.constraints import constraint_groups
 from usv_verify.model.controller import FilterInit, tracking_error  # noqa: F401 (a step, see _steps)
 from usv_verify.model.disturbance import Disturbance
@@ -34,7 +34,7 @@ from usv_verify.model.shared import BlendLaw, blend, row_conditions, switch_upda
 
 from .compiled import choose_engine, run_compiled
 from .types import (COMPLETED, ENGINES, FAULTABLE_STEPS, MAX_STEPS, NON_FINITE_PLANT, Accumulators, ClockMode, Faults,
-                    Mode, Problem, Series, SimOptions, SimResult, Status, Summary, _enum, failure_reason,
+                    Mode, Problem, Series, SimOptions, SimResult, Status, Summary, failure_reason,
                     initial_accumulators, make_result, stop_message)
 
 __all__ = [
@@ -82,8 +82,8 @@ def _describe_failure(out, controller, rows) -> list[str]:
 
 def _per_row(name: str, cls, value, B: int) -> np.ndarray:
     if isinstance(value, (str, cls)):
-        return np.array([_enum(cls, name, value)] * B, dtype=object)
-    vals = [_enum(cls, name, x) for x in value]
+        return np.array([coerce_enum(cls, name, value)] * B, dtype=object)
+    vals = [coerce_enum(cls, name, x) for x in value]
     if len(vals) != B:
         raise InvalidParameter(name, f"{len(vals)} values", f"needs one per scenario ({B})")
     return np.array(vals, dtype=object)

@@ -14,7 +14,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from usv_verify import _validate as v
-from usv_verify.errors import InvalidParameter
+from usv_verify.errors import InvalidParameter, coerce_enum
 from usv_verify.model.constraints import Polytope
 from usv_verify.model.disturbance import NO_DISTURBANCE, Disturbance
 from usv_verify.model.human import DEFAULT_GAIN, Joystick
@@ -83,13 +83,6 @@ NON_FINITE_PLANT = STOP_CODES[StopCode.PLANT_DIVERGED][1]
 def stop_message(status: Status, t: float, reason: str) -> str:
     """The message of a row stopped at ``t`` (s) with ``status`` for ``reason``."""
     return f"{status.value} at t = {t:.4f} s: {reason}"
-
-
-def _enum(cls, name, value):
-    try:
-        return cls(value)
-    except ValueError as err:
-        raise InvalidParameter(name, value, f"must be one of {[m.value for m in cls]}") from err
 
 
 MAX_STEPS = 20_000_000
@@ -171,8 +164,8 @@ class SimOptions:
                 "t_final", self.t_final,
                 f"t_final/dt = {steps:.3g} steps exceeds the limit {MAX_STEPS:.0e}; raise dt or shorten the horizon",
             )
-        object.__setattr__(self, "clock", _enum(ClockMode, "clock", self.clock))
-        object.__setattr__(self, "blend", _enum(BlendLaw, "blend", self.blend))
+        object.__setattr__(self, "clock", coerce_enum(ClockMode, "clock", self.clock))
+        object.__setattr__(self, "blend", coerce_enum(BlendLaw, "blend", self.blend))
         if self.settle_after is not None:
             object.__setattr__(self, "settle_after", v.nonnegative("settle_after", self.settle_after))
         if self.engine not in ENGINES:
