@@ -306,3 +306,56 @@ def test_policy_joystick_agrees_on_a_stopping_global_clock_run():
     a, b = both(problem, "shared", SimOptions(t_final=15.0, clock="global", record_every=4), series=True)
     assert_agree(a, b)
     assert any(s is Status.PRECONDITION_FAILED for s in a.status)
+
+
+# -- each phase of the loop, engine against engine -------------------------------------------------
+def _phase_case(phase):
+    """A run that exercises ``phase``, the outputs that phase writes, and a check that it acted."""
+    sc = get_scenario("paper-fig4-pa3")  # hand-overs within 5 s
+    B = 12
+    eta0 = sc.eta0 + np.random.default_rng(11).uniform(-0.05, 0.05, (B, 3)) * [1.0, 1.0, 0.2]
+    problem = sc.problem(eta0=eta0, V0=np.tile(sc.V0, (B, 1)), names=tuple(f"r{i}" for i in range(B)))
+    opts = SimOptions(t_final=5.0, dt=sc.sim_options().dt)
+    modes, clocks, blends = mixed_rows(B)
+    kw = dict(clocks=clocks, blends=blends)
+    if phase == "switch":
+        modes, kw = "shared", {}
+        fields, acted = ("k", "engaged", "handovers", "min_dwell", "last_switch_time"), \
+            lambda r: r.summary.handovers.sum() > 0
+    elif phase == "engage":
+        fields, acted = ("psi_eta", "psi_V", "e_V", "engaged"), lambda r: r.series.engaged.any()
+    elif phase == "control law":
+        modes, kw = "auto", {}
+        fields, acted = ("tau", "z_eta", "z_V", "max_abs_z_eta", "max_abs_z_V", "peak_tau"), \
+            lambda r: np.nanmax(np.abs(r.series.tau)) > 0
+    elif phase == "blend and saturate":
+        problem = dataclasses.replace(problem, actuator_limits=np.array([1.0, 0.8, 0.3]))
+        fields, acted = ("u_s", "peak_u_s"), lambda r: np.any(r.summary.peak_u_s >= [1.0, 0.8, 0.3])
+    elif phase == "accumulate":
+        opts = dataclasses.replace(opts, settle_after=0.5)
+        fields, acted = ("max_abs_error_after_settling", "autonomy_time", "peak_tau", "peak_u_s",
+                         "funnel_violations"), lambda r: np.isfinite(r.summary.max_abs_error_after_settling).any()
+    elif phase == "record":
+        opts = dataclasses.replace(opts, control_every=2, record_every=3)
+        fields, acted = ("t", "eta", "eta_d", "u_h", "margin", "e_eta"), lambda r: r.series.t.size > 10
+    else:  # RK4 step
+        modes, kw = "human", {}
+        problem = dataclasses.replace(problem, disturbance=Disturbance(constant=[0.3, -0.2, 0.05],
+                                                                       amplitude=[0.1, 0.1, 0.0], omega=0.8))
+        fields, acted = ("eta", "V", "final_eta", "final_V", "min_margin", "max_speed"), \
+            lambda r: np.ptp(r.series.eta[:, :, 0]) > 0
+    return problem, modes, opts, kw, fields, acted
+
+
+@pytest.mark.parametrize("phase", ["switch", "engage", "control law", "blend and saturate", "accumulate",
+                                   "record", "RK4 step"])
+def test_each_phase_agrees_between_the_engines(phase):
+    problem, modes, opts, kw, fields, acted = _phase_case(phase)
+    a, b = both(problem, modes, opts, series=True, **kw)
+    assert acted(a) and acted(b), f"the {phase} phase did not act in this run"
+    for name in fields:
+        src = "series" if hasattr(a.series, name) else "summary"
+        x = np.asarray(getattr(getattr(a, src), name), dtype=float)
+        y = np.asarray(getattr(getattr(b, src), name), dtype=float)
+        assert x.shape == y.shape, name
+        np.testing.assert_allclose(y, x, rtol=RTOL, atol=ATOL, equal_nan=True, err_msg=f"{phase}: {name}")
