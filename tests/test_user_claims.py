@@ -14,7 +14,7 @@ import pytest
 from usv_verify.claims import REGISTRY
 from usv_verify.claims.registry import Claim, ClaimRun, Method, execute
 from usv_verify.claims.user_claims import (all_claims, builder_for, config_claims, family_of, paper_families,
-                                           unexpected, user_claims)
+                                           provided_families, unexpected, user_claims)
 from usv_verify.profiles import get_budget
 from usv_verify.scenarios.config import load_scenario
 from usv_verify.scenarios.shipped import scenario_text
@@ -47,7 +47,8 @@ def _run(cfg, family: str) -> CheckResult:
 def test_every_paper_family_has_a_user_counterpart():
     fams = paper_families()
     assert len(fams) >= 40  # the registry has many families; computed, not listed here
-    missing = [f for f in fams if builder_for(f) is None]
+    cfg = _cfg()
+    missing = [f for f in fams if builder_for(f) is None and f not in provided_families(cfg)]
     assert not missing, missing
     ids = [c.id for c in config_claims(_cfg())]
     assert len(ids) == len(set(ids))

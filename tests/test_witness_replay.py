@@ -26,6 +26,7 @@ pytestmark = pytest.mark.slow
 def _user_text(name: str = "my-design") -> str:
     text = scenario_text("paper-fig3-pa1").replace('name = "paper-fig3-pa1"', f'name = "{name}"')
     text = text.replace("upper = [-1.0, 0.5, 1.57]", "upper = [-1.05, 0.5, 1.57]")
+    text = text.replace("t_final = 30.0   # s", "t_final = 12.0   # s")  # beyond T = 9.18 s, and cheaper
     return text.replace("dt = 0.0025      # s", "dt = 0.00125     # s\n").replace(
         "control_every = 1", "control_every = 2")
 

@@ -580,8 +580,14 @@ def _paper_analogue(family: str) -> Claim | None:
 def config_claims(cfg) -> list[Claim]:
     """The claims of one scenario file: every paper family, then requirement and hand-over claims."""
     f = _File(cfg)
+    foreign = [_adopt(f, c) for c in
+               _optional("usv_verify.claims.handover_claims", "handover_claims", cfg.scenario)
+               + _optional("usv_verify.claims.requirement_claims", "requirement_claims", cfg)]
+    provided = {family_of(c.id) for c in foreign}
     out = []
     for fam in paper_families():
+        if fam in provided:  # the module that owns the family builds its scenario-file claims
+            continue
         paper = _paper_analogue(fam)
         build = builder_for(fam)
         if build is None:  # a family added to the registry without a user counterpart: reported, not dropped
@@ -589,9 +595,47 @@ def config_claims(cfg) -> list[Claim]:
                 _c, f"no scenario-file counterpart of {_f} is implemented"), paper=paper))
             continue
         out.append(build(f, fam, paper))
-    out.extend(_optional("usv_verify.claims.requirement_claims", "requirement_claims", cfg))
-    out.extend(_optional("usv_verify.claims.handover_claims", "handover_claims", cfg.scenario))
-    return out
+    return out + foreign
+
+
+def provided_families(cfg) -> set[str]:
+    """The families whose scenario-file claims come from their own modules (hand-over, requirements)."""
+    return {family_of(c.id) for c in
+            _optional("usv_verify.claims.handover_claims", "handover_claims", cfg.scenario)
+            + _optional("usv_verify.claims.requirement_claims", "requirement_claims", cfg)}
+
+
+def _adopt(f: _File, c: Claim) -> Claim:
+    """A scenario-file claim built by another module, with the file recorded in its evidence and embedded
+    in its witness (so ``replay`` works without the file); its own check, replay and hooks otherwise."""
+    restore = {"scenario": f.name}
+
+    def run(budget):
+        return _finish(f, c.id, c.check(budget))
+
+    def run_replay(witness):
+        inner = {k: v for k, v in witness.items() if k != SCENARIO_FILE_KEY}
+        if "scenario" not in inner and c.witness_shape is not None and "scenario" in getattr(
+                c.witness_shape, "required", ()):
+            inner.update(restore)
+        return _finish(f, c.id, c.replay(inner))
+
+    def run_validate(witness):
+        doc = witness.get(SCENARIO_FILE_KEY)
+        if doc is not None and (not isinstance(doc, dict) or doc.get("sha256") != f.cfg.sha256):
+            raise WitnessError(f"witness.{SCENARIO_FILE_KEY}.sha256",
+                               f"must be the claim's scenario file's ({f.cfg.sha256})")
+        if c.validate is not None:
+            inner = {k: v for k, v in witness.items() if k != SCENARIO_FILE_KEY}
+            if "scenario" not in inner and "scenario" in getattr(c.witness_shape, "required", ()):
+                inner.update(restore)
+            c.validate(inner)
+
+    shape = c.witness_shape if c.witness_shape is not None else claim_shape(c)
+    return replace(c, check=run, replay=None if c.replay is None else run_replay, validate=run_validate,
+                   context={SCENARIO_FILE_KEY: f.name},
+                   witness_shape=WitnessShape(shape.required - {"scenario"},
+                                              shape.optional | {SCENARIO_FILE_KEY, "scenario", "claim_id"}))
 
 
 def _optional(module: str, func: str, arg) -> list[Claim]:
