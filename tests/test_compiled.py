@@ -329,8 +329,9 @@ def _phase_case(phase):
         fields, acted = ("tau", "z_eta", "z_V", "max_abs_z_eta", "max_abs_z_V", "peak_tau"), \
             lambda r: np.nanmax(np.abs(r.series.tau)) > 0
     elif phase == "blend and saturate":
-        problem = dataclasses.replace(problem, actuator_limits=np.array([1.0, 0.8, 0.3]))
-        fields, acted = ("u_s", "peak_u_s"), lambda r: np.any(r.summary.peak_u_s >= [1.0, 0.8, 0.3])
+        # the yaw moment saturates, the forces do not: both the blend and the clip show in u_s
+        problem = dataclasses.replace(problem, actuator_limits=np.array([1e3, 1e3, 0.3]))
+        fields, acted = ("u_s", "peak_u_s"), lambda r: np.any(r.summary.peak_u_s[:, 2] >= 0.3)
     elif phase == "accumulate":
         opts = dataclasses.replace(opts, settle_after=0.5)
         fields, acted = ("max_abs_error_after_settling", "autonomy_time", "peak_tau", "peak_u_s",
