@@ -404,3 +404,14 @@ if __name__ == "__main__":
     while time.monotonic() < deadline and any(_alive(p) for p in pids):
         time.sleep(0.1)
     assert not [p for p in pids if _alive(p)]
+
+
+def test_a_local_cluster_listens_on_loopback_only(dask_executor):
+    """Every listening TCP socket of the cluster's processes (scheduler and nannies here, the workers in
+    theirs) is bound to 127.0.0.1."""
+    psutil = pytest.importorskip("psutil")
+    pids = {os.getpid(), *dask_executor.client.run(os.getpid).values()}
+    listening = [(pid, c.laddr) for pid in pids for c in psutil.Process(pid).net_connections(kind="tcp")
+                 if c.status == psutil.CONN_LISTEN]
+    assert len(listening) >= 3  # the scheduler and at least one worker each
+    assert all(addr.ip == "127.0.0.1" for _pid, addr in listening), listening

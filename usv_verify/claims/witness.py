@@ -168,6 +168,24 @@ def _finite_tree(x: Any, field: str) -> None:
         _fail(field, f"must be a finite number, got the string {x!r}")
 
 
+def _steps_tree(x: Any, field: str) -> None:
+    """Every object under the replay inputs with a numeric ``t_final`` and ``dt`` (a run's horizon and
+    step) asks for at least one and at most ``MAX_RUN_STEPS`` steps (docs/limits.md)."""
+    stack = [(x, field)]
+    while stack:
+        node, where = stack.pop()
+        if isinstance(node, dict):
+            t, dt = node.get("t_final"), node.get("dt")
+            if all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in (t, dt)) and dt > 0 and t > 0:
+                steps = t / dt
+                if not 1.0 <= steps <= _limits.MAX_RUN_STEPS:
+                    _fail(f"{where}.dt", f"t_final/dt = {t:g}/{dt:g} = {steps:.3g} steps; a replay runs at least 1 and "
+                                         f"at most {_limits.MAX_RUN_STEPS:,} (docs/limits.md)")
+            stack.extend((v, f"{where}.{k}") for k, v in node.items() if isinstance(v, (dict, list)))
+        elif isinstance(node, list):
+            stack.extend((v, f"{where}[{i}]") for i, v in enumerate(node) if isinstance(v, (dict, list)))
+
+
 def claim_context(c) -> dict[str, str]:
     """The scenario and variant a claim's witnesses must carry: ``c.context``, else derived from the
     tags ``("invariance", <set>, <variant>)`` of the registered invariance claims."""
@@ -253,6 +271,7 @@ def _validate_witness(doc: Any, claim=None):
     for key in _REPLAY_INPUTS:
         if key in w:
             _finite_tree(w[key], f"witness.{key}")
+            _steps_tree(w[key], f"witness.{key}")
     ctx = claim_context(claim)
     if "scenario" in ctx and "scenario" in w and w["scenario"] != ctx["scenario"]:
         _fail("witness.scenario", f"must be the claim's scenario {ctx['scenario']!r}, got {w['scenario']!r}")
