@@ -324,6 +324,15 @@ def special(tmp_path_factory):
     files["deep array in a known key"] = (f, "nested")
     for m in (300, 3000):
         files[f"{m} rows"] = (_rows_file(d / f"rows{m}.toml", m), "at most 24 constraint rows")
+    f = d / "huge-key.toml"
+    f.write_text(_base_text().replace("[plant]\n", "[plant]\n" + "m" * 900_000 + " = 1\n", 1))
+    files["900 KB key"] = (f, "...")
+    f = d / "control-key.toml"
+    f.write_text(_base_text().replace("[plant]\n", '[plant]\n"m\\u202e\\u0085x" = 1\n', 1))
+    files["control characters in a key"] = (f, "plant.m\\u202e\\u0085x = 1: unknown key")
+    f = d / "huge-name.toml"
+    f.write_text(_base_text().replace('name = "paper-fig3-pa1"', 'name = "' + "x" * 900_000 + '"', 1))
+    files["900 KB name"] = (f, "at most 100 characters")
     return files
 
 

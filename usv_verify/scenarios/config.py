@@ -147,7 +147,8 @@ class ConfigError(InvalidParameter):
         self.allowed = _one_line(allowed)
         parts = [_limits.printable(source)]
         if path:
-            parts.append(f"{path} = {_show(value)}" if show_value else path)
+            where = _limits.printable(path, 200)  # a key of the file: bounded, control characters escaped
+            parts.append(f"{where} = {_show(value)}" if show_value else where)
         elif show_value:
             parts.append(f"value {_show(value)}")
         parts.append(self.allowed)
