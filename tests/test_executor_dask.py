@@ -415,3 +415,13 @@ def test_a_local_cluster_listens_on_loopback_only(dask_executor):
                  if c.status == psutil.CONN_LISTEN]
     assert len(listening) >= 3  # the scheduler and at least one worker each
     assert all(addr.ip == "127.0.0.1" for _pid, addr in listening), listening
+
+
+def test_a_dask_worker_address_is_not_a_scheduler(dask_executor):
+    from usv_verify.sim.executor import DaskExecutor
+
+    worker = next(iter(dask_executor.client.scheduler_info()["workers"]))
+    t0 = time.monotonic()
+    with pytest.raises(InvalidParameter, match="is a Dask Worker, not a scheduler"):
+        DaskExecutor(worker, timeout=5.0)
+    assert time.monotonic() - t0 < 10.0

@@ -396,7 +396,36 @@ class DaskExecutor(Executor):
                                     "connecting to the Dask scheduler", address)
 
     @staticmethod
-    def _connect(Client, address: str, timeout: float):
+    def _identity(address: str, timeout: float) -> dict:
+        """The peer's answer to Dask's ``identity`` call, within ``timeout`` (before any client exists:
+        a client that fails half-way leaves a closing thread and a traceback at exit)."""
+        import asyncio
+
+        from distributed.core import rpc
+
+        async def ask():
+            r = rpc(address, timeout=timeout)
+            try:
+                return await asyncio.wait_for(r.identity(), timeout)
+            finally:
+                await r.close_rpc()
+
+        try:
+            info = asyncio.run(ask())
+        except (OSError, asyncio.TimeoutError) as err:
+            raise InvalidParameter("scheduler", address, f"no answer to Dask's identity call within {timeout:g} s "
+                                                         f"({type(err).__name__})") from None
+        except Exception as err:  # noqa: BLE001 - whatever the peer made of the call
+            raise InvalidParameter("scheduler", address, f"the peer did not answer as a Dask scheduler "
+                                                         f"({type(err).__name__}: {err})") from None
+        kind = info.get("type") if isinstance(info, dict) else None
+        if kind != "Scheduler":
+            raise InvalidParameter("scheduler", address, f"the peer is a Dask {kind or 'server'}, not a scheduler")
+        return info
+
+    @classmethod
+    def _connect(cls, Client, address: str, timeout: float):
+        cls._identity(address, timeout)
         try:
             client = Client(address, timeout=timeout, set_as_default=False)
         except OSError as err:  # includes TimeoutError
