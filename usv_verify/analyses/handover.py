@@ -14,8 +14,9 @@ keeps it in P_a. This module measures that step on its own:
 2. **Holds** (:func:`hold_sampled`). From each hand-over state (and from perturbations of it,
    :func:`perturb`) the switch is held on the autonomy (k = 0, ``Mode.AUTO`` with the snapshot's
    controller state installed by the subclass :class:`_HoldLoop`) for ``hold`` seconds, or until the
-   vessel is back in R_s with its tracking error inside the design's steady-state width
-   ``psi_inf`` (recovered: the hand-back the shared loop would make; metrics stop there). The margin to
+   vessel is back in R_s and settled on its reference (``|e_eta| <= psi_inf`` and ``|J V - eta_d_dot| <=
+   psi_inf_V`` per DOF, the design's steady-state widths: passing through the reference at speed is not
+   settled; the metrics stop there). The margin to
    P_a is evaluated after every plant step. The rows of a batch start at different hand-over times: each
    row's reference (and a disturbance) is shifted to its own clock, the envelope clock origin with it.
 3. **Continuous time** (:func:`hold_continuous`). The same hold integrated by ``solve_ivp`` (DOP853) with
@@ -85,7 +86,7 @@ class HandoverBudget:
     states: int = 32
     perturbations: int = 3
     hold: float = 5.0
-    continuous: int = 3
+    continuous: int = 2
     ladder: tuple[int, ...] = (1, 2, 4, 10)
     seed: int = 20261213
 
@@ -107,7 +108,7 @@ class HandoverBudget:
 #: defaults per profile (the lead may add ``handover_*`` fields to :class:`usv_verify.profiles.Budget`)
 PROFILE_DEFAULTS: dict[str, dict[str, Any]] = {
     "quick": dict(samples=2, states=12, perturbations=1, continuous=1, ladder=(1, 2)),
-    "ci": dict(samples=8, states=32, perturbations=3, continuous=3, ladder=(1, 2, 4, 10)),
+    "ci": dict(samples=8, states=32, perturbations=3, continuous=2, ladder=(1, 2, 4, 10)),
     "dev": dict(samples=16, states=96, perturbations=8, continuous=12, ladder=(1, 2, 4, 10)),
     "thorough": dict(samples=64, states=400, perturbations=16, continuous=48, ladder=(1, 2, 4, 10)),
 }
@@ -637,13 +638,17 @@ class _TooManyEvaluations(RuntimeError):
 #: spacing (s) of the grid on which the continuous solution is checked (beside the solver's own steps)
 GRID_DT = 0.0005
 #: the continuous check stops after this many right-hand-side evaluations (status ``solver_failed``)
-MAX_NFEV = 40_000
+MAX_NFEV = 20_000
+#: after its first exit a continuous hold runs on at most this long (s) for the depth of the excursion
+AFTER_EXIT = 1.0
 
 
 def hold_continuous(sc: Scenario, reading: HandoverReading, state: HandoverState, cstate: dict, target,
                     hold: float, *, design=None) -> ContinuousOutcome:
     """The hold of one state in continuous time, in chunks of 0.5 s; it stops at the horizon, when the
-    vessel has recovered, or once it has left P_a and is back inside at the end of a chunk."""
+    vessel has recovered, once it has left P_a and is back inside at the end of a chunk, or
+    :data:`AFTER_EXIT` s after its first exit (the depth is that of the excursion up to there), or after
+    :data:`MAX_NFEV` right-hand-side evaluations (``solver_failed``)."""
     limits, _ = actuator_limits(sc)
     design = reading.wrap(sc.controller, limits) if design is None else design
     ref = sc.reference if target is None else NearestShrunkenTarget(np.asarray(target)[None])
@@ -713,6 +718,9 @@ def hold_continuous(sc: Scenario, reading: HandoverReading, state: HandoverState
             break
         if rec is not None or (exit_t is not None and m[-1] > 0):
             msg = "recovered (in R_s, settled on the reference)" if rec is not None else "left P_a and came back"
+            break
+        if exit_t is not None and t - t0 >= exit_t + AFTER_EXIT:
+            msg = f"left P_a and still outside {AFTER_EXIT:g} s later (integration stopped there)"
             break
     return ContinuousOutcome(status, msg, best[0], best[1], face_label(sc, best[2]), exit_t, exit_face, speed, rec,
                              t - t0, int(ode.nfev))

@@ -630,9 +630,20 @@ def _dwell_validate(sc: Scenario, shipped: bool):
 
 # -- the claims of a scenario, and the shipped ones ------------------------------------------------------------
 
-#: measured verdicts of the shipped scenarios at the ci profile (docs/interpretations.md I-50 .. I-54);
-#: anything not listed is expected to hold (what Theorem 3 claims)
-EXPECTED: dict[tuple[str, str, str], Verdict] = {}
+#: measured verdicts of the shipped scenarios at the ci profile (``usv-verify claims --only thm3.autonomy-after-handover
+#: --profile ci`` and the same for the other two families; docs/interpretations.md I-50 .. I-54); anything not
+#: listed is expected to hold (what Theorem 3 claims). Not gated: the smaller profiles hold fewer states.
+EXPECTED: dict[tuple[str, str, str], Verdict] = {
+    **{(FAMILY_AFTER, r, s): Verdict.FALSIFIED for r in ("paper", "capped-envelope", "saturated-antiwindup")
+       for s in ("P_a1", "P_a2", "P_a3", "P_a4")},
+    # nearest-shrunken: no set exit on P_a1 but barrier breaches of the sampled autonomy (they persist with
+    # the plant step halved), a 0.4 um exit on P_a3 (inside in continuous time); nothing on P_a2, P_a4
+    (FAMILY_AFTER, "nearest-shrunken", "P_a1"): Verdict.FALSIFIED, (FAMILY_AFTER, "nearest-shrunken", "P_a3"):
+        Verdict.FALSIFIED,
+    **{(FAMILY_EFFORT, r, s): Verdict.FALSIFIED for r in ("paper", "nearest-shrunken", "capped-envelope")
+       for s in ("P_a1", "P_a2", "P_a3", "P_a4")},
+    **{(FAMILY_DWELL, "paper", s): Verdict.FALSIFIED for s in ("P_a1", "P_a2", "P_a3", "P_a4")},
+}
 
 
 def _statement(family: str, sc: Scenario, reading: HandoverReading, hold: float = 5.0) -> str:
