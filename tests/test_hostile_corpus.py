@@ -333,6 +333,12 @@ def special(tmp_path_factory):
     f = d / "huge-name.toml"
     f.write_text(_base_text().replace('name = "paper-fig3-pa1"', 'name = "' + "x" * 900_000 + '"', 1))
     files["900 KB name"] = (f, "at most 100 characters")
+    f = d / "long-T.toml"
+    f.write_text(_base_text().replace("lower = [-2.0, -2.5, -1.57]\nupper = [-1.0, 0.5, 1.57]",
+                                      "S = [[1.0, 0, 0], [0, 1.0, 0], [0, 0, 1.0], [-1.0, 0, 0], [0, -1.0, 0], "
+                                      "[0, 0, -1.0]]\nT = [" + ", ".join(["-1.0"] * 150_000) + "]", 1))
+    assert f.stat().st_size < lim.MAX_FILE_BYTES
+    files["150,000 offsets"] = (f, "set.T")
     return files
 
 

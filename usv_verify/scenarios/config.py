@@ -116,6 +116,8 @@ def _show(value: object) -> str:
     """A one-line, bounded repr of a value from the file."""
     if isinstance(value, np.ndarray):
         value = value.tolist()
+    if isinstance(value, (list, dict)) and len(value) > 40:  # never the repr of a huge container
+        value = value[:40] if isinstance(value, list) else dict(list(value.items())[:40])
     text = repr(value).replace("\n", "\\n").replace("\r", "\\r")
     return text if len(text) <= _MAX_SHOW else text[: _MAX_SHOW - 3] + "..."
 
@@ -536,7 +538,8 @@ def _polytope(ctx: _Ctx, top: _Table) -> Polytope:
                  f"of Remark 4 are every 3-row subset, C({len(rows)}, 3) = {math.comb(len(rows), 3)}, evaluated at "
                  "every simulation step; docs/limits.md)")
     S = np.array([ctx.vector(f"set.S[{j}]", r) for j, r in enumerate(rows)])
-    T = s.get("T", lambda p, x: ctx.vector(p, x, None), hint="S + T go together")
+    T = s.get("T", lambda p, x: ctx.vector(p, x, S.shape[0] if isinstance(x, list) and len(x) > S.shape[0] else None),
+              hint="S + T go together")  # an over-long T is refused before its entries are read
     if T.size != S.shape[0]:
         ctx.fail("set.T", s.data["T"], f"must have one entry per row of S ({S.shape[0]}), got {T.size}")
     return _build(ctx, "set", ("S", "T"), Polytope, S=S, T=T, name=name)
