@@ -17,10 +17,15 @@ table), booleans are not numbers, NaN is never a number and ``inf`` only
 where it means "no bound" (``set.lower``/``set.upper``). Beyond the types,
 the loader checks what makes a scenario meaningful:
 
+* the limits of docs/limits.md before any parsing or work (a regular file of at most 1 MB,
+  nesting at most 32 deep, at most 24 constraint rows, 1 to 1,000,000 steps, ...), and every
+  number within its range of :data:`PARAMETER_RANGES`, the error naming the key as written;
+* names and descriptions without control, format, bidirectional-override or line/paragraph
+  separator characters (Unicode Cc, Cf, Zl, Zp; the code point is named);
 * every parameter against the library's own validators (``p`` odd, ``d >= p``,
   ``b2 > b1 > 0``, ``dt > 0``, the simulator's step limit, ...);
-* the set is nonempty (a linear program, scipy's HiGHS) and has at least one
-  invertible constraint group (Remark 4);
+* the set has at least one invertible constraint group (Remark 4) and is nonempty (a group's
+  vertex inside the set proves it; otherwise a linear program, scipy's HiGHS, decides);
 * the initial state lies in the set;
 * Remark 6 at ``t = 0``: the controller engaged at the initial state has
   ``|z_eta(0)| < k_eta`` and ``|z_V(0)| < k_V``.
