@@ -382,6 +382,8 @@ class _Ctx:
 
 
 def _did_you_mean(word: str, options) -> str:
+    if len(word) > 100:  # no key is that long; difflib would index every character of it
+        return ""
     close = difflib.get_close_matches(word, list(options), n=1, cutoff=0.7)
     return f"; did you mean {close[0]!r}?" if close else ""
 
