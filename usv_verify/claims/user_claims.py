@@ -189,10 +189,6 @@ def _claim(f: _File, family: str, check: Callable, *, paper: Claim | None, metho
                  witness_shape=shape or _shape_for(paper))
 
 
-def _relabel(replay: Callable) -> Callable:
-    return replay
-
-
 # -- the builders, one per family (or family prefix) --------------------------------------------
 
 
