@@ -87,9 +87,11 @@ class Budget:
 #: the checks the quick profile leaves out (reported inconclusive, "not run in this profile"): the ones
 #: that cost seconds even with the compiled engine -- the continuous-time Theorem 1 check (solve_ivp),
 #: the no-PPC baseline (not FtppcDesign, so the numpy engine) and the ordering that needs it, Remark 7's
-#: guard study, and the frozen-time margins along a trajectory
+#: guard study, the frozen-time margins along a trajectory, and the hand-over studies
 QUICK_SKIPS = ("fig5.no-ppc", "fig5.ordering", "rem7.guard-effect", "thm1.autonomy.continuous",
-               "margins.frozen-time", "margins.crosscheck")
+               "margins.frozen-time", "margins.crosscheck",
+               # the hand-over studies (issue 17): 15-20 s of CPU per set, against a 9 s quick report
+               "thm3.autonomy-after-handover", "thm3.handover-effort", "thm3.dwell")
 
 PROFILES: dict[str, Budget] = {
     "quick": Budget(name="quick", max_examples=20, sim_batch=32, sim_batches=2, deadline_ms=2000, derandomize=True,
