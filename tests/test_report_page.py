@@ -431,6 +431,8 @@ def test_headline_is_the_first_clause_outside_brackets():
     assert headline("breach: |z[x]| = 0.3 [t - T = -0.02 s; ratio 0.19]; 24 of 64 fail") \
         == "breach: |z[x]| = 0.3 [t - T = -0.02 s; ratio 0.19]"
     assert headline("no clause mark here") == "no clause mark here"
+    assert headline("no level refuted it; first undecided: mismatch 10%: no exit; more") \
+        == "no level refuted it; first undecided: mismatch 10%: no exit"  # a clause with its number
 
 
 def test_numbers_carry_units_and_fields_readable_labels():
@@ -515,5 +517,14 @@ def test_figures_use_the_scenarios_horizon_and_captions_match_simulate(paper_rep
         caption = _html.unescape(fig.group(1))
         assert f"{sc.t_final:g} s (the scenario's horizon)" in caption
         assert f"switches {int(res.summary.handovers[0])} times" in caption, (name, caption)
-    for fig in ("Fig. 3", "Fig. 4", "Fig. 5 and 6"):
-        assert f"<h3 id=\"paper-" in page and fig in page
+    from usv_verify.output.report import FIG56_STATED, PAPER_FIG34, PAPER_FIG34_STATES
+
+    blocks = re.findall(r'<h3 id="paper-[^"]*">(.*?)</h3>', page)
+    figs = sorted({sc.figure for sc in PAPER_SCENARIOS.values()} & set(PAPER_FIG34))
+    assert [b.split(":")[0] for b in blocks] == [*figs, "Fig. 5 and 6"]
+    for _, stated in PAPER_FIG34_STATES:  # what the paper states, beside this run's numbers
+        assert page.count(f"<tr><td>{_html.escape(stated, quote=True)}</td>") == len(figs)
+    for fig, stated in FIG56_STATED.items():
+        assert re.search(rf'<figure id="fig-{fig.replace(". ", "-")}-paper-fig[^"]*">', page), fig
+        for label, (bound, op) in stated.items():
+            assert f"{label}: paper {_html.escape(op)} {bound:g} m" in page  # the stated bound in the figure

@@ -174,10 +174,10 @@ def is_baseline(run: ClaimRun) -> bool:
 
 def headline(summary: str) -> str:
     """The first clause of a summary (what was found, with its key number): the text before the first
-    ';' or ' (found by' outside brackets; the whole summary when it has neither."""
+    ';' or ' (found by' outside brackets that has a digit in it; the whole summary when there is none."""
     depth = 0
     for i, ch in enumerate(summary):
-        if depth == 0 and (ch == ";" or summary.startswith(" (found by", i)):
+        if depth == 0 and (ch == ";" or summary.startswith(" (found by", i)) and re.search(r"\d", summary[:i]):
             return summary[:i].rstrip(" ,:")
         depth += ch in "([{"
         depth -= ch in ")]}"
