@@ -89,10 +89,15 @@ def findings_block(doc: dict) -> str:
     if base:
         lines.append(f"- As the paper's Fig. 3-4 show, the human-only runs leave their sets ({len(base)} claims: "
                      + ", ".join(f"`{i}`" for i in base) + ").")
-    skipped = [r.claim.id for r in runs if "skipped_by_profile" in r.result.evidence]
+    skipped: dict[str, int] = {}
+    for r in runs:
+        if "skipped_by_profile" in r.result.evidence:
+            fam = r.claim.id.split("/")[0] + ("/*" if "/" in r.claim.id else "")
+            skipped[fam] = skipped.get(fam, 0) + 1
     if skipped:
-        lines.append(f"- Not run in the {doc['profile']} profile (inconclusive; `--profile standard` runs them): "
-                     + ", ".join(f"`{i}`" for i in skipped) + ".")
+        lines.append(f"- Not run in the {doc['profile']} profile ({sum(skipped.values())} claims, inconclusive; "
+                     "`--profile standard` runs them): "
+                     + ", ".join(f"`{f}`" + (f" ({n})" if n > 1 else "") for f, n in skipped.items()) + ".")
     if unknown:
         lines.append(f"- Not in the paper's registry (left out): {len(unknown)} claims.")
     lines += ["", "| area | claim | verdict | kind | what was found |", "|---|---|---|---|---|"]
