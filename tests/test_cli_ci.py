@@ -204,8 +204,9 @@ def test_every_help_lists_the_same_profiles():
 
 def test_simulate_refuses_a_series_over_the_size_limit_before_simulating(tmp_path):
     out = tmp_path / "big.json"
-    r, seconds = _cli("simulate", "--scenario", "paper-fig3-pa1", "--mode", "auto", "--t-final", "3000",
-                      "--out", str(out))
+    # (the kept-samples limit of docs/limits.md bounds a default series below 200 MB; a lower limit shows the rule)
+    r, seconds = _cli("simulate", "--scenario", "paper-fig3-pa1", "--mode", "auto", "--t-final", "100",
+                      "--out", str(out), "--max-out-mb", "5")
     assert r.returncode == 2 and "MB" in r.stderr and "--max-out-mb" in r.stderr
     assert not out.exists()
 
