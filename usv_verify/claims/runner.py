@@ -37,7 +37,9 @@ class PropertyFailed(AssertionError):
 
 
 def jsonable(x: Any) -> Any:
-    """A JSON-serialisable copy of ``x`` (numpy arrays and scalars to lists and floats)."""
+    """A JSON-serialisable copy of ``x`` (numpy arrays and scalars to lists and floats): the package's one
+    JSON encoding, with non-finite numbers as the strings ``"nan"``, ``"inf"``, ``"-inf"`` (documented in
+    ``docs/results.schema.json``), so every document it makes is strict JSON."""
     if isinstance(x, dict):
         return {str(k): jsonable(v) for k, v in x.items()}
     if isinstance(x, (list, tuple)):

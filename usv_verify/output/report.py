@@ -627,17 +627,9 @@ def results_document(runs, gate, *, budget: Budget, configs, scenarios, wall_tim
 
 
 def _json_safe(x):
-    if isinstance(x, dict):
-        return {k: _json_safe(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_json_safe(v) for v in x]
-    if isinstance(x, float) and not np.isfinite(x):
-        return repr(x)
-    if isinstance(x, (np.floating,)):
-        return _json_safe(float(x))
-    if isinstance(x, (np.integer,)):
-        return int(x)
-    return x
+    """The results' one JSON encoding (non-finite numbers as "nan", "inf", "-inf": docs/results.schema.json)."""
+    from usv_verify.claims.runner import jsonable
+    return jsonable(x)
 
 
 # -- rendering -----------------------------------------------------------------------------
