@@ -21,12 +21,20 @@ ROBUSTNESS = ("thm3.invariance.saturation", "thm3.invariance.disturbance", "thm3
               "thm3.invariance.period")
 
 
+HANDOVER = ("thm3.autonomy-after-handover", "thm3.handover-effort", "thm3.dwell")
+
+
 def _params():
     out = []
     for p in claim_params("thm3.", "eq48."):
         cid = p.values[0]
         marks = list(p.marks) + [pytest.mark.slow]
-        if cid.startswith(ROBUSTNESS):
+        if cid.startswith(HANDOVER):
+            marks.append(pytest.mark.skipif(get_budget(active_profile_name()).name in ("standard", "quick"),
+                                            reason="hand-over study (15-20 s of CPU per set): tests/test_handover_claims.py "
+                                                   "checks its verdicts and planted faults, the report runs it; run "
+                                                   "with HYPOTHESIS_PROFILE=dev"))
+        elif cid.startswith(ROBUSTNESS):
             marks.append(pytest.mark.skipif(get_budget(active_profile_name()).name in ("standard", "quick"),
                                             reason="long robustness sweep: run with HYPOTHESIS_PROFILE=dev"))
         elif cid.startswith("thm3.invariance") and "/" in cid and get_claim(cid).gated:
