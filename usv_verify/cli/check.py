@@ -54,7 +54,7 @@ def run(args) -> int:
                                       "strength": None if r.result.strength is None else r.result.strength.value,
                                       "summary": r.result.summary} for r in runs]}))
     else:
-        print_unexpected(runs)
+        print_unexpected(runs, budget=budget)
         _print_table(runs, gate, budget)
     return 0 if gate.passed else 1
 

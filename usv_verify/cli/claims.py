@@ -63,7 +63,7 @@ def run(args) -> int:
                           "unexpected": [r.claim.id for r in runs if not r.matches_expected],
                           "claims": [r.to_json() for r in runs]}))
         return 0
-    print_unexpected(runs)
+    print_unexpected(runs, budget=budget)
     print(f"{'claim':44s} {'verdict':13s} {'strength':10s} {'expected':13s} summary")
     for r in runs:
         mark = "" if r.matches_expected else "  <- differs from expected"

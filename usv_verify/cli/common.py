@@ -220,13 +220,18 @@ def user_claims(configs) -> list:
     return build(configs)
 
 
-def print_unexpected(runs, stream=None) -> None:
+def print_unexpected(runs, stream=None, budget=None) -> None:
     """A finding the user did not expect is loud: every claim whose verdict differs from its expectation,
-    gated or not, listed before the table."""
-    odd = [r for r in runs if not r.matches_expected]
+    gated or not, listed before the table (the claims ``budget`` does not run are counted on one line)."""
+    skipped = [r for r in runs if budget is not None and budget.skips(r.claim.id, r.claim.gated)]
+    skipped_ids = {r.claim.id for r in skipped}
+    odd = [r for r in runs if not r.matches_expected and r.claim.id not in skipped_ids]
+    out = stream if stream is not None else sys.stdout
+    if skipped:
+        print(f"({len(skipped)} claims not run in the {budget.name} profile: inconclusive; --profile standard "
+              f"runs them)", file=out)
     if not odd:
         return
-    out = stream if stream is not None else sys.stdout
     print(f"UNEXPECTED: {len(odd)} claim(s) differ from their expected verdict:", file=out)
     for r in odd:
         gated = "gated" if r.claim.gated else "not gated"

@@ -40,7 +40,7 @@ def run(args) -> int:
                                    ("proved", "not-refuted", "falsified", "inconclusive", "error")))
     if runs is not None:
         from usv_verify.cli.common import print_unexpected
-        print_unexpected(runs)
+        print_unexpected(runs, budget=budget)
         publish(runs, out.gate, budget, junit=args.junit, summary=args.summary)
     word = {"pass": "pass", "fail": "FAIL", "undecided": "UNDECIDED"}[out.gate.status]
     print(f"gate: {word} ({out.gate.checked} gated claims, {len(out.gate.mismatches)} mismatches, "
