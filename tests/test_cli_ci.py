@@ -228,3 +228,22 @@ def test_simulate_text_says_what_the_run_did(tmp_path):
     assert "left P_a1 at t =" in r.stdout and "settling time" not in r.stdout  # no envelope in human mode
     r, _ = _cli("simulate", "--scenario", "paper-fig3-pa1", "--mode", "shared", "--t-final", "5")
     assert "hand-overs (switch changes):" in r.stdout and "settling time" in r.stdout
+
+
+def test_a_mismatch_on_a_scenario_file_prints_a_replay_command_that_names_the_file():
+    """The command printed for a user-scenario mismatch must select a claim `claims --only` knows: it
+    carries the file (--config) and the profile that found the verdict."""
+    import shlex
+    from types import SimpleNamespace
+
+    from usv_verify.output.report import gate_outcome
+    from usv_verify.profiles import get_budget
+    from usv_verify.claims.registry import ClaimRun
+    c = _claim("fam.a/mine", Verdict.NOT_REFUTED, Verdict.FALSIFIED)
+    run = ClaimRun(c, c.check(None), 0.0)
+    cfg = SimpleNamespace(source="my dir/mine.toml")
+    gate = gate_outcome([run], get_budget("quick"), [cfg])
+    cmd = gate.mismatches[0]["command"]
+    words = shlex.split(cmd.split("&&")[0])
+    assert words[:2] == ["usv-verify", "claims"] and words[words.index("--config") + 1] == "my dir/mine.toml"
+    assert words[words.index("--profile") + 1] == "quick" and words[words.index("--only") + 1] == "fam.a/mine"

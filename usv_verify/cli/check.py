@@ -45,7 +45,7 @@ def run(args) -> int:
     from usv_verify.claims.registry import run_claims
     from usv_verify.output.report import gate_outcome
     runs = run_claims(gated_claims(configs), budget, progress=Progress())
-    gate = gate_outcome(runs, budget)
+    gate = gate_outcome(runs, budget, configs)
     publish(runs, gate, budget, junit=args.junit, summary=args.summary)
     if args.json:
         print(json.dumps({"schema": "usv-verify.gate/1", "profile": budget.name, **gate.to_json(),

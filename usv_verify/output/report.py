@@ -92,17 +92,21 @@ def witness_file_name(claim_id: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.-]+", "_", claim_id) + ".json"
 
 
-def replay_command(claim_id: str, witness: Path | str | None = None) -> str:
+def replay_command(claim_id: str, witness: Path | str | None = None, *, configs=(), profile: str | None = None
+                   ) -> str:
     """The command that replays a claim's witness: ``usv-verify replay FILE`` for a witness file already
-    written (``report`` writes them beside results.json), else regenerate it with ``claims`` first."""
+    written (``report`` writes them beside results.json), else regenerate it with ``claims`` first (with the
+    scenario files ``configs`` it came from, and the ``profile`` whose budget found it)."""
     import shlex
     if witness is not None:
         return f"usv-verify replay {shlex.quote(str(witness))}"
-    return (f"usv-verify claims --only {shlex.quote(claim_id)} --witness-dir witnesses && "
+    files = "".join(f" --config {shlex.quote(str(c.source))}" for c in configs)
+    prof = f" --profile {shlex.quote(profile)}" if profile else ""
+    return (f"usv-verify claims{files}{prof} --only {shlex.quote(claim_id)} --witness-dir witnesses && "
             f"usv-verify replay witnesses/{witness_file_name(claim_id)}")
 
 
-def gate_outcome(runs: list[ClaimRun], budget: Budget | None = None) -> GateOutcome:
+def gate_outcome(runs: list[ClaimRun], budget: Budget | None = None, configs=()) -> GateOutcome:
     """Compare the gated runs with their expectations; see :class:`GateOutcome` for ``undecided``
     (only with a ``budget`` below the standard profile's invariance budget)."""
     mismatches, undecided = [], []
@@ -112,7 +116,8 @@ def gate_outcome(runs: list[ClaimRun], budget: Budget | None = None) -> GateOutc
         if r.result.verdict is not r.claim.expected:
             row = {"id": r.claim.id, "anchor": _anchor(r.claim.id), "expected": r.claim.expected.value,
                    "verdict": r.result.verdict.value, "summary": r.result.summary,
-                   "command": replay_command(r.claim.id)}
+                   "command": replay_command(r.claim.id, configs=configs,
+                                             profile=None if budget is None else budget.name)}
             if small and r.result.verdict is Verdict.INCONCLUSIVE:
                 row["why"] = (f"inconclusive with {budget.invariance_trajectories} trajectories in the "
                               f"{budget.name} profile; the expectation was measured with the standard budget "
@@ -935,7 +940,7 @@ def build_report(configs=None, profile: str | None = None, out_dir: Path | str =
         fig_results = [fn(*args) for fn, *args in fig_tasks]
     else:
         runs, fig_results = _run_parallel(claims, budget, workers, progress, fig_tasks)
-    gate = gate_outcome(runs, budget)
+    gate = gate_outcome(runs, budget, configs)
     claim_figs = _claim_figures(runs)
     figure_ids = [f["id"] for r in fig_results for f in r["figures"]] + [f["id"] for f in claim_figs]
     wall = time.perf_counter() - t0
