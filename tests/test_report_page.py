@@ -528,3 +528,24 @@ def test_figures_use_the_scenarios_horizon_and_captions_match_simulate(paper_rep
         assert re.search(rf'<figure id="fig-{fig.replace(". ", "-")}-paper-fig[^"]*">', page), fig
         for label, (bound, op) in stated.items():
             assert f"{label}: paper {_html.escape(op)} {bound:g} m" in page  # the stated bound in the figure
+
+
+def test_the_report_draws_the_hand_over_figure_for_a_failing_set_only():
+    """Issue 17: the autonomy-only paths from the failing hand-over states, over the set, for each set whose
+    thm3.autonomy-after-handover claim is falsified in the run (and none where it is not)."""
+    from usv_verify.claims.registry import ClaimRun, get_claim
+    from usv_verify.output.report import _handover_figures
+    from usv_verify.profiles import get_budget
+    from usv_verify.scenarios.shipped import get_scenario
+    from usv_verify.verdicts import CheckResult, Verdict
+    sc = get_scenario("paper-fig3-pa1")
+    cid = "thm3.autonomy-after-handover/P_a1"
+
+    def run(verdict):
+        res = CheckResult(claim_id=cid, verdict=verdict, summary="s", evidence={"n_cases": 1, "distribution": "d"},
+                          witness={"x": 1} if verdict is Verdict.FALSIFIED else None)
+        return ClaimRun(get_claim(cid), res, 0.0)
+    budget = get_budget("quick")
+    assert _handover_figures([run(Verdict.NOT_REFUTED)], [sc], budget) == []
+    figs = _handover_figures([run(Verdict.FALSIFIED)], [sc], budget)
+    assert len(figs) == 1 and figs[0]["svg"].lstrip().startswith("<svg") and "P_a1" in figs[0]["caption"]

@@ -429,6 +429,23 @@ def _margins_figure(runs: list[ClaimRun]) -> dict | None:
                                      phase_target=targets.get("phase_margin_deg"))}
 
 
+def _handover_figures(runs: list[ClaimRun], scenarios, budget: Budget) -> list[dict]:
+    """The autonomy-only path from each failing hand-over state, drawn over the set (issue 17), for every
+    scenario whose ``thm3.autonomy-after-handover`` claim came out falsified in this run. The paths are
+    recomputed here by the claim's own deterministic analysis at the same budget (the claims may have run
+    in other processes), so the figure shows the states the claim's verdict rests on."""
+    from usv_verify.output.handover_figures import handover_figure_for
+    family = "thm3.autonomy-after-handover/"
+    failed = {r.claim.id for r in runs if r.claim.id.startswith(family) and r.result.verdict is Verdict.FALSIFIED}
+    out = []
+    for sc in scenarios:
+        if {family + sc.polytope.name, family + sc.name} & failed:
+            fig = handover_figure_for(sc, budget)
+            if fig is not None:
+                out.append({"full": True, **fig})
+    return out
+
+
 def _claim_figures(runs: list[ClaimRun]) -> list[dict]:
     out = [f for f in (_closest_approach_figure(runs), _margins_figure(runs)) if f is not None]
     samples: dict[str, dict[str, list]] = {}
@@ -941,7 +958,7 @@ def build_report(configs=None, profile: str | None = None, out_dir: Path | str =
     else:
         runs, fig_results = _run_parallel(claims, budget, workers, progress, fig_tasks)
     gate = gate_outcome(runs, budget, configs)
-    claim_figs = _claim_figures(runs)
+    claim_figs = _claim_figures(runs) + _handover_figures(runs, scenarios, budget)
     figure_ids = [f["id"] for r in fig_results for f in r["figures"]] + [f["id"] for f in claim_figs]
     wall = time.perf_counter() - t0
     doc = _json_safe(results_document(runs, gate, budget=budget, configs=cfg_docs, scenarios=scenarios,
