@@ -123,8 +123,9 @@ def test_every_printed_replay_command_runs(written, tmp_path):
         for path in _files(folder):
             cid = json.loads(path.read_text())["claim_id"]
             commands = [replay_command(cid, path)]
-            if cid in REGISTRY:  # the regenerate-then-replay form needs no file for the paper's claims
-                commands.append(replay_command(cid))
+            if cid in REGISTRY:  # the regenerate-then-replay form needs no file for the paper's claims; it
+                # names the profile of the run that printed it (here quick), as the gate's and the report's do
+                commands.append(replay_command(cid, profile="quick"))
             for cmd in commands:
                 work = tmp_path / path.stem
                 work.mkdir(exist_ok=True)
