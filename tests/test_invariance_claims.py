@@ -129,7 +129,8 @@ def test_a_switch_that_never_hands_over_is_falsified(monkeypatch):
     def never(k_prev, row_safe, row_dangerous, rows):  # planted fault: k_sf stays with the human
         return np.ones_like(k_prev)
     monkeypatch.setattr(simulator, "switch_update_rows", never)
-    r = run_claim("thm3.invariance/P_a1", QUICK).result
+    small = dataclasses.replace(QUICK, invariance_trajectories=64)  # caught with an eighth of the quick budget
+    r = run_claim("thm3.invariance/P_a1", small).result
     assert r.verdict is Verdict.FALSIFIED, r.summary
     res = ic.replay_run(get_scenario("paper-fig3-pa1"), ic.CONSISTENT, r.witness["case"])
     assert res.summary.handovers[0] == 0 and res.summary.min_margin[0] < 0

@@ -1,5 +1,6 @@
 """Planted faults in the shared switch must turn the invariance verdicts (issue: safety analyses)."""
 
+import dataclasses
 import numpy as np
 import pytest
 
@@ -32,7 +33,9 @@ def _never_release(k_prev, row_safe, row_dangerous, rows):
 def test_switch_ignoring_the_dangerous_set_is_caught_within_the_ci_budget(monkeypatch):
     monkeypatch.setenv("USV_VERIFY_ENGINE", "numpy")  # a monkeypatched fault runs on the numpy engine only
     monkeypatch.setattr(simulator, "switch_update_rows", _ignore_dangerous)
-    run = run_claim("thm3.invariance/P_a1", get_budget("quick"))
+    # 64 trajectories, an eighth of the quick budget: caught with less than any profile spends
+    small = dataclasses.replace(get_budget("quick"), invariance_trajectories=64)
+    run = run_claim("thm3.invariance/P_a1", small)
     assert run.result.verdict is Verdict.FALSIFIED, run.result.summary
     w = run.result.witness
     assert w["case"]["min_margin"] < 0
