@@ -256,6 +256,26 @@ def switch_signal(t: np.ndarray, k: np.ndarray, title: str) -> str:
         return _svg(fig)
 
 
+def _margin_curve(ax, t, m, colour, label: str, minima: dict) -> None:
+    """One signed-margin curve (decimated without losing extrema) and its closest approach: the one given in
+    ``minima`` (the simulator's, over every plant step) or else the curve's own, marked and labelled."""
+    i = decimate(m)
+    ax.plot(t[i], m[i], color=colour, lw=1.1, label=label)
+    if label not in minima and np.any(np.isfinite(m)):
+        k = int(np.nanargmin(m))
+        minima[label] = (float(t[k]), float(m[k]))
+    if label in minima and all(math.isfinite(x) for x in minima[label]):
+        tm, mm = minima[label]
+        ax.plot([tm], [mm], "v", color=colour, ms=5, label=f"{label}: closest {mm:.3g} at t = {tm:.4g} s")
+
+
+def _margin_axis(ax) -> None:
+    """The zero line and the symmetric-log scale of a margin axis."""
+    ax.axhline(0.0, color="k", lw=0.8)
+    ax.set_yscale("symlog", linthresh=1e-3)
+    _log_ticks(ax.yaxis)
+
+
 def margin_over_time(series: dict[str, tuple[np.ndarray, np.ndarray, str]], title: str,
                      minima: dict[str, tuple[float, float]] | None = None) -> str:
     """Signed margin to P_a over time (label -> (t, margin, colour)); 0 is the boundary.
@@ -268,18 +288,8 @@ def margin_over_time(series: dict[str, tuple[np.ndarray, np.ndarray, str]], titl
     with plt.rc_context(_RC):
         fig, ax = plt.subplots(figsize=(9.0, 2.4))
         for label, (t, m, colour) in series.items():
-            t, m = np.asarray(t), np.asarray(m, dtype=float)
-            i = decimate(m)
-            ax.plot(t[i], m[i], color=colour, lw=1.1, label=label)
-            if label not in minima and np.any(np.isfinite(m)):
-                k = int(np.nanargmin(m))
-                minima[label] = (float(t[k]), float(m[k]))
-            if label in minima and all(math.isfinite(x) for x in minima[label]):
-                tm, mm = minima[label]
-                ax.plot([tm], [mm], "v", color=colour, ms=5, label=f"{label}: closest {mm:.3g} at t = {tm:.4g} s")
-        ax.axhline(0.0, color="k", lw=0.8)
-        ax.set_yscale("symlog", linthresh=1e-3)
-        _log_ticks(ax.yaxis)
+            _margin_curve(ax, np.asarray(t), np.asarray(m, dtype=float), colour, label, minima)
+        _margin_axis(ax)
         ax.set_xlabel("t (s)")
         ax.set_ylabel("margin (m/rad)")
         ax.set_title(title)
@@ -397,18 +407,8 @@ def margin_and_switch(t: np.ndarray, series: dict[str, tuple[np.ndarray, str]], 
         fig, (a1, a2) = plt.subplots(2, 1, figsize=(HALF, 3.0), sharex=True,
                                      gridspec_kw={"height_ratios": [3, 1]})
         for label, (m, colour) in series.items():
-            m = np.asarray(m, dtype=float)
-            i = decimate(m)
-            a1.plot(t[i], m[i], color=colour, lw=1.1, label=label)
-            if label not in minima and np.any(np.isfinite(m)):
-                j = int(np.nanargmin(m))
-                minima[label] = (float(t[j]), float(m[j]))
-            if label in minima and all(math.isfinite(x) for x in minima[label]):
-                tm, mm = minima[label]
-                a1.plot([tm], [mm], "v", color=colour, ms=5, label=f"{label}: closest {mm:.3g} at t = {tm:.4g} s")
-        a1.axhline(0.0, color="k", lw=0.8)
-        a1.set_yscale("symlog", linthresh=1e-3)
-        _log_ticks(a1.yaxis)
+            _margin_curve(a1, t, np.asarray(m, dtype=float), colour, label, minima)
+        _margin_axis(a1)
         a1.set_ylabel("margin (m/rad)")
         a1.set_title(title)
         i = step_points(k)
