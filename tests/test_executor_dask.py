@@ -323,10 +323,8 @@ def _alive(pid: int) -> bool:
     return state not in ("Z", "X")  # a zombie has ended (only its exit status is left)
 
 
-def _workers_after_kill9(tmp_path, mode: str) -> list[int]:
-    script = tmp_path / "pool.py"
-    script.write_text(_POOL_SCRIPT)
-    proc = subprocess.Popen([sys.executable, str(script), mode], stdout=subprocess.PIPE, text=True)
+def _survivors_after_kill9(proc) -> list[int]:
+    """Read the two worker pids ``proc`` prints, ``kill -9`` it, and return the workers still alive 5 s later."""
     try:
         pids = [int(x) for x in proc.stdout.readline().split()]
         assert len(pids) == 2 and all(_alive(p) for p in pids)
@@ -338,6 +336,13 @@ def _workers_after_kill9(tmp_path, mode: str) -> list[int]:
     while time.monotonic() < deadline and any(_alive(p) for p in pids):
         time.sleep(0.1)
     return [p for p in pids if _alive(p)]
+
+
+def _workers_after_kill9(tmp_path, mode: str) -> list[int]:
+    script = tmp_path / "pool.py"
+    script.write_text(_POOL_SCRIPT)
+    proc = subprocess.Popen([sys.executable, str(script), mode], stdout=subprocess.PIPE, text=True)
+    return _survivors_after_kill9(proc)
 
 
 @pytest.mark.skipif(not Path("/proc").is_dir(), reason="reads /proc")
@@ -393,17 +398,7 @@ if __name__ == "__main__":
 """)
     proc = subprocess.Popen([sys.executable, str(script)], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
                             text=True, env={**os.environ, "OMP_NUM_THREADS": "1"})
-    try:
-        pids = [int(x) for x in proc.stdout.readline().split()]
-        assert len(pids) == 2 and all(_alive(p) for p in pids)
-    finally:
-        proc.send_signal(signal.SIGKILL)
-        proc.wait()
-        proc.stdout.close()
-    deadline = time.monotonic() + 5.0
-    while time.monotonic() < deadline and any(_alive(p) for p in pids):
-        time.sleep(0.1)
-    assert not [p for p in pids if _alive(p)]
+    assert not _survivors_after_kill9(proc)
 
 
 def test_a_local_cluster_listens_on_loopback_only(dask_executor):
