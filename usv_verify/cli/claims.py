@@ -83,9 +83,8 @@ def counts(runs) -> dict[str, int]:
 
 def write_witnesses(runs, folder: Path) -> None:
     from usv_verify.output.atomic import write_atomic
-    from usv_verify.output.report import witness_file_name
+    from usv_verify.output.report import witness_file_name, witness_text
     folder.mkdir(parents=True, exist_ok=True)
     for r in runs:
         if r.result.witness is not None:
-            write_atomic(folder / witness_file_name(r.claim.id),
-                         json.dumps({"claim_id": r.claim.id, "witness": r.result.witness}, indent=2))
+            write_atomic(folder / witness_file_name(r.claim.id), witness_text(r))

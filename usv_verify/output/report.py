@@ -249,10 +249,14 @@ def witness_files(runs: list[ClaimRun], out_dir: Path) -> dict[str, tuple[Path, 
     """Each falsified claim's witness file beside results.json: id -> (``out_dir/witnesses/<witness_file_name>``,
     its content in the format of ``claims --witness-dir``, what ``replay`` and ``certify`` read)."""
     folder = Path(out_dir) / WITNESS_DIR
-    return {r.claim.id: (folder / witness_file_name(r.claim.id),
-                         json.dumps(_json_safe({"claim_id": r.claim.id, "witness": r.result.witness}), indent=2,
-                                    allow_nan=False))
+    return {r.claim.id: (folder / witness_file_name(r.claim.id), witness_text(r))
             for r in runs if r.result.verdict is Verdict.FALSIFIED and r.result.witness is not None}
+
+
+def witness_text(run: ClaimRun) -> str:
+    """A claim run's witness file (strict JSON, the results' one encoding), as ``replay`` and ``certify`` read it."""
+    return json.dumps(_json_safe({"claim_id": run.claim.id, "witness": run.result.witness}), indent=2,
+                      allow_nan=False)
 
 
 def _remove_stale_witnesses(out_dir: Path, keep: list[Path]) -> None:
