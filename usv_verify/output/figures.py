@@ -12,21 +12,23 @@ edges of NaN gaps), so no spike or dip is lost; a 0/1 switch signal keeps
 exactly its change points (lossless for a step plot). Log and symlog axes
 have no minor ticks and plain-text (Unicode superscript) labels, which keeps
 matplotlib's tick machinery and mathtext out of the hot path.
+
+matplotlib is used through its object-oriented API only: each figure is a
+:class:`matplotlib.figure.Figure` made directly on an Agg canvas
+(:func:`_subplots`), never through ``pyplot``, and no backend is selected
+(no ``matplotlib.use``). matplotlib is imported inside the functions that
+draw, so importing this module does not import it.
 """
 
 from __future__ import annotations
 
+import contextlib
 import io
 import math
 
-import matplotlib
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib import ticker  # noqa: E402
-
-from usv_verify.model.constraints import Polytope  # noqa: E402
+from usv_verify.model.constraints import Polytope
 
 __all__ = ["trajectory_xy", "error_vs_envelope", "error_ratio", "switch_signal", "margin_over_time",
            "margin_and_switch", "tracking_error_strategies", "closest_approach_hist", "closest_approach_dots",
@@ -60,6 +62,27 @@ def _legend_outside(ax, *, ncol: int = 3, where: str = "below", **kw) -> None:
         ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.22), ncol=ncol, fontsize=8, frameon=False, **kw)
 
 
+@contextlib.contextmanager
+def _style():
+    """The report's figure style (:data:`_RC`) while a figure is made and drawn (matplotlib imported here)."""
+    import matplotlib
+
+    with matplotlib.rc_context(_RC):
+        yield
+
+
+def _subplots(nrows: int = 1, ncols: int = 1, *, figsize, **kw):
+    """``(figure, axes)`` as ``pyplot.subplots`` makes them, but a :class:`~matplotlib.figure.Figure` on its own
+    Agg canvas: no pyplot, no figure registry (nothing to close), no backend selected. ``kw`` go to
+    :meth:`Figure.subplots` (``sharex``, ``sharey``, ``squeeze``, ``gridspec_kw``)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=figsize)
+    FigureCanvasAgg(fig)  # the renderer _svg measures the crop box with (savefig switches to SVG itself)
+    return fig, fig.subplots(nrows, ncols, **kw)
+
+
 def _svg(fig) -> str:
     """The figure as inline SVG, cropped to its artists plus ``savefig.pad_inches``.
 
@@ -67,11 +90,12 @@ def _svg(fig) -> str:
     ticks and title positions for it) and is handed to ``savefig``: this is what ``bbox_inches="tight"``
     computes, without the extra full draw that matplotlib makes for it (a third of a figure's cost).
     """
-    pad = float(plt.rcParams["savefig.pad_inches"])
+    import matplotlib
+
+    pad = float(matplotlib.rcParams["savefig.pad_inches"])
     box = fig.get_tightbbox(fig.canvas.get_renderer()).padded(pad)
     buf = io.StringIO()
     fig.savefig(buf, format="svg", bbox_inches=box, metadata={"Date": None})
-    plt.close(fig)
     text = buf.getvalue()
     return text[text.index("<svg"):]  # drop the XML prolog and DOCTYPE: inline in HTML
 
@@ -139,6 +163,8 @@ def _pow10_label(x: float, pos=None) -> str:
 
 def _log_ticks(axis) -> None:
     """A log or symlog axis: major ticks only, labelled in plain text (the grid follows the major ticks)."""
+    from matplotlib import ticker
+
     axis.set_minor_locator(ticker.NullLocator())
     axis.set_major_formatter(ticker.FuncFormatter(_pow10_label))
 
@@ -191,8 +217,8 @@ def trajectory_xy(P: Polytope, title: str, runs: dict[str, tuple[np.ndarray, str
     extreme y.
     """
     focus = tuple(runs) if focus is None else focus
-    with plt.rc_context(_RC):
-        fig, ax = plt.subplots(figsize=(HALF * 0.62, 3.5))
+    with _style():
+        fig, ax = _subplots(figsize=(HALF * 0.62, 3.5))
         seen = [np.asarray(runs[k][0])[:, :2] for k in focus] + ([reference[:, :2]] if reference is not None else [])
         allxy = np.concatenate(seen)
         allxy = allxy[np.all(np.isfinite(allxy), axis=1)]
@@ -224,8 +250,8 @@ def error_vs_envelope(t: np.ndarray, e: np.ndarray, psi: np.ndarray, k: float, t
     """|e_i(t)| against psi_i(t) and the barrier's guarantee psi (2/pi) arctan(k), log scale."""
     labels = ["x (m)", "y (m)", "phi (rad)"]
     t = np.asarray(t)
-    with plt.rc_context(_RC):
-        fig, axes = plt.subplots(1, 3, figsize=(9.0, 2.8), sharey=True)
+    with _style():
+        fig, axes = _subplots(1, 3, figsize=(9.0, 2.8), sharey=True)
         bound = (2 / np.pi) * np.arctan(k)
         for i, ax in enumerate(axes):
             err = np.maximum(np.abs(e[:, i]), 1e-9)
@@ -246,8 +272,8 @@ def switch_signal(t: np.ndarray, k: np.ndarray, title: str) -> str:
     """The switch k (0 autonomy, 1 human) as a step plot of its change points (every switch drawn)."""
     t, k = np.asarray(t), np.asarray(k)
     i = step_points(k)
-    with plt.rc_context(_RC):
-        fig, ax = plt.subplots(figsize=(9.0, 1.8))
+    with _style():
+        fig, ax = _subplots(figsize=(9.0, 1.8))
         ax.step(t[i], k[i], where="post", color=SHARED, lw=1.0)
         ax.set_ylim(-0.1, 1.1)
         ax.set_yticks([0, 1], ["autonomy (0)", "human (1)"])
@@ -285,8 +311,8 @@ def margin_over_time(series: dict[str, tuple[np.ndarray, np.ndarray, str]], titl
     or else the smallest plotted sample.
     """
     minima = dict(minima or {})
-    with plt.rc_context(_RC):
-        fig, ax = plt.subplots(figsize=(9.0, 2.4))
+    with _style():
+        fig, ax = _subplots(figsize=(9.0, 2.4))
         for label, (t, m, colour) in series.items():
             _margin_curve(ax, np.asarray(t), np.asarray(m, dtype=float), colour, label, minima)
         _margin_axis(ax)
@@ -300,6 +326,8 @@ def margin_over_time(series: dict[str, tuple[np.ndarray, np.ndarray, str]], titl
 def closest_approach_hist(margins: dict[str, dict[str, list[float]]], title: str) -> str:
     """Distribution of the smallest margin of each adversarial trajectory: one panel per scenario
     (scenario -> {series label -> margins}), one colour per series label across panels."""
+    from matplotlib.lines import Line2D
+
     colours = series_colours(lbl for per in margins.values() for lbl in per)
     data = {sc: {k: np.asarray(v, dtype=float) for k, v in per.items() if len(v)} for sc, per in margins.items()}
     data = {sc: per for sc, per in data.items() if per}
@@ -308,8 +336,8 @@ def closest_approach_hist(margins: dict[str, dict[str, list[float]]], title: str
     bins = np.unique(np.sort(np.concatenate([-np.logspace(1, np.log10(lo), 15), np.logspace(np.log10(lo), 1, 15)])))
     cols = 2 if len(data) > 1 else 1
     rows = max(1, -(-len(data) // cols))
-    with plt.rc_context(_RC):
-        fig, axes = plt.subplots(rows, cols, figsize=(FULL, 2.2 * rows + 0.6), squeeze=False, sharex=True)
+    with _style():
+        fig, axes = _subplots(rows, cols, figsize=(FULL, 2.2 * rows + 0.6), squeeze=False, sharex=True)
         for ax, (sc, per) in zip(axes.flat, data.items()):
             for label, m in per.items():
                 ax.hist(np.clip(m, bins[0], bins[-1]), bins=bins, histtype="step", lw=1.2, color=colours[label],
@@ -323,7 +351,7 @@ def closest_approach_hist(margins: dict[str, dict[str, list[float]]], title: str
             ax.set_visible(False)
         for ax in axes[-1]:
             ax.set_xlabel("smallest signed margin of a trajectory (m/rad; < 0: left P_a)")
-        handles = [plt.Line2D([], [], color=c, lw=1.2) for c in colours.values()]
+        handles = [Line2D([], [], color=c, lw=1.2) for c in colours.values()]
         fig.legend(handles, list(colours), loc="upper center", bbox_to_anchor=(0.5, 0.0), ncol=min(len(colours), 5),
                    fontsize=8, frameon=False)
         fig.suptitle(title, fontsize=10)
@@ -332,8 +360,8 @@ def closest_approach_hist(margins: dict[str, dict[str, list[float]]], title: str
 
 def bar_chart(labels: list[str], values: list[float], title: str, unit: str,
               threshold: float | None = None) -> str:
-    with plt.rc_context(_RC):
-        fig, ax = plt.subplots(figsize=(9.0, 0.35 * len(labels) + 1.0))
+    with _style():
+        fig, ax = _subplots(figsize=(9.0, 0.35 * len(labels) + 1.0))
         vals = np.asarray([v if np.isfinite(v) else np.nan for v in values], dtype=float)
         y = np.arange(len(labels))
         ax.barh(y, np.nan_to_num(vals, nan=0.0), color=SHARED)
@@ -349,8 +377,8 @@ def bar_chart(labels: list[str], values: list[float], title: str, unit: str,
 
 def bode_plot(w: np.ndarray, curves: dict[str, tuple[np.ndarray, np.ndarray]], title: str) -> str:
     """Magnitude (dB) and phase (deg) of loop transfers (label -> (mag, phase_deg))."""
-    with plt.rc_context(_RC):
-        fig, (a1, a2) = plt.subplots(2, 1, figsize=(9.0, 4.0), sharex=True)
+    with _style():
+        fig, (a1, a2) = _subplots(2, 1, figsize=(9.0, 4.0), sharex=True)
         w = np.asarray(w)
         for label, (mag, ph) in curves.items():
             db, ph = 20 * np.log10(np.maximum(np.asarray(mag), 1e-300)), np.asarray(ph)
@@ -378,8 +406,8 @@ def error_ratio(t: np.ndarray, e: np.ndarray, psi: np.ndarray, k: float, title: 
     bound = (2 / np.pi) * np.arctan(k)
     labels = ("x", "y", "phi")
     colours = series_colours(labels)
-    with plt.rc_context(_RC):
-        fig, ax = plt.subplots(figsize=(HALF, 2.7))
+    with _style():
+        fig, ax = _subplots(figsize=(HALF, 2.7))
         for i, label in enumerate(labels):
             r = np.maximum(np.abs(e[:, i]) / psi[:, i], 1e-9)
             j = decimate(r)
@@ -403,8 +431,8 @@ def margin_and_switch(t: np.ndarray, series: dict[str, tuple[np.ndarray, str]], 
     """
     t, k = np.asarray(t), np.asarray(k)
     minima = dict(minima or {})
-    with plt.rc_context(_RC):
-        fig, (a1, a2) = plt.subplots(2, 1, figsize=(HALF, 3.0), sharex=True,
+    with _style():
+        fig, (a1, a2) = _subplots(2, 1, figsize=(HALF, 3.0), sharex=True,
                                      gridspec_kw={"height_ratios": [3, 1]})
         for label, (m, colour) in series.items():
             _margin_curve(a1, t, np.asarray(m, dtype=float), colour, label, minima)
@@ -428,8 +456,8 @@ def tracking_error_strategies(t: np.ndarray, errors: dict[str, tuple[np.ndarray,
     """Position tracking error (label -> (max(|e_x|, |e_y|) (m), colour)) of several controllers, log scale,
     with the paper's stated bounds (label -> (m, colour), dashed) and the settling time T (dotted)."""
     t = np.asarray(t)
-    with plt.rc_context(_RC):
-        fig, ax = plt.subplots(figsize=(HALF, 2.9))
+    with _style():
+        fig, ax = _subplots(figsize=(HALF, 2.9))
         for label, (err, colour) in errors.items():
             err = np.maximum(np.asarray(err, dtype=float), 1e-9)
             j = decimate(err)
@@ -451,8 +479,8 @@ def closest_approach_dots(rows: dict[str, list[tuple[str, float, float, bool]]],
     rows; for a campaign that found no exit a grey bar spans +-slack around 0 (a closest approach inside it
     cannot exclude an exit between plant steps)."""
     variants = series_colours(v for pts in rows.values() for v, _, _, _ in pts)
-    with plt.rc_context(_RC):
-        fig, ax = plt.subplots(figsize=(HALF, 0.55 * len(rows) + 1.3))
+    with _style():
+        fig, ax = _subplots(figsize=(HALF, 0.55 * len(rows) + 1.3))
         names = list(rows)
         slack_drawn = False
         for y, name in enumerate(names):
@@ -486,8 +514,8 @@ def margins_chart(channels: list[str], loops: dict[str, tuple[list[float], list[
     """Lower gain margin (factor) and phase margin (deg) per channel for each loop (label -> (gain factors,
     phase margins), one value per channel), as grouped horizontal bars with the targets dashed."""
     colours = series_colours(loops)
-    with plt.rc_context(_RC):
-        fig, (a1, a2) = plt.subplots(1, 2, figsize=(HALF, 0.22 * len(channels) * max(len(loops), 1) + 1.0),
+    with _style():
+        fig, (a1, a2) = _subplots(1, 2, figsize=(HALF, 0.22 * len(channels) * max(len(loops), 1) + 1.0),
                                      sharey=True)
         y = np.arange(len(channels))
         h = 0.8 / max(len(loops), 1)

@@ -12,7 +12,7 @@ import numpy as np
 
 from usv_verify.scenarios.scenario import Scenario
 
-from .figures import HALF, _RC, _legend_outside, _svg, _xy_region, decimate, plt, series_colours
+from .figures import HALF, _legend_outside, _style, _subplots, _svg, _xy_region, decimate, series_colours
 
 __all__ = ["handover_figure", "handover_figure_for"]
 
@@ -24,8 +24,8 @@ def handover_figure(sc: Scenario, doc: dict) -> dict | None:
         return None
     P = sc.polytope
     colours = series_colours([p["label"] for p in paths])
-    with plt.rc_context(_RC):
-        fig, ax = plt.subplots(figsize=(HALF * 0.8, 3.8))
+    with _style():
+        fig, ax = _subplots(figsize=(HALF * 0.8, 3.8))
         xy = np.concatenate([np.asarray(p["eta"])[:, :2] for p in paths])
         xy = xy[np.all(np.isfinite(xy), axis=1)]
         lo, hi = xy.min(axis=0), xy.max(axis=0)
