@@ -47,7 +47,7 @@ from usv_verify.analyses.adversaries import repair
 from usv_verify.model.constraints import constraint_groups
 from usv_verify.model.plant import body_to_earth
 from usv_verify.model.shared import row_conditions
-from usv_verify.errors import InvalidParameter
+from usv_verify.errors import InvalidParameter, coerce_enum
 from usv_verify.model.controller import ControllerState, FilterInit, tracking_error
 from usv_verify.model.handover_readings import (DEFAULT_THRUST_LIMITS, PAPER_HANDOVER, HandoverReading,
                                                 NearestShrunkenTarget, shrunken_nearest_point)
@@ -115,9 +115,12 @@ PROFILE_DEFAULTS: dict[str, dict[str, Any]] = {
 
 
 def handover_budget(budget) -> HandoverBudget:
-    """The :class:`HandoverBudget` of a profile ``Budget`` (or ``budget`` itself if it is one)."""
+    """The :class:`HandoverBudget` of a profile ``Budget`` (its ``handover`` when set), or ``budget`` itself
+    if it is one."""
     if isinstance(budget, HandoverBudget):
         return budget
+    if isinstance(getattr(budget, "handover", None), HandoverBudget):
+        return budget.handover
     name = getattr(budget, "name", "ci")
     base = dict(PROFILE_DEFAULTS.get(name, PROFILE_DEFAULTS["ci"]))
     for key in ("samples", "states", "perturbations", "hold", "continuous", "ladder"):
@@ -268,13 +271,16 @@ class Trajectory:
     x: list | None
     horizon: float
     handovers: int
-    status: str
+    status: Status
     min_margin: float
     holds: list  # (t_on, duration, censored)
 
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "status", coerce_enum(Status, "status", self.status))
+
     def to_json(self) -> dict:
         return {"label": self.label, "family": self.family, "horizon": self.horizon, "engagements": self.handovers,
-                "status": self.status, "min_margin": self.min_margin, "x": self.x}
+                "status": self.status.value, "min_margin": self.min_margin, "x": self.x}
 
 
 @dataclass
@@ -306,7 +312,7 @@ def _shared_run(sc: Scenario, problem, horizon: float, labels, family: str, xs) 
     for i in range(B):
         holds = [(a, d, c) for (r, a, d, c) in loop.holds if r == i]
         trajs.append(Trajectory(label=labels[i], family=family, x=None if xs is None else [float(v) for v in xs[i]],
-                                horizon=horizon, handovers=int(loop.count[i]), status=res.status[i].value,
+                                horizon=horizon, handovers=int(loop.count[i]), status=res.status[i],
                                 min_margin=float(res.summary.min_margin[i]), holds=holds))
     return states, trajs
 
@@ -524,14 +530,17 @@ class HoldOutcome:
     peak_tau: list
     tau_at_handover: list
     recovered_at: float | None
-    status: str
+    status: Status
     message: str
     slack_at_min: float
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "status", coerce_enum(Status, "status", self.status))
 
     @property
     def exits(self) -> bool:
         """Left P_a, or the autonomy's closed loop broke (barrier breached, diverged, precondition failed)."""
-        return self.min_margin < 0 or self.status != "ok"
+        return self.min_margin < 0 or self.status is not Status.OK
 
     @property
     def depth(self) -> float:
@@ -541,7 +550,7 @@ class HoldOutcome:
         d = {k: getattr(self, k) for k in ("min_margin", "t_min", "face_min", "exit_time", "exit_face", "peak_speed",
                                            "peak_tau", "tau_at_handover", "recovered_at", "status", "message",
                                            "slack_at_min")}
-        d["depth"] = self.depth
+        d["status"], d["depth"] = self.status.value, self.depth
         return d
 
 
@@ -574,7 +583,7 @@ def hold_sampled(sc: Scenario, reading: HandoverReading, states: list[HandoverSt
             peak_speed=float(loop.speed[i]), peak_tau=loop.tau_peak[i].tolist(),
             tau_at_handover=np.nan_to_num(loop.tau0[i]).tolist(),
             recovered_at=None if np.isnan(loop.recovered[i]) else float(loop.recovered[i]),
-            status=loop.status[i].value, message=loop.messages[i] or "completed",
+            status=loop.status[i], message=loop.messages[i] or "completed",
             slack_at_min=float(loop.slack[i])))
     paths = np.asarray(loop.path) if keep_path else None
     return out, paths
@@ -602,9 +611,11 @@ class _HoldODE(ClosedLoop):
 
 @dataclass(frozen=True)
 class ContinuousOutcome:
-    """One hold integrated in continuous time (``solve_ivp`` DOP853, rtol 1e-8); times relative (s)."""
+    """One hold integrated in continuous time (``solve_ivp`` DOP853, rtol 1e-8); times relative (s).
 
-    status: str
+    ``status``: ``OK``, ``BARRIER_BREACHED``, ``PRECONDITION_FAILED`` or ``SOLVER_FAILED``."""
+
+    status: Status
     message: str
     min_margin: float
     t_min: float
@@ -616,9 +627,12 @@ class ContinuousOutcome:
     t_end: float
     nfev: int
 
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "status", coerce_enum(Status, "status", self.status))
+
     @property
     def exits(self) -> bool:
-        return self.min_margin < 0 or self.status == "barrier_breached"
+        return self.min_margin < 0 or self.status is Status.BARRIER_BREACHED
 
     @property
     def depth(self) -> float:
@@ -627,7 +641,7 @@ class ContinuousOutcome:
     def to_json(self) -> dict:
         d = {k: getattr(self, k) for k in ("status", "message", "min_margin", "t_min", "face_min", "exit_time",
                                            "exit_face", "peak_speed", "recovered_at", "t_end", "nfev")}
-        d["depth"] = self.depth
+        d["status"], d["depth"] = self.status.value, self.depth
         return d
 
 
@@ -681,9 +695,9 @@ def hold_continuous(sc: Scenario, reading: HandoverReading, state: HandoverState
     m0 = P.row_margins(state.eta[None])[0]
     best = (float(m0.min()), 0.0, int(m0.argmin()))
     exit_t, exit_face, speed, rec = None, None, float(np.linalg.norm(state.V)), None
-    status, msg, t = "ok", f"inside P_a for the {hold:g} s hold", t0
+    status, msg, t = Status.OK, f"inside P_a for the {hold:g} s hold", t0
     if barrier(t0, y) <= 0:
-        return ContinuousOutcome("precondition_failed", "|z| >= k at the hand-over (Remark 6)", best[0], 0.0,
+        return ContinuousOutcome(Status.PRECONDITION_FAILED, "|z| >= k at the hand-over (Remark 6)", best[0], 0.0,
                                  face_label(sc, best[2]), None, None, speed, None, 0.0, 0)
     while t < t0 + hold - 1e-12:
         t1 = min(t + 0.5, t0 + hold)
@@ -691,7 +705,7 @@ def hold_continuous(sc: Scenario, reading: HandoverReading, state: HandoverState
             sol = solve_ivp(rhs, (t, t1), y, method="DOP853", rtol=1e-8, atol=1e-10, events=(barrier, leave),
                             dense_output=True)
         except _TooManyEvaluations as err:
-            status, msg = "solver_failed", f"solve_ivp stopped after t = {t - t0:.4f} s: {err}"
+            status, msg = Status.SOLVER_FAILED, f"solve_ivp stopped after t = {t - t0:.4f} s: {err}"
             break
         t_stop = float(sol.t[-1])
         ts = np.unique(np.concatenate([np.arange(t, t_stop, GRID_DT), sol.t, [t_stop]]))
@@ -711,10 +725,11 @@ def hold_continuous(sc: Scenario, reading: HandoverReading, state: HandoverState
             rec = None if rec is None else rec - t0
         t, y = t_stop, sol.y[:, -1]
         if sol.status < 0:
-            status, msg = "solver_failed", f"solve_ivp stopped at t = {t:.4f} s ({sol.message}, {ode.nfev} evaluations)"
+            status = Status.SOLVER_FAILED
+            msg = f"solve_ivp stopped at t = {t:.4f} s ({sol.message}, {ode.nfev} evaluations)"
             break
         if sol.status == 1 and len(sol.t_events[0]):
-            status, msg = "barrier_breached", f"the barrier |z| = k is reached {t - t0:.4f} s after the hand-over"
+            status, msg = Status.BARRIER_BREACHED, f"the barrier |z| = k is reached {t - t0:.4f} s after the hand-over"
             break
         if rec is not None or (exit_t is not None and m[-1] > 0):
             msg = "recovered (in R_s, settled on the reference)" if rec is not None else "left P_a and came back"
@@ -722,6 +737,11 @@ def hold_continuous(sc: Scenario, reading: HandoverReading, state: HandoverState
         if exit_t is not None and t - t0 >= exit_t + AFTER_EXIT:
             msg = f"left P_a and still outside {AFTER_EXIT:g} s later (integration stopped there)"
             break
+    else:  # reached the end of the hold: "inside P_a" only if it never was outside
+        if exit_t is not None:  # within AFTER_EXIT of its exit, and outside at the end of the last chunk
+            msg = f"left P_a and still outside at the end of the {hold:g} s hold"
+        elif best[0] < 0:
+            msg = f"outside P_a during the {hold:g} s hold (smallest margin {best[0]:.3g})"
     return ContinuousOutcome(status, msg, best[0], best[1], face_label(sc, best[2]), exit_t, exit_face, speed, rec,
                              t - t0, int(ode.nfev))
 

@@ -35,17 +35,16 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from usv_verify.model.controller import FilterInit, FtppcDesign, tracking_error
-from usv_verify.errors import InvalidParameter
+from usv_verify.errors import InvalidParameter, coerce_enum
 
 from . import closed_loop as _loop
+from .types import Status
 
-__all__ = ["ClosedLoop", "ContinuousResult", "simulate_continuous", "OK", "BARRIER_BREACHED",
-           "PRECONDITION_FAILED", "SOLVER_FAILED"]
+__all__ = ["ClosedLoop", "ContinuousResult", "simulate_continuous", "OK", "BARRIER_BREACHED"]
 
-OK = "ok"
-BARRIER_BREACHED = "barrier_breached"
-PRECONDITION_FAILED = "precondition_failed"
-SOLVER_FAILED = "solver_failed"
+#: aliases of the :class:`Status` members, kept for their importers (claims.continuous_claims, the tests)
+OK = Status.OK
+BARRIER_BREACHED = Status.BARRIER_BREACHED
 
 #: spacing (s) of the grid on which the dense output is checked for the maxima
 METRIC_DT = 0.0025
@@ -110,15 +109,16 @@ class ClosedLoop:
 class ContinuousResult:
     """One continuous-time run: how it ended and the largest barrier variables seen.
 
-    ``status`` one of ``ok``, ``barrier_breached``, ``precondition_failed``,
-    ``solver_failed``; ``t_stop`` (s) the event time of a breach (else the end);
+    ``status`` a :class:`Status`: ``OK``, ``BARRIER_BREACHED``, ``PRECONDITION_FAILED`` or
+    ``SOLVER_FAILED`` (a string is coerced to its member, anything else raises
+    :class:`InvalidParameter`); ``t_stop`` (s) the event time of a breach (else the end);
     ``max_abs_z_eta``/``max_abs_z_V`` over the 2.5 ms check grid plus the
     accepted steps and the stop point; ``max_abs_error_after_T`` max of
     ``|e_eta|`` (all components) for ``t >= T`` (NaN if the run stopped before T).
     """
 
     t_stop: float
-    status: str
+    status: Status
     message: str
     max_abs_z_eta: float
     max_abs_z_V: float
@@ -128,9 +128,12 @@ class ContinuousResult:
     nfev: int
     n_invalid_rhs: int
 
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "status", coerce_enum(Status, "status", self.status))
+
     @property
     def ok(self) -> bool:
-        return self.status == OK
+        return self.status is Status.OK
 
     @property
     def max_z_over_k(self) -> float:
@@ -176,7 +179,7 @@ def simulate_continuous(problem, *, t_final: float, mode="auto", rtol: float = 1
     z_e0 = float(np.max(np.abs(out0.z_eta[0]))) if out0.valid[0] else float("nan")
     z_v0 = float(np.max(np.abs(out0.z_V[0]))) if out0.valid[0] else float("nan")
     if not m0 > 0:
-        return ContinuousResult(0.0, PRECONDITION_FAILED, "Remark 6 fails at t = 0: |z(0)| >= k or outside "
+        return ContinuousResult(0.0, Status.PRECONDITION_FAILED, "Remark 6 fails at t = 0: |z(0)| >= k or outside "
                                 "the funnel", z_e0, z_v0, float("nan"), loop.k_eta, loop.k_V, 0, 0)
 
     tol_eta, tol_V = barrier_tol * loop.k_eta, barrier_tol * loop.k_V
@@ -205,7 +208,7 @@ def simulate_continuous(problem, *, t_final: float, mode="auto", rtol: float = 1
         sol = solve_ivp(rhs, (0.0, float(t_final)), loop.y0, method=method, rtol=rtol, atol=atol,
                         events=event, dense_output=True)
     except _TooManyEvaluations as err:
-        return ContinuousResult(float("nan"), SOLVER_FAILED, f"solve_ivp stopped: {err}", float("nan"),
+        return ContinuousResult(float("nan"), Status.SOLVER_FAILED, f"solve_ivp stopped: {err}", float("nan"),
                                 float("nan"), float("nan"), loop.k_eta, loop.k_V, loop.nfev, loop.invalid)
     hit = sol.status == 1 and len(sol.t_events[0]) > 0
     t_end = float(sol.t_events[0][0]) if hit else float(sol.t[-1])
@@ -233,16 +236,16 @@ def simulate_continuous(problem, *, t_final: float, mode="auto", rtol: float = 1
         level, z, k = max(zs, key=lambda c: float(np.nanmax(np.abs(c[1]) / c[2])) if out.valid[0] else 0.0)
         j = int(np.nanargmax(np.abs(z))) if out.valid[0] else 0
         dof = ("x", "y", "phi") if level == "eta" else ("u", "v", "r")
-        status = BARRIER_BREACHED
+        status = Status.BARRIER_BREACHED
         msg = (f"barrier reached at t = {t_end:.4f} s: |z_{level}[{dof[j]}]| = {abs(z[j]):.6g} = "
                f"(1 - {barrier_tol:g}) k_{level}, k_{level} = {k:g}" if out.valid[0]
                else f"left the funnel at t = {t_end:.4f} s")
     elif sol.status != 0:
-        status, msg = SOLVER_FAILED, f"solve_ivp failed at t = {t_end:.4f} s: {sol.message}"
+        status, msg = Status.SOLVER_FAILED, f"solve_ivp failed at t = {t_end:.4f} s: {sol.message}"
     elif bad_t is not None or not np.isfinite(sol.y[:, -1]).all():
-        status, msg = BARRIER_BREACHED, f"invalid controller output on the dense output at t = {bad_t} s"
+        status, msg = Status.BARRIER_BREACHED, f"invalid controller output on the dense output at t = {bad_t} s"
     else:
-        status, msg = OK, f"inside the barrier up to t = {t_end:g} s"
+        status, msg = Status.OK, f"inside the barrier up to t = {t_end:g} s"
     return ContinuousResult(
         t_stop=t_end, status=status, message=msg, max_abs_z_eta=max_ze, max_abs_z_V=max_zv,
         max_abs_error_after_T=max_e if np.isfinite(max_e) else float("nan"), k_eta=loop.k_eta, k_V=loop.k_V,

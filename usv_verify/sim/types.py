@@ -45,13 +45,21 @@ class ClockMode(str, enum.Enum):
     GLOBAL = "global"  # paper-literal: psi(t) runs from t = 0 regardless of handovers
 
 
-class Status(str, enum.Enum):
-    """How a scenario's run ended (the one vocabulary of both engines; see :data:`STOP_CODES`)."""
+class Status(enum.StrEnum):
+    """How a run ended: the one status vocabulary of every simulation path.
+
+    Both engines (:data:`STOP_CODES`), the ``solve_ivp`` paths (:mod:`usv_verify.sim.ivp_reference`,
+    :mod:`usv_verify.sim.continuous`, the continuous hand-over holds of :mod:`usv_verify.analyses.handover`)
+    and the results that carry a status name their endings with these members. A ``StrEnum``: a member
+    equals, hashes, formats and serialises (``.value``, JSON) as its string, so ``status == "ok"`` and
+    ``f"{status}"`` read ``ok``, as the plain strings did.
+    """
 
     OK = "ok"
     DIVERGED = "diverged"
     BARRIER_BREACHED = "barrier_breached"
     PRECONDITION_FAILED = "precondition_failed"
+    SOLVER_FAILED = "solver_failed"  # solve_ivp gave up (too many evaluations, or failed): sim.continuous, handover
 
 
 class StopCode(enum.IntEnum):
