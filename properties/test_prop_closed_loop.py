@@ -12,10 +12,9 @@ import pytest
 
 from _ids import claim_params
 from usv_verify.claims import REGISTRY, run_claim
-from usv_verify.profiles import get_budget
 from usv_verify.verdicts import Verdict
 
-PREFIXES = ("thm1.", "fig5.")
+PREFIXES = ("group:theorem1", "group:fig5-6")
 _RUNS = {}  # claim id -> ClaimRun of test_claim, reused by the replay test (speed only)
 
 
@@ -30,8 +29,8 @@ FALSIFIED = [p for p in claim_params(*PREFIXES) if REGISTRY[p.values[0]].expecte
 
 @pytest.mark.slow
 @pytest.mark.parametrize("claim_id", FALSIFIED)
-def test_witness_replays(claim_id):
-    run = _RUNS.get(claim_id) or run_claim(claim_id, get_budget())
+def test_witness_replays(claim_id, shared_context):
+    run = _RUNS.get(claim_id) or run_claim(claim_id, shared_context)
     assert run.result.verdict is Verdict.FALSIFIED, run.result.summary
     witness = json.loads(json.dumps(run.result.witness))
     replayed = REGISTRY[claim_id].replay(witness)

@@ -8,7 +8,7 @@ from usv_verify.scenarios.shipped import get_scenario
 from usv_verify.verdicts import Verdict
 
 
-@pytest.mark.parametrize("claim_id", claim_params("rem7.", "v.", "prop1."))
+@pytest.mark.parametrize("claim_id", claim_params("group:controller", without=("study:derivation",)))
 def test_claim(claim_id, claim_check):
     claim_check(claim_id)
 

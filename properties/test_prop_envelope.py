@@ -5,6 +5,6 @@ import pytest
 from _ids import claim_params
 
 
-@pytest.mark.parametrize("claim_id", claim_params("def1.", "def2.", "rem2.", "eq16.", "sec4."))
+@pytest.mark.parametrize("claim_id", claim_params("group:definitions"))
 def test_claim(claim_id, claim_check):
     claim_check(claim_id)

@@ -5,6 +5,6 @@ import pytest
 from _ids import claim_params
 
 
-@pytest.mark.parametrize("claim_id", claim_params("assumption", "lemma1.", "remark4."))
+@pytest.mark.parametrize("claim_id", claim_params("group:sets"))
 def test_claim(claim_id, claim_check):
     claim_check(claim_id)

@@ -15,32 +15,23 @@ import pytest
 
 from _ids import claim_params
 from usv_verify.claims import get_claim
-from usv_verify.profiles import active_profile_name, get_budget
 
-ROBUSTNESS = ("thm3.invariance.saturation", "thm3.invariance.disturbance", "thm3.invariance.mismatch",
-              "thm3.invariance.period")
-
-
-HANDOVER = ("thm3.autonomy-after-handover", "thm3.handover-effort", "thm3.dwell")
 
 
 def _params():
     out = []
-    for p in claim_params("thm3.", "eq48."):
+    for p in claim_params("group:theorem3"):
         cid = p.values[0]
+        c = get_claim(cid)
         marks = list(p.marks) + [pytest.mark.slow]
-        if cid.startswith(HANDOVER):
-            marks.append(pytest.mark.skipif(get_budget(active_profile_name()).name in ("standard", "quick"),
-                                            reason="hand-over study (15-20 s of CPU per set): tests/test_handover_claims.py "
-                                                   "checks its verdicts and planted faults, the report runs it; run "
-                                                   "with HYPOTHESIS_PROFILE=dev"))
-        elif cid.startswith(ROBUSTNESS):
-            marks.append(pytest.mark.skipif(get_budget(active_profile_name()).name in ("standard", "quick"),
-                                            reason="long robustness sweep: run with HYPOTHESIS_PROFILE=dev"))
-        elif cid.startswith("thm3.invariance") and "/" in cid and get_claim(cid).gated:
-            marks.append(pytest.mark.skipif(get_budget(active_profile_name()).name in ("standard", "quick"),
-                                            reason="a campaign of the gate: `usv-verify check` runs it at this budget "
-                                                   "(.ci/run, after the tests); run with HYPOTHESIS_PROFILE=dev"))
+        if "study:handover" in c.tags:
+            marks.append(pytest.mark.long_study("hand-over study (15-20 s of CPU per set): tests/test_handover_claims.py "
+                                                   "checks its verdicts and planted faults, the report runs it"))
+        elif "study:robustness" in c.tags:
+            marks.append(pytest.mark.long_study("long robustness sweep"))
+        elif "study:invariance" in c.tags and c.gated:
+            marks.append(pytest.mark.long_study("a campaign of the gate: `usv-verify check` runs it at this budget "
+                                                   "(.ci/run, after the tests)"))
         out.append(pytest.param(cid, id=cid, marks=marks))
     return out
 

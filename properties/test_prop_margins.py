@@ -5,6 +5,6 @@ import pytest
 from _ids import claim_params
 
 
-@pytest.mark.parametrize("claim_id", claim_params("margins."))
+@pytest.mark.parametrize("claim_id", claim_params("group:margins"))
 def test_claim(claim_id, claim_check):
     claim_check(claim_id)

@@ -8,7 +8,7 @@ from usv_verify.claims import get_claim
 from usv_verify.verdicts import Verdict
 
 
-@pytest.mark.parametrize("claim_id", claim_params("plant."))
+@pytest.mark.parametrize("claim_id", claim_params("group:plant"))
 def test_claim(claim_id, claim_check):
     claim_check(claim_id)
 

@@ -5,7 +5,7 @@ import pytest
 from _ids import claim_params
 
 
-@pytest.mark.parametrize("claim_id", claim_params("sym."))
+@pytest.mark.parametrize("claim_id", claim_params("study:derivation"))
 def test_claim(claim_id, claim_check):
     run = claim_check(claim_id)
     if run.result.verdict.value == "falsified":

@@ -66,7 +66,7 @@ def _cell(text: str) -> str:
 def _group_name(key: str) -> str:
     from usv_verify.output.report import CLAIM_GROUPS, OTHER_GROUP
 
-    title = CLAIM_GROUPS.get(key, (OTHER_GROUP[1],))[0]
+    title = CLAIM_GROUPS.get(key, OTHER_GROUP[1])
     return title.split(":")[0].split(" (")[0]
 
 

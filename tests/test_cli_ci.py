@@ -240,7 +240,7 @@ def test_a_mismatch_on_a_scenario_file_prints_a_replay_command_that_names_the_fi
     from usv_verify.profiles import get_budget
     from usv_verify.claims.registry import ClaimRun
     c = _claim("fam.a/mine", Verdict.NOT_REFUTED, Verdict.FALSIFIED)
-    run = ClaimRun(c, c.check(None), 0.0)
+    run = ClaimRun(c, c.checked(None), 0.0)
     cfg = SimpleNamespace(source="my dir/mine.toml")
     gate = gate_outcome([run], get_budget("quick"), [cfg])
     cmd = gate.mismatches[0]["command"]

@@ -33,10 +33,13 @@ INT_FIELDS = {"funnel_violations", "handovers"}
 
 
 @pytest.fixture(autouse=True)
-def _engines_as_asked(monkeypatch):
-    """These tests pick each engine themselves: a global ``USV_VERIFY_ENGINE`` (a mutation run sets
-    ``numpy``) must not turn the comparison into numpy against numpy."""
-    monkeypatch.delenv("USV_VERIFY_ENGINE", raising=False)
+def _engines_as_asked():
+    """These tests pick each engine themselves: the session's forced engine (a mutation run sets
+    ``USV_VERIFY_ENGINE=numpy``) must not turn the comparison into numpy against numpy."""
+    with compiled.preferred_engine("auto"):
+        yield
+
+
 RTOL, ATOL = 1e-9, 1e-9
 
 
@@ -223,13 +226,22 @@ def test_a_fault_passed_as_a_value_sends_the_run_to_numpy():
     assert compiled.choose_engine(sc.problem(), opts) == ("compiled", "supported")
 
 
-def test_environment_variable_forces_the_reference_engine(monkeypatch):
+def test_a_preferred_engine_forces_the_reference_engine_and_is_scoped(monkeypatch):
     sc = get_scenario("paper-fig3-pa1")
+    opts = SimOptions(t_final=0.2, keep_series=False)
+    with compiled.preferred_engine("numpy"):
+        assert simulate(sc.problem(), "shared", opts).engine == "numpy"
+        with compiled.preferred_engine(None):  # None keeps the enclosing preference
+            assert simulate(sc.problem(), "shared", opts).engine == "numpy"
+        with compiled.preferred_engine("auto"):  # auto hands the choice back to the options
+            assert simulate(sc.problem(), "shared", opts).engine == "compiled"
+    assert simulate(sc.problem(), "shared", opts).engine == "compiled"
+    # the package reads no environment: the variable has effect only through the edge (CLI, conftest)
     monkeypatch.setenv("USV_VERIFY_ENGINE", "numpy")
-    assert simulate(sc.problem(), "shared", SimOptions(t_final=0.2, keep_series=False)).engine == "numpy"
-    monkeypatch.setenv("USV_VERIFY_ENGINE", "fortran")
-    with pytest.raises(InvalidParameter, match="USV_VERIFY_ENGINE"):
-        simulate(sc.problem(), "shared", SimOptions(t_final=0.2, keep_series=False))
+    assert simulate(sc.problem(), "shared", opts).engine == "compiled"
+    with pytest.raises(InvalidParameter, match="engine"):
+        with compiled.preferred_engine("fortran"):
+            pass
 
 
 def test_bad_engine_requests_are_clear_errors():

@@ -21,16 +21,21 @@ from usv_verify.analyses import handover as H
 from usv_verify.analyses.invariance import in_safe_set
 from usv_verify.claims import REGISTRY
 from usv_verify.claims import handover_claims as HC
+from usv_verify.claims.context import RunContext
 from usv_verify.claims.witness import validate_witness
 from usv_verify.errors import InvalidParameter, WitnessError
 from usv_verify.model.constraints import Polytope
 from usv_verify.model.controller import tracking_error
 from usv_verify.model.handover_readings import (NOT_THE_PAPERS, PAPER_HANDOVER, READINGS, HandoverReading,
                                                 SaturatedDesign, get_reading, shrunken_nearest_point)
+from usv_verify.profiles import get_budget
 from usv_verify.scenarios.shipped import PAPER_SCENARIOS
 from usv_verify.verdicts import Verdict
 
 SMALL = H.HandoverBudget(name="test", samples=0, states=4, perturbations=1, continuous=1, ladder=(1, 2))
+#: the standard profile with the small hand-over budget, and one run context the module's claims share
+SMALL_BUDGET = replace(get_budget("standard"), handover=SMALL)
+SMALL_CTX = RunContext(budget=SMALL_BUDGET)
 
 
 @pytest.fixture(scope="module")
@@ -51,7 +56,7 @@ def claims_pa1(pa1):
 def results_pa1(claims_pa1):
     ids = ["thm3.autonomy-after-handover/T", "thm3.autonomy-after-handover.nearest-shrunken/T",
            "thm3.handover-effort/T", "thm3.handover-effort.saturated-antiwindup/T"]
-    return {cid: claims_pa1[cid].check(SMALL) for cid in ids}
+    return {cid: claims_pa1[cid].checked(SMALL_CTX) for cid in ids}
 
 
 def _roundtrip(cid: str, witness: dict) -> dict:
@@ -269,7 +274,7 @@ class _FlippedPosition:
 def test_planted_sign_flipped_position_gain_is_caught(pa1):
     faulty = replace(pa1, controller=_FlippedPosition(pa1.controller))
     c = _claims(faulty)["thm3.autonomy-after-handover.nearest-shrunken/T"]
-    r = c.check(SMALL)
+    r = c.checked(SMALL_BUDGET)
     assert r.verdict is Verdict.FALSIFIED, r.summary  # the same reading holds with the unfaulted autonomy
     assert c.replay(_roundtrip(c.id, r.witness)["witness"]).verdict is Verdict.FALSIFIED
 
@@ -287,13 +292,13 @@ def test_effort_claim_fails_with_the_papers_tau_and_holds_when_saturated(claims_
 
 def test_effort_claim_holds_with_limits_the_autonomy_stays_within(pa1):
     big = replace(pa1, actuator_limits=np.array([1e7, 1e7, 1e7]))
-    r = _claims(big)["thm3.handover-effort/T"].check(SMALL)
+    r = _claims(big)["thm3.handover-effort/T"].checked(SMALL_BUDGET)
     assert r.verdict is Verdict.NOT_REFUTED, r.summary
 
 
 def test_dwell_claim_and_its_replay(claims_pa1):
     c = claims_pa1["thm3.dwell/T"]
-    r = c.check(SMALL)
+    r = c.checked(SMALL_BUDGET)
     assert r.verdict is Verdict.FALSIFIED, r.summary
     lad = r.evidence["ladder"]
     assert [row["factor"] for row in lad] == [1, 2] and r.evidence["numpy_campaign_agrees_at_h"]
@@ -307,20 +312,20 @@ def test_dwell_claim_and_its_replay(claims_pa1):
 
 
 def test_dwell_rule_holds_on_holds_that_do_not_shrink(pa1, monkeypatch):
-    an = HC.analysis_for(pa1, SMALL)
+    an = HC.analysis_for(pa1, SMALL_CTX)
     fake = [{"factor": f, "control_period": pa1.dt / f, "dt": pa1.dt / f, "engagements": 3,
              "holds": [0.05, 0.08, 0.2], "censored": [], "per_case": {"own-case": ([0.05, 0.08, 0.2], [])},
              "seconds": 0.0, "engine": "numpy"} for f in (1, 2)]
     monkeypatch.setattr(an, "_dwell", fake)
     monkeypatch.setattr(an.camp, "trajectories", [replace(t, holds=[(0.0, d, False) for d in (0.05, 0.08, 0.2)])
                                                   for t in an.camp.trajectories])
-    r = HC.dwell_verdict("thm3.dwell/T", pa1, SMALL, False)
+    r = HC.dwell_verdict("thm3.dwell/T", pa1, SMALL_CTX, False)
     assert r.verdict is Verdict.NOT_REFUTED, r.summary
 
 
 def test_failing_paths_and_the_figure(pa1):
     from usv_verify.output.handover_figures import handover_figure
-    doc = HC.failing_paths(pa1, SMALL)
+    doc = HC.failing_paths(pa1, SMALL_CTX)
     assert doc["n_failing"] >= 1 and doc["paths"]
     fig = handover_figure(pa1, doc)
     assert fig["svg"].startswith("<svg") and fig["kind"] == "handover" and "failing" in fig["caption"]

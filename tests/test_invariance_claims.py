@@ -8,7 +8,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from usv_verify.analyses.invariance import in_safe_set, use_executor
+from usv_verify.analyses.invariance import in_safe_set
 from usv_verify.claims import invariance_claims as ic
 from usv_verify.claims import run_claim
 from usv_verify.claims.witness import validate_witness
@@ -20,13 +20,6 @@ from usv_verify.sim.executor import ProcessExecutor
 from usv_verify.verdicts import Strength, Verdict
 
 QUICK = get_budget("quick")
-
-
-@pytest.fixture(autouse=True)
-def fresh_campaigns():
-    ic._CAMPAIGNS.clear()
-    yield
-    ic._CAMPAIGNS.clear()
 
 
 @pytest.fixture(scope="module")
@@ -116,7 +109,7 @@ def test_a_human_without_force_on_a_wide_set_is_not_refuted_with_a_stated_bound(
     wide = dataclasses.replace(P, T=P.T - 50.0 * P.row_norms)  # every face moved 50 m outwards
     weak = dataclasses.replace(sc, name="no-human", joystick_gain=np.zeros(3), polytope=wide)
     claim = ic.scenario_claims(weak, ["thm3.invariance"])[0]
-    r = claim.check(QUICK)
+    r = claim.checked(QUICK)
     assert r.verdict is Verdict.NOT_REFUTED, r.summary
     assert r.strength is Strength.SAMPLED
     n = r.evidence["n_cases"]
@@ -124,8 +117,7 @@ def test_a_human_without_force_on_a_wide_set_is_not_refuted_with_a_stated_bound(
     assert r.evidence["violation_probability_upper_95"] == pytest.approx(1 - 0.05 ** (1 / n))
 
 
-def test_a_switch_that_never_hands_over_is_falsified(monkeypatch):
-    monkeypatch.setenv("USV_VERIFY_ENGINE", "numpy")  # a monkeypatched fault runs on the numpy engine only
+def test_a_switch_that_never_hands_over_is_falsified(numpy_engine, monkeypatch):
     def never(k_prev, row_safe, row_dangerous, rows):  # planted fault: k_sf stays with the human
         return np.ones_like(k_prev)
     monkeypatch.setattr(simulator, "switch_update_rows", never)
@@ -148,8 +140,8 @@ def test_campaign_parts_give_the_same_result_serially_and_on_processes(monkeypat
     sc = get_scenario("paper-fig3-pa2")
     serial = ic.run_campaign(sc, ic.CONSISTENT, 241, seed=5)
     assert len(serial.reports) == 6  # 3 parts of 40 per family
-    with ProcessExecutor(2) as ex, use_executor(ex):
-        pooled = ic.run_campaign(sc, ic.CONSISTENT, 241, seed=5)
+    with ProcessExecutor(2) as ex:
+        pooled = ic.run_campaign(sc, ic.CONSISTENT, 241, seed=5, executor=ex)
     assert pooled.n_trajectories == serial.n_trajectories == 241
     assert pooled.best()[0] == serial.best()[0]
     assert [r.to_json()["best_robustness"] for r in pooled.reports] == \

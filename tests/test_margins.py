@@ -188,7 +188,7 @@ def test_settled_point_is_a_relative_equilibrium_close_to_the_simulated_trajecto
     assert p.kind is mg.PointKind.EQUILIBRIUM and p.residual < 1e-10
     assert np.allclose(p.psi_eta, PAPER_DESIGN.env_eta.psi_inf) and np.all(p.psi_eta_dot == 0)
     assert np.all(np.abs(p.e_eta) < 1e-3 * p.psi_eta)  # the residual error that makes tau = D V
-    doc = mc._cached("trajectory", PAPER_DESIGN, lambda: mc._trajectory_distance(PAPER_DESIGN, p))
+    doc = mc._cached(None, "trajectory", PAPER_DESIGN, lambda: mc._trajectory_distance(PAPER_DESIGN, p))
     assert doc["status"] == "ok" and doc["max_abs_difference_over_psi"] < 1e-3, doc
 
 

@@ -87,8 +87,7 @@ def _alpha_with_flipped_vz_sign(eta, eta_d_dot, z6, bt, common):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("fault", ["filter-omega-sign", "virtual-control-vz-sign"])
-def test_thm1_catches_a_planted_fault(fault, monkeypatch):
-    monkeypatch.setenv("USV_VERIFY_ENGINE", "numpy")  # a monkeypatched fault runs on the numpy engine only
+def test_thm1_catches_a_planted_fault(numpy_engine, fault, monkeypatch):
     if fault == "filter-omega-sign":
         monkeypatch.setattr(controller_module, "filter_derivatives", _filter_with_flipped_omega_sign)
     else:
@@ -107,7 +106,7 @@ def test_thm1_catches_a_planted_fault(fault, monkeypatch):
 
 @pytest.mark.slow
 def test_fig5_ftppc_is_not_refuted_with_a_fast_filter():
-    r = cl.fig5_ftppc(CI, FAST_FILTER, use_cache=False)
+    r = cl.fig5_ftppc(CI, FAST_FILTER)
     assert r.verdict is Verdict.NOT_REFUTED, r.summary
     worst = max(p["max_pos_after_T"] for p in r.evidence["per_scenario"].values())
     assert worst < 1e-4  # measured 5.1e-5 m (paper-fig4-pa4)
@@ -117,7 +116,7 @@ def test_fig5_ftppc_is_not_refuted_with_a_fast_filter():
 def test_fig5_ftppc_catches_a_tampered_psi_inf():
     env = replace(FAST_FILTER.env_eta, psi_inf=1e-4)  # 200 times narrower than the design's 0.02
     tampered = replace(FAST_FILTER, env_eta=env, env_V=env)
-    r = cl.fig5_ftppc(CI, tampered, use_cache=False)
+    r = cl.fig5_ftppc(CI, tampered)
     assert r.verdict is Verdict.FALSIFIED, r.summary
     assert r.witness["measured"]["status"] == Status.BARRIER_BREACHED.value
     assert cl.design_from_json(r.witness["input"]["designs"]["FTPPC"]).env_eta.psi_inf == 1e-4

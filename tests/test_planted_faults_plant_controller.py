@@ -216,8 +216,7 @@ def _param(cid, fault, verdict):
 
 
 @pytest.mark.parametrize("claim_id, fault, verdict", [_param(*f) for f in FAULTS])
-def test_planted_fault_is_caught(claim_id, fault, verdict, monkeypatch):
-    monkeypatch.setenv("USV_VERIFY_ENGINE", "numpy")  # a monkeypatched fault runs on the numpy engine only
+def test_planted_fault_is_caught(numpy_engine, claim_id, fault, verdict, monkeypatch):
     fault(monkeypatch)
     run = run_claim(claim_id, "ci")
     assert run.result.verdict is verdict, (
@@ -237,8 +236,7 @@ def test_every_claim_has_a_fault_that_flips_its_verdict():
 
 
 @pytest.mark.claim("def1.c1-at-T")
-def test_a_fault_failing_two_branches_is_falsified_not_error(monkeypatch):
+def test_a_fault_failing_two_branches_is_falsified_not_error(numpy_engine, monkeypatch):
     """Regression: with report_multiple_bugs on, two raise sites gave an ExceptionGroup -> verdict error."""
-    monkeypatch.setenv("USV_VERIFY_ENGINE", "numpy")  # a monkeypatched fault runs on the numpy engine only
     _rate_not_zero_after_T(monkeypatch)
     assert run_claim("def1.c1-at-T", "ci").result.verdict is Verdict.FALSIFIED

@@ -11,11 +11,6 @@ from usv_verify.scenarios import get_scenario
 from usv_verify.verdicts import Verdict
 
 
-@pytest.fixture(autouse=True)
-def fresh_campaigns():
-    invariance_claims._CAMPAIGNS.clear()
-    yield
-    invariance_claims._CAMPAIGNS.clear()
 
 
 def _ignore_dangerous(k_prev, row_safe, row_dangerous, rows):
@@ -30,8 +25,7 @@ def _never_release(k_prev, row_safe, row_dangerous, rows):
 
 
 @pytest.mark.slow
-def test_switch_ignoring_the_dangerous_set_is_caught_within_the_ci_budget(monkeypatch):
-    monkeypatch.setenv("USV_VERIFY_ENGINE", "numpy")  # a monkeypatched fault runs on the numpy engine only
+def test_switch_ignoring_the_dangerous_set_is_caught_within_the_ci_budget(numpy_engine, monkeypatch):
     monkeypatch.setattr(simulator, "switch_update_rows", _ignore_dangerous)
     # 64 trajectories, an eighth of the quick budget: caught with less than any profile spends
     small = dataclasses.replace(get_budget("quick"), invariance_trajectories=64)
@@ -60,8 +54,7 @@ def test_without_the_fault_the_switch_acts_and_any_exit_is_shallow():
         assert ev["smallest_margin"] > 0
 
 
-def test_transparency_catches_a_blend_that_leaks_tau(monkeypatch):
-    monkeypatch.setenv("USV_VERIFY_ENGINE", "numpy")  # a monkeypatched fault runs on the numpy engine only
+def test_transparency_catches_a_blend_that_leaks_tau(numpy_engine, monkeypatch):
     from usv_verify.claims import invariance_claims as ic
 
     def leaky(k_groups, u_h, tau, law=None):
@@ -72,8 +65,7 @@ def test_transparency_catches_a_blend_that_leaks_tau(monkeypatch):
     assert run_claim("thm3.transparency", get_budget("ci")).result.verdict is Verdict.FALSIFIED
 
 
-def test_latch_claim_catches_a_switch_without_memory(monkeypatch):
-    monkeypatch.setenv("USV_VERIFY_ENGINE", "numpy")  # a monkeypatched fault runs on the numpy engine only
+def test_latch_claim_catches_a_switch_without_memory(numpy_engine, monkeypatch):
     from usv_verify.claims import invariance_claims as ic
 
     def forgetful(k_prev, cls):

@@ -196,7 +196,7 @@ def test_findings_are_labelled_by_kind():
         return ClaimRun(c, CheckResult(claim_id="x/y", verdict=verdict, summary=summary, witness=witness,
                                        evidence=evidence or {}, strength=strength), 0.0)
 
-    inv = ("invariance", "P_a1", "consistent")
+    inv = ("study:invariance", "set:P_a1", "reading:consistent")
     assert finding_category(run(inv, "precondition_failed at t = 1 s", {"case": {"status": "precondition_failed"}})) \
         == "precondition failed"
     assert finding_category(run(inv, "barrier_breached at t = 2 s", {"case": {"status": "barrier_breached"}})) \
@@ -210,7 +210,7 @@ def test_findings_are_labelled_by_kind():
         == "numerical: stated bound not met"
     assert finding_category(run((), "unstable", {"x": 1}, method=Method.LINEARIZATION,
                                 strength=Strength.NUMERICAL)) == "numerical evidence"
-    assert finding_category(run(("invariance", "robustness", "P_a1"), "barrier_breached at t = 3 s",
+    assert finding_category(run(("study:invariance", "study:robustness", "set:P_a1"), "barrier_breached at t = 3 s",
                                 {"case": {"status": "barrier_breached"}}, source="Theorem 3.1, beyond the paper")) \
         == "not in the paper: barrier breached"
     assert finding_category(run((), "no exit", None, verdict=Verdict.INCONCLUSIVE)) == "unexpected verdict"
@@ -403,10 +403,15 @@ def test_the_filter_test_fails_without_the_script_and_a_link_opens_its_claim(pap
 # -- what the page says: groups, witnesses, captions, numbers -------------------------------------------
 
 
-def test_every_registered_claim_has_a_group_of_the_paper_and_new_families_are_ready():
+def test_every_registered_claim_has_a_group_of_the_paper_and_new_families_are_ready(tmp_path):
+    """Grouping reads the ``group:`` tag only (never the id): every registered claim has one of the paper's
+    groups, a scenario file's claims inherit their family's, and a claim without one is shown, under other."""
     from usv_verify.claims import REGISTRY
     from usv_verify.claims.registry import Claim, Method
+    from usv_verify.claims.user_claims import user_claims
     from usv_verify.output.report import CLAIM_GROUPS, claim_group
+    from usv_verify.scenarios.config import load_scenario
+    from usv_verify.scenarios.shipped import scenario_text
     from usv_verify.verdicts import Verdict
 
     def c(cid, tags=()):
@@ -416,11 +421,18 @@ def test_every_registered_claim_has_a_group_of_the_paper_and_new_families_are_re
     assert all(claim_group(cl) in CLAIM_GROUPS for cl in REGISTRY.values()), \
         [cl.id for cl in REGISTRY.values() if claim_group(cl) not in CLAIM_GROUPS]
     for cid in ("thm3.autonomy-after-handover/P_a1", "thm3.handover-effort/P_a2", "thm3.dwell/P_a3"):
-        assert claim_group(c(cid)) == "theorem3"
-    assert claim_group(c("req.r1/paper-fig3-pa1")) == "requirements"
-    assert claim_group(c("fig5.ftppc/mine")) == "fig5-6"  # a scenario file's claim of a paper family
-    assert claim_group(c("zzz.new/x")) == "other"  # never dropped
-    assert claim_group(c("zzz.new/x", tags=("group:plant",))) == "plant"  # a family tag wins
+        assert claim_group(REGISTRY[cid]) == "theorem3"
+    text = scenario_text("paper-fig3-pa1").replace('name = "paper-fig3-pa1"', 'name = "mine"')
+    text += '\n[[requirement]]\nid = "r1"\nmode = "auto"\nstl = "always (margin >= 0)"\n'
+    mine = {x.id: x for x in user_claims([load_scenario(text, source="mine.toml")])}
+    assert claim_group(mine["fig5.ftppc/mine"]) == "fig5-6"  # a scenario file's claim of a paper family
+    assert claim_group(mine["req.r1/mine"]) == "requirements"
+    assert claim_group(mine["thm3.dwell/mine"]) == "theorem3"
+    assert all(claim_group(x) in CLAIM_GROUPS for x in mine.values()), \
+        [x.id for x in mine.values() if claim_group(x) not in CLAIM_GROUPS]
+    # the id says nothing: a claim without a group tag is shown under other, whatever its id
+    assert claim_group(c("fig5.ftppc/x")) == "other"
+    assert claim_group(c("zzz.new/x", tags=("group:plant",))) == "plant"
 
 
 def test_headline_is_the_first_clause_outside_brackets():

@@ -110,7 +110,7 @@ def test_the_status_table_covers_every_stop_code_and_status():
     from usv_verify.sim.types import STOP_CODES, Status, StopCode, stop_message
 
     assert set(STOP_CODES) == set(StopCode)
-    assert {s for s, _ in STOP_CODES.values()} == set(Status)
+    assert {s for s, _ in STOP_CODES.values()} == set(Status) - {Status.SOLVER_FAILED}  # solve_ivp paths only
     # the kernel's integer constants are the table's codes
     assert [c.OK, c.DIVERGED, c.BREACHED, c.PRECONDITION, c.PLANT_DIVERGED] == [int(k) for k in StopCode]
     assert STOP_CODES[StopCode.OK][1] == "completed"

@@ -52,7 +52,7 @@ def test_every_paper_family_has_a_user_counterpart():
     assert not missing, missing
     ids = [c.id for c in config_claims(_cfg())]
     assert len(ids) == len(set(ids))
-    assert {family_of(i) for i in ids} >= set(fams)
+    assert {i.split('/')[0] for i in ids} >= set(fams)
     assert all(i.endswith("/mine") for i in ids)
 
 
@@ -60,7 +60,8 @@ def test_a_family_without_a_counterpart_is_reported_not_dropped(monkeypatch):
     """Planted: a new registry family with no builder still appears, inconclusive with the reason."""
     fake = Claim(id="zz.new-family", source="test", statement="new", method=Method.PROPERTY,
                  check=lambda b: None, expected=Verdict.NOT_REFUTED)
-    monkeypatch.setitem(REGISTRY, fake.id, fake)
+    import usv_verify.claims.user_claims as uc
+    monkeypatch.setattr(uc, "REGISTRY", {**REGISTRY, fake.id: fake})
     claims = {c.id: c for c in config_claims(_cfg())}
     c = claims["zz.new-family/mine"]
     r = execute(c, QUICK).result
@@ -85,9 +86,9 @@ def test_claims_only_accepts_a_user_id(tmp_path, capsys):
 
 def test_gates_only_what_the_file_gates():
     cfg = _cfg()
-    gated = {family_of(c.id): c.expected for c in config_claims(cfg) if c.gated}
+    gated = {c.family: c.expected for c in config_claims(cfg) if c.gated}
     assert gated == {g.claim: Verdict(g.expected) for g in cfg.gates}
-    claims = {family_of(c.id): c for c in config_claims(cfg)}
+    claims = {c.family: c for c in config_claims(cfg)}
     assert claims["assumption1.nonempty"].expected is Verdict.PROVED
     assert claims["thm1.autonomy"].expected is Verdict.NOT_REFUTED
     assert claims["sym.eq27-28.printed-2k"].expected is Verdict.FALSIFIED  # a printed equation is wrong on any file

@@ -149,7 +149,7 @@ def test_sampled_margin_replay_follows_the_witness_period():
 def test_compact_replay_checks_the_ray_exactly():
     from usv_verify.claims import REGISTRY
     c = REGISTRY["assumption.compact/P_a2"]
-    good = c.check(None).witness
+    good = c.checked(None).witness
     assert c.replay(good).verdict.value == "falsified"
     bad = dict(good, direction=[-1.0, 0.0, 0.0])  # leaves the quadrant
     r = c.replay(bad)
@@ -159,7 +159,7 @@ def test_compact_replay_checks_the_ray_exactly():
 def test_symbolic_replay_evaluates_the_residual_at_the_witness_point():
     from usv_verify.claims import REGISTRY
     c = REGISTRY["sym.eq26-ev.printed-z-over-pi"]
-    w = c.check(None).witness
+    w = c.checked(None).witness
     assert c.replay(w).verdict.value == "falsified"
     assert c.replay(dict(w, point={"z": 0.0})).verdict.value == "not-refuted"  # the residual vanishes at z = 0
     assert c.replay(dict(w, residual="z")).verdict.value == "inconclusive"  # not the derivation's residual

@@ -2,7 +2,7 @@
 
 Each mutant is one change at one source location of a target module
 (``usv_verify/model/{plant,performance,controller,filter,shared}.py``). It is applied
-to a copy of the repository (``usv_verify/``, ``tests/``, ``properties/``,
+to a copy of the repository (``usv_verify/``, ``tests/``, ``properties/``, ``conftest.py``,
 ``pyproject.toml``) in a temporary directory, and a fast killer selection of
 tests (:data:`KILLERS`, with ``tests/test_mutation_killers*.py`` in front)
 runs against the copy with ``python -m pytest -p no:cacheprovider -x -q -n 0``
@@ -62,7 +62,7 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 PACKAGE = "usv_verify"
-COPIED = (PACKAGE, "tests", "properties", "pyproject.toml")
+COPIED = (PACKAGE, "tests", "properties", "pyproject.toml", "conftest.py")
 #: new killer tests, put in front of every selection when present in the copy's tests/
 KILLER_GLOB = "test_mutation_killers*.py"
 PYTEST_ARGS = ("-p", "no:cacheprovider", "-x", "-q", "-n", "0")

@@ -25,7 +25,7 @@ from hypothesis import HealthCheck, settings
 
 from usv_verify.errors import UnknownName
 
-__all__ = ["Budget", "PROFILES", "get_budget", "active_profile_name", "register_hypothesis_profiles"]
+__all__ = ["Budget", "PROFILES", "get_budget", "profile_from_environment", "DEFAULT_PROFILE", "register_hypothesis_profiles"]
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -54,6 +54,9 @@ class Budget:
     #: certify under validated numerics (usv_verify.analyses.certify, ~5-20 s per 15 s trajectory) the
     #: decisive case of these invariance readings: "none", "consistent" (the gated reading) or "all"
     certify: str = "consistent"
+    #: a :class:`usv_verify.analyses.handover.HandoverBudget` replacing the one the hand-over studies derive
+    #: from this profile (None: derived; a test's small budget)
+    handover: object | None = None
 
     def __post_init__(self) -> None:
         if isinstance(self.invariance_trajectories, bool) or not isinstance(self.invariance_trajectories, int) \
@@ -66,9 +69,10 @@ class Budget:
         """Whether the decisive case of an invariance claim on ``reading`` is certified."""
         return self.certify == "all" or (self.certify == "consistent" and reading == "consistent")
 
-    def skips(self, claim_id: str, gated: bool) -> bool:
-        """Claims this profile does not run (never a gated one): their verdict is ``inconclusive``."""
-        return not gated and claim_id.startswith(self.skip)
+    def skips(self, tags: tuple[str, ...], gated: bool) -> bool:
+        """Whether this profile leaves out a claim with these tags (never a gated one): one of its tags is
+        in ``skip``; its verdict is then ``inconclusive``."""
+        return not gated and any(t in self.skip for t in tags)
 
     def hypothesis_settings(self, *, simulation: bool = False, **overrides) -> settings:
         base = dict(
@@ -84,14 +88,12 @@ class Budget:
         return settings(**base)
 
 
-#: the checks the quick profile leaves out (reported inconclusive, "not run in this profile"): the ones
-#: that cost seconds even with the compiled engine -- the continuous-time Theorem 1 check (solve_ivp),
-#: the no-PPC baseline (not FtppcDesign, so the numpy engine) and the ordering that needs it, Remark 7's
-#: guard study, the frozen-time margins along a trajectory, and the hand-over studies
-QUICK_SKIPS = ("fig5.no-ppc", "fig5.ordering", "rem7.guard-effect", "thm1.autonomy.continuous",
-               "margins.frozen-time", "margins.crosscheck",
-               # the hand-over studies (issue 17): 15-20 s of CPU per set, against a 9 s quick report
-               "thm3.autonomy-after-handover", "thm3.handover-effort", "thm3.dwell")
+#: the tags of the claims the quick profile leaves out (reported inconclusive, "not run in this profile"):
+#: ``cost:expensive``, the checks that cost seconds even with the compiled engine -- the continuous-time
+#: Theorem 1 check (solve_ivp), the no-PPC baseline (not FtppcDesign, so the numpy engine) and the ordering
+#: that needs it, Remark 7's guard study, the frozen-time margins along a trajectory, and the hand-over
+#: studies (15-20 s of CPU per set, against a 9 s quick report)
+QUICK_SKIPS = ("cost:expensive",)
 
 PROFILES: dict[str, Budget] = {
     "quick": Budget(name="quick", max_examples=20, sim_batch=32, sim_batches=2, deadline_ms=2000, derandomize=True,
@@ -108,8 +110,10 @@ ALIASES = {"ci": "standard"}
 
 
 def get_budget(name: str | None = None) -> Budget:
-    """The named budget (default: ``HYPOTHESIS_PROFILE`` or ``standard``)."""
-    name = name or active_profile_name()
+    """The named budget (default: ``standard``). The environment is not read here: the pytest
+    configuration reads ``HYPOTHESIS_PROFILE`` once (:func:`profile_from_environment`) and the CLI
+    takes ``--profile``."""
+    name = name or DEFAULT_PROFILE
     name = ALIASES.get(name, name)
     try:
         return PROFILES[name]
@@ -117,8 +121,17 @@ def get_budget(name: str | None = None) -> Budget:
         raise UnknownName("profile", name, list(PROFILES) + list(ALIASES)) from err
 
 
-def active_profile_name() -> str:
-    return os.environ.get("HYPOTHESIS_PROFILE", "standard")
+#: the profile of a run that names none
+DEFAULT_PROFILE = "standard"
+
+
+def profile_from_environment(environ=None) -> str:
+    """The profile the environment asks for (``HYPOTHESIS_PROFILE``, default ``standard``), checked: for the
+    edge only (the pytest configuration, which then passes the budget on explicitly)."""
+    env = os.environ if environ is None else environ
+    name = env.get("HYPOTHESIS_PROFILE") or DEFAULT_PROFILE
+    get_budget(name)  # an unknown name fails here, naming the valid ones
+    return name
 
 
 def register_hypothesis_profiles() -> None:

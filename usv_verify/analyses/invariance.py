@@ -2,7 +2,7 @@
 
 The claims search with :mod:`usv_verify.analyses.falsify` over the families of
 :mod:`usv_verify.analyses.adversaries`; from this module they use :class:`Variant` (the reading
-under test), :func:`in_safe_set` (Theorem 3's premise) and :func:`use_executor`. The rest below --
+under test) and :func:`in_safe_set` (Theorem 3's premise). The rest below --
 the open-loop five-segment domain and its uniform / Hypothesis / differential-evolution search,
 ``campaign`` and ``random_campaign`` -- is the earlier search, kept for
 ``benchmarks/falsifier_efficiency.py`` and the executor tests (it is what the new falsifier was
@@ -40,7 +40,6 @@ safe, eq. 20) -- the premise of Theorem 2.
 
 from __future__ import annotations
 
-import contextlib
 import math
 import time
 from dataclasses import dataclass, field
@@ -54,7 +53,7 @@ from usv_verify.errors import InvalidParameter
 from usv_verify.model.human import Joystick
 from usv_verify.scenarios.shipped import Scenario
 from usv_verify.model.shared import BlendLaw, row_conditions
-from usv_verify.sim.executor import Executor, chunk_size_for, positive_int, simulate_chunked
+from usv_verify.sim.executor import Executor, chunk_size_for, positive_int
 from usv_verify.sim.simulator import ClockMode, Mode, Problem, SimOptions, SimResult, Status, simulate
 from usv_verify.model.plant import body_to_earth
 
@@ -71,8 +70,6 @@ __all__ = [
     "campaign",
     "evaluate_variants",
     "evaluate_pairs",
-    "use_executor",
-    "current_executor",
     "replay_witness",
     "random_campaign",
 ]
@@ -255,32 +252,11 @@ def evaluate_pairs(sc: Scenario, domain: AdversaryDomain, variants: list[Variant
     return _run_rows(sc, domain, list(variants), cand, refine, len(variants))
 
 
-_EXECUTOR = None  # set by use_executor(): batched simulations are then split over its workers
-
-
-@contextlib.contextmanager
-def use_executor(executor):
-    """Run this module's batched simulations through ``executor`` (see :mod:`usv_verify.sim.executor`)
-    inside the ``with`` block. Results are bitwise the same as in-process: every row is
-    independent and the summaries are merged in row order."""
-    global _EXECUTOR
-    saved, _EXECUTOR = _EXECUTOR, executor
-    try:
-        yield executor
-    finally:
-        _EXECUTOR = saved
-
-
-def current_executor():
-    """The executor :func:`use_executor` installed (None: this process)."""
-    return _EXECUTOR
-
-
 def _simulate(problem, modes, options, clocks, blends) -> SimResult:
-    ex = _EXECUTOR
-    if ex is None or ex.workers < 2 or problem.batch < 2 * ex.workers:
-        return simulate(problem, modes, options, clocks=clocks, blends=blends)
-    return simulate_chunked(problem, modes, options, executor=ex, chunk_size=None, clocks=clocks, blends=blends)
+    """One batched simulation in this process (a campaign is split over workers by its caller, with an
+    explicit executor: :func:`random_campaign`, or the falsifier's parts in
+    :func:`usv_verify.claims.invariance_claims.run_campaign`)."""
+    return simulate(problem, modes, options, clocks=clocks, blends=blends)
 
 
 def _run_rows(sc, domain, row_variants: list[Variant], cand: Candidates, refine: int, n_out: int):

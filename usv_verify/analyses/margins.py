@@ -71,7 +71,6 @@ import math
 import warnings
 from dataclasses import dataclass, field, replace
 
-import control as ct
 import numpy as np
 import scipy.linalg as sla
 from scipy.optimize import brentq, minimize, minimize_scalar, root
@@ -143,6 +142,13 @@ FD_STEP = 1e-5
 #: a Lyapunov certificate is accepted when its robustness radius exceeds the
 #: estimated Jacobian error by this factor
 CERTIFICATE_SAFETY = 10.0
+
+
+def _ct():
+    """python-control, imported on first use: importing it loads matplotlib.pyplot (its plotting module),
+    which no import of this package should (``tests/test_figures_import.py``)."""
+    import control
+    return control
 
 
 class PointKind(str, enum.Enum):
@@ -537,8 +543,8 @@ class ChannelLoop:
             out[sl] = np.linalg.solve(M, np.broadcast_to(self.b, (M.shape[0], n))[..., None])[..., 0] @ self.c
         return out
 
-    def system(self) -> ct.StateSpace:
-        return ct.ss(self.A, self.b[:, None], self.c[None, :], 0.0, self.dt)
+    def system(self) -> "control.StateSpace":
+        return _ct().ss(self.A, self.b[:, None], self.c[None, :], 0.0, self.dt)
 
     def closed_loop(self, k: float = 1.0) -> np.ndarray:
         """Closed-loop matrix with the loop gain scaled by ``k`` (negative feedback)."""
@@ -566,9 +572,9 @@ class LoopModel:
     def discrete(self) -> bool:
         return self.dt > 0
 
-    def system(self) -> ct.StateSpace:
+    def system(self) -> "control.StateSpace":
         """``L = K P`` as a python-control StateSpace (3 x 3, negative-feedback convention)."""
-        return ct.ss(self.A, self.B, self.C, np.zeros((3, 3)), self.dt)
+        return _ct().ss(self.A, self.B, self.C, np.zeros((3, 3)), self.dt)
 
     def closed_loop(self, gains=(1.0, 1.0, 1.0)) -> np.ndarray:
         """Closed-loop matrix ``A - B diag(gains) C``."""
@@ -903,8 +909,8 @@ def siso_margins(ch: ChannelLoop, omega: np.ndarray | None = None, *, name: str 
     omega_dm = np.unique(np.concatenate([omega, [w_star]]))
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        DM, DGM, DPM = ct.disk_margins(ch.system(), omega_dm, skew=0.0, returnall=True)
-        gms, pms, _sms, wpcs, wgcs, _wms = ct.stability_margins(ct.frd(Lw, omega), returnall=True)
+        DM, DGM, DPM = _ct().disk_margins(ch.system(), omega_dm, skew=0.0, returnall=True)
+        gms, pms, _sms, wpcs, wgcs, _wms = _ct().stability_margins(_ct().frd(Lw, omega), returnall=True)
     notes.extend(f"python-control warned: {w.category.__name__}: {w.message}" for w in caught)
     k = int(np.argmin(DM))
     alpha = float(DM[k])
@@ -928,7 +934,7 @@ def siso_margins(ch: ChannelLoop, omega: np.ndarray | None = None, *, name: str 
         "disk_gain_margin_db": _num(float(DGM[k])),
         "disk_phase_deg": _num(float(DPM[k])),
         "method": "stability_margins(frd(L(jw), omega)) on our response; disk_margins(L, omega + [w_disk]); "
-                  "python-control " + ct.__version__,
+                  "python-control " + _ct().__version__,
     }
     return ChannelMargins(
         channel=name, gain_margin=float(gm), gain_margin_low=float(gml), w_phase_cross=w_gm,
@@ -1063,8 +1069,8 @@ def pade_delay(tau: float, order: int = PADE_ORDER) -> tuple[np.ndarray, np.ndar
 def _unit_pade(order: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The balanced realization of the unit-delay Pade approximation (read-only; computed once per order:
     the eigenvalue cross-checks ask for thousands of delays)."""
-    num, den = ct.pade(1.0, order)
-    A, B, C, D = (np.asarray(m, dtype=float) for m in ct.ssdata(ct.tf2ss(num, den)))
+    num, den = _ct().pade(1.0, order)
+    A, B, C, D = (np.asarray(m, dtype=float) for m in _ct().ssdata(_ct().tf2ss(num, den)))
     # diagonal similarity that balances the companion form (its entries span 1 .. 5e8 for order 8)
     _, (scale, perm) = sla.matrix_balance(A, permute=False, separate=True)
     A, B, C = A * (1.0 / scale)[:, None] * scale[None, :], B / scale[:, None], C * scale[None, :]

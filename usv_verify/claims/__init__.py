@@ -1,9 +1,12 @@
 """Every claim of the paper as a registered check with a verdict.
 
 Importing this package imports every check module, which registers its claims
-in :data:`REGISTRY` (ids are stable; ``usv-verify claims`` lists them).
+in :data:`REGISTRY` (ids are stable; ``usv-verify claims`` lists them); the claims built from the shipped
+scenario files are built when the registry is first read, not at import. Checks run in a
+:class:`RunContext` (:mod:`usv_verify.claims.context`).
 """
 
+from .context import RunContext
 from .registry import REGISTRY, Claim, ClaimRun, Method, claim, claim_ids, get_claim, run_claim, run_claims
 from . import closed_loop, envelope, feasibility_claims, symbolic_claims  # noqa: F401  (registration side effects)
 from . import invariance_claims  # noqa: F401
@@ -13,5 +16,6 @@ from . import continuous_claims  # noqa: F401
 from . import handover_claims  # noqa: F401  (issue 17: the hand-over claims)
 
 __all__ = [
-    "REGISTRY", "Claim", "ClaimRun", "Method", "claim", "claim_ids", "get_claim", "run_claim", "run_claims",
+    "REGISTRY", "Claim", "ClaimRun", "Method", "RunContext", "claim", "claim_ids", "get_claim", "run_claim",
+    "run_claims",
 ]

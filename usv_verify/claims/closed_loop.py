@@ -37,6 +37,7 @@ from usv_verify.profiles import Budget
 from usv_verify.model.reference import Reference
 from usv_verify.sim.simulator import Mode, Problem, SimOptions, SimResult, Status, simulate
 from usv_verify.verdicts import CheckResult, Strength, Verdict
+from .context import RunContext, as_context
 from .registry import Method, claim
 from .runner import PropertyFailed, jsonable, property_check
 from .witness import PROPERTY_SHAPE, WitnessError, WitnessShape, in_range, number, require, vector
@@ -550,15 +551,15 @@ def validate_thm1_witness(w: dict) -> None:
     validate_thm1_input(w["input"])
 
 
-@claim(id="thm1.autonomy", source="control objectives (1)-(2), Theorem 1, Remark 6",
+@claim(group="theorem1", cost="medium", id="thm1.autonomy", source="control objectives (1)-(2), Theorem 1, Remark 6",
        statement="in autonomy mode, from every initial state with |z_eta(0)|, |z_V(0)| < k (Remark 6) and for "
                  "every admissible reference, the tracking error stays inside psi for all t (|z| < k), inside "
                  "psi_T = 0.02 after T = 9.18 s, and all signals stay finite (checked on the implementation: "
                  "controller sampled at 2.5 ms)",
        method=Method.SIMULATION, expected=Verdict.FALSIFIED, reading=("I-18", "I-19", "I-20", "I-36"),
        replay=replay_thm1, validate=validate_thm1_witness, witness_shape=THM1_SHAPE)
-def check_thm1(budget: Budget) -> CheckResult:
-    return thm1_autonomy(budget)
+def check_thm1(ctx: RunContext) -> CheckResult:
+    return thm1_autonomy(ctx.budget, claim_id=ctx.claim_id)
 
 
 # == Fig. 5-6 ==================================================================================
@@ -567,14 +568,6 @@ def check_thm1(budget: Budget) -> CheckResult:
 PPC_BOUND = {"Fig. 3": 0.015, "Fig. 4": 0.018}
 FTPPC_BOUND = 0.001
 NO_PPC_BOUND = 0.025
-
-_FIG5_CACHE: dict[tuple, tuple[Any, dict]] = {}
-
-
-def clear_fig5_cache() -> None:
-    """Forget the cached Fig. 5 runs (they are keyed by design identity)."""
-    _FIG5_CACHE.clear()
-
 
 def ppc_bound(sc) -> float:
     """The classic-PPC bound of a scenario: by its figure (Fig. 5 = the Fig. 3 lines, Fig. 6 = the Fig. 4
@@ -588,7 +581,7 @@ def ppc_bound(sc) -> float:
 
 
 def fig5_metrics(scenario_name: str, design, *, t_final: float = FIG5_T_FINAL, dt: float = DT,
-                 settle_after: float | None = None, use_cache: bool = True, scenario=None,
+                 settle_after: float | None = None, ctx: RunContext | None = None, scenario=None,
                  control_every: int = 1) -> dict:
     """Run one paper scenario in autonomy mode with ``design``; the tracking-error numbers of Fig. 5-6.
 
@@ -596,13 +589,15 @@ def fig5_metrics(scenario_name: str, design, *, t_final: float = FIG5_T_FINAL, d
     window. Position errors (m) are per component (max of |e_x|, |e_y|) and as
     the Euclidean norm; the heading error (rad) is reported on its own and
     never compared with the metre bounds. ``scenario`` (a user file's) replaces the shipped scenario
-    of that name; ``control_every`` is the controller period in plant steps.
+    of that name; ``control_every`` is the controller period in plant steps. With a run context
+    ``ctx`` the run is memoised there, by the value of everything it depends on (the Fig. 5 claims of one
+    run share their simulations).
     """
     settle = PAPER_DESIGN.settling_time if settle_after is None else settle_after
-    key = (scenario_name, id(scenario), id(design), t_final, dt, control_every, settle)
-    hit = _FIG5_CACHE.get(key)
-    if use_cache and hit is not None and hit[0] is design and hit[2] is scenario:
-        return hit[1]
+    if ctx is not None:
+        return ctx.cached("fig5", (scenario_name, scenario, design, t_final, dt, control_every, settle),
+                          lambda: fig5_metrics(scenario_name, design, t_final=t_final, dt=dt, settle_after=settle,
+                                               scenario=scenario, control_every=control_every))
     sc = _scenarios.get_scenario(scenario_name) if scenario is None else scenario
     res = simulate(sc.problem(controller=design), Mode.AUTO,
                    SimOptions(t_final=t_final, dt=dt, control_every=control_every, keep_series=True,
@@ -632,8 +627,6 @@ def fig5_metrics(scenario_name: str, design, *, t_final: float = FIG5_T_FINAL, d
         "t_max_pos_norm_all": argmax_t(norm, np.ones_like(after)),
         "max_heading_all": nanmax(head),
     }
-    if use_cache:
-        _FIG5_CACHE[key] = (design, out, scenario)
     return out
 
 
@@ -675,11 +668,11 @@ def _fig5_result(claim_id: str, fails: list, per: dict, ok_summary: str, t_final
 
 
 def _check_below(claim_id: str, design, bound_of, label: str, *, t_final: float, dt: float,
-                 settle_after: float | None, use_cache: bool, scenarios=None, control_every: int = 1) -> CheckResult:
+                 settle_after: float | None, ctx: RunContext | None, scenarios=None, control_every: int = 1) -> CheckResult:
     """Every scenario runs to the end with max position error after T below ``bound_of(scenario)``."""
     per, fails = {}, []
     for name, sc in (_scenarios.PAPER_SCENARIOS if scenarios is None else scenarios).items():
-        m = fig5_metrics(name, design, t_final=t_final, dt=dt, settle_after=settle_after, use_cache=use_cache,
+        m = fig5_metrics(name, design, t_final=t_final, dt=dt, settle_after=settle_after, ctx=ctx,
                          scenario=None if scenarios is None else sc, control_every=control_every)
         bound = bound_of(sc)
         per[name] = {k: m[k] for k in ("status", "max_pos_after_T", "t_max_pos_after_T", "max_pos_norm_after_T",
@@ -700,40 +693,43 @@ def _check_below(claim_id: str, design, bound_of, label: str, *, t_final: float,
     return _fig5_result(claim_id, fails, per, ok, t_final, dt=dt, scenarios=scenarios)
 
 
-def fig5_ftppc(budget: Budget, design: FtppcDesign = PAPER_DESIGN, *, t_final: float = FIG5_T_FINAL,
-               dt: float = DT, use_cache: bool = True, scenarios=None, control_every: int = 1,
+def fig5_ftppc(run: RunContext | Budget | None = None, design: FtppcDesign = PAPER_DESIGN, *, t_final: float = FIG5_T_FINAL,
+               dt: float = DT, scenarios=None, control_every: int = 1,
                claim_id: str = "fig5.ftppc") -> CheckResult:
     """Fig. 5-6, FTPPC: max |e_eta| (position) after T below 0.001 m on every paper scenario (or on
     ``scenarios``, a name -> Scenario mapping of scenario files)."""
+    ctx = as_context(run)
     return _check_below(claim_id, design, lambda sc: FTPPC_BOUND, "FTPPC", t_final=t_final, dt=dt,
-                        settle_after=design.settling_time, use_cache=use_cache, scenarios=scenarios,
+                        settle_after=design.settling_time, ctx=ctx, scenarios=scenarios,
                         control_every=control_every)
 
 
-def fig5_ppc(budget: Budget, design: FtppcDesign = PPC_DESIGN, *, t_final: float = FIG5_T_FINAL,
-             dt: float = DT, use_cache: bool = True, scenarios=None, control_every: int = 1,
+def fig5_ppc(run: RunContext | Budget | None = None, design: FtppcDesign = PPC_DESIGN, *, t_final: float = FIG5_T_FINAL,
+             dt: float = DT, scenarios=None, control_every: int = 1,
              claim_id: str = "fig5.ppc", settle_after: float | None = None) -> CheckResult:
     """Fig. 5-6, classic PPC: below 0.015 m (Fig. 5 = Fig. 3 runs) / 0.018 m (Fig. 6 = Fig. 4 runs) after T
     (:func:`ppc_bound`); ``settle_after`` the FTPPC's T (default: the paper design's)."""
+    ctx = as_context(run)
     settle = PAPER_DESIGN.settling_time if settle_after is None else settle_after
     return _check_below(claim_id, design, ppc_bound, "classic PPC", t_final=t_final,
-                        dt=dt, settle_after=settle, use_cache=use_cache, scenarios=scenarios,
+                        dt=dt, settle_after=settle, ctx=ctx, scenarios=scenarios,
                         control_every=control_every)
 
 
-def fig5_no_ppc(budget: Budget, design=NO_PPC_DESIGN, *, t_final: float = FIG5_T_FINAL, dt: float = DT,
-                use_cache: bool = True, scenarios=None, control_every: int = 1, claim_id: str = "fig5.no-ppc",
+def fig5_no_ppc(run: RunContext | Budget | None = None, design=NO_PPC_DESIGN, *, t_final: float = FIG5_T_FINAL, dt: float = DT,
+                scenarios=None, control_every: int = 1, claim_id: str = "fig5.no-ppc",
                 settle_after: float | None = None) -> CheckResult:
     """Fig. 5-6, no PPC: the largest position error over the whole run exceeds 0.025 m on every scenario.
 
     The largest reading is used (Euclidean norm, whole run including t = 0),
     so a ``falsified`` holds under every narrower reading too.
     """
+    ctx = as_context(run)
     settle = PAPER_DESIGN.settling_time if settle_after is None else settle_after
     per, fails = {}, []
     for name, sc in (_scenarios.PAPER_SCENARIOS if scenarios is None else scenarios).items():
         m = fig5_metrics(name, design, t_final=t_final, dt=dt, settle_after=settle,
-                         use_cache=use_cache, scenario=None if scenarios is None else sc, control_every=control_every)
+                         ctx=ctx, scenario=None if scenarios is None else sc, control_every=control_every)
         per[name] = {k: m[k] for k in ("status", "max_pos_norm_all", "t_max_pos_norm_all", "max_pos_all",
                                         "max_pos_after_T", "max_heading_all")} | {"bound": NO_PPC_BOUND}
         msg = None
@@ -754,16 +750,17 @@ def fig5_no_ppc(budget: Budget, design=NO_PPC_DESIGN, *, t_final: float = FIG5_T
     return _fig5_result(claim_id, fails, per, ok, t_final, dt=dt, scenarios=scenarios)
 
 
-def fig5_ordering(budget: Budget, ftppc: FtppcDesign = PAPER_DESIGN, ppc: FtppcDesign = PPC_DESIGN,
+def fig5_ordering(run: RunContext | Budget | None = None, ftppc: FtppcDesign = PAPER_DESIGN, ppc: FtppcDesign = PPC_DESIGN,
                   no_ppc=NO_PPC_DESIGN, *, t_final: float = FIG5_T_FINAL, dt: float = DT,
-                  use_cache: bool = True, scenarios=None, control_every: int = 1,
+                  scenarios=None, control_every: int = 1,
                   claim_id: str = "fig5.ordering") -> CheckResult:
     """FTPPC < classic PPC < no PPC for max |e_eta| (position) after the FTPPC's T, on every scenario."""
+    ctx = as_context(run)
     settle = ftppc.settling_time
     designs = {"FTPPC": ftppc, "classic PPC": ppc, "no PPC": no_ppc}
     per, fails = {}, []
     for name, sc in (_scenarios.PAPER_SCENARIOS if scenarios is None else scenarios).items():
-        ms = {k: fig5_metrics(name, d, t_final=t_final, dt=dt, settle_after=settle, use_cache=use_cache,
+        ms = {k: fig5_metrics(name, d, t_final=t_final, dt=dt, settle_after=settle, ctx=ctx,
                               scenario=None if scenarios is None else sc, control_every=control_every)
               for k, d in designs.items()}
         errs = {k: m["max_pos_after_T"] if m["status"] == Status.OK.value else math.inf for k, m in ms.items()}
@@ -790,7 +787,7 @@ def _replay_fig5(claim_id: str, scenarios=None, family: str | None = None):
         sc = None if scenarios is None else scenarios[name]
         designs = {k: design_from_json(d) for k, d in w["designs"].items()}
         ms = {k: fig5_metrics(name, d, t_final=w["t_final"], dt=w["dt"], settle_after=w["settle_after"],
-                              use_cache=False, scenario=sc, control_every=int(w.get("control_every", 1)))
+                              scenario=sc, control_every=int(w.get("control_every", 1)))
               for k, d in designs.items()}
         ok_ = lambda m: m["status"] == Status.OK.value  # noqa: E731
         if family == "fig5.ordering":
@@ -853,37 +850,37 @@ def _validate_fig5(claim_id: str, labels: tuple[str, ...], scenarios=None, t_fin
     return validate
 
 
-@claim(id="fig5.ftppc", source="Fig. 5-6, section IV",
+@claim(group="fig5-6", cost="heavy", tags=("share:fig5",), id="fig5.ftppc", source="Fig. 5-6, section IV",
        statement="with FTPPC, |e_eta| < 0.001 m (position, after T = 9.18 s) on the paper scenarios in autonomy mode",
        method=Method.SIMULATION, expected=Verdict.FALSIFIED, reading=_FIG5_READING, replay=_replay_fig5("fig5.ftppc"),
        validate=_validate_fig5("fig5.ftppc", ("FTPPC",)), witness_shape=FIG5_SHAPE)
-def check_fig5_ftppc(budget: Budget) -> CheckResult:
-    return fig5_ftppc(budget)
+def check_fig5_ftppc(ctx: RunContext) -> CheckResult:
+    return fig5_ftppc(ctx, claim_id=ctx.claim_id)
 
 
-@claim(id="fig5.ppc", source="Fig. 5-6, section IV",
+@claim(group="fig5-6", cost="heavy", tags=("share:fig5",), id="fig5.ppc", source="Fig. 5-6, section IV",
        statement="with classic PPC [18], |e_eta| < 0.015 m (Fig. 5: the Fig. 3 straight lines) and < 0.018 m "
                  "(Fig. 6: the Fig. 4 curves), position, after the FTPPC's T",
        method=Method.SIMULATION, expected=Verdict.NOT_REFUTED, reading=_FIG5_READING, replay=_replay_fig5("fig5.ppc"),
        validate=_validate_fig5("fig5.ppc", ("classic PPC",)), witness_shape=FIG5_SHAPE)
-def check_fig5_ppc(budget: Budget) -> CheckResult:
-    return fig5_ppc(budget)
+def check_fig5_ppc(ctx: RunContext) -> CheckResult:
+    return fig5_ppc(ctx, claim_id=ctx.claim_id)
 
 
-@claim(id="fig5.no-ppc", source="Fig. 5-6, section IV",
+@claim(group="fig5-6", cost="expensive", tags=("share:fig5",), id="fig5.no-ppc", source="Fig. 5-6, section IV",
        statement="without PPC [19], |e_eta|_max > 0.025 m on the paper scenarios (largest reading: position norm "
                  "over the whole run)",
        method=Method.SIMULATION, expected=Verdict.FALSIFIED, reading=_FIG5_READING,
        replay=_replay_fig5("fig5.no-ppc"),
        validate=_validate_fig5("fig5.no-ppc", ("no PPC",)), witness_shape=FIG5_SHAPE)
-def check_fig5_no_ppc(budget: Budget) -> CheckResult:
-    return fig5_no_ppc(budget)
+def check_fig5_no_ppc(ctx: RunContext) -> CheckResult:
+    return fig5_no_ppc(ctx, claim_id=ctx.claim_id)
 
 
-@claim(id="fig5.ordering", source="Fig. 5-6, section IV (conclusion)",
+@claim(group="fig5-6", cost="expensive", tags=("share:fig5",), id="fig5.ordering", source="Fig. 5-6, section IV (conclusion)",
        statement="on each paper scenario the position error after T orders FTPPC < classic PPC < no PPC",
        method=Method.SIMULATION, expected=Verdict.FALSIFIED, reading=_FIG5_READING,
        replay=_replay_fig5("fig5.ordering"),
        validate=_validate_fig5("fig5.ordering", ("FTPPC", "classic PPC", "no PPC")), witness_shape=FIG5_SHAPE)
-def check_fig5_ordering(budget: Budget) -> CheckResult:
-    return fig5_ordering(budget)
+def check_fig5_ordering(ctx: RunContext) -> CheckResult:
+    return fig5_ordering(ctx, claim_id=ctx.claim_id)

@@ -176,12 +176,12 @@ def validate_continuous_witness(w: dict) -> None:
                  lo_open=True)
 
 
-@claim(id=CLAIM_ID, source="Theorem 1, Remark 6 (continuous time); I-19, I-36",
+@claim(group="theorem1", cost="expensive", id=CLAIM_ID, source="Theorem 1, Remark 6 (continuous time); I-19, I-36",
        statement="the continuous-time closed loop (the theorem's object) stays inside the barrier on the cases "
                  "where the 2.5 ms sampled implementation breaches it (autonomy mode, the thm1.autonomy domain; "
                  "up to 8 of its sampled breaches integrated with DOP853, the controller inside the right-hand side)",
        method=Method.SIMULATION, expected=Verdict.NOT_REFUTED, reading=("I-19", "I-36"),
        replay=replay_thm1_continuous, validate=validate_continuous_witness, witness_shape=CONTINUOUS_SHAPE)
-def check_thm1_continuous(budget: Budget) -> CheckResult:
-    return thm1_continuous(budget)
+def check_thm1_continuous(ctx) -> CheckResult:
+    return thm1_continuous(ctx.budget, claim_id=ctx.claim_id)
 

@@ -190,17 +190,17 @@ def _finite(x: dict, base: FtppcDesign | None = None) -> None:
                                  f"{np.asarray(val).ravel().tolist()}")
 
 
-@claim(id="rem7.finite", source="Remark 7",
+@claim(group="controller", id="rem7.finite", source="Remark 7",
        statement="the controller's outputs (tau, alpha_c_dot, kappa_dot, Mhat'_dot) are finite for every state "
                  "inside the barrier |z_eta|, |z_V| < k, including z = 0 exactly and subnormal z, with both "
                  "evaluations of the terms with z in a denominator (limit-stable and sigma-guard)",
        method=Method.PROPERTY, expected=Verdict.NOT_REFUTED, reading=("I-13", "I-14", "I-15"),
        replay=_replay("rem7.finite", _finite, _decode_dict))
-def check_finite(budget):
+def check_finite(ctx):
     _reset_finite_stats()
     try:
         return property_check(
-            "rem7.finite", controller_cases(), _finite, budget,
+            ctx.claim_id, controller_cases(), _finite, ctx.budget,
             domain="both TermForm values; k_eta, k_V = 0.3 or in [0.05, 3]; |z| < k drawn per DOF and "
                    "e = psi (2/pi) arctan(z); t in [0, 2.5 T]; restart widths psi0 in [1e-3, 10]; "
                    "|eta_d| <= 10, |eta_d_dot| <= 1, |alpha_c| <= 5, kappa in [0, 100], Mhat' = M^-1 + "
@@ -326,19 +326,19 @@ def _vanish_evidence() -> dict:
     }
 
 
-@claim(id="rem7.guarded-terms-vanish", source="Remark 7",
+@claim(group="controller", id="rem7.guarded-terms-vanish", source="Remark 7",
        statement="the guarded terms T1, T2, T3a of eq. 31 and e_V^2/(2 v z) of eq. 36 tend to 0 as z -> 0: "
                  "limit-stable form within 0.1% of the leading Taylor terms (l psi z/k^2, l psi z^3/k^2, "
                  "psi_dot z/pi, 2 psi^2 z/pi^2), 0 at z = 0 and finite for subnormal z; sigma-guard form "
                  "exactly 0 for |z| < sigma and equal to the unguarded value for |z| >= sigma",
        method=Method.PROPERTY, expected=Verdict.NOT_REFUTED, reading=("I-14", "I-16"),
        replay=_replay("rem7.guarded-terms-vanish", _vanish, _decode_dict))
-def check_vanish(budget):
+def check_vanish(ctx):
     _VANISH_STATS.clear()
     _VANISH_STATS.update(max_rel_dev_from_leading_term=0.0, guard_dead_zone_points=0)
     try:
         return property_check(
-            "rem7.guarded-terms-vanish", small_z_cases(), _vanish, budget,
+            ctx.claim_id, small_z_cases(), _vanish, ctx.budget,
             domain="k = 0.3 or in [0.05, 10], l in [0.1, 10], psi in [1e-3, 10], psi_dot = 0 or in "
                    "[-10, -1e-3]; limit-stable: 12 z in [-1e-3 k, 1e-3 k] plus 0, +-5e-324, 1e-310, "
                    "-1e-200, 1e-155; sigma-guard: sigma in [1e-6, 0.1] min(k, 1), 12 z in [-2 sigma, 2 sigma] "
@@ -504,15 +504,15 @@ def _opt(x):
     return float(x) if np.isfinite(x) else None
 
 
-@claim(id="rem7.guard-effect", source="Remark 7 (\"does not affect the control effect\")",
+@claim(group="controller", cost="expensive", id="rem7.guard-effect", source="Remark 7 (\"does not affect the control effect\")",
        statement="setting the guarded terms to 0 for |z| < sigma does not affect the control effect: in autonomy "
                  "mode the max |e_eta| after T with the sigma guard is within 10% of the limit-stable form's and "
                  "below the guaranteed bound psi_T (2/pi) arctan(k) = 0.0037 m, for sigma in "
                  "{1e-3, 1e-2, 5e-2, 1e-1}",
        method=Method.SIMULATION, expected=Verdict.FALSIFIED, reading=("I-14", "I-18", "I-19"),
-       replay=_replay_guard_effect, tags=("simulation",))
-def check_guard_effect(budget):
-    return guard_effect(budget)
+       replay=_replay_guard_effect)
+def check_guard_effect(ctx):
+    return guard_effect(ctx.budget, claim_id=ctx.claim_id)
 
 
 def guard_effect(budget, scenario=None, claim_id: str = "rem7.guard-effect") -> CheckResult:
@@ -666,18 +666,18 @@ def _v_evidence() -> dict:
                     "returns NaN (FtppcGains accepts such k)"}
 
 
-@claim(id="v.controller-positive", source="eq. 28 (v, after eq. 28)",
+@claim(group="controller", id="v.controller-positive", source="eq. 28 (v, after eq. 28)",
        statement="the controller's v = sec^2(theta) - k^2/(xi psi) tan(theta) (barrier_terms(...).v) is > 0 for "
                  "|z| < k at both levels, for every k in [1e-6, 10] (and v >= 1 - (k^2/pi)^2 when k^2 < pi); "
                  "the symbolic proof is sym.v-positive.k2-gt-pi",
        method=Method.PROPERTY, expected=Verdict.NOT_REFUTED, reading=("I-12",),
        replay=_replay("v.controller-positive", _v_positive, _decode_dict))
-def check_v_positive(budget):
+def check_v_positive(ctx):
     _V_STATS.clear()
     _V_STATS.update(min_v=math.inf, at_k=None, at_z_over_k=None)
     try:
         return property_check(
-            "v.controller-positive", v_cases(), _v_positive, budget,
+            ctx.claim_id, v_cases(), _v_positive, ctx.budget,
             domain="k_eta, k_V in [1e-6, 10] (0.3, sqrt(pi) and 10 drawn often), z = k u with u in (-1, 1), "
                    "6 columns (eta and V levels), psi in [1e-3, 10], both TermForm values",
             evidence=_v_evidence,
@@ -766,18 +766,18 @@ def _kappa_exact(x: dict) -> None:
         _KAPPA_STATS["min_final_kappa"] = min(_KAPPA_STATS["min_final_kappa"], float(np.min(kappa)))
 
 
-@claim(id="prop1.kappa-nonneg", source="Proposition 1, eq. 22",
+@claim(group="controller", id="prop1.kappa-nonneg", source="Proposition 1, eq. 22",
        statement="kappa_hat(t) >= 0 for all t for any |omega| signal when kappa_hat(0) >= 0 (continuous time: "
                  "exact solution of kappa_dot = b|omega| - b_bar kappa between samples, with the coefficients "
                  "of filter_derivatives), indeed kappa_hat(t) >= kappa_hat(0) e^(-b_bar t)",
        method=Method.PROPERTY, expected=Verdict.NOT_REFUTED, reading=("I-08", "I-09"),
        replay=_replay("prop1.kappa-nonneg", _kappa_exact, _decode_dict))
-def check_kappa_exact(budget):
+def check_kappa_exact(ctx):
     _KAPPA_STATS.clear()
     _KAPPA_STATS.update(min_final_kappa=math.inf)
     try:
         return property_check(
-            "prop1.kappa-nonneg", kappa_cases(), _kappa_exact, budget,
+            ctx.claim_id, kappa_cases(), _kappa_exact, ctx.budget,
             domain="b, b_bar = paper (5, 7) or in [1e-3, 100]; kappa0 = 0 or in [0, 100]^3; 1-30 pieces of "
                    "constant omega in [-1e3, 1e3]^3 held for 1e-6 to 10 s; exact solution checked at the middle "
                    "and end of each piece",
@@ -877,18 +877,18 @@ def _euler_beyond() -> dict:
     }
 
 
-@claim(id="prop1.kappa-nonneg.euler", source="Proposition 1, eq. 22 (discretised)",
+@claim(group="controller", id="prop1.kappa-nonneg.euler", source="Proposition 1, eq. 22 (discretised)",
        statement="the implementation's explicit Euler of eq. 22 (FtppcDesign.advance, kappa_dot from "
                  "filter_derivatives) keeps kappa_hat >= 0 whenever h b_bar <= 1, in particular at the simulator's "
                  "h = 2.5 ms with the paper's b = 5, b_bar = 7",
        method=Method.PROPERTY, expected=Verdict.NOT_REFUTED, reading=("I-09", "I-19"),
        replay=_replay("prop1.kappa-nonneg.euler", _kappa_euler, _decode_dict))
-def check_kappa_euler(budget):
+def check_kappa_euler(ctx):
     _KAPPA_STATS.clear()
     _KAPPA_STATS.update(min_kappa=math.inf, max_h_b_bar=0.0, steps=0, roundoff_negatives=0)
     try:
         return property_check(
-            "prop1.kappa-nonneg.euler", euler_cases(), _kappa_euler, budget,
+            ctx.claim_id, euler_cases(), _kappa_euler, ctx.budget,
             domain="half the cases h = 2.5 ms, b = 5, b_bar = 7 (paper, simulator); half h in [1e-6, 0.01], "
                    "h b_bar in (0, 1] exactly (1 drawn often), b in [1e-3, 100]; kappa0 = 0 or in [0, 100]^3; 1-20 "
                    "pieces of constant omega in [-1e3, 1e3]^3 held for 1-50 steps; round-off of "

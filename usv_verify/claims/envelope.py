@@ -64,13 +64,13 @@ def _replay(claim_id: str, predicate, decode=_env_from):
     return predicate_replay(claim_id, predicate, decode)
 
 
-@claim(id="def1.psi-bounds", source="Definition 1, eq. 7",
+@claim(group="definitions", id="def1.psi-bounds", source="Definition 1, eq. 7",
        statement="psi > 0, non-increasing, psi(0) = psi0 + psi_T, psi(t) = psi_T for t >= T, "
                  "T = psi0^a/(a lam)",
        method=Method.PROPERTY, expected=Verdict.NOT_REFUTED, reading=("I-05", "I-06"),
        replay=_replay("def1.psi-bounds", _psi_bounds))
-def check_psi_bounds(budget):
-    return property_check("def1.psi-bounds", envelopes(), _psi_bounds, budget,
+def check_psi_bounds(ctx):
+    return property_check(ctx.claim_id, envelopes(), _psi_bounds, ctx.budget,
                           domain=DOMAIN_ENV + "; 402-point grid on [0, 2T]")
 
 
@@ -89,13 +89,13 @@ def _c1_at_T(env: FixedTimeEnvelope) -> None:
             raise PropertyFailed(f"a = 1 but psi_dot does not jump from -lam: left {left!r}, right {right!r}")
 
 
-@claim(id="def1.c1-at-T", source="Definition 1, eq. 7",
+@claim(group="definitions", id="def1.c1-at-T", source="Definition 1, eq. 7",
        statement="psi is C^1 at the settling time T exactly when a = p/d < 1 (for a = 1 psi_dot jumps "
                  "from -lam to 0)",
        method=Method.PROPERTY, expected=Verdict.NOT_REFUTED, reading=("I-06",),
        replay=_replay("def1.c1-at-T", _c1_at_T))
-def check_c1(budget):
-    return property_check("def1.c1-at-T", envelopes(), _c1_at_T, budget, domain=DOMAIN_ENV)
+def check_c1(ctx):
+    return property_check(ctx.claim_id, envelopes(), _c1_at_T, ctx.budget, domain=DOMAIN_ENV)
 
 
 def _rate_fd(env: FixedTimeEnvelope) -> None:
@@ -118,21 +118,21 @@ def _rate_fd(env: FixedTimeEnvelope) -> None:
         raise PropertyFailed(f"psi_dot = {r[ok][k]!r} != -lam (psi - psi_T)^(1-a) = {ode[k]!r} at t = {t[ok][k]!r}")
 
 
-@claim(id="def1.rate", source="eq. 7",
+@claim(group="definitions", id="def1.rate", source="eq. 7",
        statement="the rate psi_dot agrees with finite differences and solves psi_dot = -lam (psi - psi_T)^(1-a)",
        method=Method.PROPERTY, expected=Verdict.NOT_REFUTED, reading=("I-06",),
        replay=_replay("def1.rate", _rate_fd))
-def check_rate(budget):
-    return property_check("def1.rate", envelopes(), _rate_fd, budget,
+def check_rate(ctx):
+    return property_check(ctx.claim_id, envelopes(), _rate_fd, ctx.budget,
                           domain=DOMAIN_ENV + "; 25 times in [0.02 T, 0.98 T]")
 
 
-@claim(id="sec4.settling-time", source="Section IV",
+@claim(group="definitions", id="sec4.settling-time", source="Section IV",
        statement="the paper's parameters (psi0 = 5, psi_T = 0.02, lam = 0.5, p = 5, d = 6) give "
                  "T = 9.1767 s as printed",
        method=Method.SYMBOLIC, expected=Verdict.PROVED, reading=("I-05",),
        replay=lambda w: check_paper_T(None))
-def check_paper_T(budget):
+def check_paper_T(ctx):
     import sympy as sp
     a = sp.Rational(5, 6)
     T = sp.Integer(5) ** a / (a * sp.Rational(1, 2))
@@ -143,12 +143,12 @@ def check_paper_T(budget):
     ok = rounds and abs(impl - value) < 1e-12 * value
     ev = {"T_exact": str(sp.nsimplify(T)), "T_decimal": value, "T_implementation": impl, "printed": 9.1767}
     if ok:
-        return CheckResult(claim_id="sec4.settling-time", verdict=Verdict.PROVED,
+        return CheckResult(claim_id=ctx.claim_id, verdict=Verdict.PROVED,
                            summary=f"T = 5^(5/6)/(5/12) = {value:.6f} s rounds to the printed 9.1767",
                            evidence=ev)
-    return CheckResult(claim_id="sec4.settling-time", verdict=Verdict.FALSIFIED,
+    return CheckResult(claim_id=ctx.claim_id, verdict=Verdict.FALSIFIED,
                        summary=f"T = {value:.6f} s (implementation {impl:.6f}) vs printed 9.1767",
-                       evidence=ev, witness={"claim_id": "sec4.settling-time", "input": ev})
+                       evidence=ev, witness={"claim_id": ctx.claim_id, "input": ev})
 
 
 # -- Definition 2, Remark 2 ---------------------------------------------------------------
@@ -169,11 +169,11 @@ def _etf(pair) -> None:
         raise PropertyFailed("limits of Psi at +-inf are not +-1")
 
 
-@claim(id="def2.etf", source="Definition 2, eq. 8-9",
+@claim(group="definitions", id="def2.etf", source="Definition 2, eq. 8-9",
        statement="Psi(eps) = (2/pi) arctan(eps) is strictly increasing, in (-1, 1), with limits +-1",
        method=Method.PROPERTY, expected=Verdict.NOT_REFUTED, replay=_replay("def2.etf", _etf, tuple))
-def check_etf(budget):
-    return property_check("def2.etf", st.tuples(EPS, EPS), _etf, budget,
+def check_etf(ctx):
+    return property_check(ctx.claim_id, st.tuples(EPS, EPS), _etf, ctx.budget,
                           domain="pairs eps in [-1e12, 1e12]")
 
 
@@ -190,16 +190,16 @@ def _funnel_roundtrip(args) -> None:
         raise PropertyFailed(f"e -> eps -> e: {e!r} -> {back!r} -> {e2!r}")
 
 
-@claim(id="rem2.funnel-roundtrip", source="Remark 2, eq. 10",
+@claim(group="definitions", id="rem2.funnel-roundtrip", source="Remark 2, eq. 10",
        statement="for every finite eps, e = psi Psi(eps) satisfies |e| < psi, and "
                  "eps = tan(pi e/(2 psi)) inverts it",
        method=Method.PROPERTY, expected=Verdict.NOT_REFUTED,
        replay=_replay("rem2.funnel-roundtrip", _funnel_roundtrip, tuple))
-def check_roundtrip(budget):
+def check_roundtrip(ctx):
     return property_check(
-        "rem2.funnel-roundtrip",
+        ctx.claim_id,
         st.tuples(st.floats(-1e6, 1e6, allow_nan=False), st.floats(1e-3, 1e3)),
-        _funnel_roundtrip, budget, domain="eps in [-1e6, 1e6], psi in [1e-3, 1e3]")
+        _funnel_roundtrip, ctx.budget, domain="eps in [-1e6, 1e6], psi in [1e-3, 1e3]")
 
 
 # -- eq. 15-16: the transformed dynamics ---------------------------------------------------
@@ -242,12 +242,12 @@ def _transformed_dynamics(args) -> None:
                              f"{float(model[0])!r} at t = {float(t[0])!r}")
 
 
-@claim(id="eq16.transformed-dynamics", source="eq. 15-16",
+@claim(group="definitions", id="eq16.transformed-dynamics", source="eq. 15-16",
        statement="eps_dot = phi + xi e_dot with xi = pi(1 + eps^2)/(2 psi), "
                  "phi = -(psi_dot/psi)(1 + eps^2) arctan(eps) (the left side of eq. 16 is eps_dot)",
        method=Method.PROPERTY, expected=Verdict.NOT_REFUTED, reading=("I-07",),
        replay=_replay("eq16.transformed-dynamics", _transformed_dynamics,
                       lambda w: (_env_from(w[0]), *w[1:])))
-def check_transformed(budget):
-    return property_check("eq16.transformed-dynamics", trajectories(), _transformed_dynamics, budget,
+def check_transformed(ctx):
+    return property_check(ctx.claim_id, trajectories(), _transformed_dynamics, ctx.budget,
                           domain=DOMAIN_ENV + "; e(t) = amp psi(t) sin(w t + p), amp in [0.05, 0.9]")

@@ -16,7 +16,7 @@ import numpy as np
 from usv_verify.analyses import feasibility
 from usv_verify.scenarios.shipped import PAPER_SCENARIOS
 from usv_verify.verdicts import CheckResult, Strength, Verdict
-from .registry import Method, claim
+from .registry import Claim, Method, defer
 
 P, F = Verdict.PROVED, Verdict.FALSIFIED
 
@@ -109,21 +109,30 @@ def replay_for(base_id: str, polytope_of, b2_of, claim_id: str | None = None):
     return replay
 
 
-def _make(base_id: str, scenario_name: str, claim_id: str):
-    def check(budget):
+def _make(base_id: str, scenario_name: str):
+    def check(ctx):
         sc = PAPER_SCENARIOS[scenario_name]
-        return run_check(base_id, sc.polytope, sc.switch.b2, claim_id)
+        return run_check(base_id, sc.polytope, sc.switch.b2, ctx.claim_id)
     return check
 
 
-for _name, _sc in PAPER_SCENARIOS.items():
-    _set = _sc.polytope.name
-    for _base, (_src, _reading) in _SOURCES.items():
-        _id = f"{_base}/{_set}"
-        _stmt = feasibility.CLAIM_IDS[_base]
-        if _base == "lemma1.near-b2":
-            _stmt += f" (b2 = {_sc.switch.b2:g})"
-        claim(id=_id, source=_src, statement=f"{_set}: {_stmt}", method=Method.CERTIFICATE,
-              expected=_EXPECTED[_set][_base], reading=_reading, tags=(_set,),
-              replay=replay_for(_base, lambda _n=_name: PAPER_SCENARIOS[_n].polytope,
-                                lambda _n=_name: PAPER_SCENARIOS[_n].switch.b2, _id))(_make(_base, _name, _id))
+def _shipped_claims() -> list[Claim]:
+    """The certificate claims of every shipped set (``<family>/<set>``), built from the scenario files when
+    the registry is first read (:func:`usv_verify.claims.registry.defer`), not at import."""
+    out = []
+    for name, sc in PAPER_SCENARIOS.items():
+        set_ = sc.polytope.name
+        for base, (src, reading) in _SOURCES.items():
+            cid = f"{base}/{set_}"
+            stmt = feasibility.CLAIM_IDS[base]
+            if base == "lemma1.near-b2":
+                stmt += f" (b2 = {sc.switch.b2:g})"
+            out.append(Claim(id=cid, source=src, statement=f"{set_}: {stmt}", method=Method.CERTIFICATE,
+                             check=_make(base, name), expected=_EXPECTED[set_][base], reading=reading,
+                             tags=(f"family:{base}", "group:sets", f"set:{set_}"),
+                             replay=replay_for(base, lambda _n=name: PAPER_SCENARIOS[_n].polytope,
+                                               lambda _n=name: PAPER_SCENARIOS[_n].switch.b2, cid)))
+    return out
+
+
+defer(_shipped_claims)

@@ -43,7 +43,8 @@ from usv_verify.sim.simulator import Mode, simulate
 from usv_verify.verdicts import CheckResult, Strength, Verdict
 
 from .invariance_claims import HORIZON, search_families
-from .registry import Claim, Method, claim
+from .context import as_context
+from .registry import Claim, Method, defer
 from .runner import jsonable
 from .witness import WitnessError, WitnessShape, in_range, number, require, vector
 
@@ -139,17 +140,13 @@ class _Analysis:
         return self._dwell
 
 
-_CACHE: dict = {}
-
-
-def analysis_for(sc: Scenario, budget) -> _Analysis:
-    """The memoised analysis of ``sc`` under ``budget`` (one scenario kept at a time)."""
-    hb = H.handover_budget(budget)
-    key = (id(sc), sc.name, hb)
-    if key not in _CACHE:
-        _CACHE.clear()
-        _CACHE[key] = _Analysis(sc, hb)
-    return _CACHE[key]
+def analysis_for(sc: Scenario, run) -> _Analysis:
+    """The analysis of ``sc`` at the budget of the run context ``run`` (or a budget, for a fresh context),
+    memoised there by the scenario's value and the hand-over budget, one scenario kept at a time: the
+    hand-over claims of one set share it (their ``share:handover/<set>`` tag keeps them in one process)."""
+    ctx = as_context(run)
+    hb = H.handover_budget(ctx.budget)
+    return ctx.cached("handover", (sc, hb), lambda: _Analysis(sc, hb), keep=1)
 
 
 # -- evidence ------------------------------------------------------------------------------------------------
@@ -373,8 +370,8 @@ def _decisive_order(an: _Analysis, outs: list) -> list[int]:
                                        an.rows[i].source != "own-case", -outs[i].depth, an.rows[i].t))
 
 
-def after_verdict(cid: str, sc: Scenario, reading: HandoverReading, budget, shipped: bool) -> CheckResult:
-    an = analysis_for(sc, budget)
+def after_verdict(cid: str, sc: Scenario, reading: HandoverReading, run, shipped: bool) -> CheckResult:
+    an = analysis_for(sc, run)
     where = f"{_where(sc)}, {'the paper' if reading.paper else 'reading ' + reading.name + ' (not the paper' + chr(39) + 's)'}"
     if not an.selected:
         return CheckResult(claim_id=cid, verdict=Verdict.INCONCLUSIVE, strength=Strength.SAMPLED,
@@ -447,8 +444,8 @@ def _no_sampled_exit(cid, an, reading, rr, ev, where, shipped) -> CheckResult:
 
 # -- thm3.handover-effort -------------------------------------------------------------------------------------
 
-def effort_verdict(cid: str, sc: Scenario, reading: HandoverReading, budget, shipped: bool) -> CheckResult:
-    an = analysis_for(sc, budget)
+def effort_verdict(cid: str, sc: Scenario, reading: HandoverReading, run, shipped: bool) -> CheckResult:
+    an = analysis_for(sc, run)
     where = f"{_where(sc)}, {'the paper' if reading.paper else 'reading ' + reading.name}"
     if not an.selected:
         return CheckResult(claim_id=cid, verdict=Verdict.INCONCLUSIVE, strength=Strength.SAMPLED,
@@ -519,8 +516,8 @@ def _slope(xs, ys) -> float | None:
     return math.log(ys[-1] / ys[0]) / math.log(xs[-1] / xs[0])
 
 
-def dwell_verdict(cid: str, sc: Scenario, budget, shipped: bool) -> CheckResult:
-    an = analysis_for(sc, budget)
+def dwell_verdict(cid: str, sc: Scenario, run, shipped: bool) -> CheckResult:
+    an = analysis_for(sc, run)
     rungs = an.dwell()
     table = []
     for r in rungs:
@@ -659,6 +656,13 @@ def _statement(family: str, sc: Scenario, reading: HandoverReading, hold: float 
             f"period shrinks (more than {CHATTER_PERIODS} periods at some rung of the ladder)")
 
 
+def _tags(family: str, where: str, reading: str) -> tuple[str, ...]:
+    """A hand-over claim's tags: the claims of one set share its analysis (``share:handover/<set>``); all
+    are expensive (15-20 s of CPU per set)."""
+    return (f"family:{family}", "group:theorem3", "study:handover", f"set:{where}", f"reading:{reading}",
+            "cost:expensive", f"share:handover/{where}")
+
+
 def handover_claims(scenario: Scenario, key: str | None = None, readings=None) -> list[Claim]:
     """The hand-over claims of ``scenario`` (ids ``<family>[.<reading>]/<key>``, ``key`` the scenario's name by
     default); ``readings`` (default all of :data:`READINGS`) run beside the paper's. Not registered."""
@@ -672,8 +676,8 @@ def handover_claims(scenario: Scenario, key: str | None = None, readings=None) -
         for rd in rds:
             cid = f"{fam}/{key}" if rd.paper else f"{fam}.{rd.name}/{key}"
 
-            def check(budget, _cid=cid, _rd=rd, _fn=verdict_fn):
-                return _fn(_cid, sc, _rd, budget, shipped)
+            def check(ctx, _rd=rd, _fn=verdict_fn):
+                return _fn(ctx.claim_id, sc, _rd, ctx, shipped)
 
             exp = EXPECTED.get((fam, rd.name, where), Verdict.NOT_REFUTED) if shipped else Verdict.NOT_REFUTED
             src = "Theorem 3 (the hand-over step), issue 17" if rd.paper else "Theorem 3, beyond the paper (issue 17)"
@@ -681,38 +685,37 @@ def handover_claims(scenario: Scenario, key: str | None = None, readings=None) -
                    "capped-envelope": ("I-50", "I-52", "I-54"), "saturated-antiwindup": ("I-50", "I-53", "I-54")}
             out.append(Claim(id=cid, source=src, statement=_statement(fam, sc, rd), method=Method.SIMULATION,
                              check=check, expected=exp, reading=rdg.get(rd.name, ("I-50", "I-54")), gated=False,
-                             replay=_make_replay(sc, rd, kind), tags=("handover", where, rd.name),
+                             replay=_make_replay(sc, rd, kind), tags=_tags(f"{fam}.{rd.name}" if not rd.paper
+                                                                            else fam, where, rd.name),
                              validate=_make_validate(sc, rd, shipped),
                              context={"scenario": sc.name} if shipped else None, witness_shape=HANDOVER_SHAPE))
     cid = f"{FAMILY_DWELL}/{key}"
     out.append(Claim(id=cid, source="Theorem 3, eq. 47-48 (dwell of the autonomy), issue 17",
                      statement=_statement(FAMILY_DWELL, sc, PAPER_HANDOVER), method=Method.SIMULATION,
-                     check=lambda budget, _cid=cid: dwell_verdict(_cid, sc, budget, shipped),
+                     check=lambda ctx: dwell_verdict(ctx.claim_id, sc, ctx, shipped),
                      expected=EXPECTED.get((FAMILY_DWELL, "paper", where), Verdict.NOT_REFUTED) if shipped
                      else Verdict.NOT_REFUTED, reading=("I-27", "I-54"), gated=False, replay=_dwell_replay(sc),
-                     tags=("handover", where, "dwell"), validate=_dwell_validate(sc, shipped),
+                     tags=_tags(FAMILY_DWELL, where, "dwell"), validate=_dwell_validate(sc, shipped),
                      context={"scenario": sc.name} if shipped else None, witness_shape=DWELL_SHAPE))
     return out
 
 
-def _register(c: Claim) -> None:
-    claim(id=c.id, source=c.source, statement=c.statement, method=c.method, expected=c.expected, reading=c.reading,
-          gated=c.gated, replay=c.replay, tags=c.tags, validate=c.validate, context=c.context,
-          witness_shape=c.witness_shape)(c.check)
+def _shipped_claims() -> list[Claim]:
+    """The hand-over claims of every shipped set (ids ``.../<set>``), built from the scenario files when the
+    registry is first read (not at import)."""
+    return [c for sc in PAPER_SCENARIOS.values() for c in handover_claims(sc, key=sc.polytope.name)]
 
 
-for _name, _sc in PAPER_SCENARIOS.items():
-    for _c in handover_claims(_sc, key=_sc.polytope.name):
-        _register(_c)
+defer(_shipped_claims)
 
 
 # -- the figure's data ------------------------------------------------------------------------------------------
 
-def failing_paths(sc: Scenario, budget, reading: HandoverReading = PAPER_HANDOVER, max_paths: int = 8) -> dict:
+def failing_paths(sc: Scenario, run, reading: HandoverReading = PAPER_HANDOVER, max_paths: int = 8) -> dict:
     """The autonomy-only paths (eta at every control sample of the hold) from the failing unperturbed hand-over
     states of ``sc`` under ``reading`` (at most ``max_paths``: set exits first, deepest first), for
     :func:`usv_verify.output.handover_figures.handover_figure`."""
-    an = analysis_for(sc, budget)
+    an = analysis_for(sc, run)
     rr = an.run(reading)
     n = an.n_sel
     idx = sorted((i for i in range(n) if rr.outcomes[i].exits),

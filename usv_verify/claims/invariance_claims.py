@@ -37,15 +37,17 @@ from usv_verify.analyses.adversaries import PiecewiseFamily, PolicyFamily, famil
 from usv_verify.analyses.certify import certify_witness
 from usv_verify.analyses.falsify import EXTREMAL_P, FalsificationReport
 from usv_verify.analyses.falsify import falsify as falsify_search
-from usv_verify.analyses.invariance import Variant, current_executor, in_safe_set
+from usv_verify.analyses.invariance import Variant, in_safe_set
 from usv_verify.analyses.ladder import PeriodLadder, period_ladder
 from usv_verify.model.disturbance import Disturbance
 from usv_verify.model.shared import BlendLaw, blend, classify, update_switch
 from usv_verify.scenarios.shipped import PAPER_SCENARIOS, Scenario
+from usv_verify.sim.compiled import current_preference, preferred_engine
 from usv_verify.sim.simulator import ClockMode, Mode, SimOptions, SimResult, simulate
 from usv_verify.verdicts import CheckResult, Strength, Verdict
 
-from .registry import Method, claim
+from .context import as_context
+from .registry import Method, claim, defer
 from .runner import PropertyFailed, jsonable, predicate_replay, property_check
 from .witness import WitnessError, WitnessShape, in_range, require, vector
 
@@ -156,11 +158,12 @@ def paper_point(sc: Scenario, family: PiecewiseFamily) -> np.ndarray:
 
 
 def run_campaign(sc: Scenario, variant: Variant, n_trajectories: int, seed: int,
-                 horizon: float = HORIZON) -> Campaign:
+                 horizon: float = HORIZON, executor=None) -> Campaign:
     """The paper's case, then each family of :func:`search_families` on an equal share of the
     remaining exact budget, each stopping at its own first counterexample (so that a violated
     reading has up to one counterexample per family to ladder, not only the first found).
-    ``horizon`` (s): every trajectory's (a scenario file's ``[simulation] t_final``)."""
+    ``horizon`` (s): every trajectory's (a scenario file's ``[simulation] t_final``); ``executor``
+    (:mod:`usv_verify.sim.executor`, None: this process) runs a family's independent parts."""
     t0 = time.perf_counter()
     fams = search_families(horizon)
     grid = next(f for f in fams if isinstance(f, PiecewiseFamily))
@@ -177,7 +180,7 @@ def run_campaign(sc: Scenario, variant: Variant, n_trajectories: int, seed: int,
         if left <= 0:
             break
         share = left // (len(fams) - k)
-        for rep in _family_search(sc, fam, variant, max(1, share), seed + 7919 * k):
+        for rep in _family_search(sc, fam, variant, max(1, share), seed + 7919 * k, executor):
             camp.reports.append(rep)
             left -= rep.n_simulations
     camp.seconds = time.perf_counter() - t0
@@ -189,23 +192,27 @@ def run_campaign(sc: Scenario, variant: Variant, n_trajectories: int, seed: int,
 PART_TRAJECTORIES = 50_000
 
 
-def _family_search(sc: Scenario, family, variant: Variant, budget: int, seed: int) -> list[FalsificationReport]:
+def _family_search(sc: Scenario, family, variant: Variant, budget: int, seed: int,
+                   executor=None) -> list[FalsificationReport]:
     """``budget`` trajectories of ``family``: one search, or several independent ones (parts) run on
-    the executor of :func:`usv_verify.analyses.invariance.use_executor` when there is one."""
+    ``executor`` when there is one (each part in the engine preferred here: a worker does not inherit it)."""
     n_parts = max(1, math.ceil(budget / PART_TRAJECTORIES))
     sizes = [budget // n_parts + (1 if i < budget % n_parts else 0) for i in range(n_parts)]
     seeds = [seed + 104_729 * i for i in range(n_parts)]
-    ex = current_executor()
+    ex = executor
     if n_parts > 1 and ex is not None and ex.workers > 1 and variant.patch is None:
-        return list(ex.map(_search_part, [sc] * n_parts, [family] * n_parts, [variant] * n_parts, sizes, seeds))
+        engines = [current_preference()] * n_parts
+        return list(ex.map(_search_part, [sc] * n_parts, [family] * n_parts, [variant] * n_parts, sizes, seeds,
+                           engines))
     return [_search_part(sc, family, variant, n, s) for n, s in zip(sizes, seeds)]
 
 
-def _search_part(sc: Scenario, family, variant: Variant, budget: int, seed: int) -> FalsificationReport:
+def _search_part(sc: Scenario, family, variant: Variant, budget: int, seed: int,
+                 engine: str | None = None) -> FalsificationReport:
     # CMA-ES decomposes a D x D covariance every few generations; a multi-threaded BLAS on this size
     # only contends with the simulations (measured: eigh of 126 x 126 took 352 ms on 2 threads under
     # load, 2.3 ms on one)
-    with threadpool_limits(limits=1, user_api="blas"):
+    with threadpool_limits(limits=1, user_api="blas"), preferred_engine(engine):
         return falsify_search(sc, family, variant, budget=budget, seed=seed, stop_at_first=True)
 
 
@@ -223,27 +230,24 @@ def replay_run(sc: Scenario, variant: Variant, case: dict, refine: int = 1) -> S
     return simulate(problem, variant.mode, variant.options(family.horizon, refine=refine))
 
 
-_CAMPAIGNS: dict = {}
-
-
-def scenario_campaign(sc: Scenario, budget, variants=None, horizon: float = HORIZON) -> dict[str, Campaign]:
-    """The readings of one scenario, each searched on its own budget (memoised per scenario and
-    budget: the claims of one scenario share it)."""
+def scenario_campaign(sc: Scenario, run, variants=None, horizon: float = HORIZON) -> dict[str, Campaign]:
+    """The readings of one scenario, each searched on its own budget, in the run context ``run`` (a
+    :class:`~usv_verify.claims.context.RunContext`, or a budget for a fresh one): memoised there by the
+    scenario's value, the budget and the horizon, so the claims of one scenario share it; one scenario's
+    campaigns are kept at a time. Its executor runs the searches' independent parts."""
+    ctx = as_context(run)
+    budget = ctx.budget
     variants = [v for _, v, *_ in _VARIANTS] if variants is None else variants
-    key = (id(sc), sc.name, budget, horizon)
-    if key not in _CAMPAIGNS:
-        _CAMPAIGNS.clear()  # keep one scenario's campaigns at a time
-        _CAMPAIGNS[key] = {}
-    got = _CAMPAIGNS[key]
+    got = ctx.cached("campaigns", (sc, budget, horizon), dict, keep=1)
     for v in variants:
         if v.name not in got:
             n = budget.invariance_trajectories if v.name in FULL_BUDGET else max(16, budget.invariance_trajectories // 4)
-            got[v.name] = run_campaign(sc, v, n, budget.seed, horizon)
+            got[v.name] = run_campaign(sc, v, n, budget.seed, horizon, executor=ctx.executor)
     return got
 
 
-def paper_campaign(scenario_name: str, budget) -> dict[str, Campaign]:
-    return scenario_campaign(PAPER_SCENARIOS[scenario_name], budget)
+def paper_campaign(scenario_name: str, run) -> dict[str, Campaign]:
+    return scenario_campaign(PAPER_SCENARIOS[scenario_name], run)
 
 
 def _variant_doc(variant: Variant) -> dict:
@@ -494,10 +498,10 @@ _VARIANTS = [
 ]
 
 
-def _make_inv(claim_id: str, scenario_name: str, variant: Variant):
-    def check(budget):
-        camp = paper_campaign(scenario_name, budget)[variant.name]
-        return invariance_verdict(claim_id, PAPER_SCENARIOS[scenario_name], variant, budget, campaign=camp)
+def _make_inv(scenario_name: str, variant: Variant):
+    def check(ctx):
+        camp = paper_campaign(scenario_name, ctx)[variant.name]
+        return invariance_verdict(ctx.claim_id, PAPER_SCENARIOS[scenario_name], variant, ctx.budget, campaign=camp)
     return check
 
 
@@ -544,9 +548,9 @@ def scenario_claims(sc: Scenario, families: list[str], expected: dict[str, Verdi
             var = scenario_variant(var, sc)
         cid = f"{fam}/{sc.name}"
 
-        def check(budget, _cid=cid, _var=var):
-            camp = scenario_campaign(sc, budget, readings, horizon)[_var.name]
-            return invariance_verdict(_cid, sc, _var, budget, campaign=camp)
+        def check(ctx, _var=var):
+            camp = scenario_campaign(sc, ctx, readings, horizon)[_var.name]
+            return invariance_verdict(ctx.claim_id, sc, _var, ctx.budget, campaign=camp)
 
         stmt = (f"{sc.name}: the human alone drives the vessel out of P_a" if var is HUMAN_ONLY else
                 f"{sc.name}: eta(t) stays in {sc.polytope.name or 'P_a'} for all t under the shared switch "
@@ -555,7 +559,8 @@ def scenario_claims(sc: Scenario, families: list[str], expected: dict[str, Verdi
         CLAIM_READINGS[cid] = (var, sc)
         out.append(Claim(id=cid, source=src, statement=stmt, method=Method.SIMULATION, check=check,
                          expected=Verdict(exp), reading=rd, gated=True, replay=_replay_for(var, sc),
-                         tags=("invariance", sc.name, var.name), validate=_validator(var, sc, horizon=horizon),
+                         tags=_inv_tags(fam, sc.name, var.name, share=True),
+                         validate=_validator(var, sc, horizon=horizon),
                          context={"variant": var.name}, witness_shape=WITNESS_SHAPE))
     return out
 
@@ -574,29 +579,48 @@ def scenario_robustness_claim(sc: Scenario, key: str, expected: Verdict = Verdic
     return Claim(id=cid, source="Theorem 3.1, beyond the paper",
                  statement=f"{sc.name}: invariance holds under {desc}, for {unit} in {lvls}",
                  method=Method.SIMULATION, check=_make_robust(cid, key, scenario=sc, levels=levels, horizon=horizon),
-                 expected=expected, reading=("I-31", "I-34"), tags=("invariance", "robustness", sc.name),
+                 expected=expected, reading=("I-31", "I-34"),
+                 tags=_inv_tags(f"thm3.invariance.{key}", sc.name, None, share=False),
                  replay=_replay_for(base, sc, {n: v for n, (_, v) in levels.items()}),
                  validate=_validator(base, sc, robustness=key, horizon=horizon,
                                      levels={n: v for n, (_, v) in levels.items()}),
                  context={}, witness_shape=WITNESS_SHAPE)
 
 
-for _scn, _sc in PAPER_SCENARIOS.items():
-    _set = _sc.polytope.name
-    for _base, _var, _gated, _src, _rd in _VARIANTS:
-        _id = f"{_base}/{_set}"
-        if _var is HUMAN_ONLY:
-            _stmt = f"{_set}: the human alone drives the vessel out of P_a (so the switch is needed)"
-            _exp = Verdict.FALSIFIED
-        else:
-            _stmt = (f"{_set}: eta(t) stays in P_a for all t under the shared switch ({_var.name}), for every "
-                     f"joystick sequence and initial state in R_s")
-            _exp = _EXPECTED.get((_var.name, _set), Verdict.FALSIFIED)
-        CLAIM_READINGS[_id] = (_var, None)
-        claim(id=_id, source=_src, statement=_stmt, method=Method.SIMULATION, expected=_exp, reading=_rd,
-              gated=_gated, replay=_replay_for(_var), tags=("invariance", _set, _var.name),
-              validate=_validator(_var), context={"scenario": _scn, "variant": _var.name},
-              witness_shape=WITNESS_SHAPE)(_make_inv(_id, _scn, _var))
+def _inv_tags(family: str, where: str, reading: str | None, *, share: bool) -> tuple[str, ...]:
+    """An invariance claim's tags: the readings of one set share its campaign (``share:campaign/<set>``);
+    a robustness ladder runs its own (``study:robustness``)."""
+    tags = [f"family:{family}", "group:theorem3", "study:invariance", f"set:{where}", "cost:heavy"]
+    tags += [f"reading:{reading}", f"share:campaign/{where}"] if share else ["study:robustness"]
+    return tuple(tags)
+
+
+def _shipped_claims() -> list:
+    """The invariance readings of every shipped set, built from the scenario files when the registry is
+    first read (not at import)."""
+    from .registry import Claim
+
+    out = []
+    for scn, sc in PAPER_SCENARIOS.items():
+        set_ = sc.polytope.name
+        for base, var, gated, src, rd in _VARIANTS:
+            cid = f"{base}/{set_}"
+            if var is HUMAN_ONLY:
+                stmt = f"{set_}: the human alone drives the vessel out of P_a (so the switch is needed)"
+                exp = Verdict.FALSIFIED
+            else:
+                stmt = (f"{set_}: eta(t) stays in P_a for all t under the shared switch ({var.name}), for every "
+                        f"joystick sequence and initial state in R_s")
+                exp = _EXPECTED.get((var.name, set_), Verdict.FALSIFIED)
+            CLAIM_READINGS[cid] = (var, None)
+            out.append(Claim(id=cid, source=src, statement=stmt, method=Method.SIMULATION, check=_make_inv(scn, var),
+                             expected=exp, reading=rd, gated=gated, replay=_replay_for(var),
+                             tags=_inv_tags(base, set_, var.name, share=True), validate=_validator(var),
+                             context={"scenario": scn, "variant": var.name}, witness_shape=WITNESS_SHAPE))
+    return out
+
+
+defer(_shipped_claims)
 
 
 # -- robustness beyond the paper (on P_a1) ---------------------------------------------------
@@ -637,14 +661,15 @@ def _make_robust(claim_id: str, key: str, *, scenario: Scenario | None = None, l
     desc, _lvls, unit, make = ROBUSTNESS[key]
     steps = list(levels.values()) if levels is not None else [(lvl, make(lvl)) for lvl in _lvls]
 
-    def check(budget):
+    def check(ctx):
+        budget = ctx.budget
         sc = PAPER_SCENARIOS["paper-fig3-pa1"] if scenario is None else scenario
         where = sc.polytope.name or sc.name
         n = max(16, budget.invariance_trajectories // ROBUST_LEVEL_SHARE)
         ladder, first_fail, decisive = [], None, None
         for lvl, var in steps:
             res = invariance_verdict(claim_id, sc, var, budget,
-                                     campaign=run_campaign(sc, var, n, budget.seed, horizon))
+                                     campaign=run_campaign(sc, var, n, budget.seed, horizon, executor=ctx.executor))
             ladder.append({unit: lvl, "verdict": res.verdict.value, "smallest_margin": res.evidence["smallest_margin"],
                            "n_trajectories": res.evidence["n_trajectories"], "summary": res.summary})
             if res.verdict in (Verdict.FALSIFIED, Verdict.ERROR):  # an inconclusive level goes on to the next
@@ -678,10 +703,11 @@ _ROBUST_EXPECTED = {"saturation": Verdict.FALSIFIED, "disturbance": Verdict.INCO
 for _key, (_desc, _levels, _unit, _mk) in ROBUSTNESS.items():
     _id = f"thm3.invariance.{_key}/P_a1"
     CLAIM_READINGS[_id] = (CONSISTENT, None)
-    claim(id=_id, source="Theorem 3.1, beyond the paper",
+    claim(id=_id, source="Theorem 3.1, beyond the paper", group="theorem3", cost="heavy",
+          family=f"thm3.invariance.{_key}", tags=("study:invariance", "study:robustness", "set:P_a1"),
           statement=f"P_a1: invariance holds under {_desc}, for {_unit} in {_levels}",
           method=Method.SIMULATION, expected=_ROBUST_EXPECTED[_key], reading=("I-31", "I-34"),
-          tags=("invariance", "robustness", "P_a1"), replay=_replay_for(CONSISTENT),
+          replay=_replay_for(CONSISTENT),
           validate=_validator(CONSISTENT, robustness=_key), context={"scenario": "paper-fig3-pa1"},
           witness_shape=WITNESS_SHAPE)(_make_robust(_id, _key))
 
@@ -736,12 +762,12 @@ def switch_replay(claim_id: str, which: str, switch=None):
     return predicate_replay(claim_id, pred, _decode_case)
 
 
-@claim(id="thm3.transparency", source="Theorem 3.3, eq. 46-48",
+@claim(group="theorem3", id="thm3.transparency", source="Theorem 3.3, eq. 46-48",
        statement="while the state is in R_s, u_s = u_h exactly (both the consistent and the printed eq. 46)",
        method=Method.PROPERTY, expected=Verdict.NOT_REFUTED, reading=("I-27", "I-28"),
        replay=switch_replay("thm3.transparency", "transparency"))
-def check_transparency(budget):
-    return property_check("thm3.transparency", _safe_cases(), _transparency, budget,
+def check_transparency(ctx):
+    return property_check(ctx.claim_id, _safe_cases(), _transparency, ctx.budget,
                           domain="3 groups x 3 rows constructed in R_s (b1 = 0.3, b2 = 0.5), k_prev in {0,1}, "
                                  "|u_h| <= 1e3, |tau| <= 1e6")
 
@@ -764,11 +790,11 @@ def _latch(case, switch=None) -> None:
         raise PropertyFailed(f"in R_h the switch changed: {k_prev.tolist()} -> {k.tolist()}")
 
 
-@claim(id="eq48.latch", source="eq. 47-48", statement="in R_h the switch keeps its previous value k(t-)",
+@claim(group="theorem3", id="eq48.latch", source="eq. 47-48", statement="in R_h the switch keeps its previous value k(t-)",
        method=Method.PROPERTY, expected=Verdict.NOT_REFUTED, reading=("I-27",),
        replay=switch_replay("eq48.latch", "latch"))
-def check_latch(budget):
-    return property_check("eq48.latch", _hyst_cases(), _latch, budget,
+def check_latch(ctx):
+    return property_check(ctx.claim_id, _hyst_cases(), _latch, ctx.budget,
                           domain="3 groups x 3 rows constructed in R_h (b1 = 0.3, b2 = 0.5), k_prev in {0,1}")
 
 
@@ -815,12 +841,12 @@ def switch_properties(budget, switch, which: str, claim_id: str) -> CheckResult:
                           domain=f"3 groups x 3 rows constructed in R_h (b1 = {b1:g}, b2 = {b2:g}), k_prev in {{0,1}}")
 
 
-@claim(id="thm3.transparency.closed-loop", source="Theorem 3.3",
+@claim(group="theorem3", cost="medium", id="thm3.transparency.closed-loop", source="Theorem 3.3",
        statement="along the paper scenarios in shared mode, every sample with k = 1 has u_s = u_h bitwise",
        method=Method.SIMULATION, expected=Verdict.NOT_REFUTED, reading=("I-28",),
        replay=lambda w: transparency_closed_loop(None))
-def check_transparency_loop(budget):
-    return transparency_closed_loop(budget)
+def check_transparency_loop(ctx):
+    return transparency_closed_loop(ctx.budget)
 
 
 #: the switching check's controller periods, as fractions of the first (2.5 ms on the paper's scenarios)
@@ -910,10 +936,10 @@ def _validate_switching(scenarios=None):
     return validate
 
 
-@claim(id="thm3.switching", source="Theorem 3, eq. 47-48 (hysteresis)",
+@claim(group="theorem3", cost="medium", id="thm3.switching", source="Theorem 3, eq. 47-48 (hysteresis)",
        statement="the switch changes finitely often in finite time with a dwell time bounded away from 0 "
                  "(no chattering): the number of switches does not grow as the controller period shrinks",
        method=Method.SIMULATION, expected=Verdict.FALSIFIED, reading=("I-19", "I-27"), replay=replay_switching,
        validate=_validate_switching())
-def check_switching(budget):
-    return switching(budget)
+def check_switching(ctx):
+    return switching(ctx.budget)

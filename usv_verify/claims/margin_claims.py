@@ -44,12 +44,13 @@ from usv_verify import scenarios as _scenarios
 from usv_verify.model.controller import PAPER_DESIGN, FtppcDesign
 from usv_verify.sim.simulator import Mode, SimOptions, simulate
 from usv_verify.verdicts import CheckResult, Strength, Verdict
+from .context import RunContext, as_context
 from .registry import Method, claim
 from .runner import jsonable
 
 __all__ = [
     "SCENARIO", "SETTLED_T", "PERIODS", "FROZEN_TIMES", "FROZEN_SCAN", "GAIN_TARGET", "PHASE_TARGET_DEG",
-    "SettledStudy", "FrozenStudy", "FrozenRow", "settled_study", "frozen_study", "clear_cache",
+    "SettledStudy", "FrozenStudy", "FrozenRow", "settled_study", "frozen_study",
     "check_settled_stable", "check_settled_targets", "check_frozen_time", "check_sampled", "check_crosscheck",
 ]
 
@@ -149,14 +150,6 @@ class FrozenStudy:
     checks: tuple[tuple[mg.CrossCheck | None, mg.CrossCheck | None], ...]
 
 
-_CACHE: dict = {}
-
-
-def clear_cache() -> None:
-    """Forget the studies computed so far (tests that change a design call this)."""
-    _CACHE.clear()
-
-
 #: the scenario the studies linearize (None: paper-fig3-pa1); set by :func:`using_scenario`
 _ACTIVE = contextvars.ContextVar("usv_verify_margins_scenario", default=None)
 
@@ -203,16 +196,12 @@ def _active_design() -> FtppcDesign:
     return PAPER_DESIGN if sc is None else sc.controller
 
 
-def _cached(kind, design, build):
-    sc = _ACTIVE.get()
-    try:
-        key = (kind, design, None if sc is None else (sc.name, id(sc)))
-        hash(key)
-    except TypeError:  # an unhashable design (Mhat0 given as an array): compute afresh
+def _cached(ctx: RunContext | None, kind: str, design, build):
+    """``build()`` memoised in the run context ``ctx`` by kind, design and active scenario (by value); built
+    afresh without a context (a replay) or for a design that cannot be keyed by value."""
+    if ctx is None:
         return build()
-    if key not in _CACHE:
-        _CACHE[key] = build()
-    return _CACHE[key]
+    return ctx.cached(f"margins:{kind}", (design, _ACTIVE.get()), build)
 
 
 def _scenario():
@@ -220,15 +209,16 @@ def _scenario():
     return _scenarios.get_scenario(SCENARIO) if sc is None else sc
 
 
-def settled_study(design: FtppcDesign = PAPER_DESIGN) -> SettledStudy:
-    """Linearize paper-fig3-pa1 at its settled motion; margins follow on demand (cached per design)."""
+def settled_study(design: FtppcDesign = PAPER_DESIGN, ctx: RunContext | None = None) -> SettledStudy:
+    """Linearize paper-fig3-pa1 at its settled motion; margins follow on demand (cached per design in the
+    run context ``ctx``, when one is given)."""
 
     def build():
         point = mg.equilibrium_point(_scenario(), SETTLED_T, design=design)
         lin = mg.linearize(point)
         return SettledStudy(point=point, linearization=lin, continuous=mg.continuous_loop(lin), periods=_periods())
 
-    return _cached("settled", design, build)
+    return _cached(ctx, "settled", design, build)
 
 
 def _kappa_frozen(A: np.ndarray, b_bar: float) -> np.ndarray:
@@ -239,7 +229,7 @@ def _kappa_frozen(A: np.ndarray, b_bar: float) -> np.ndarray:
     return A
 
 
-def frozen_study(design: FtppcDesign = PAPER_DESIGN) -> FrozenStudy:
+def frozen_study(design: FtppcDesign = PAPER_DESIGN, ctx: RunContext | None = None) -> FrozenStudy:
     """Frozen-time linearizations on the paper-fig3-pa1 transient (cached per design)."""
 
     def build():
@@ -269,7 +259,7 @@ def frozen_study(design: FtppcDesign = PAPER_DESIGN) -> FrozenStudy:
                                     for mod, m in zip((cont, samp), pair)))
         return FrozenStudy(points=tuple(pts), rows=tuple(rows), margins=tuple(margins), checks=tuple(checks))
 
-    return _cached("frozen", design, build)
+    return _cached(ctx, "frozen", design, build)
 
 
 # -- JSON helpers ----------------------------------------------------------------------------
@@ -327,9 +317,10 @@ def _witness(claim_id: str, inp: dict, message: str) -> dict:
 
 
 @_on_scenario
-def check_settled_stable(budget=None, *, design: FtppcDesign = PAPER_DESIGN, trajectory: bool = True) -> CheckResult:
-    cid = "margins.settled-stable"
-    st = settled_study(design)
+def check_settled_stable(run=None, *, design: FtppcDesign = PAPER_DESIGN, trajectory: bool = True) -> CheckResult:
+    ctx = as_context(run)
+    cid = ctx.claim_id or "margins.settled-stable"
+    st = settled_study(design, ctx)
     cm, cert = st.continuous_margins, st.certificate
     poles = mg._sorted_poles(cm.closed_loop_poles)
     ev = {
@@ -341,7 +332,7 @@ def check_settled_stable(budget=None, *, design: FtppcDesign = PAPER_DESIGN, tra
         "domain": f"{_scenario().name}, relative equilibrium at t = {SETTLED_T:g} s (psi = psi_T), 21 states",
     }
     if trajectory:
-        ev["trajectory_check"] = _cached("trajectory", design, lambda: _trajectory_distance(design, st.point))
+        ev["trajectory_check"] = _cached(ctx, "trajectory", design, lambda: _trajectory_distance(design, st.point))
     if not cm.stable:
         z = poles[0]
         return _result(cid, Verdict.FALSIFIED,
@@ -395,13 +386,13 @@ def _replay_settled_stable(witness: dict) -> CheckResult:
                                f"{z.imag:+.4g}j 1/s")
 
 
-@claim(id="margins.settled-stable", source="Theorem 1 (linearized about the settled motion of paper-fig3-pa1)",
+@claim(group="margins", cost="medium", tags=("share:margins",), id="margins.settled-stable", source="Theorem 1 (linearized about the settled motion of paper-fig3-pa1)",
        statement="the closed loop of plant and FTPPC controller (21 states), linearized about the settled "
                  "straight-line motion of paper-fig3-pa1 (t = 30 s > T, psi = psi_T), is asymptotically "
                  "stable; a Lyapunov certificate covers every matrix within its radius of the computed Jacobian",
        method=Method.LINEARIZATION, expected=Verdict.NOT_REFUTED, reading=READING, replay=_replay_settled_stable)
-def _settled_stable(budget):
-    return check_settled_stable(budget)
+def _settled_stable(ctx):
+    return check_settled_stable(ctx)
 
 
 # -- margins.settled --------------------------------------------------------------------------
@@ -427,9 +418,10 @@ def _replay_gain(witness: dict) -> CheckResult:
 
 
 @_on_scenario
-def check_settled_targets(budget=None, *, design: FtppcDesign = PAPER_DESIGN) -> CheckResult:
-    cid = "margins.settled"
-    st = settled_study(design)
+def check_settled_targets(run=None, *, design: FtppcDesign = PAPER_DESIGN) -> CheckResult:
+    ctx = as_context(run)
+    cid = ctx.claim_id or "margins.settled"
+    st = settled_study(design, ctx)
     cm = st.continuous_margins
     ev = {
         "targets": {"gain_factor_range": [1.0 / GAIN_TARGET, GAIN_TARGET],
@@ -479,12 +471,12 @@ def check_settled_targets(budget=None, *, design: FtppcDesign = PAPER_DESIGN) ->
                             f"closed-loop eigenvalue {z.real:+.4g} {z.imag:+.4g}j at gain factor {k:g}"))
 
 
-@claim(id="margins.settled", source="not in the paper (classical engineering targets; Skogestad & Postlethwaite 2.4)",
+@claim(group="margins", cost="medium", tags=("share:margins",), id="margins.settled", source="not in the paper (classical engineering targets; Skogestad & Postlethwaite 2.4)",
        statement="loop-at-a-time at the plant input, the settled continuous loop of paper-fig3-pa1 tolerates gain "
                  "factors in [1/2, 2] (6 dB both ways) and has at least 30 deg of phase margin in every channel",
        method=Method.LINEARIZATION, expected=Verdict.FALSIFIED, reading=READING, replay=_replay_gain)
-def _settled_targets(budget):
-    return check_settled_targets(budget)
+def _settled_targets(ctx):
+    return check_settled_targets(ctx)
 
 
 # -- margins.frozen-time ----------------------------------------------------------------------
@@ -512,9 +504,10 @@ def _replay_frozen(witness: dict) -> CheckResult:
 
 
 @_on_scenario
-def check_frozen_time(budget=None, *, design: FtppcDesign = PAPER_DESIGN) -> CheckResult:
-    cid = "margins.frozen-time"
-    fs = frozen_study(design)
+def check_frozen_time(run=None, *, design: FtppcDesign = PAPER_DESIGN) -> CheckResult:
+    ctx = as_context(run)
+    cid = ctx.claim_id or "margins.frozen-time"
+    fs = frozen_study(design, ctx)
     rows = []
     for p, r in zip(fs.points, fs.rows):
         rows.append({"t": r.t, "psi_eta": float(p.psi_eta[0]),
@@ -561,14 +554,14 @@ def _span(rows) -> str:
     return ", ".join(f"{r['t']:g}" for r in rows) + " s"
 
 
-@claim(id="margins.frozen-time", source="Theorem 1 (frozen-time linearizations on the shrinking envelope)",
+@claim(group="margins", cost="expensive", tags=("share:margins",), id="margins.frozen-time", source="Theorem 1 (frozen-time linearizations on the shrinking envelope)",
        statement="along the autonomy-mode transient of paper-fig3-pa1 (h = 2.5 ms), the loop linearized at "
                  "frozen times (psi, psi_dot held; every 0.25 s on [0, 9.75] s) is stable, continuous and "
                  "sampled; margins at t = 0, 3, 6, 9 s are in the evidence",
        method=Method.LINEARIZATION, expected=Verdict.FALSIFIED, reading=READING + ("I-06",),
        replay=_replay_frozen)
-def _frozen_time(budget):
-    return check_frozen_time(budget)
+def _frozen_time(ctx):
+    return check_frozen_time(ctx)
 
 
 # -- margins.sampled --------------------------------------------------------------------------
@@ -605,9 +598,10 @@ def _costs(cont: mg.LoopMargins, samp: mg.LoopMargins) -> dict:
 
 
 @_on_scenario
-def check_sampled(budget=None, *, design: FtppcDesign = PAPER_DESIGN, simulations: bool = True) -> CheckResult:
-    cid = "margins.sampled"
-    st = settled_study(design)
+def check_sampled(run=None, *, design: FtppcDesign = PAPER_DESIGN, simulations: bool = True) -> CheckResult:
+    ctx = as_context(run)
+    cid = ctx.claim_id or "margins.sampled"
+    st = settled_study(design, ctx)
     per = []
     periods = st.periods
     for h, m, cert in zip(periods, st.sampled_margins, st.sampled_certificates):
@@ -621,8 +615,8 @@ def check_sampled(budget=None, *, design: FtppcDesign = PAPER_DESIGN, simulation
           "continuous": _margin_row(st.continuous_margins), "sampled": per,
           "critical_period_ms": None if h_crit is None else h_crit * 1e3}
     if simulations:
-        ev["simulations"] = _cached("simulations", design, lambda: _simulations(design))
-        ev["frozen_near_T_at_5ms"] = _cached("frozen-5ms", design, lambda: _frozen_near_T(design))
+        ev["simulations"] = _cached(ctx, "simulations", design, lambda: _simulations(design))
+        ev["frozen_near_T_at_5ms"] = _cached(ctx, "frozen-5ms", design, lambda: _frozen_near_T(design))
     bad = [i for i, p in enumerate(per) if not p["stable"]]
     if bad:
         h, m = periods[bad[0]], st.sampled_margins[bad[0]]
@@ -724,25 +718,26 @@ def _replay_crosscheck(witness: dict) -> CheckResult:
                        evidence={"n_cases": 1}, summary="replayed: that margin now agrees with the eigenvalues")
 
 
-@claim(id="margins.sampled", source="implementation (I-19: sampled at 2.5 ms, ZOH, Euler)",
+@claim(group="margins", cost="medium", tags=("share:margins",), id="margins.sampled", source="implementation (I-19: sampled at 2.5 ms, ZOH, Euler)",
        statement="the loop the simulator runs (ZOH plant, Euler-updated controller), linearized about the settled "
                  "straight line of paper-fig3-pa1, is stable at h = 2.5, 5 and 10 ms; the evidence gives its "
                  "margins and what sampling costs against the continuous loop",
        method=Method.LINEARIZATION, expected=Verdict.NOT_REFUTED, reading=READING, replay=_replay_sampled)
-def _sampled(budget):
-    return check_sampled(budget)
+def _sampled(ctx):
+    return check_sampled(ctx)
 
 
 # -- margins.crosscheck -----------------------------------------------------------------------
 
 
 @_on_scenario
-def check_crosscheck(budget=None, *, design: FtppcDesign = PAPER_DESIGN, frozen: bool = True) -> CheckResult:
-    cid = "margins.crosscheck"
-    st = settled_study(design)
+def check_crosscheck(run=None, *, design: FtppcDesign = PAPER_DESIGN, frozen: bool = True) -> CheckResult:
+    ctx = as_context(run)
+    cid = ctx.claim_id or "margins.crosscheck"
+    st = settled_study(design, ctx)
     checks = [st.continuous_check, *st.sampled_checks]
     if frozen:
-        fs = frozen_study(design)
+        fs = frozen_study(design, ctx)
         checks += [c for pair in fs.checks for c in pair]
     done = [c for c in checks if c is not None]
     skipped = len(checks) - len(done)
@@ -781,11 +776,11 @@ def check_crosscheck(budget=None, *, design: FtppcDesign = PAPER_DESIGN, frozen:
     return _result(cid, Verdict.NOT_REFUTED, summary, ev)
 
 
-@claim(id="margins.crosscheck", source="consistency of usv_verify.analyses.margins (no paper statement)",
+@claim(group="margins", cost="expensive", tags=("share:margins",), id="margins.crosscheck", source="consistency of usv_verify.analyses.margins (no paper statement)",
        statement="every loop-at-a-time gain and delay margin computed from the frequency response (settled "
                  "continuous and sampled loops, stable frozen-time loops) agrees with closed-loop eigenvalues: "
                  "stable just inside the margin, on or over the boundary just outside, and the eigenvalue-only "
                  "boundary within the stated tolerance",
        method=Method.LINEARIZATION, expected=Verdict.NOT_REFUTED, reading=(), replay=_replay_crosscheck)
-def _crosscheck(budget):
-    return check_crosscheck(budget)
+def _crosscheck(ctx):
+    return check_crosscheck(ctx)

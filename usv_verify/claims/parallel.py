@@ -1,10 +1,12 @@
-"""Run claims on several processes: groups that share a campaign go to one process.
+"""Run claims on several processes: claims that share a run's cached work go to one process.
 
-Claims are grouped so that those sharing one adversarial campaign (the invariance readings of one
-scenario) run in the same process and share its memoised search; groups are dealt to workers
-largest first. Every check is deterministic for a given budget, so the verdicts do not depend on
-the number of workers or on the order in which groups finish; results are returned in the order
-the ids were given. The pool itself is :func:`usv_verify.sim.executor.make_pool`.
+Claims with the same ``share:`` tag (an invariance campaign of one set, the Fig. 5 runs, the margin
+studies) run in one process, in one :class:`~usv_verify.claims.context.RunContext`, and share its
+caches; groups are dealt to workers largest first by their ``cost:`` weights. Every check is
+deterministic for a given budget, so the verdicts do not depend on the number of workers or on the order
+in which groups finish; results are returned in the order the ids were given. The pool itself is
+:func:`usv_verify.sim.executor.make_pool`; a worker rebuilds the context from its budget and engine
+(:meth:`RunContext.worker_args`).
 """
 
 from __future__ import annotations
@@ -15,63 +17,55 @@ from typing import Callable
 from usv_verify.profiles import Budget
 from usv_verify.sim.executor import default_workers, make_pool
 
-from .registry import ClaimRun, get_claim, run_claim, run_claims
+from .context import RunContext, as_context
+from .registry import COSTS, ClaimRun, get_claim, run_claims
 
 __all__ = ["group_claims", "run_claims_parallel"]
 
-#: rough relative cost of a claim, by id prefix, for load balancing (measured in the quick profile)
-_COST = (("thm3.invariance", 10.0), ("margins.", 6.0), ("thm3.", 5.0), ("fig5.", 8.0), ("thm1.", 6.0),
-         ("rem7.guard-effect", 8.0))
-
-
-def _cost(claim_id: str) -> float:
-    for prefix, c in _COST:
-        if claim_id.startswith(prefix):
-            return c
-    return 0.3
-
 
 def group_claims(ids: list[str]) -> list[list[str]]:
-    """Groups of ids that should run in one process (a scenario's invariance readings together)."""
+    """Groups of registered ids that should run in one process (same ``share:`` tag), largest first."""
     groups: dict[str, list[str]] = {}
     for cid in ids:
-        if cid.startswith("thm3.invariance") and "/" in cid and not any(
-                cid.startswith(f"thm3.invariance.{k}") for k in ("saturation", "disturbance", "mismatch", "period")):
-            key = "inv:" + cid.split("/", 1)[1]
-        elif cid.startswith("fig5."):
-            key = "fig5"  # the Fig. 5-6 runs are cached per process
-        else:
-            key = "one:" + cid
-        groups.setdefault(key, []).append(cid)
-    return sorted(groups.values(), key=lambda g: -sum(map(_cost, g)))
+        share = get_claim(cid).tag("share")
+        groups.setdefault(f"share:{share}" if share else f"one:{cid}", []).append(cid)
+    return sorted(groups.values(), key=lambda g: -_weight(g))
 
 
-def _run_group(ids: list[str], budget: Budget):
-    out = []
-    for cid in ids:
-        r = run_claim(cid, budget)
-        out.append((cid, r.result, r.seconds))
-    return out
+def _weight(group: list[str]) -> float:
+    return sum(get_claim(c).weight for c in group)
 
 
-def run_claims_parallel(ids: list[str], budget: Budget, *, workers: int | None = None,
+def _run_group(ids: list[str], budget: Budget, engine: str | None):
+    ctx = RunContext(budget=budget, engine=engine)
+    return [(r.claim.id, r.result, r.seconds) for r in run_claims(ids, ctx)]
+
+
+def run_claims_parallel(ids: list[str], run: RunContext | Budget | str | None, *, workers: int | None = None,
                         progress: Callable[[int, int, str], None] | None = None,
                         pool: ProcessPoolExecutor | None = None, extra: list | None = None):
     """Like :func:`usv_verify.claims.registry.run_claims` for registered ids, on ``workers`` processes.
 
-    ``extra`` is a list of ``(function, *args)`` run on the same pool after the
-    claims were queued; their results are returned as a second list.
+    ``extra`` is a list of ``(function, *args)`` run on the same pool, queued after the heavy groups
+    (``cost`` weight of at least :data:`COSTS` ``medium``) and before the many light ones, so that the
+    queue ends with short tasks; their results are returned as a second list.
     """
+    ctx = as_context(run)
     workers = default_workers() if workers is None else workers
     if pool is None and (workers <= 1 or len(ids) < 2):
-        runs = run_claims(ids, budget, progress=progress)
+        runs = run_claims(ids, ctx, progress=progress)
         return runs, [fn(*args) for fn, *args in (extra or [])]
     own = pool is None
     pool = make_pool(workers) if own else pool
     try:
         done: dict[str, tuple] = {}
-        pending = {pool.submit(_run_group, g, budget): g for g in group_claims(ids)}
-        extra_futs = [pool.submit(fn, *args) for fn, *args in (extra or [])]
+        groups = group_claims(ids)
+        heavy = [g for g in groups if _weight(g) >= COSTS["medium"]]
+        light = [g for g in groups if _weight(g) < COSTS["medium"]]
+        args = ctx.worker_args()
+        pending = {pool.submit(_run_group, g, *args): g for g in heavy}
+        extra_futs = [pool.submit(fn, *a) for fn, *a in (extra or [])]
+        pending.update({pool.submit(_run_group, g, *args): g for g in light})
         while pending:
             finished, _ = wait(pending, return_when=FIRST_COMPLETED)
             for fut in finished:

@@ -55,14 +55,14 @@ def _j_orthogonal(phi: float) -> None:
         raise PropertyFailed(f"J^T J V != V at phi = {phi!r}: {round_trip.tolist()} vs {W.tolist()}")
 
 
-@claim(id="plant.J-orthogonal", source="eq. 1",
+@claim(group="plant", id="plant.J-orthogonal", source="eq. 1",
        statement="J(phi)^T J(phi) = I and det J(phi) = 1 for every heading phi (and the plant's J V, J^T V "
                  "agree with J)",
        method=Method.PROPERTY, expected=Verdict.NOT_REFUTED,
        replay=_replay("plant.J-orthogonal", _j_orthogonal, float))
-def check_j_orthogonal(budget):
+def check_j_orthogonal(ctx):
     return property_check(
-        "plant.J-orthogonal", PHI, _j_orthogonal, budget,
+        ctx.claim_id, PHI, _j_orthogonal, ctx.budget,
         domain="phi in [-1e4, 1e4] rad; tolerance 8 eps on J^T J - I and det J - 1",
         examples=(0.0, np.pi / 2, np.pi, -np.pi, 1e4),
         **_ONE_BUG,
@@ -109,13 +109,13 @@ def _decode_c(w):
     return _vec3(V), _plant.VesselParams(**{k: val for k, val in p.items() if k != "__type__"})
 
 
-@claim(id="plant.C-skew", source="eq. 4",
+@claim(group="plant", id="plant.C-skew", source="eq. 4",
        statement="C(V) + C(V)^T = 0 and V^T C(V) V = 0 for every V (CyberShip II and random symmetric M)",
        method=Method.PROPERTY, expected=Verdict.NOT_REFUTED, reading=("I-03",),
        replay=_replay("plant.C-skew", _c_skew, _decode_c))
-def check_c_skew(budget):
+def check_c_skew(ctx):
     return property_check(
-        "plant.C-skew", st.tuples(VELOCITIES, vessels()), _c_skew, budget,
+        ctx.claim_id, st.tuples(VELOCITIES, vessels()), _c_skew, ctx.budget,
         domain="V in [-100, 100]^3; CyberShip II or m11, m22, m33 in [0.1, 1e3], |m23| < sqrt(m22 m33); "
                "C + C^T exactly 0, V^T C V within round-off",
         examples=(((1.0, 1.0, 1.0), _plant.CYBERSHIP2),),
@@ -167,14 +167,14 @@ def _energy_evidence(params=None) -> dict:
     }
 
 
-@claim(id="plant.energy-decay", source="eq. 2-5 (free motion)",
+@claim(group="plant", id="plant.energy-decay", source="eq. 2-5 (free motion)",
        statement="with tau = 0, d/dt (V^T M V / 2) = -V^T D V <= 0 for every V (free motion loses energy "
                  "at every instant)",
        method=Method.PROPERTY, expected=Verdict.FALSIFIED, reading=("I-01",),
        replay=_replay("plant.energy-decay", _energy_decay, _vec3))
-def check_energy_decay(budget):
+def check_energy_decay(ctx):
     return property_check(
-        "plant.energy-decay", FREE_V, _energy_decay, budget,
+        ctx.claim_id, FREE_V, _energy_decay, ctx.budget,
         domain=f"V in [-10, 10]^3 (m/s, m/s, rad/s), vessel {_plant.CYBERSHIP2.name}, tau = 0; "
                "dE/dt from the plant's own derivatives",
         evidence=_energy_evidence,

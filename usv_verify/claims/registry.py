@@ -6,8 +6,24 @@ whether the CI gate checks it and with which expected verdict, and the
 function that checks it. The property tests, ``usv-verify claims``, the report
 and the gate all read this registry.
 
-Check modules register their claims with :func:`claim`; importing
-:mod:`usv_verify.claims` imports them all.
+Check modules register their claims with :func:`claim`, or with :func:`defer` a function that builds
+claims from data (the shipped scenario files): importing :mod:`usv_verify.claims` imports every module
+and reads no file; the deferred builders run, in registration order, the first time the registry is read.
+
+Each check is ``check(ctx) -> CheckResult`` with ``ctx`` a :class:`usv_verify.claims.context.RunContext`
+carrying the claim's own id (``ctx.claim_id``), the budget, the engine, the executor and the run's caches.
+
+**Tags** (:data:`TAG_KEYS`) are how everything else recognises a claim -- profiles, scheduling, the
+report, the scenario-file builders -- never by parsing its id. A tag is ``key:value``:
+
+* ``family:<name>`` -- the claim family (one per claim; a claim without one is its own family): the
+  registered ``thm3.invariance/P_a1`` and a file's ``thm3.invariance/mine`` are both ``thm3.invariance``;
+* ``group:<key>`` -- the report section (one per registered claim, :data:`GROUPS`);
+* ``set:<name>``, ``reading:<name>`` -- the constraint set or scenario and the reading it is about;
+* ``study:<name>`` -- the kind of study (``invariance``, ``robustness``, ``handover``, ``requirement``);
+* ``cost:<level>`` -- :data:`COSTS`; the quick profile skips ``cost:expensive``;
+* ``share:<key>`` -- claims with the same key share one run's cached computation, so they are
+  scheduled in one process (``share:campaign/P_a1``, ``share:fig5``, ``share:margins``).
 """
 
 from __future__ import annotations
@@ -15,6 +31,7 @@ from __future__ import annotations
 import enum
 import time
 import traceback
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, replace
 from typing import Callable
 
@@ -22,8 +39,28 @@ from usv_verify.errors import UnknownName
 from usv_verify.profiles import Budget, get_budget
 from usv_verify.verdicts import CheckResult, Strength, Verdict
 
-__all__ = ["Method", "Claim", "claim", "REGISTRY", "get_claim", "claim_ids", "run_claim", "run_claims", "execute",
-           "default_strength", "with_strength"]
+from .context import RunContext, as_context
+
+__all__ = ["Method", "Claim", "claim", "defer", "REGISTRY", "get_claim", "claim_ids", "run_claim", "run_claims",
+           "execute", "default_strength", "with_strength", "TAG_KEYS", "GROUPS", "COSTS"]
+
+#: the keys a tag may have (``key:value``; see the module docstring)
+TAG_KEYS = ("family", "group", "set", "reading", "study", "cost", "share")
+#: the report sections (``group:`` tags), in page order, with their titles
+GROUPS: dict[str, str] = {
+    "definitions": "Definitions: the envelope and the error transformation (Def. 1-2, eq. 7-16)",
+    "plant": "Plant (eq. 1-6)",
+    "controller": "Controller (eq. 21-37, Proposition 1, Remark 7)",
+    "theorem1": "Theorem 1: autonomy mode",
+    "fig5-6": "Fig. 5-6: tracking error of FTPPC, PPC and no PPC",
+    "sets": "Sets and Lemma 1 (Assumption 1, Remark 4)",
+    "theorem3": "Theorem 3: shared control (invariance, transparency, switching)",
+    "margins": "Margins of the linearized loop",
+    "requirements": "User requirements",
+}
+#: ``cost:`` levels and their relative weights for load balancing (measured in the quick profile);
+#: ``expensive`` claims cost seconds even on the compiled engine, and the quick profile skips them
+COSTS: dict[str, float] = {"light": 0.3, "medium": 5.0, "heavy": 10.0, "expensive": 8.0}
 
 
 class Method(str, enum.Enum):
@@ -50,14 +87,15 @@ class Claim:
     :mod:`usv_verify.claims.witness` (``require``, ``number``, ``vector``,
     ``in_range``) build such hooks in a few lines. ``context`` pins the
     ``scenario``/``variant`` its witnesses must carry, ``witness_shape`` (a
-    :class:`usv_verify.claims.witness.WitnessShape`) their fields.
+    :class:`usv_verify.claims.witness.WitnessShape`) their fields. ``tags`` are ``key:value`` strings
+    (:data:`TAG_KEYS`; see the module docstring).
     """
 
     id: str
     source: str
     statement: str
     method: Method
-    check: Callable[[Budget], CheckResult]
+    check: Callable[[RunContext], CheckResult]
     expected: Verdict
     reading: tuple[str, ...] = ()
     gated: bool = False
@@ -66,6 +104,55 @@ class Claim:
     validate: Callable[[dict], None] | None = None
     context: dict | None = None
     witness_shape: object | None = None
+
+    def __post_init__(self) -> None:
+        tags = tuple(self.tags)
+        object.__setattr__(self, "tags", tags)
+        for t in tags:
+            key, sep, value = t.partition(":")
+            if not sep or key not in TAG_KEYS or not value:
+                raise ValueError(f"claim {self.id!r}: tag {t!r} must be 'key:value' with key one of {list(TAG_KEYS)}")
+        for key in ("family", "group", "cost"):
+            if len(self.tag_values(key)) > 1:
+                raise ValueError(f"claim {self.id!r}: more than one {key}: tag in {tags}")
+        if self.group is not None and self.group not in GROUPS:
+            raise ValueError(f"claim {self.id!r}: group {self.group!r} is not one of {list(GROUPS)}")
+        if self.tag("cost") is not None and self.tag("cost") not in COSTS:
+            raise ValueError(f"claim {self.id!r}: cost {self.tag('cost')!r} is not one of {list(COSTS)}")
+
+    def checked(self, run: RunContext | Budget | str | None = None) -> CheckResult:
+        """The raw result of this claim's check in the context ``run`` (a budget or profile name: a fresh
+        context): no profile skip, no strength filled in, exceptions propagate (tests and tools; the CLI
+        and the report use :func:`execute`)."""
+        ctx = as_context(run).for_claim(self.id)
+        with ctx.simulating():
+            return self.check(ctx)
+
+    def tag_values(self, key: str) -> list[str]:
+        """The values of this claim's ``key:`` tags, in order."""
+        return [t.partition(":")[2] for t in self.tags if t.partition(":")[0] == key]
+
+    def tag(self, key: str) -> str | None:
+        """The value of this claim's ``key:`` tag (the first), None without one."""
+        vals = self.tag_values(key)
+        return vals[0] if vals else None
+
+    def has(self, tag: str) -> bool:
+        return tag in self.tags
+
+    @property
+    def family(self) -> str:
+        """The claim's family (``family:`` tag); a claim without one is a family of its own."""
+        return self.tag("family") or self.id
+
+    @property
+    def group(self) -> str | None:
+        return self.tag("group")
+
+    @property
+    def weight(self) -> float:
+        """Relative cost for load balancing (:data:`COSTS` of its ``cost:`` tag; light without one)."""
+        return COSTS[self.tag("cost") or "light"]
 
     def to_json(self) -> dict:
         return {
@@ -79,24 +166,84 @@ class Claim:
         }
 
 
-REGISTRY: dict[str, Claim] = {}
+class _Registry(Mapping):
+    """The registered claims by id, in registration order. Entries are claims or deferred builders
+    (:func:`defer`); the builders run, in place and once, when the registry is first read."""
+
+    def __init__(self) -> None:
+        self._entries: list = []
+        self._claims: dict[str, Claim] = {}
+        self._pending = 0
+
+    def add(self, c: Claim) -> None:
+        if c.id in self._claims or any(getattr(e, "id", None) == c.id for e in self._entries):
+            raise ValueError(f"claim id {c.id!r} registered twice")
+        self._entries.append(c)
+        if not self._pending:
+            self._claims[c.id] = c
+
+    def defer(self, build: Callable[[], list[Claim]]) -> None:
+        self._entries.append(build)
+        self._pending += 1
+
+    def _data(self) -> dict[str, Claim]:
+        if self._pending:
+            entries, self._entries, self._pending = self._entries, [], 0
+            out: dict[str, Claim] = {}
+            for e in entries:
+                for c in (e() if callable(e) and not isinstance(e, Claim) else [e]):
+                    if c.id in out:
+                        raise ValueError(f"claim id {c.id!r} registered twice")
+                    out[c.id] = c
+            self._entries = list(out.values())
+            self._claims = out
+        return self._claims
+
+    def __getitem__(self, claim_id: str) -> Claim:
+        return self._data()[claim_id]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._data())
+
+    def __len__(self) -> int:
+        return len(self._data())
+
+    def __contains__(self, claim_id: object) -> bool:
+        return claim_id in self._data()
 
 
-def claim(*, id: str, source: str, statement: str, method: Method, expected: Verdict | str,
-          reading: tuple[str, ...] = (), gated: bool = False, replay=None, tags: tuple[str, ...] = (),
-          validate=None, context: dict | None = None, witness_shape=None):
-    """Decorator registering ``check(budget) -> CheckResult`` as the check of a claim."""
+REGISTRY = _Registry()
+
+
+def _tags(tags, family: str | None, group: str | None, cost: str | None) -> tuple[str, ...]:
+    out = list(tags)
+    for key, value in (("family", family), ("group", group), ("cost", cost)):
+        if value is not None:
+            out.append(f"{key}:{value}")
+    return tuple(dict.fromkeys(out))
+
+
+def claim(*, id: str, source: str, statement: str, method: Method, expected: Verdict | str, group: str,
+          family: str | None = None, cost: str | None = None, reading: tuple[str, ...] = (), gated: bool = False,
+          replay=None, tags: tuple[str, ...] = (), validate=None, context: dict | None = None, witness_shape=None):
+    """Decorator registering ``check(ctx) -> CheckResult`` as the check of a claim: ``group`` its report
+    section, ``family`` (default: the id itself) and ``cost`` (default light) become its tags."""
 
     def register(check):
-        if id in REGISTRY:
-            raise ValueError(f"claim id {id!r} registered twice")
-        REGISTRY[id] = Claim(id=id, source=source, statement=statement, method=Method(method),
-                             check=check, expected=Verdict(expected), reading=tuple(reading),
-                             gated=gated, replay=replay, tags=tuple(tags),
-                             validate=validate, context=context, witness_shape=witness_shape)
+        REGISTRY.add(Claim(id=id, source=source, statement=statement, method=Method(method),
+                           check=check, expected=Verdict(expected), reading=tuple(reading),
+                           gated=gated, replay=replay, tags=_tags(tags, family or id, group, cost),
+                           validate=validate, context=context, witness_shape=witness_shape))
         return check
 
     return register
+
+
+def defer(build: Callable[[], list[Claim]]) -> Callable[[], list[Claim]]:
+    """Register ``build() -> [Claim, ...]``, run when the registry is first read (not at import): for
+    claims built from data files. Its claims take its place in the registry's order."""
+    REGISTRY.defer(build)
+    return build
 
 
 def claim_ids() -> list[str]:
@@ -176,22 +323,26 @@ def with_strength(c: Claim, result: CheckResult) -> CheckResult:
     return replace(result, strength=s)
 
 
-def run_claim(claim_id: str, budget: Budget | str | None = None) -> ClaimRun:
-    """Run one registered claim's check; a check that raises gives verdict ``error``, never a crash."""
-    return execute(get_claim(claim_id), budget)
+def run_claim(claim_id: str, run: RunContext | Budget | str | None = None) -> ClaimRun:
+    """Run one registered claim's check; a check that raises gives verdict ``error``, never a crash.
+    ``run``: a :class:`RunContext` (shared caches), or a budget or profile name (a fresh context)."""
+    return execute(get_claim(claim_id), run)
 
 
-def execute(c: Claim, budget: Budget | str | None = None) -> ClaimRun:
-    """Run ``c``'s check (registered or not); exceptions become verdict ``error``."""
-    b = budget if isinstance(budget, Budget) else get_budget(budget)
+def execute(c: Claim, run: RunContext | Budget | str | None = None) -> ClaimRun:
+    """Run ``c``'s check (registered or not) with the context ``run`` (see :func:`run_claim`) given the
+    claim's id; exceptions become verdict ``error``."""
+    ctx = as_context(run).for_claim(c.id)
+    b = ctx.budget
     t0 = time.perf_counter()
-    if b.skips(c.id, c.gated):
+    if b.skips(c.tags, c.gated):
         return ClaimRun(c, with_strength(c, CheckResult(
             claim_id=c.id, verdict=Verdict.INCONCLUSIVE,
             summary=f"not run in the {b.name} profile (an expensive sweep); run with --profile standard",
             evidence={"skipped_by_profile": b.name})), 0.0)
     try:
-        result = c.check(b)
+        with ctx.simulating():
+            result = c.check(ctx)
         if not isinstance(result, CheckResult) or result.claim_id != c.id:
             raise TypeError(f"check of {c.id!r} returned {result!r}, not its CheckResult")
         result = with_strength(c, result)
@@ -205,16 +356,20 @@ def execute(c: Claim, budget: Budget | str | None = None) -> ClaimRun:
     return ClaimRun(c, result, time.perf_counter() - t0)
 
 
-def run_claims(ids: list | None = None, budget: Budget | str | None = None,
+def run_claims(ids: list | None = None, run: RunContext | Budget | str | None = None,
                progress: Callable[..., None] | None = None) -> list[ClaimRun]:
-    """Run claims given by id or as :class:`Claim` objects (all registered ones for ``None``), in order.
+    """Run claims given by id or as :class:`Claim` objects (all registered ones for ``None``), in order, in
+    one context (``run`` as in :func:`run_claim`; a budget or name makes one context for all of them).
 
-    ``progress(k, n, claim_id, run)`` is called after each claim with the number done so far and its run.
+    ``progress(k, n, claim_id, run)`` (default: the context's ``progress``) is called after each claim
+    with the number done so far and its run.
     """
+    ctx = as_context(run)
+    sink = progress if progress is not None else ctx.progress
     items = [get_claim(i) if isinstance(i, str) else i for i in (claim_ids() if ids is None else ids)]
     runs = []
     for k, c in enumerate(items):
-        runs.append(execute(c, budget))
-        if progress is not None:
-            progress(k + 1, len(items), c.id, runs[-1])
+        runs.append(execute(c, ctx))
+        if sink is not None:
+            sink(k + 1, len(items), c.id, runs[-1])
     return runs

@@ -381,15 +381,16 @@ def requirement_claims(scenario_config) -> list[Claim]:
     for req in getattr(scenario_config, "requirements", ()):
         cid = f"req.{req.id}/{sc.name}"
 
-        def check(budget, _cid=cid, _req=req):
-            return requirement_verdict(_cid, sc, _req, budget, source=source, sha256=sha)
+        def check(ctx, _req=req):
+            return requirement_verdict(ctx.claim_id, sc, _req, ctx.budget, source=source, sha256=sha)
 
         stmt = f"{sc.name}, {req.mode} mode: {req.stl}" + (f" ({req.description})" if req.description else "")
         out.append(Claim(
             id=cid, source=f"requirement {req.id!r} of {source or sc.name}", statement=stmt,
             method=Method.SIMULATION, check=check,
             expected=Verdict(req.expected) if req.expected else Verdict.NOT_REFUTED, reading=READINGS,
-            gated=req.gated, replay=_replay_for(sc, req), tags=("requirement", sc.name, req.mode),
+            gated=req.gated, replay=_replay_for(sc, req), tags=(f"family:req.{req.id}", "group:requirements", "study:requirement", f"set:{sc.name}",
+                                                       f"reading:{req.mode}", "cost:heavy"),
             validate=_validator(sc, req), context={"scenario": sc.name, "variant": requirement_variant(sc, req).name},
             witness_shape=WITNESS_SHAPE))
     return out

@@ -48,8 +48,8 @@ def run_symbolic(func_name: str, claim_id: str | None = None) -> CheckResult:
 
 
 def _make(func_name: str):
-    def check(budget):
-        return run_symbolic(func_name)
+    def check(ctx):
+        return run_symbolic(func_name, ctx.claim_id)
     return check
 
 
@@ -91,5 +91,6 @@ SYMBOLIC_SHAPE = WitnessShape.of({"claim_id"}, {"residual", "point", "residual_v
                                                "limit", "limit_value", "message", "replay"})
 
 for _id, _fn, _src, _stmt, _exp, _rd in _SPECS:
-    claim(id=_id, source=_src, statement=_stmt, method=Method.SYMBOLIC, expected=_exp, reading=_rd,
+    claim(id=_id, source=_src, statement=_stmt, method=Method.SYMBOLIC, expected=_exp, reading=_rd, group="controller",
+          tags=("study:derivation",),
           replay=replay_for(_fn), witness_shape=SYMBOLIC_SHAPE)(_make(_fn))

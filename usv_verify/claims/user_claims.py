@@ -47,15 +47,15 @@ __all__ = ["user_claims", "all_claims", "paper_families", "family_of", "unexpect
 SCENARIO_FILE_KEY = "scenario_file"
 
 
-def family_of(claim_id: str) -> str:
-    """The family of a claim id: the part before the first ``/``."""
-    return claim_id.split("/", 1)[0]
+def family_of(c: Claim) -> str:
+    """The family of a claim (its ``family:`` tag, :attr:`Claim.family`)."""
+    return c.family
 
 
 def paper_families() -> list[str]:
     """The families of the paper's registry, in registry order."""
     from usv_verify import claims as _claims  # noqa: F401  (registers every module's claims)
-    return list(dict.fromkeys(family_of(i) for i in REGISTRY))
+    return list(dict.fromkeys(c.family for c in REGISTRY.values()))
 
 
 def unexpected(runs: list[ClaimRun]) -> list[ClaimRun]:
@@ -157,15 +157,17 @@ def _claim(f: _File, family: str, check: Callable, *, paper: Claim | None, metho
            statement: str | None = None, replay: Callable | None = None, validate: Callable | None = None,
            shape: WitnessShape | None = None, expected: Verdict | None = None, tags=(), reading=None,
            source: str | None = None) -> Claim:
-    """A claim of ``family`` on the file: ``check(budget)`` returns a result (any claim id); the wrapper
-    gives it the file's id, records the file's simulation settings and embeds the file in its witness."""
+    """A claim of ``family`` on the file: ``check(ctx)`` returns a result (any claim id); the wrapper
+    gives it the file's id, records the file's simulation settings and embeds the file in its witness.
+    Its tags: ``tags`` when given (a module's own scenario-file claim), else the paper claim's family,
+    group, cost and share tags (a share key made the file's own); ``set:<file>`` always."""
     cid = f.cid(family)
     method = method or (paper.method if paper is not None else Method.SIMULATION)
     gates = f.gates
     exp = gates[family] if family in gates else (expected or _expected(family, paper, method))
 
-    def run(budget):
-        return _finish(f, cid, check(budget))
+    def run(ctx):
+        return _finish(f, cid, check(ctx))
 
     def run_replay(witness):
         inner = {k: v for k, v in witness.items() if k != SCENARIO_FILE_KEY}
@@ -184,9 +186,21 @@ def _claim(f: _File, family: str, check: Callable, *, paper: Claim | None, metho
                  statement=stmt, method=method, check=run, expected=exp,
                  reading=tuple(reading if reading is not None else (paper.reading if paper is not None else ())),
                  gated=family in gates, replay=run_replay if replay is not None else None,
-                 tags=tuple(tags) or (f.name,), validate=run_validate,
+                 tags=_file_tags(f, family, paper, tags), validate=run_validate,
                  context={SCENARIO_FILE_KEY: f.name},  # no paper scenario to pin; the hook checks the file
                  witness_shape=shape or _shape_for(paper))
+
+
+def _file_tags(f: _File, family: str, paper: Claim | None, tags) -> tuple[str, ...]:
+    if tags:
+        return tuple(dict.fromkeys((*tags, f"set:{f.name}")))
+    out = [f"family:{family}"]
+    if paper is not None and paper.group:
+        out.append(f"group:{paper.group}")
+    if paper is not None:
+        out += [t for t in paper.tags if t.startswith(("cost:", "study:"))]
+        out += [f"share:{paper.tag('share')}/{f.name}"] if paper.tag("share") else []
+    return tuple(dict.fromkeys((*out, f"set:{f.name}")))
 
 
 # -- the builders, one per family (or family prefix) --------------------------------------------
@@ -197,11 +211,11 @@ def _b_thm1(f: _File, fam: str, paper):
     sc, d = f.sc, f.sc.controller
     cid = f.cid(fam)
 
-    def check(budget):
+    def check(ctx):
         if not sc.t_final > d.settling_time:
             return _inconclusive(cid, f"the horizon t_final = {sc.t_final:g} s ends before the settling time "
                                       f"T = {d.settling_time:.4g} s: objective (2) cannot be observed")
-        return cl.thm1_autonomy(budget, d, t_final=sc.t_final, dt=sc.dt, control_every=sc.control_every,
+        return cl.thm1_autonomy(ctx.budget, d, t_final=sc.t_final, dt=sc.dt, control_every=sc.control_every,
                                 scenario=sc, claim_id=cid)
 
     def validate(w):
@@ -219,10 +233,10 @@ def _b_thm1_continuous(f: _File, fam: str, paper):
     sc, d = f.sc, f.sc.controller
     cid = f.cid(fam)
 
-    def check(budget):
+    def check(ctx):
         if not sc.t_final > d.settling_time:
             return _inconclusive(cid, f"the horizon t_final = {sc.t_final:g} s ends before T = {d.settling_time:.4g} s")
-        return cc.thm1_continuous(budget, d, t_final=sc.t_final, dt=sc.dt, control_every=sc.control_every,
+        return cc.thm1_continuous(ctx.budget, d, t_final=sc.t_final, dt=sc.dt, control_every=sc.control_every,
                                   scenario=sc, claim_id=cid)
 
     def validate(w):
@@ -250,16 +264,16 @@ def _b_fig5(f: _File, fam: str, paper):
     labels = {"fig5.ftppc": ("FTPPC",), "fig5.ppc": ("classic PPC",), "fig5.no-ppc": ("no PPC",),
               "fig5.ordering": ("FTPPC", "classic PPC", "no PPC")}[fam]
 
-    def check(budget):
+    def check(ctx):
         if not sc.t_final > T:
             return _inconclusive(cid, f"the horizon t_final = {sc.t_final:g} s ends before the FTPPC's T = {T:.4g} s")
         if fam == "fig5.ftppc":
-            return cl.fig5_ftppc(budget, designs["FTPPC"], **kw)
+            return cl.fig5_ftppc(ctx, designs["FTPPC"], **kw)
         if fam == "fig5.ppc":
-            return cl.fig5_ppc(budget, designs["classic PPC"], settle_after=T, **kw)
+            return cl.fig5_ppc(ctx, designs["classic PPC"], settle_after=T, **kw)
         if fam == "fig5.no-ppc":
-            return cl.fig5_no_ppc(budget, designs["no PPC"], settle_after=T, **kw)
-        return cl.fig5_ordering(budget, designs["FTPPC"], designs["classic PPC"], designs["no PPC"], **kw)
+            return cl.fig5_no_ppc(ctx, designs["no PPC"], settle_after=T, **kw)
+        return cl.fig5_ordering(ctx, designs["FTPPC"], designs["classic PPC"], designs["no PPC"], **kw)
 
     stmt = (f"{f.name}: {paper.statement} -- on this file in autonomy mode with its FTPPC design, the classic PPC "
             f"(the file's gains, exponential funnel) and the no-PPC backstepping (the file's filter and model)")
@@ -276,7 +290,7 @@ def _b_feasibility(f: _File, fam: str, paper):
     stmt = f"{f.name}: {sc.polytope.name}: {feasibility.CLAIM_IDS[fam]}"
     if fam == "lemma1.near-b2":
         stmt += f" (b2 = {sc.switch.b2:g})"
-    return _claim(f, fam, lambda budget: fc.run_check(fam, sc.polytope, sc.switch.b2, cid), paper=paper,
+    return _claim(f, fam, lambda ctx: fc.run_check(fam, sc.polytope, sc.switch.b2, cid), paper=paper,
                   statement=stmt, replay=fc.replay_for(fam, lambda: sc.polytope, lambda: sc.switch.b2, cid),
                   method=Method.CERTIFICATE)
 
@@ -292,7 +306,7 @@ def _b_symbolic(f: _File, fam: str, paper):
                 f"{g.k_eta ** 2 < math.pi and g.k_V ** 2 < math.pi})")
     stmt = (f"{f.name}: {paper.statement} (an identity of the paper's equations for every parameter value: the "
             f"same derivation as the paper's claim, whatever the file{note})")
-    return _claim(f, fam, lambda budget: sy.run_symbolic(fn, cid), paper=paper, statement=stmt,
+    return _claim(f, fam, lambda ctx: sy.run_symbolic(fn, cid), paper=paper, statement=stmt,
                   replay=sy.replay_for(fn, cid))
 
 
@@ -318,7 +332,7 @@ def _b_envelope(f: _File, fam: str, paper):
              "eq16.transformed-dynamics": ev._transformed_dynamics}
     pred = preds[fam]
 
-    def check(budget):
+    def check(ctx):
         if not envs:
             return _inconclusive(cid, "both envelopes of the file are exponential; Definition 1 is about the "
                                       "fixed-time envelope of eq. 7")
@@ -329,7 +343,7 @@ def _b_envelope(f: _File, fam: str, paper):
                                          a[4] * a[0].settling_time))
         else:
             strat = st.sampled_from(envs)
-        return property_check(cid, strat, pred, budget, domain=f"the file's fixed-time envelope(s) {envs}")
+        return property_check(cid, strat, pred, ctx.budget, domain=f"the file's fixed-time envelope(s) {envs}")
 
     decode = (lambda w: (ev._env_from(w[0]), *w[1:])) if fam == "eq16.transformed-dynamics" else ev._env_from
     return _claim(f, fam, check, paper=paper, replay=predicate_replay(cid, pred, decode),
@@ -341,7 +355,7 @@ def _b_settling(f: _File, fam: str, paper):
     cid = f.cid(fam)
     envs = _fixed_time_envs(f.sc)
 
-    def check(budget):
+    def check(ctx):
         if not envs:
             return _inconclusive(cid, "the file's envelopes are exponential: no finite settling time")
         rows, ok = [], True
@@ -372,11 +386,11 @@ def _b_plant(f: _File, fam: str, paper):
     cid = f.cid(fam)
     vessels = tuple(dict.fromkeys((sc.plant, sc.controller.model)))
     if fam == "plant.C-skew":
-        return _claim(f, fam, lambda budget: pc.c_skew_on(budget, vessels, cid), paper=paper,
+        return _claim(f, fam, lambda ctx: pc.c_skew_on(ctx.budget, vessels, cid), paper=paper,
                       replay=pc._replay(cid, pc._c_skew, pc._decode_c),
                       statement=f"{f.name}: C(V) + C(V)^T = 0 and V^T C(V) V = 0 for every V, for the file's vessel "
                                 f"and the controller's model")
-    return _claim(f, fam, lambda budget: pc.energy_decay_on(budget, sc.plant, cid), paper=paper,
+    return _claim(f, fam, lambda ctx: pc.energy_decay_on(ctx.budget, sc.plant, cid), paper=paper,
                   replay=pc._replay(cid, lambda V: pc._energy_decay(V, sc.plant), pc._vec3),
                   statement=f"{f.name}: with tau = 0, free motion of the file's vessel loses energy at every instant "
                             f"(d/dt (V^T M V / 2) = -V^T D V <= 0)")
@@ -391,21 +405,21 @@ def _b_controller(f: _File, fam: str, paper):
     cid = f.cid(fam)
     h = sc.dt * sc.control_every
     if fam == "v.controller-positive":
-        return _claim(f, fam, lambda budget: property_check(
-            cid, cc.v_cases_at(g.k_eta, g.k_V, g.form), cc._v_positive, budget,
+        return _claim(f, fam, lambda ctx: property_check(
+            cid, cc.v_cases_at(g.k_eta, g.k_V, g.form), cc._v_positive, ctx.budget,
             domain=f"the file's k_eta = {g.k_eta:g}, k_V = {g.k_V:g}, form {g.form.value}; z = k u, u in (-1, 1), "
                    f"psi in [1e-3, 10]"), paper=paper, replay=predicate_replay(cid, cc._v_positive, cc._decode_dict),
             statement=f"{f.name}: v > 0 for |z| < k at both levels with the file's k_eta, k_V")
     if fam == "prop1.kappa-nonneg":
-        return _claim(f, fam, lambda budget: property_check(
-            cid, cc.kappa_cases_at(filt.b, filt.b_bar), cc._kappa_exact, budget,
+        return _claim(f, fam, lambda ctx: property_check(
+            cid, cc.kappa_cases_at(filt.b, filt.b_bar), cc._kappa_exact, ctx.budget,
             domain=f"the file's b = {filt.b:g}, b_bar = {filt.b_bar:g}; kappa0 = 0 or in [0, 100]^3, "
                    f"piecewise-constant omega"), paper=paper,
             replay=predicate_replay(cid, cc._kappa_exact, cc._decode_dict),
             statement=f"{f.name}: kappa_hat(t) >= 0 for any |omega| with the file's b, b_bar (continuous time)")
     if fam == "prop1.kappa-nonneg.euler":
-        return _claim(f, fam, lambda budget: property_check(
-            cid, cc.euler_cases_at(h, filt.b, filt.b_bar), cc._kappa_euler, budget,
+        return _claim(f, fam, lambda ctx: property_check(
+            cid, cc.euler_cases_at(h, filt.b, filt.b_bar), cc._kappa_euler, ctx.budget,
             domain=f"the file's controller period h = {h:g} s, b = {filt.b:g}, b_bar = {filt.b_bar:g} "
                    f"(h b_bar = {h * filt.b_bar:.4g}); kappa0 = 0 or in [0, 100]^3, omega in [-1e3, 1e3]^3"),
             paper=paper, replay=predicate_replay(cid, cc._kappa_euler, cc._decode_dict),
@@ -413,26 +427,26 @@ def _b_controller(f: _File, fam: str, paper):
                       f"filter keeps kappa_hat >= 0")
     if fam == "rem7.finite":
         pred = lambda x: cc._finite(x, d)  # noqa: E731
-        return _claim(f, fam, lambda budget: property_check(
-            cid, cc.controller_cases_at(d), pred, budget,
+        return _claim(f, fam, lambda ctx: property_check(
+            cid, cc.controller_cases_at(d), pred, ctx.budget,
             domain=f"the file's design (k_eta = {g.k_eta:g}, k_V = {g.k_V:g}, form {g.form.value}, its envelopes, "
                    f"filter and model); |z| < k drawn per DOF; t in [0, 2.5 T]; restart widths psi0 the file's or in "
                    f"[1e-3, 10]; |eta_d| <= 10, |alpha_c| <= 5, kappa in [0, 100], Mhat' = M^-1 + perturbation"),
             paper=paper, replay=predicate_replay(cid, pred, cc._decode_dict),
             statement=f"{f.name}: the file's controller outputs are finite for every state inside the barrier")
     if fam == "rem7.guarded-terms-vanish":
-        return _claim(f, fam, lambda budget: property_check(
-            cid, cc.small_z_cases_at(d), cc._vanish, budget,
+        return _claim(f, fam, lambda ctx: property_check(
+            cid, cc.small_z_cases_at(d), cc._vanish, ctx.budget,
             domain=f"the file's (k, l) at both levels ({g.k_eta:g}, {g.l_eta:g}), ({g.k_V:g}, {g.l_V:g}), sigma = "
                    f"{g.sigma:g}, form {g.form.value}; psi in [1e-3, 10], psi_dot = 0 or in [-10, -1e-3]; 12 small z"),
             paper=paper, replay=predicate_replay(cid, cc._vanish, cc._decode_dict),
             statement=f"{f.name}: the guarded terms of eq. 31/36 tend to 0 as z -> 0 with the file's gains and form")
     if fam == "rem7.guard-effect":
-        def check(budget):
+        def check(ctx):
             if not sc.t_final > d.settling_time:
                 return _inconclusive(cid, f"the horizon t_final = {sc.t_final:g} s ends before T = "
                                           f"{d.settling_time:.4g} s: no error after T to compare")
-            return cc.guard_effect(budget, scenario=sc, claim_id=cid)
+            return cc.guard_effect(ctx.budget, scenario=sc, claim_id=cid)
         return _claim(f, fam, check, paper=paper, replay=lambda w: cc._replay_guard_effect(w, scenario=sc,
                                                                                            claim_id=cid),
                       statement=f"{f.name}: setting the guarded terms to 0 for |z| < sigma does not affect the "
@@ -444,7 +458,7 @@ def _b_controller(f: _File, fam: str, paper):
 def _b_not_parameterized(f: _File, fam: str, paper):
     cid = f.cid(fam)
     reason = f"{fam} runs on the paper's design and scenarios only (not parameterized by a scenario file yet)"
-    return _claim(f, fam, lambda budget: _inconclusive(cid, reason), paper=paper,
+    return _claim(f, fam, lambda ctx: _inconclusive(cid, reason), paper=paper,
                   statement=f"{f.name}: {paper.statement} [not run on this file: {reason}]")
 
 
@@ -462,7 +476,7 @@ def _b_invariance(f: _File, fam: str, paper):
     c, = ic.scenario_claims(sc, [fam], None, horizon=sc.t_final, own_sim=True)
     check = c.check
     if var.name not in selected:
-        def check(budget, _r=var.name):  # noqa: F811  (a reading [variants] leaves out is reported, not run)
+        def check(ctx, _r=var.name):  # noqa: F811  (a reading [variants] leaves out is reported, not run)
             return _inconclusive(cid, f"the reading {_r!r} is not selected by the file's [variants] "
                                       f"(selected: {', '.join(selected)})")
     return _claim(f, fam, check, paper=paper, statement=c.statement, replay=c.replay, validate=c.validate,
@@ -493,16 +507,16 @@ def _b_switch(f: _File, fam: str, paper):
     scs = {sc.name: sc}
     if fam in ("thm3.transparency", "eq48.latch"):
         which = "transparency" if fam == "thm3.transparency" else "latch"
-        return _claim(f, fam, lambda budget: ic.switch_properties(budget, sc.switch, which, cid), paper=paper,
+        return _claim(f, fam, lambda ctx: ic.switch_properties(ctx.budget, sc.switch, which, cid), paper=paper,
                       replay=ic.switch_replay(cid, which, sc.switch),
                       statement=f"{f.name}: {paper.statement} (at the file's b1 = {sc.switch.b1:g}, "
                                 f"b2 = {sc.switch.b2:g})")
     if fam == "thm3.transparency.closed-loop":
-        return _claim(f, fam, lambda budget: ic.transparency_closed_loop(budget, scs, own_sim=True, claim_id=cid),
+        return _claim(f, fam, lambda ctx: ic.transparency_closed_loop(ctx.budget, scs, own_sim=True, claim_id=cid),
                       paper=paper, replay=lambda w: ic.transparency_closed_loop(None, scs, own_sim=True, claim_id=cid),
                       statement=f"{f.name}: along the file's scenario in shared mode, every sample with k = 1 has "
                                 f"u_s = u_h bitwise")
-    return _claim(f, fam, lambda budget: ic.switching(budget, scs, own_sim=True, claim_id=cid), paper=paper,
+    return _claim(f, fam, lambda ctx: ic.switching(ctx.budget, scs, own_sim=True, claim_id=cid), paper=paper,
                   replay=lambda w: ic.replay_switching(w, scs), validate=ic._validate_switching(scs),
                   statement=f"{f.name}: {paper.statement} (the file's step and controller period halved twice, over "
                             f"its horizon)")
@@ -519,12 +533,12 @@ def _b_margins(f: _File, fam: str, paper):
     needs_line = fam != "margins.frozen-time"
     ref = sc.reference
 
-    def check(budget):
+    def check(ctx):
         if needs_line and (ref.batch != 1 or bool((ref.A != 0.0).any()) or float(ref.c1[0, 2]) != 0.0):
             return _inconclusive(cid, "the margins linearize about a settled straight line at constant heading; "
                                       "the file's reference is not one (A != 0 or a turning heading)")
         try:
-            return fn(budget, design=d, scenario=sc)
+            return fn(ctx, design=d, scenario=sc)
         except InvalidParameter as err:
             return _inconclusive(cid, f"no operating point to linearize about: {err}")
 
@@ -570,7 +584,7 @@ def builder_for(family: str) -> Callable | None:
 
 
 def _paper_analogue(family: str) -> Claim | None:
-    return next((c for i, c in REGISTRY.items() if family_of(i) == family), None)
+    return next((c for c in REGISTRY.values() if c.family == family), None)
 
 
 def config_claims(cfg) -> list[Claim]:
@@ -579,7 +593,7 @@ def config_claims(cfg) -> list[Claim]:
     foreign = [_adopt(f, c) for c in
                _optional("usv_verify.claims.handover_claims", "handover_claims", cfg.scenario)
                + _optional("usv_verify.claims.requirement_claims", "requirement_claims", cfg)]
-    provided = {family_of(c.id) for c in foreign}
+    provided = {c.family for c in foreign}
     out = []
     for fam in paper_families():
         if fam in provided:  # the module that owns the family builds its scenario-file claims
@@ -587,7 +601,7 @@ def config_claims(cfg) -> list[Claim]:
         paper = _paper_analogue(fam)
         build = builder_for(fam)
         if build is None:  # a family added to the registry without a user counterpart: reported, not dropped
-            out.append(_claim(f, fam, lambda budget, _c=f.cid(fam), _f=fam: _inconclusive(
+            out.append(_claim(f, fam, lambda ctx, _c=f.cid(fam), _f=fam: _inconclusive(
                 _c, f"no scenario-file counterpart of {_f} is implemented"), paper=paper))
             continue
         out.append(build(f, fam, paper))
@@ -596,7 +610,7 @@ def config_claims(cfg) -> list[Claim]:
 
 def provided_families(cfg) -> set[str]:
     """The families whose scenario-file claims come from their own modules (hand-over, requirements)."""
-    return {family_of(c.id) for c in
+    return {c.family for c in
             _optional("usv_verify.claims.handover_claims", "handover_claims", cfg.scenario)
             + _optional("usv_verify.claims.requirement_claims", "requirement_claims", cfg)}
 
@@ -606,8 +620,8 @@ def _adopt(f: _File, c: Claim) -> Claim:
     in its witness (so ``replay`` works without the file); its own check, replay and hooks otherwise."""
     restore = {"scenario": f.name}
 
-    def run(budget):
-        return _finish(f, c.id, c.check(budget))
+    def run(ctx):
+        return _finish(f, c.id, c.check(ctx))
 
     def run_replay(witness):
         inner = {k: v for k, v in witness.items() if k != SCENARIO_FILE_KEY}

@@ -188,17 +188,16 @@ def _steps_tree(x: Any, field: str) -> None:
 
 def claim_context(c) -> dict[str, str]:
     """The scenario and variant a claim's witnesses must carry: ``c.context``, else derived from the
-    tags ``("invariance", <set>, <variant>)`` of the registered invariance claims."""
+    ``set:`` and ``reading:`` tags of an invariance claim (``study:invariance``)."""
     ctx = dict(getattr(c, "context", None) or {})
     if ctx:
         return ctx
-    tags = tuple(c.tags)
-    if len(tags) >= 3 and tags[0] == "invariance":
+    if "study:invariance" in c.tags and c.tag("set") and c.tag("reading"):
         from usv_verify.scenarios.shipped import PAPER_SCENARIOS
-        names = [n for n, sc in PAPER_SCENARIOS.items() if sc.polytope.name == tags[1]]
+        names = [n for n, sc in PAPER_SCENARIOS.items() if sc.polytope.name == c.tag("set")]
         if len(names) == 1:
             ctx["scenario"] = names[0]
-        ctx["variant"] = tags[2]
+        ctx["variant"] = c.tag("reading")
     return ctx
 
 
@@ -206,7 +205,7 @@ def claim_shape(c) -> WitnessShape:
     shape = getattr(c, "witness_shape", None)
     if shape is not None:
         return shape
-    if "invariance" in c.tags:
+    if "study:invariance" in c.tags:
         return INVARIANCE_SHAPE
     if getattr(c.method, "value", None) == "property-based":
         return PROPERTY_SHAPE
@@ -281,8 +280,8 @@ def _validate_witness(doc: Any, claim=None):
             _fail("witness.variant.name", f"must be the claim's variant {ctx['variant']!r}, got {name!r}")
     if claim.validate is not None:
         claim.validate(w)
-    for key, rule in INPUT_RULES.items():
-        if claim.id == key or (key.endswith((".", "/")) and claim.id.startswith(key)):
+    for tag, rule in INPUT_RULES.items():
+        if tag in claim.tags:
             rule(w)
     return claim, w
 
@@ -329,10 +328,11 @@ def _ray(w: dict) -> None:
         vector(w, "point", 3)
 
 
-#: witness-input rules for claims whose module gives no ``validate`` hook, by claim id or id prefix
-#: (ending in "." or "/"); run after the generic rules and the claim's own hook
-INPUT_RULES: dict[str, Any] = {"margins.settled": _margins_input, "sym.": _symbolic_point,
-                               "assumption.compact/": _ray}
+#: witness-input rules for claims whose module gives no ``validate`` hook, by a tag of the claim (its
+#: family, on every scenario; ``study:derivation`` for the symbolic derivations); run after the generic
+#: rules and the claim's own hook
+INPUT_RULES: dict[str, Any] = {"family:margins.settled": _margins_input, "study:derivation": _symbolic_point,
+                               "family:assumption.compact": _ray}
 
 
 def _generic_types(w: dict) -> None:

@@ -65,12 +65,16 @@ def _overview(parser: Parser) -> str:
     return "\n".join(lines)
 
 
-def _check_environment() -> None:
+def _engine_from_environment() -> str | None:
+    """``USV_VERIFY_ENGINE``, read once here (the package reads no environment) and checked: None when
+    unset. The command runs inside its :func:`~usv_verify.sim.compiled.preferred_engine` and passes it
+    on in each run context (``args.engine``), so that worker processes prefer it too."""
     value = os.environ.get("USV_VERIFY_ENGINE")
     if value:
         from usv_verify.sim.types import ENGINES
         if value not in ENGINES:
             raise UsageError(f"USV_VERIFY_ENGINE={value!r}; valid: {', '.join(ENGINES)} (or unset)")
+    return value or None
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -82,11 +86,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
     try:
         args = parser.parse_args(argv)
-        _check_environment()
+        args.engine = _engine_from_environment()
         if args.command is None:
             raise UsageError("no command given; run `usv-verify` for the list")
         run = commands[args.command][1]
-        with _scheduled(getattr(args, "scheduler", None)):
+        with _edge(args):
             return run(args)
     except (UsageError, InvalidParameter, UsvVerifyError) as err:
         print(f"usv-verify: error: {err}", file=sys.stderr)
@@ -102,14 +106,19 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 1
 
 
-def _scheduled(spec: str | None):
-    """A context in which the invariance campaigns' simulations run on ``spec`` (None: as usual)."""
+def _edge(args):
+    """The block a command runs in: its engine preferred (``args.engine``) and, with ``--scheduler``, its
+    executor open as ``args.executor`` (closed after the command; None without one). Commands pass both
+    on explicitly, in the :class:`~usv_verify.claims.context.RunContext` they make
+    (:func:`usv_verify.cli.common.run_context`)."""
     import contextlib
-    if spec is None:
-        return contextlib.nullcontext(None)
-    from usv_verify.analyses.invariance import use_executor
-    from usv_verify.sim.executor import get_executor
     stack = contextlib.ExitStack()
-    ex = stack.enter_context(get_executor(spec))
-    stack.enter_context(use_executor(ex))
+    args.executor = None
+    if args.engine is not None:
+        from usv_verify.sim.compiled import preferred_engine
+        stack.enter_context(preferred_engine(args.engine))
+    spec = getattr(args, "scheduler", None)
+    if spec is not None:
+        from usv_verify.sim.executor import get_executor
+        args.executor = stack.enter_context(get_executor(spec))
     return stack

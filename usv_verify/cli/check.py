@@ -36,7 +36,7 @@ def gated_claims(configs) -> list:
 
 
 def run(args) -> int:
-    from usv_verify.cli.common import Progress, budget_for, check_out_file, load_configs, print_unexpected
+    from usv_verify.cli.common import Progress, budget_for, check_out_file, load_configs, print_unexpected, run_context
     configs = load_configs(args.config)
     budget = budget_for(args.profile)
     for opt, path in (("--junit", args.junit), ("--summary", args.summary)):
@@ -44,7 +44,7 @@ def run(args) -> int:
             check_out_file(path, opt)
     from usv_verify.claims.registry import run_claims
     from usv_verify.output.report import gate_outcome
-    runs = run_claims(gated_claims(configs), budget, progress=Progress())
+    runs = run_claims(gated_claims(configs), run_context(args, budget, progress=Progress()))
     gate = gate_outcome(runs, budget, configs)
     publish(runs, gate, budget, junit=args.junit, summary=args.summary)
     if args.json:

@@ -44,7 +44,7 @@ def select(claims: list, only: str | None) -> list:
 
 
 def run(args) -> int:
-    from usv_verify.cli.common import Progress, budget_for, check_out_dir, load_configs, print_unexpected
+    from usv_verify.cli.common import Progress, budget_for, check_out_dir, load_configs, print_unexpected, run_context
     configs = load_configs(args.config)
     budget = budget_for(args.profile)
     if args.witness_dir is not None:
@@ -55,7 +55,7 @@ def run(args) -> int:
             print(f"{c.id:44s} {c.method.value:16s} {c.source:28s} {c.statement}")
         return 0
     from usv_verify.claims.registry import run_claims
-    runs = run_claims(claims, budget, progress=None if args.json else Progress())
+    runs = run_claims(claims, run_context(args, budget, progress=None if args.json else Progress()))
     if args.witness_dir is not None:
         write_witnesses(runs, args.witness_dir)
     if args.json:

@@ -57,9 +57,12 @@ def positive_int(name: str, maximum: int = 10**9):
 
 
 def pick(kind: str, value: str, enum_cls, extra: tuple[str, ...] = ()):
+    """``value`` as a member of ``enum_cls`` (:func:`usv_verify.errors.coerce_enum`, the one coercion), as
+    a usage error naming ``kind`` and the valid values (``extra``: other words the option accepts)."""
+    from usv_verify.errors import InvalidChoice, coerce_enum
     try:
-        return enum_cls(value)
-    except ValueError:
+        return coerce_enum(enum_cls, kind, value)
+    except InvalidChoice:
         valid = ", ".join([m.value for m in enum_cls] + list(extra))
         raise UsageError(f"unknown {kind} {value!r}; valid: {valid}") from None
 
@@ -99,6 +102,16 @@ def load_configs(paths: list[Path]):
 def budget_for(profile: str | None):
     from usv_verify.profiles import get_budget
     return get_budget(profile or DEFAULT_PROFILE)
+
+
+def run_context(args, budget=None, progress=None):
+    """The :class:`~usv_verify.claims.context.RunContext` of a command: its profile's budget (or
+    ``budget``), the engine and executor the edge set on ``args`` (:func:`usv_verify.cli._edge`), fresh
+    caches and ``progress``."""
+    from usv_verify.claims.context import RunContext
+    return RunContext(budget=budget if budget is not None else budget_for(getattr(args, "profile", None)),
+                      engine=getattr(args, "engine", None), executor=getattr(args, "executor", None),
+                      progress=progress)
 
 
 class Progress:

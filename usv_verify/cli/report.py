@@ -22,7 +22,7 @@ def add_parser(sub) -> None:
 
 
 def run(args) -> int:
-    from usv_verify.cli.common import Progress, budget_for, check_out_dir, check_out_file, load_configs
+    from usv_verify.cli.common import Progress, budget_for, check_out_dir, check_out_file, load_configs, run_context
     configs = load_configs(args.config)
     budget = budget_for(args.profile)
     check_out_dir(args.out)
@@ -30,7 +30,7 @@ def run(args) -> int:
         if path is not None:
             check_out_file(path, opt)
     from usv_verify.output.report import build_report
-    out = build_report(configs, budget.name, args.out, progress=Progress(),
+    out = build_report(configs, run_context(args, budget, progress=Progress()), args.out,
                        workers=1 if args.scheduler is not None else None)
     from usv_verify.cli.check import publish
     runs = out.runs or None

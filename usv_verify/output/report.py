@@ -29,7 +29,8 @@ from usv_verify import __version__
 from . import figures
 from .atomic import write_atomic, write_pair_atomic
 from usv_verify.claims import claim_ids
-from usv_verify.claims.registry import Claim, ClaimRun, Method, run_claims
+from usv_verify.claims.context import RunContext, as_context
+from usv_verify.claims.registry import GROUPS, Claim, ClaimRun, Method, run_claims
 from usv_verify.claims.user_claims import user_claims  # noqa: F401  (its former home; importable from here)
 from usv_verify.profiles import Budget, get_budget
 from usv_verify.scenarios.shipped import PAPER_SCENARIOS, Scenario
@@ -37,7 +38,7 @@ from usv_verify.sim.simulator import Mode, simulate
 from usv_verify.verdicts import Verdict
 
 __all__ = ["SCHEMA", "GateOutcome", "ReportOutcome", "gate_outcome", "build_report", "write_atomic",
-           "results_document", "user_claims", "CLAIM_GROUPS", "claim_group", "claim_family", "finding_category",
+           "results_document", "user_claims", "CLAIM_GROUPS", "claim_group", "finding_category",
            "report_findings", "headline", "write_witnesses", "witness_file_name", "replay_command",
            "EVIDENCE_LABELS", "evidence_label", "fmt_value", "fmt_number", "fmt_length"]
 
@@ -137,36 +138,15 @@ def _anchor(claim_id: str) -> str:
 #: the report's claim groups in page order: key -> (title, claim-id families). The one place that maps a
 #: claim to a group: a claim tagged ``group:<key>`` goes to that group; otherwise its family (the id up
 #: to the first "." or "/") decides; a family in no group goes to ``other`` (listed last, never dropped).
-CLAIM_GROUPS: dict[str, tuple[str, tuple[str, ...]]] = {
-    "definitions": ("Definitions: the envelope and the error transformation (Def. 1-2, eq. 7-16)",
-                    ("def1", "def2", "rem2", "eq16", "sec4")),
-    "plant": ("Plant (eq. 1-6)", ("plant",)),
-    "controller": ("Controller (eq. 21-37, Proposition 1, Remark 7)", ("sym", "rem7", "v", "prop1")),
-    "theorem1": ("Theorem 1: autonomy mode", ("thm1",)),
-    "fig5-6": ("Fig. 5-6: tracking error of FTPPC, PPC and no PPC", ("fig5",)),
-    "sets": ("Sets and Lemma 1 (Assumption 1, Remark 4)", ("assumption1", "assumption", "lemma1", "remark4")),
-    "theorem3": ("Theorem 3: shared control (invariance, transparency, switching)", ("thm3", "eq48")),
-    "margins": ("Margins of the linearized loop", ("margins",)),
-    "requirements": ("User requirements", ("req",)),
-}
+#: the report's sections: the registry's ``group:`` keys and titles (:data:`usv_verify.claims.registry.GROUPS`)
+CLAIM_GROUPS: dict[str, str] = GROUPS
 OTHER_GROUP = ("other", "Other claims")
 
 
-def claim_family(claim_id: str) -> str:
-    """``thm3.invariance/P_a1`` -> ``thm3``: the id up to its first '.' or '/'."""
-    return re.split(r"[./]", claim_id, maxsplit=1)[0]
-
-
 def claim_group(c: Claim) -> str:
-    """The key of :data:`CLAIM_GROUPS` a claim is shown under (``group:<key>`` tag first, then its family)."""
-    for tag in c.tags:
-        if tag.startswith("group:") and tag[6:] in CLAIM_GROUPS:
-            return tag[6:]
-    fam = claim_family(c.id)
-    for key, (_, families) in CLAIM_GROUPS.items():
-        if fam in families:
-            return key
-    return OTHER_GROUP[0]
+    """The key of :data:`CLAIM_GROUPS` a claim is shown under: its ``group:`` tag (``other`` without one,
+    never dropped)."""
+    return c.group if c.group in CLAIM_GROUPS else OTHER_GROUP[0]
 
 
 # -- findings ------------------------------------------------------------------------------------
@@ -174,7 +154,7 @@ def claim_group(c: Claim) -> str:
 def is_baseline(run: ClaimRun) -> bool:
     """A falsified claim that confirms the paper rather than contradicting it: the human-only runs the
     paper's Fig. 3-4 show leaving the set (red line)."""
-    return "human-only" in run.claim.tags or ".human-only/" in run.claim.id
+    return "reading:human-only" in run.claim.tags
 
 
 def headline(summary: str) -> str:
@@ -211,7 +191,7 @@ def finding_category(run: ClaimRun) -> str:
         kind = "precondition failed"
     elif "barrier_breached" in status:
         kind = "barrier breached"
-    elif "invariance" in run.claim.tags:
+    elif "study:invariance" in run.claim.tags:
         ladder = (r.evidence.get("period_ladder") or {}).get("finding")
         how = {"persists": "design finding", "vanishes": "sampling effect"}.get(ladder, "ladder not run")
         kind = f"left the set ({how}{', certified' if w.get('certified') else ''})"
@@ -396,9 +376,9 @@ def _closest_approach_figure(runs: list[ClaimRun]) -> dict | None:
     rows: dict[str, list] = {}
     for r in runs:
         ev, tags = r.result.evidence, r.claim.tags
-        if "invariance" in tags and "smallest_margin" in ev and "robustness" not in tags:
-            label = str(ev.get("scenario") or (tags[1] if len(tags) > 1 else r.claim.id))
-            variant = tags[2] if len(tags) > 2 else r.claim.id
+        if "study:invariance" in tags and "smallest_margin" in ev and "study:robustness" not in tags:
+            label = str(ev.get("scenario") or r.claim.tag("set") or r.claim.id)
+            variant = r.claim.tag("reading") or r.claim.id
             rows.setdefault(label, []).append((variant, _num(ev["smallest_margin"]), _num(ev.get("inter_step_slack")),
                                                r.result.verdict is not Verdict.FALSIFIED))
     if not rows:
@@ -433,18 +413,18 @@ def _margins_figure(runs: list[ClaimRun]) -> dict | None:
                                      phase_target=targets.get("phase_margin_deg"))}
 
 
-def _handover_figures(runs: list[ClaimRun], scenarios, budget: Budget) -> list[dict]:
+def _handover_figures(runs: list[ClaimRun], scenarios, ctx: RunContext) -> list[dict]:
     """The autonomy-only path from each failing hand-over state, drawn over the set (issue 17), for every
     scenario whose ``thm3.autonomy-after-handover`` claim came out falsified in this run. The paths are
     recomputed here by the claim's own deterministic analysis at the same budget (the claims may have run
     in other processes), so the figure shows the states the claim's verdict rests on."""
     from usv_verify.output.handover_figures import handover_figure_for
-    family = "thm3.autonomy-after-handover/"
-    failed = {r.claim.id for r in runs if r.claim.id.startswith(family) and r.result.verdict is Verdict.FALSIFIED}
+    failed = {r.claim.tag("set") for r in runs
+              if r.claim.family == "thm3.autonomy-after-handover" and r.result.verdict is Verdict.FALSIFIED}
     out = []
     for sc in scenarios:
-        if {family + sc.polytope.name, family + sc.name} & failed:
-            fig = handover_figure_for(sc, budget)
+        if {sc.polytope.name, sc.name} & failed:
+            fig = handover_figure_for(sc, ctx)
             if fig is not None:
                 out.append({"full": True, **fig})
     return out
@@ -456,8 +436,7 @@ def _claim_figures(runs: list[ClaimRun]) -> list[dict]:
     for r in runs:
         ms = r.result.evidence.get("margins_sample")
         if ms and not is_baseline(r):
-            tags = r.claim.tags
-            samples.setdefault(tags[1] if len(tags) > 1 else "-", {})[tags[2] if len(tags) > 2 else r.claim.id] = ms
+            samples.setdefault(r.claim.tag("set") or "-", {})[r.claim.tag("reading") or r.claim.id] = ms
     if samples:
         out.append({"id": "closest-approach-hist", "kind": "campaign", "full": True, "caption": (
             "Distribution of the closest approach of every adversarial trajectory, one panel per set, one colour "
@@ -742,7 +721,7 @@ def _claim_entry(r: ClaimRun, witness: Path | None, out_dir: Path, doc: dict) ->
 
 def _group_models(entries: list[dict]) -> list[dict]:
     """The claim groups in page order (empty groups left out), each with its verdict counts."""
-    titles = {k: t for k, (t, _) in CLAIM_GROUPS.items()} | {OTHER_GROUP[0]: OTHER_GROUP[1]}
+    titles = dict(CLAIM_GROUPS) | {OTHER_GROUP[0]: OTHER_GROUP[1]}
     out = []
     for key, title in titles.items():
         members = [e for e in entries if e["group"] == key]
@@ -874,63 +853,13 @@ def _render(doc: dict, runs: list[ClaimRun], fig_results: list[dict], claim_figs
                         "description": s.description} for s in scenarios])
 
 
-#: registered claims that share per-process caches (:mod:`usv_verify.claims.margin_claims`: the settled and
-#: frozen-time studies) and so run as one task of the report's pool instead of recomputing them per process
-SHARED_CACHE_GROUPS = ("margins.",)
-
-
-def _run_claim_group(ids: list[str], budget: Budget) -> list[tuple[str, Any, float]]:
-    """Run registered claims in order in this (worker) process: ``(id, result, seconds)`` each."""
-    from usv_verify.claims.registry import run_claim
-
-    out = []
-    for cid in ids:
-        r = run_claim(cid, budget)
-        out.append((cid, r.result, r.seconds))
-    return out
-
-
-def _run_parallel(claims: list[str], budget: Budget, workers: int | None, progress, fig_tasks: list):
-    """The registered claims and the scenario figures on a process pool (serially for one worker).
-
-    Queued first: the claims of each :data:`SHARED_CACHE_GROUPS` prefix as one task (one process computes
-    their shared studies once; separately, ``margins.frozen-time`` and ``margins.crosscheck`` each built
-    the frozen-time study), then the figure tasks; the executor then deals out the other claims, largest
-    first, so the queue ends with the many short ones. Results do not depend on the order or the
-    grouping (every check is deterministic and the caches are keyed by what they compute).
-    """
-    from usv_verify.claims.registry import ClaimRun, get_claim
+def _run_parallel(claims: list[str], ctx: RunContext, workers: int | None, progress, fig_tasks: list):
+    """The registered claims and the scenario figures on a process pool (serially for one worker):
+    :func:`usv_verify.claims.parallel.run_claims_parallel`, which keeps the claims of one ``share:`` tag
+    in one process and queues the figure tasks after the heavy groups. Results do not depend on the order
+    or the grouping (every check is deterministic and the caches are keyed by the values they compute from)."""
     from usv_verify.claims.parallel import run_claims_parallel
-    from usv_verify.sim.executor import default_workers, make_pool
-
-    n = default_workers() if workers is None else workers
-    if n <= 1 or len(claims) < 2:
-        return run_claims_parallel(claims, budget, workers=n, progress=progress, extra=fig_tasks)
-    groups = [[c for c in claims if c.startswith(prefix)] for prefix in SHARED_CACHE_GROUPS]
-    groups = [g for g in groups if g]
-    grouped = {c for g in groups for c in g}
-    rest = [c for c in claims if c not in grouped]
-    pool = make_pool(n)
-    try:
-        group_futures = [pool.submit(_run_claim_group, g, budget) for g in groups]
-        fig_futures = [pool.submit(fn, *args) for fn, *args in fig_tasks]
-
-        reported = [0]
-
-        def bar(k: int, total: int, cid: str) -> None:  # the grouped claims count once they are done
-            reported[0] = k + sum(len(g) for g, f in zip(groups, group_futures) if f.done())
-            progress(reported[0], len(claims), cid)
-
-        runs, _ = run_claims_parallel(rest, budget, workers=n, progress=bar if progress else None, pool=pool)
-        done = {r.claim.id: r for r in runs}
-        for f in group_futures:
-            for cid, result, seconds in f.result():
-                done[cid] = ClaimRun(get_claim(cid), result, seconds)
-        if progress is not None and reported[0] < len(claims):
-            progress(len(claims), len(claims), "")
-        return [done[c] for c in claims], [f.result() for f in fig_futures]
-    finally:
-        pool.shutdown(wait=True, cancel_futures=True)
+    return run_claims_parallel(claims, ctx, workers=workers, progress=progress, extra=fig_tasks)
 
 
 def _paper_inputs(configs) -> tuple[list[Scenario], list, list[dict]]:
@@ -945,24 +874,27 @@ def _paper_inputs(configs) -> tuple[list[Scenario], list, list[dict]]:
     return list(PAPER_SCENARIOS.values()), claim_ids(), docs
 
 
-def build_report(configs=None, profile: str | None = None, out_dir: Path | str = "reports",
+def build_report(configs=None, run: RunContext | Budget | str | None = None, out_dir: Path | str = "reports",
                  progress: Callable[[int, int, str], None] | None = None,
                  workers: int | None = None) -> ReportOutcome:
-    """Run the claims (the registry for the paper scenarios, or the scenario files' own claims), draw the
+    """Run the claims (the registry for the paper scenarios, or the scenario files' own claims) in the
+    context ``run`` (a :class:`RunContext`, or a budget or profile name for a fresh one), draw the
     figures, and write into ``out_dir``: each falsified claim's witness under ``witnesses/``, then
     ``results.json`` and ``safety-report.html``."""
     t0 = time.perf_counter()
-    budget = get_budget(profile)
+    ctx = as_context(run)
+    budget = ctx.budget
+    progress = progress if progress is not None else ctx.progress
     configs = list(configs or [])
     scenarios, claims, cfg_docs = _paper_inputs(configs)
     fig_tasks = _figure_tasks(scenarios, paper=not configs)
     if configs:  # user claims are closures: they run in this process
-        runs = run_claims(claims, budget, progress=progress)
+        runs = run_claims(claims, ctx, progress=progress)
         fig_results = [fn(*args) for fn, *args in fig_tasks]
     else:
-        runs, fig_results = _run_parallel(claims, budget, workers, progress, fig_tasks)
+        runs, fig_results = _run_parallel(claims, ctx, workers, progress, fig_tasks)
     gate = gate_outcome(runs, budget, configs)
-    claim_figs = _claim_figures(runs) + _handover_figures(runs, scenarios, budget)
+    claim_figs = _claim_figures(runs) + _handover_figures(runs, scenarios, ctx)
     figure_ids = [f["id"] for r in fig_results for f in r["figures"]] + [f["id"] for f in claim_figs]
     wall = time.perf_counter() - t0
     doc = _json_safe(results_document(runs, gate, budget=budget, configs=cfg_docs, scenarios=scenarios,

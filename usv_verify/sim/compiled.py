@@ -17,14 +17,15 @@ reproduce the run -- numba missing, or an object the kernel does not know by its
 controller other than :class:`FtppcDesign`, or a subclassed or wrapped design, envelope, set,
 switch, plant, disturbance, reference or joystick: that is how a planted fault is passed in, as a
 value), or :attr:`SimOptions.faults` set. Nothing is fingerprinted: a test that monkeypatches a
-module function asks for ``engine="numpy"`` itself. ``USV_VERIFY_ENGINE=numpy`` forces the
-reference engine everywhere.
+module function asks for ``engine="numpy"`` itself. Inside :func:`preferred_engine` (entered by the
+run context from ``USV_VERIFY_ENGINE``, read once at the edge) one engine is forced everywhere.
 """
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import math
-import os
 from typing import NamedTuple
 
 import numpy as np
@@ -43,7 +44,7 @@ from usv_verify.model.shared import BlendLaw, DangerousReading, SwitchParams
 from .types import (ENGINES, STOP_CODES, ClockMode, Mode, Series, StopCode, failure_reason, initial_accumulators,
                     make_result, stop_message)
 
-__all__ = ["ENGINES", "available", "requested_engine", "choose_engine", "unsupported_reason", "run_compiled"]
+__all__ = ["ENGINES", "available", "requested_engine", "preferred_engine", "current_preference", "check_engine", "choose_engine", "unsupported_reason", "run_compiled"]
 
 try:  # numba is a dependency; the reference engine still runs without it
     import numba as _numba
@@ -90,16 +91,52 @@ def unsupported_reason(problem, options) -> str | None:
     return None
 
 
+#: the engine a run prefers over its options' (None: each simulation's own ``options.engine``); set only
+#: inside :func:`preferred_engine`, which the run context enters around each check and each worker task
+#: (a context variable, scoped like ``numpy.errstate``, so that no analysis can forget to pass it on)
+_PREFERRED: contextvars.ContextVar[str | None] = contextvars.ContextVar("usv_verify_preferred_engine",
+                                                                         default=None)
+
+
+def check_engine(name: str, value) -> str:
+    """``value`` if it names an engine (``auto``, ``numpy``, ``compiled``); raises :class:`InvalidParameter`
+    naming ``name`` otherwise (the edge checks ``USV_VERIFY_ENGINE`` with this)."""
+    if value not in ENGINES:
+        raise InvalidParameter(name, value, f"must be one of {list(ENGINES)}")
+    return value
+
+
+@contextlib.contextmanager
+def preferred_engine(engine: str | None):
+    """Inside the block, every simulation runs on ``engine`` whatever its options ask; ``auto``: the
+    options decide again; None: the enclosing block's preference stays. The edge (the CLI, the pytest
+    configuration) reads ``USV_VERIFY_ENGINE`` once and passes it in a
+    :class:`usv_verify.claims.context.RunContext`, which enters this block around each check."""
+    if engine is None:
+        yield
+        return
+    check_engine("engine", engine)
+    token = _PREFERRED.set(None if engine == "auto" else engine)
+    try:
+        yield
+    finally:
+        _PREFERRED.reset(token)
+
+
+def current_preference() -> str | None:
+    """The engine the enclosing :func:`preferred_engine` forces (None: none), to hand to a worker process,
+    which does not inherit the block."""
+    return _PREFERRED.get()
+
+
 def requested_engine(default: str = "auto") -> str:
-    """The engine asked for: ``USV_VERIFY_ENGINE`` when set, else ``default``."""
-    wanted = os.environ.get("USV_VERIFY_ENGINE", "") or default
-    if wanted not in ENGINES:
-        raise InvalidParameter("USV_VERIFY_ENGINE", wanted, f"must be one of {list(ENGINES)}")
-    return wanted
+    """The engine asked for: the :func:`preferred_engine` of the enclosing block when one is set, else
+    ``default`` (the simulation's ``options.engine``)."""
+    return check_engine("engine", _PREFERRED.get() or default)
 
 
 def choose_engine(problem, options) -> tuple[str, str]:
-    """``(engine, why)`` for this run: ``options.engine``, overridden by ``USV_VERIFY_ENGINE``."""
+    """``(engine, why)`` for this run: ``options.engine``, overridden inside :func:`preferred_engine`."""
     wanted = requested_engine(options.engine)
     if wanted == "numpy":
         return "numpy", "asked for"
