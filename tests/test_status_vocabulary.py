@@ -165,3 +165,16 @@ def test_planted_string_status_is_flagged_by_the_scan():
     assert _status_literals('status, msg = "solver_failed", "stopped"\n') == [(1, "solver_failed")]
     assert _status_literals('if self.status == "ok":\n    pass\n') == [(1, "ok")]
     assert _status_literals("status = Status.OK\n") == []
+
+
+def test_certification_speaks_the_run_vocabulary_for_how_a_run_stopped():
+    """The validated-numerics path stops with a :class:`Status` member and reports what it proved as a
+    :class:`CertStatus`; a made-up stop status is refused (planted)."""
+    from usv_verify.analyses import certify as C
+    from usv_verify.errors import InvalidParameter
+
+    assert C._Stop(Status.BARRIER_BREACHED, "x").status is Status.BARRIER_BREACHED
+    with pytest.raises(InvalidParameter, match="status"):
+        C._Stop("barrier_breeched", "x")
+    assert {s.value for s in C.CertStatus} == {"exit certified", "barrier", "inside certified", "undecided"}
+    assert not {s.value for s in C.CertStatus} & {s.value for s in Status}

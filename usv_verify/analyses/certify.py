@@ -32,6 +32,7 @@ real arithmetic, enclosed with python-flint ``arb`` balls:
 
 from __future__ import annotations
 
+import enum
 import math
 import time
 from dataclasses import dataclass, field, fields
@@ -45,7 +46,7 @@ from usv_verify.model.controller import FtppcDesign, TermForm
 from usv_verify.model.human import Joystick, JoystickKind
 from usv_verify.model.performance import ExponentialEnvelope, FixedTimeEnvelope
 from usv_verify.model.shared import BlendLaw, DangerousReading
-from usv_verify.sim.types import ClockMode, Mode
+from usv_verify.sim.types import ClockMode, Mode, Status
 
 from .intervals import Dual, Undecided, absval, atan, atan_over, cos, le3, lt3, sin, tan, tan_over, tanh, value
 
@@ -76,7 +77,7 @@ class CertifyResult:
     control_every: int
     horizon: float
     t_reached: float
-    status: str
+    status: CertStatus
     certified: bool
     min_margin_lower: float
     min_margin_upper: float
@@ -621,13 +622,13 @@ class _Loop:
         elif just:  # autonomy from t = 0: alpha_c = alpha (eq. 21)
             zs, vs, cs, ok, _ = ctrl.levels(t, eta, eta, eta_d, st, check=False, upto=3)
             if zs is None:
-                raise _Stop("precondition_failed", "outside the position funnel at engagement")
+                raise _Stop(Status.PRECONDITION_FAILED, "outside the position funnel at engagement")
             st["ac"] = ctrl.alpha(eta, eta_d_dot, zs, vs, cs)
         if not self.engaged:
             return None, st["ac"] + st["kap"] + st["Mh"]
         out = ctrl.output(t, eta, V, eta_d, eta_d_dot, st)
         if out is None:
-            raise _Stop("precondition_failed" if just else "barrier_breached", "|z| >= k or outside the funnel")
+            raise _Stop(Status.PRECONDITION_FAILED if just else Status.BARRIER_BREACHED, "|z| >= k or outside the funnel")
         tau, ac_dot, kap_dot, Mh_dot, zs = out
         if first:
             zmax = max(_hi(abs(value(zs[i])) / ctrl.k[i]) for i in range(6))
@@ -775,9 +776,21 @@ class _Loop:
 
 
 class _Stop(Exception):
-    def __init__(self, status: str, why: str) -> None:
+    """The certified run stopped as the sampled one would: a :class:`Status` (barrier or precondition)."""
+
+    def __init__(self, status: Status, why: str) -> None:
         super().__init__(why)
-        self.status, self.why = status, why
+        self.status, self.why = coerce_enum(Status, "status", status), why
+
+
+class CertStatus(enum.StrEnum):
+    """What a certification established (the ``status`` of :class:`CertifyResult`): not a run's
+    :class:`usv_verify.sim.types.Status`, which says how a run ended, but what the enclosure proves."""
+
+    EXIT = "exit certified"  # the whole margin interval went below 0: the exit is proved
+    BARRIER = "barrier"  # the enclosure certifies |z| >= k (barrier breached or Remark 6 failed)
+    INSIDE = "inside certified"  # the margin interval stayed above 0 over the horizon
+    UNDECIDED = "undecided"  # a switch decision or the sign of the margin could not be decided
 
 
 def _and3(a, b):
@@ -847,7 +860,7 @@ def certify_case(scenario, *, mode="shared", clock="restart", blend="consistent"
     try:
         loop.run(trace_every)
     except Undecided as u:
-        stop_status, message = "undecided", f"undecided decision: {u.what}"
+        stop_status, message = CertStatus.UNDECIDED, f"undecided decision: {u.what}"
         undecided = {"count": 1, "first_time": loop.samples[-1][0] if loop.samples else 0.0, "what": u.what}
     except _Stop as s:
         stop_status, message = s.status, f"{s.status} at t = {loop.samples[-1][0]:.4f} s: {s.why}"
@@ -857,22 +870,22 @@ def certify_case(scenario, *, mode="shared", clock="restart", blend="consistent"
     t_reached = loop.samples[-1][0] if loop.samples else 0.0
     lo, hi = loop.min_lo, loop.min_hi
     if hi < 0:
-        status, certified = "exit certified", True
-    elif stop_status in ("barrier_breached", "precondition_failed"):
-        status, certified = "barrier", True
-    elif stop_status == "undecided":
-        status, certified = "undecided", False
+        status, certified = CertStatus.EXIT, True
+    elif stop_status in (Status.BARRIER_BREACHED, Status.PRECONDITION_FAILED):
+        status, certified = CertStatus.BARRIER, True
+    elif stop_status == CertStatus.UNDECIDED:
+        status, certified = CertStatus.UNDECIDED, False
     elif lo > 0:
-        status, certified = "inside certified", True
+        status, certified = CertStatus.INSIDE, True
     else:
-        status, certified = "undecided", False
+        status, certified = CertStatus.UNDECIDED, False
         message = message or f"the margin interval [{lo:.3g}, {hi:.3g}] contains 0"
     return CertifyResult(
         scenario=name or scenario.name, mode=mode.value, clock=clock.value, blend=blend.value, dt=dt,
         control_every=ce, horizon=horizon, t_reached=t_reached, status=status, certified=certified,
         min_margin_lower=lo, min_margin_upper=hi, t_min_margin_upper=loop.t_min_hi,
         barrier_max_upper=loop.barrier_max,
-        barrier_holds=(None if loop.barrier_max is None or stop_status == "undecided"
+        barrier_holds=(None if loop.barrier_max is None or stop_status == CertStatus.UNDECIDED
                        else stop_status is None and loop.barrier_max < 1),
         enclosure_width_max=loop.width_max,
         enclosure_width_final=loop.width_now, undecided_switch_decisions=undecided,
