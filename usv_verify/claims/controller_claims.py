@@ -148,22 +148,18 @@ def _build_case(x: dict, base: FtppcDesign | None = None):
     return design, (t, eta[None], V[None], eta_d[None], x["eta_d_dot"][None], state)
 
 
-_FINITE_STATS: dict = {}
+def _finite_stats() -> dict:
+    """The counters one rem7.finite check fills (a dict of its own per check: no module state)."""
+    return dict(inside=0, rounded_outside=0, z_exactly_zero=0, min_nonzero_abs_z=math.inf,
+                max_abs_z_over_k=0.0, max_abs_tau=0.0, forms=[])
 
 
-def _reset_finite_stats():
-    _FINITE_STATS.clear()
-    _FINITE_STATS.update(inside=0, rounded_outside=0, z_exactly_zero=0, min_nonzero_abs_z=math.inf,
-                         max_abs_z_over_k=0.0, max_abs_tau=0.0, forms=[])
-
-
-def _finite(x: dict, base: FtppcDesign | None = None) -> None:
+def _finite(x: dict, base: FtppcDesign | None = None, stats: dict | None = None) -> None:
     design, args = _build_case(x, base)
     out = design.output(*args)
     g = design.gains
     z6 = np.concatenate([out.z_eta[0], out.z_V[0]])
     k6 = np.repeat([g.k_eta, g.k_V], 3)
-    stats = _FINITE_STATS
     if not np.all(np.abs(z6) < k6):  # rounding of e -> z put the drawn state on the barrier: not inside
         if stats:
             stats["rounded_outside"] += 1
@@ -197,20 +193,17 @@ def _finite(x: dict, base: FtppcDesign | None = None) -> None:
        method=Method.PROPERTY, expected=Verdict.NOT_REFUTED, reading=("I-13", "I-14", "I-15"),
        replay=_replay("rem7.finite", _finite, _decode_dict))
 def check_finite(ctx):
-    _reset_finite_stats()
-    try:
-        return property_check(
-            ctx.claim_id, controller_cases(), _finite, ctx.budget,
+    stats = _finite_stats()
+    return property_check(
+            ctx.claim_id, controller_cases(), lambda x: _finite(x, stats=stats), ctx.budget,
             domain="both TermForm values; k_eta, k_V = 0.3 or in [0.05, 3]; |z| < k drawn per DOF and "
                    "e = psi (2/pi) arctan(z); t in [0, 2.5 T]; restart widths psi0 in [1e-3, 10]; "
                    "|eta_d| <= 10, |eta_d_dot| <= 1, |alpha_c| <= 5, kappa in [0, 100], Mhat' = M^-1 + "
                    "perturbation; pinned z = 0, +-5e-324, k (1 - 1e-9), at t = 0 and t = T; "
                    "FtppcDesign.output, batch 1",
-            examples=FINITE_EXAMPLES, evidence=lambda: dict(_FINITE_STATS),
+            examples=FINITE_EXAMPLES, evidence=lambda: dict(stats),
             **_ONE_BUG,
         )
-    finally:
-        _reset_finite_stats()
 
 
 # == Remark 7: the guarded terms vanish as z -> 0 ===============================================
@@ -261,11 +254,10 @@ def _guarded_terms(x: dict, z: np.ndarray, form: TermForm) -> dict:
     return {"T1": bt.T1, "T2": bt.T2, "T3a": bt.T3a, "T4": T4}
 
 
-_VANISH_STATS: dict = {}
 RTOL_TAYLOR = 1e-3
 
 
-def _vanish(x: dict) -> None:
+def _vanish(x: dict, stats: dict | None = None) -> None:
     form = x["form"]
     if form is TermForm.LIMIT_STABLE:
         z = np.concatenate([np.asarray(x["z"], dtype=float), _PINNED_SMALL_Z])
@@ -277,11 +269,11 @@ def _vanish(x: dict) -> None:
             atol = 1e3 * _TINY_SUB * (1.0 + abs(c) + x["l"] * x["psi"] + x["psi"] ** 2)
             err = np.abs(val - model)
             ok = np.isfinite(val) & (err <= RTOL_TAYLOR * np.abs(model) + atol)
-            if _VANISH_STATS:
+            if stats:
                 big = np.abs(model) > 1e3 * atol
                 if big.any():
-                    _VANISH_STATS["max_rel_dev_from_leading_term"] = max(
-                        _VANISH_STATS["max_rel_dev_from_leading_term"], float(np.max(err[big] / np.abs(model[big]))))
+                    stats["max_rel_dev_from_leading_term"] = max(
+                        stats["max_rel_dev_from_leading_term"], float(np.max(err[big] / np.abs(model[big]))))
             if not ok.all():
                 i = int(np.argmin(ok))
                 raise PropertyFailed(
@@ -307,16 +299,16 @@ def _vanish(x: dict) -> None:
                 i = int(np.flatnonzero(live & ~np.isclose(g, p, rtol=1e-10, atol=1e3 * _TINY_SUB))[0])
                 raise PropertyFailed(f"sigma-guard {name}(z = {z[i]!r}) = {g[i]!r} differs from the unguarded "
                                      f"value {p[i]!r} for |z| >= sigma = {s!r}")
-        if _VANISH_STATS:
-            _VANISH_STATS["guard_dead_zone_points"] += int(dead.sum())
+        if stats:
+            stats["guard_dead_zone_points"] += int(dead.sum())
     else:
         raise PropertyFailed(f"unknown form {form!r}")
 
 
-def _vanish_evidence() -> dict:
+def _vanish_evidence(stats: dict) -> dict:
     g, env = _controller.PAPER_GAINS, PAPER_ENVELOPE
     return {
-        **_VANISH_STATS,
+        **stats,
         "leading_terms": {"T1": "l psi z / k^2", "T2": "l psi z^3 / k^2", "T3a": "psi_dot z / pi",
                           "e_V^2/(2 v z)": "2 psi^2 z / pi^2"},
         "paper_T1_gain_at_t0": g.l_eta * env.initial_value / g.k_eta**2,
@@ -334,20 +326,16 @@ def _vanish_evidence() -> dict:
        method=Method.PROPERTY, expected=Verdict.NOT_REFUTED, reading=("I-14", "I-16"),
        replay=_replay("rem7.guarded-terms-vanish", _vanish, _decode_dict))
 def check_vanish(ctx):
-    _VANISH_STATS.clear()
-    _VANISH_STATS.update(max_rel_dev_from_leading_term=0.0, guard_dead_zone_points=0)
-    try:
-        return property_check(
-            ctx.claim_id, small_z_cases(), _vanish, ctx.budget,
+    stats = dict(max_rel_dev_from_leading_term=0.0, guard_dead_zone_points=0)
+    return property_check(
+            ctx.claim_id, small_z_cases(), lambda x: _vanish(x, stats), ctx.budget,
             domain="k = 0.3 or in [0.05, 10], l in [0.1, 10], psi in [1e-3, 10], psi_dot = 0 or in "
                    "[-10, -1e-3]; limit-stable: 12 z in [-1e-3 k, 1e-3 k] plus 0, +-5e-324, 1e-310, "
                    "-1e-200, 1e-155; sigma-guard: sigma in [1e-6, 0.1] min(k, 1), 12 z in [-2 sigma, 2 sigma] "
                    "plus 0, 5e-324, +-sigma and the floats just inside +-sigma",
-            evidence=_vanish_evidence,
+            evidence=lambda: _vanish_evidence(stats),
             **_ONE_BUG,
         )
-    finally:
-        _VANISH_STATS.clear()
 
 
 # == Remark 7: "does not affect the control effect" (measured) =====================================
@@ -629,20 +617,17 @@ def v_cases_at(draw, k_eta: float, k_V: float, form) -> dict:
                 psi_dot=np.asarray(draw(_floats(-10.0, 0.0, 6))))
 
 
-_V_STATS: dict = {}
-
-
-def _v_positive(x: dict) -> None:
+def _v_positive(x: dict, stats: dict | None = None) -> None:
     k6 = np.repeat([x["k_eta"], x["k_V"]], 3)
     z6 = k6 * x["u"]
     bt = _controller.barrier_terms(z6, x["psi"], x["psi_dot"], k6, _controller.PAPER_GAINS.l_eta, x["form"],
                                    _controller.PAPER_GAINS.sigma)
     v = bt.v
     inside = np.abs(z6) < k6
-    if _V_STATS and inside.any():
+    if stats and inside.any():
         i = int(np.argmin(np.where(inside, v, np.inf)))
-        if v[i] < _V_STATS["min_v"]:
-            _V_STATS.update(min_v=float(v[i]), at_k=float(k6[i]), at_z_over_k=float(x["u"][i]))
+        if v[i] < stats["min_v"]:
+            stats.update(min_v=float(v[i]), at_k=float(k6[i]), at_z_over_k=float(x["u"][i]))
     if not np.all(np.isfinite(v[inside]) & (v[inside] > 0.0)):
         i = int(np.flatnonzero(inside & ~(np.isfinite(v) & (v > 0.0)))[0])
         raise PropertyFailed(f"v = {v[i]!r} <= 0 (or not finite) at z = {z6[i]!r}, k = {k6[i]!r} "
@@ -655,11 +640,11 @@ def _v_positive(x: dict) -> None:
                              f"k = {k6[i]!r}")
 
 
-def _v_evidence() -> dict:
+def _v_evidence(stats: dict) -> dict:
     # a numerical boundary of the domain (not of the claim): below sqrt(tiny) k^2 underflows
     with np.errstate(all="ignore"):
         bt = _controller.barrier_terms(np.array([0.5e-160]), 1.0, 0.0, 1e-160, 1.0, TermForm.LIMIT_STABLE, 1e-3)
-    return {**_V_STATS, "symbolic_proof": "sym.v-positive.k2-gt-pi",
+    return {**stats, "symbolic_proof": "sym.v-positive.k2-gt-pi",
             "v_at_k_1e-160": jsonable(float(bt.v[0])),
             "note": "v > 0 for every k > 0 is proved symbolically (sym.v-positive.k2-gt-pi, I-12); this samples "
                     "the implementation. For k below sqrt(tiny) ~ 1.5e-154 k^2 underflows and barrier_terms "
@@ -673,18 +658,14 @@ def _v_evidence() -> dict:
        method=Method.PROPERTY, expected=Verdict.NOT_REFUTED, reading=("I-12",),
        replay=_replay("v.controller-positive", _v_positive, _decode_dict))
 def check_v_positive(ctx):
-    _V_STATS.clear()
-    _V_STATS.update(min_v=math.inf, at_k=None, at_z_over_k=None)
-    try:
-        return property_check(
-            ctx.claim_id, v_cases(), _v_positive, ctx.budget,
+    stats = dict(min_v=math.inf, at_k=None, at_z_over_k=None)
+    return property_check(
+            ctx.claim_id, v_cases(), lambda x: _v_positive(x, stats), ctx.budget,
             domain="k_eta, k_V in [1e-6, 10] (0.3, sqrt(pi) and 10 drawn often), z = k u with u in (-1, 1), "
                    "6 columns (eta and V levels), psi in [1e-3, 10], both TermForm values",
-            evidence=_v_evidence,
+            evidence=lambda: _v_evidence(stats),
             **_ONE_BUG,
         )
-    finally:
-        _V_STATS.clear()
 
 
 # == Proposition 1: kappa_hat >= 0 ===============================================================
@@ -727,9 +708,6 @@ def euler_cases_at(draw, h: float, b: float, b_bar: float) -> dict:
     )
 
 
-_KAPPA_STATS: dict = {}
-
-
 def _affine_kappa_dot(omega, params):
     """The implementation's ``kappa_dot(kappa) = g - r kappa`` at fixed omega: ``(g, r)``."""
     _, g = _filter.filter_derivatives(omega, np.zeros_like(omega), params)
@@ -737,7 +715,7 @@ def _affine_kappa_dot(omega, params):
     return g, g - g1
 
 
-def _kappa_exact(x: dict) -> None:
+def _kappa_exact(x: dict, stats: dict | None = None) -> None:
     params = FilterParams(b=x["b"], b_bar=x["b_bar"])
     kappa = np.asarray(x["kappa0"], dtype=float).copy()
     k0 = kappa.copy()
@@ -762,8 +740,8 @@ def _kappa_exact(x: dict) -> None:
         if np.any(kappa < floor * (1.0 - 1e-9)):
             i = int(np.argmax(floor - kappa))
             raise PropertyFailed(f"kappa_hat = {kappa[i]!r} below kappa0 e^(-b_bar t) = {floor[i]!r} at t = {t!r}")
-    if _KAPPA_STATS:
-        _KAPPA_STATS["min_final_kappa"] = min(_KAPPA_STATS["min_final_kappa"], float(np.min(kappa)))
+    if stats:
+        stats["min_final_kappa"] = min(stats["min_final_kappa"], float(np.min(kappa)))
 
 
 @claim(group="controller", id="prop1.kappa-nonneg", source="Proposition 1, eq. 22",
@@ -773,19 +751,15 @@ def _kappa_exact(x: dict) -> None:
        method=Method.PROPERTY, expected=Verdict.NOT_REFUTED, reading=("I-08", "I-09"),
        replay=_replay("prop1.kappa-nonneg", _kappa_exact, _decode_dict))
 def check_kappa_exact(ctx):
-    _KAPPA_STATS.clear()
-    _KAPPA_STATS.update(min_final_kappa=math.inf)
-    try:
-        return property_check(
-            ctx.claim_id, kappa_cases(), _kappa_exact, ctx.budget,
+    stats = dict(min_final_kappa=math.inf)
+    return property_check(
+            ctx.claim_id, kappa_cases(), lambda x: _kappa_exact(x, stats), ctx.budget,
             domain="b, b_bar = paper (5, 7) or in [1e-3, 100]; kappa0 = 0 or in [0, 100]^3; 1-30 pieces of "
                    "constant omega in [-1e3, 1e3]^3 held for 1e-6 to 10 s; exact solution checked at the middle "
                    "and end of each piece",
-            evidence=lambda: dict(_KAPPA_STATS),
+            evidence=lambda: dict(stats),
             **_ONE_BUG,
         )
-    finally:
-        _KAPPA_STATS.clear()
 
 
 SIM_H = 0.0025  # s, the simulator's control period (I-19)
@@ -846,13 +820,13 @@ def _euler_trace(h, b, b_bar, kappa0, omega, steps):
 ROUNDOFF_SLACK = 4 * _EPS  # kappa_{n+1} >= -4 eps kappa_n is round-off of kappa_n - h b_bar kappa_n at h b_bar = 1
 
 
-def _kappa_euler(x: dict) -> None:
+def _kappa_euler(x: dict, stats: dict | None = None) -> None:
     before, after, oms = _euler_trace(x["h"], x["b"], x["b_bar"], x["kappa0"], x["omega"], x["steps"])
-    if _KAPPA_STATS:
-        _KAPPA_STATS["min_kappa"] = min(_KAPPA_STATS["min_kappa"], float(after.min()))
-        _KAPPA_STATS["max_h_b_bar"] = max(_KAPPA_STATS["max_h_b_bar"], x["h"] * x["b_bar"])
-        _KAPPA_STATS["steps"] += after.shape[0]
-        _KAPPA_STATS["roundoff_negatives"] += int(np.sum((after < 0.0) & (after >= -ROUNDOFF_SLACK * before)))
+    if stats:
+        stats["min_kappa"] = min(stats["min_kappa"], float(after.min()))
+        stats["max_h_b_bar"] = max(stats["max_h_b_bar"], x["h"] * x["b_bar"])
+        stats["steps"] += after.shape[0]
+        stats["roundoff_negatives"] += int(np.sum((after < 0.0) & (after >= -ROUNDOFF_SLACK * before)))
     bad = ~(after >= -ROUNDOFF_SLACK * before)
     if bad.any():
         n, i = np.argwhere(bad)[0]
@@ -884,17 +858,13 @@ def _euler_beyond() -> dict:
        method=Method.PROPERTY, expected=Verdict.NOT_REFUTED, reading=("I-09", "I-19"),
        replay=_replay("prop1.kappa-nonneg.euler", _kappa_euler, _decode_dict))
 def check_kappa_euler(ctx):
-    _KAPPA_STATS.clear()
-    _KAPPA_STATS.update(min_kappa=math.inf, max_h_b_bar=0.0, steps=0, roundoff_negatives=0)
-    try:
-        return property_check(
-            ctx.claim_id, euler_cases(), _kappa_euler, ctx.budget,
+    stats = dict(min_kappa=math.inf, max_h_b_bar=0.0, steps=0, roundoff_negatives=0)
+    return property_check(
+            ctx.claim_id, euler_cases(), lambda x: _kappa_euler(x, stats), ctx.budget,
             domain="half the cases h = 2.5 ms, b = 5, b_bar = 7 (paper, simulator); half h in [1e-6, 0.01], "
                    "h b_bar in (0, 1] exactly (1 drawn often), b in [1e-3, 100]; kappa0 = 0 or in [0, 100]^3; 1-20 "
                    "pieces of constant omega in [-1e3, 1e3]^3 held for 1-50 steps; round-off of "
                    "-4 eps kappa_prev accepted",
-            evidence=lambda: {**_KAPPA_STATS, **_euler_beyond()},
+            evidence=lambda: {**stats, **_euler_beyond()},
             **_ONE_BUG,
         )
-    finally:
-        _KAPPA_STATS.clear()
