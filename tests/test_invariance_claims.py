@@ -10,7 +10,7 @@ import pytest
 
 from usv_verify.analyses.invariance import in_safe_set
 from usv_verify.claims import invariance_claims as ic
-from usv_verify.claims import run_claim
+from usv_verify.claims import REGISTRY, run_claim
 from usv_verify.claims.witness import validate_witness
 from usv_verify.errors import WitnessError
 from usv_verify.profiles import get_budget
@@ -129,7 +129,7 @@ def test_a_switch_that_never_hands_over_is_falsified(numpy_engine, monkeypatch):
 
 
 def test_certification_proves_the_p_a3_exit(p_a3_witness):
-    cert = ic.certify_claim_witness("thm3.invariance/P_a3", p_a3_witness)
+    cert = REGISTRY["thm3.invariance/P_a3"].certify(p_a3_witness)
     assert cert["certified"] and cert["status"] == "exit certified"
     assert cert["min_margin_lower"] <= cert["min_margin_upper"] < 0
     assert cert["enclosure_width_max"] < 1e-6

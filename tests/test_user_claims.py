@@ -283,3 +283,13 @@ def test_every_design_and_vessel_key_changes_what_the_claims_run():
         if _probe(changed) == base:
             silent.append(f"{table}.{key}")
     assert not silent, f"keys that change no claim: {silent}"
+
+
+def test_a_files_invariance_claims_can_certify_and_the_others_say_they_cannot():
+    """``usv-verify certify`` reads ``Claim.certify`` (no side table by claim id): every invariance family of a
+    file has one, which strips the embedded file before certifying; nothing else has one."""
+    claims = {c.family: c for c in config_claims(_cfg())}
+    inv = [f for f, c in claims.items() if "study:invariance" in c.tags]
+    assert "thm3.invariance" in inv and "thm3.invariance.saturation" in inv
+    assert all(claims[f].certify is not None for f in inv)
+    assert all(c.certify is None for f, c in claims.items() if f not in inv)

@@ -379,15 +379,13 @@ def _falsified(claim_id, sc, variant, camp, case, found_by, fine, evidence, witn
 
 
 # -- replay, certification and witness validation ------------------------------------------------------
-#: claim id -> (its reading, its scenario when it is not a shipped one): for ``usv-verify certify``
-CLAIM_READINGS: dict[str, tuple[Variant, Scenario | None]] = {}
-
-
-def certify_claim_witness(claim_id: str, witness: dict) -> dict:
-    """``usv-verify certify``: the witness of an invariance claim under validated numerics (JSON)."""
-    variant, scenario = CLAIM_READINGS[claim_id]
-    sc = scenario if scenario is not None else PAPER_SCENARIOS[witness["scenario"]]
-    return certified(sc, _witness_variant(variant, witness), witness)
+def certify_for(variant: Variant, scenario: Scenario | None = None):
+    """``Claim.certify`` of an invariance claim on ``variant`` (``scenario``: a file's; None: the witness's
+    shipped scenario): ``usv-verify certify`` re-runs the witness under validated numerics (JSON)."""
+    def certify(witness: dict) -> dict:
+        sc = scenario if scenario is not None else PAPER_SCENARIOS[witness["scenario"]]
+        return certified(sc, _witness_variant(variant, witness), witness)
+    return certify
 
 
 def _replay_for(variant: Variant, scenario: Scenario | None = None, levels: dict | None = None):
@@ -556,9 +554,9 @@ def scenario_claims(sc: Scenario, families: list[str], expected: dict[str, Verdi
                 f"{sc.name}: eta(t) stays in {sc.polytope.name or 'P_a'} for all t under the shared switch "
                 f"({var.name}), for every joystick sequence and initial state in R_s")
         exp = (expected or {}).get(fam, Verdict.FALSIFIED if var is HUMAN_ONLY else Verdict.NOT_REFUTED)
-        CLAIM_READINGS[cid] = (var, sc)
         out.append(Claim(id=cid, source=src, statement=stmt, method=Method.SIMULATION, check=check,
                          expected=Verdict(exp), reading=rd, gated=True, replay=_replay_for(var, sc),
+                         certify=certify_for(var, sc),
                          tags=_inv_tags(fam, sc.name, var.name, share=True),
                          validate=_validator(var, sc, horizon=horizon),
                          context={"variant": var.name}, witness_shape=WITNESS_SHAPE))
@@ -575,8 +573,7 @@ def scenario_robustness_claim(sc: Scenario, key: str, expected: Verdict = Verdic
     desc, lvls, unit, _make = ROBUSTNESS[key]
     levels = robustness_levels(key, sc)
     base = scenario_variant(CONSISTENT, sc)
-    CLAIM_READINGS[cid] = (base, sc)
-    return Claim(id=cid, source="Theorem 3.1, beyond the paper",
+    return Claim(id=cid, source="Theorem 3.1, beyond the paper", certify=certify_for(base, sc),
                  statement=f"{sc.name}: invariance holds under {desc}, for {unit} in {lvls}",
                  method=Method.SIMULATION, check=_make_robust(cid, key, scenario=sc, levels=levels, horizon=horizon),
                  expected=expected, reading=("I-31", "I-34"),
@@ -612,8 +609,8 @@ def _shipped_claims() -> list:
                 stmt = (f"{set_}: eta(t) stays in P_a for all t under the shared switch ({var.name}), for every "
                         f"joystick sequence and initial state in R_s")
                 exp = _EXPECTED.get((var.name, set_), Verdict.FALSIFIED)
-            CLAIM_READINGS[cid] = (var, None)
             out.append(Claim(id=cid, source=src, statement=stmt, method=Method.SIMULATION, check=_make_inv(scn, var),
+                             certify=certify_for(var),
                              expected=exp, reading=rd, gated=gated, replay=_replay_for(var),
                              tags=_inv_tags(base, set_, var.name, share=True), validate=_validator(var),
                              context={"scenario": scn, "variant": var.name}, witness_shape=WITNESS_SHAPE))
@@ -702,8 +699,8 @@ _ROBUST_EXPECTED = {"saturation": Verdict.FALSIFIED, "disturbance": Verdict.INCO
 
 for _key, (_desc, _levels, _unit, _mk) in ROBUSTNESS.items():
     _id = f"thm3.invariance.{_key}/P_a1"
-    CLAIM_READINGS[_id] = (CONSISTENT, None)
     claim(id=_id, source="Theorem 3.1, beyond the paper", group="theorem3", cost="heavy",
+          certify=certify_for(CONSISTENT),
           family=f"thm3.invariance.{_key}", tags=("study:invariance", "study:robustness", "set:P_a1"),
           statement=f"P_a1: invariance holds under {_desc}, for {_unit} in {_levels}",
           method=Method.SIMULATION, expected=_ROBUST_EXPECTED[_key], reading=("I-31", "I-34"),

@@ -104,6 +104,9 @@ class Claim:
     validate: Callable[[dict], None] | None = None
     context: dict | None = None
     witness_shape: object | None = None
+    #: ``certify(witness) -> dict``: the witness's trajectory under validated numerics (``usv-verify
+    #: certify``; the invariance claims), None where it does not apply
+    certify: Callable[[dict], dict] | None = None
 
     def __post_init__(self) -> None:
         tags = tuple(self.tags)
@@ -225,7 +228,8 @@ def _tags(tags, family: str | None, group: str | None, cost: str | None) -> tupl
 
 def claim(*, id: str, source: str, statement: str, method: Method, expected: Verdict | str, group: str,
           family: str | None = None, cost: str | None = None, reading: tuple[str, ...] = (), gated: bool = False,
-          replay=None, tags: tuple[str, ...] = (), validate=None, context: dict | None = None, witness_shape=None):
+          replay=None, tags: tuple[str, ...] = (), validate=None, context: dict | None = None, witness_shape=None,
+          certify=None):
     """Decorator registering ``check(ctx) -> CheckResult`` as the check of a claim: ``group`` its report
     section, ``family`` (default: the id itself) and ``cost`` (default light) become its tags."""
 
@@ -233,7 +237,7 @@ def claim(*, id: str, source: str, statement: str, method: Method, expected: Ver
         REGISTRY.add(Claim(id=id, source=source, statement=statement, method=Method(method),
                            check=check, expected=Verdict(expected), reading=tuple(reading),
                            gated=gated, replay=replay, tags=_tags(tags, family or id, group, cost),
-                           validate=validate, context=context, witness_shape=witness_shape))
+                           validate=validate, context=context, witness_shape=witness_shape, certify=certify))
         return check
 
     return register

@@ -156,7 +156,7 @@ def _expected(family: str, paper: Claim | None, method: Method) -> Verdict:
 def _claim(f: _File, family: str, check: Callable, *, paper: Claim | None, method: Method | None = None,
            statement: str | None = None, replay: Callable | None = None, validate: Callable | None = None,
            shape: WitnessShape | None = None, expected: Verdict | None = None, tags=(), reading=None,
-           source: str | None = None) -> Claim:
+           source: str | None = None, certify: Callable | None = None) -> Claim:
     """A claim of ``family`` on the file: ``check(ctx)`` returns a result (any claim id); the wrapper
     gives it the file's id, records the file's simulation settings and embeds the file in its witness.
     Its tags: ``tags`` when given (a module's own scenario-file claim), else the paper claim's family,
@@ -188,7 +188,9 @@ def _claim(f: _File, family: str, check: Callable, *, paper: Claim | None, metho
                  gated=family in gates, replay=run_replay if replay is not None else None,
                  tags=_file_tags(f, family, paper, tags), validate=run_validate,
                  context={SCENARIO_FILE_KEY: f.name},  # no paper scenario to pin; the hook checks the file
-                 witness_shape=shape or _shape_for(paper))
+                 witness_shape=shape or _shape_for(paper),
+                 certify=None if certify is None else (
+                     lambda w: certify({k: v for k, v in w.items() if k != SCENARIO_FILE_KEY})))
 
 
 def _file_tags(f: _File, family: str, paper: Claim | None, tags) -> tuple[str, ...]:
@@ -470,7 +472,7 @@ def _b_invariance(f: _File, fam: str, paper):
     if key in ic.ROBUSTNESS:
         c = ic.scenario_robustness_claim(sc, key, horizon=sc.t_final)
         return _claim(f, fam, c.check, paper=paper, statement=c.statement, replay=c.replay, validate=c.validate,
-                      shape=_shape_for(paper), tags=c.tags)
+                      shape=_shape_for(paper), tags=c.tags, certify=c.certify)
     selected = _selected_readings(f.cfg)
     var = ic.FAMILIES[fam][0]
     c, = ic.scenario_claims(sc, [fam], None, horizon=sc.t_final, own_sim=True)
@@ -480,7 +482,7 @@ def _b_invariance(f: _File, fam: str, paper):
             return _inconclusive(cid, f"the reading {_r!r} is not selected by the file's [variants] "
                                       f"(selected: {', '.join(selected)})")
     return _claim(f, fam, check, paper=paper, statement=c.statement, replay=c.replay, validate=c.validate,
-                  shape=_shape_for(paper), tags=c.tags)
+                  shape=_shape_for(paper), tags=c.tags, certify=c.certify)
 
 
 def _selected_readings(cfg) -> list[str]:

@@ -70,12 +70,11 @@ def run(args) -> int:
 def run_certify(args) -> int:
     """Validate the witness (exit 2), then certify its trajectory: exit 0 when the enclosure decides
     the question (an exit, or no exit, or a certain barrier stop), 1 when it cannot."""
-    from usv_verify.claims.invariance_claims import CLAIM_READINGS, certify_claim_witness
     from usv_verify.claims.user_claims import SCENARIO_FILE_KEY
     c, witness = witness_claim(read_witness(args.file), getattr(args, "config", ()) or ())
-    if c.id not in CLAIM_READINGS:
+    if c.certify is None:
         raise UsageError(f"claim {c.id!r}: certify re-runs invariance witnesses (thm3.invariance*) only")
-    cert = certify_claim_witness(c.id, {k: v for k, v in witness.items() if k != SCENARIO_FILE_KEY})
+    cert = c.certify({k: v for k, v in witness.items() if k != SCENARIO_FILE_KEY})
     if args.json:
         print(json.dumps({"claim_id": c.id, **cert}, allow_nan=False, default=str))
     else:
