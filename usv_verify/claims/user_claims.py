@@ -148,7 +148,7 @@ def _expected(family: str, paper: Claim | None, method: Method) -> Verdict:
     """What the paper claims for the family on any file (ledger I-63)."""
     if family == "thm3.invariance.human-only":
         return Verdict.FALSIFIED
-    if paper is not None and family.startswith("sym."):
+    if paper is not None and "study:derivation" in paper.tags:
         return paper.expected  # the printed equations are wrong on every file; the identities hold on every file
     return Verdict.PROVED if method in (Method.CERTIFICATE, Method.SYMBOLIC) else Verdict.NOT_REFUTED
 
@@ -561,7 +561,7 @@ def _margin_statement(f: _File, fam: str, paper) -> str:
     return f"{f.name}: " + text.replace("(h = 2.5 ms)", f"(h = {h * 1e3:g} ms)")
 
 
-#: builders by family, then by prefix (the longest prefix that matches)
+#: builders by family, then by a tag of the paper family's claims (the first that matches)
 _BUILDERS: dict[str, Callable] = {
     "thm1.autonomy": _b_thm1, "thm1.autonomy.continuous": _b_thm1_continuous,
     "sec4.settling-time": _b_settling,
@@ -569,20 +569,21 @@ _BUILDERS: dict[str, Callable] = {
     "thm3.transparency": _b_switch, "eq48.latch": _b_switch, "thm3.transparency.closed-loop": _b_switch,
     "thm3.switching": _b_switch,
 }
-_PREFIX_BUILDERS: tuple[tuple[str, Callable], ...] = (
-    ("fig5.", _b_fig5), ("assumption", _b_feasibility), ("lemma1.", _b_feasibility), ("remark4.", _b_feasibility),
-    ("sym.", _b_symbolic), ("def1.", _b_envelope), ("eq16.", _b_envelope), ("plant.", _b_plant),
-    ("rem7.", _b_controller), ("v.", _b_controller), ("prop1.", _b_controller),
-    ("thm3.invariance", _b_invariance), ("margins.", _b_margins),
+_TAG_BUILDERS: tuple[tuple[str, Callable], ...] = (
+    ("group:fig5-6", _b_fig5), ("group:sets", _b_feasibility), ("study:derivation", _b_symbolic),
+    ("group:definitions", _b_envelope), ("group:plant", _b_plant), ("group:controller", _b_controller),
+    ("study:invariance", _b_invariance), ("group:margins", _b_margins),
 )
 
 
 def builder_for(family: str) -> Callable | None:
-    """The builder of a paper family, or None when the family has none (a test asserts there is none)."""
+    """The builder of a paper family (by name, else by its claims' tags), or None when the family has none
+    (a test asserts there is none)."""
     if family in _BUILDERS:
         return _BUILDERS[family]
-    hits = [(p, b) for p, b in _PREFIX_BUILDERS if family.startswith(p)]
-    return max(hits, key=lambda h: len(h[0]))[1] if hits else None
+    paper = _paper_analogue(family)
+    tags = () if paper is None else paper.tags
+    return next((b for tag, b in _TAG_BUILDERS if tag in tags), None)
 
 
 def _paper_analogue(family: str) -> Claim | None:
