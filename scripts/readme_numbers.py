@@ -92,7 +92,7 @@ def findings_block(doc: dict) -> str:
     skipped: dict[str, int] = {}
     for r in runs:
         if "skipped_by_profile" in r.result.evidence:
-            fam = r.claim.id.split("/")[0] + ("/*" if "/" in r.claim.id else "")
+            fam = r.claim.family + ("/*" if r.claim.tag("set") else "")
             skipped[fam] = skipped.get(fam, 0) + 1
     if skipped:
         lines.append(f"- Not run in the {doc['profile']} profile ({sum(skipped.values())} claims, inconclusive; "

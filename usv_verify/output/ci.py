@@ -16,8 +16,9 @@ import xml.etree.ElementTree as ET
 __all__ = ["junit_xml", "github_annotations", "markdown_summary", "family"]
 
 
-def family(claim_id: str) -> str:
-    return claim_id.split("/", 1)[0]
+def family(claim) -> str:
+    """The claim's family (its ``family:`` tag; :attr:`usv_verify.claims.registry.Claim.family`)."""
+    return claim.family
 
 
 def _rows_by_id(rows) -> dict[str, dict]:
@@ -36,7 +37,7 @@ def junit_xml(runs, gate, profile: str) -> str:
     ET.SubElement(props, "property", name="profile", value=profile)
     ET.SubElement(props, "property", name="gate", value=gate.status)
     for r in runs:
-        case = ET.SubElement(suite, "testcase", classname=family(r.claim.id), name=r.claim.id,
+        case = ET.SubElement(suite, "testcase", classname=family(r.claim), name=r.claim.id,
                              time=f"{r.seconds:.3f}")
         expected, got = r.claim.expected.value, r.result.verdict.value
         if got == "error":
