@@ -25,7 +25,7 @@ def _claim(cid: str, expected: Verdict, got: Verdict, *, error: bool = False) ->
         witness = {"planted": True} if got is Verdict.FALSIFIED else None
         return CheckResult(claim_id=cid, verdict=got, summary=f"planted {got.value}", evidence={}, witness=witness)
     return Claim(id=cid, source="test", statement="planted", method=Method.SIMULATION, check=check,
-                 expected=expected, gated=True)
+                 expected=expected, gated=True, tags=(f"family:{cid.split('/')[0]}",))
 
 
 PLANTED = [
