@@ -591,24 +591,6 @@ def hold_sampled(sc: Scenario, reading: HandoverReading, states: list[HandoverSt
 
 # -- continuous-time holds --------------------------------------------------------------------------------
 
-class _HoldODE(ClosedLoop):
-    """:class:`ClosedLoop` from a given controller state at a hand-over (not engaged at t = 0)."""
-
-    def __init__(self, problem, state0: ControllerState):  # noqa: D107 - the parent's init engages at t = 0
-        self.design = problem.controller
-        self.plant = problem.plant
-        self.reference = problem.reference
-        self.disturbance = None if problem.disturbance.is_zero else problem.disturbance
-        self.limits = problem.actuator_limits
-        self.state0 = state0
-        s = state0
-        self.y0 = np.concatenate([problem.eta0[0], problem.V0[0], s.alpha_c[0], s.kappa_hat[0], s.Mhat[0].ravel()])
-        self.invalid = 0
-        self.nfev = 0
-        g = self.design.gains
-        self.k_eta, self.k_V = float(g.k_eta), float(g.k_V)
-
-
 @dataclass(frozen=True)
 class ContinuousOutcome:
     """One hold integrated in continuous time (``solve_ivp`` DOP853, rtol 1e-8); times relative (s).
@@ -667,7 +649,7 @@ def hold_continuous(sc: Scenario, reading: HandoverReading, state: HandoverState
     design = reading.wrap(sc.controller, limits) if design is None else design
     ref = sc.reference if target is None else NearestShrunkenTarget(np.asarray(target)[None])
     problem = sc.problem(controller=design, eta0=state.eta[None], V0=state.V[None], reference=ref)
-    ode = _HoldODE(problem, stack_states([cstate]))
+    ode = ClosedLoop(problem, state0=stack_states([cstate]))
     P = sc.polytope
     tol = 1e-4
 

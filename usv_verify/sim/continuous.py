@@ -58,7 +58,9 @@ class ClosedLoop:
     that ends ``ok`` never contain one; rejected or overshooting trial stages may.
     """
 
-    def __init__(self, problem, i: int = 0):
+    def __init__(self, problem, i: int = 0, state0=None):
+        """Row ``i`` of ``problem``, engaged at t = 0 (:data:`FilterInit.ALPHA`, global clock), or from the
+        controller state ``state0`` (a batch of one: e.g. the state at a hand-over)."""
         self.design: FtppcDesign = problem.controller
         self.plant = problem.plant
         ref = problem.reference
@@ -66,9 +68,11 @@ class ClosedLoop:
         self.disturbance = None if problem.disturbance.is_zero else problem.disturbance
         self.limits = problem.actuator_limits
         eta0, V0 = problem.eta0[i:i + 1], problem.V0[i:i + 1]
-        eta_d, eta_d_dot = self.reference.evaluate(0.0)
-        self.state0 = self.design.engage(self.design.initial_state(1), np.array([True]), 0.0, eta0, V0,
-                                         eta_d, eta_d_dot, restart_clock=False, init=FilterInit.ALPHA)
+        if state0 is None:
+            eta_d, eta_d_dot = self.reference.evaluate(0.0)
+            state0 = self.design.engage(self.design.initial_state(1), np.array([True]), 0.0, eta0, V0,
+                                        eta_d, eta_d_dot, restart_clock=False, init=FilterInit.ALPHA)
+        self.state0 = state0
         s = self.state0
         self.y0 = _loop.pack(eta0[0], V0[0], s.alpha_c[0], s.kappa_hat[0], s.Mhat[0])
         self.invalid = 0
