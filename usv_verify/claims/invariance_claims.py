@@ -40,6 +40,7 @@ from usv_verify.analyses.falsify import falsify as falsify_search
 from usv_verify.analyses.invariance import Variant, in_safe_set
 from usv_verify.analyses.ladder import PeriodLadder, period_ladder
 from usv_verify.model.disturbance import Disturbance
+from usv_verify.model.plant import CYBERSHIP2_THRUST_LIMITS
 from usv_verify.model.shared import BlendLaw, blend, classify, update_switch
 from usv_verify.scenarios.shipped import PAPER_SCENARIOS, Scenario
 from usv_verify.sim.compiled import current_preference, preferred_engine
@@ -55,7 +56,7 @@ from .witness import WitnessError, WitnessShape, in_range, require, vector
 HORIZON = 15.0
 
 #: CyberShip II thrust limits, order of magnitude (surge N, sway N, yaw N m); ledger I-31
-THRUST_LIMITS = np.array([2.0, 1.5, 1.5])
+THRUST_LIMITS = np.array(CYBERSHIP2_THRUST_LIMITS)
 
 
 def search_families(horizon: float = HORIZON) -> tuple:

@@ -37,6 +37,7 @@ from usv_verify.errors import InvalidParameter, UnknownName
 
 from .constraints import Polytope
 from .controller import FilterInit, tracking_error
+from .plant import CYBERSHIP2_THRUST_LIMITS
 
 __all__ = [
     "NOT_THE_PAPERS",
@@ -55,9 +56,8 @@ __all__ = [
 #: the label every reading of this module carries
 NOT_THE_PAPERS = "not the paper's"
 
-#: CyberShip II's thrust limits, order of magnitude (surge N, sway N, yaw N m; ledger I-31): used when a
-#: scenario file has no ``[actuators]`` table (the same values as ``invariance_claims.THRUST_LIMITS``)
-DEFAULT_THRUST_LIMITS = (2.0, 1.5, 1.5)
+#: used when a scenario file has no ``[actuators]`` table: CyberShip II's (:mod:`usv_verify.model.plant`)
+DEFAULT_THRUST_LIMITS = CYBERSHIP2_THRUST_LIMITS
 
 
 @dataclass(frozen=True, kw_only=True)

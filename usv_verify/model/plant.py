@@ -98,6 +98,10 @@ class VesselParams:
 
 CYBERSHIP2 = VesselParams()
 
+#: CyberShip II's thrust limits, order of magnitude (surge N, sway N, yaw N m; ledger I-31): the saturation
+#: ladder's unit and the hand-over studies' limits when a scenario file has no ``[actuators]`` table
+CYBERSHIP2_THRUST_LIMITS = (2.0, 1.5, 1.5)
+
 
 def wrap_angle(a):
     """Wrap angles to [-pi, pi)."""
