@@ -40,3 +40,15 @@ def test_parallel_claims_give_the_serial_verdicts():
     assert [r.claim.id for r in parallel] == ids
     assert [(r.result.verdict, r.result.summary) for r in serial] == \
            [(r.result.verdict, r.result.summary) for r in parallel]
+
+
+def test_parallel_progress_reports_every_claim_once_with_its_run():
+    """Regression: on a pool, progress was called once per group without the run, so the CLI's totals line
+    read 'done: 125 claims in 11 s ()'."""
+    ids = ["sym.eq26-ev", "sym.eq26-ev.printed-z-over-pi", "def2.etf", "lemma1.literal/P_a1"]
+    seen = []
+    runs, _ = run_claims_parallel(ids, get_budget("quick"), workers=2,
+                                  progress=lambda k, n, cid, run: seen.append((k, n, cid, run)))
+    assert sorted(c for _, _, c, _ in seen) == sorted(ids)
+    assert [k for k, *_ in seen] == [1, 2, 3, 4] and {n for _, n, _, _ in seen} == {4}
+    assert all(run.claim.id == cid and run.result.verdict is not None for _, _, cid, run in seen)

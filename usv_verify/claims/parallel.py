@@ -42,11 +42,13 @@ def _run_group(ids: list[str], budget: Budget, engine: str | None):
 
 
 def run_claims_parallel(ids: list[str], run: RunContext | Budget | str | None, *, workers: int | None = None,
-                        progress: Callable[[int, int, str], None] | None = None,
+                        progress: Callable[..., None] | None = None,
                         pool: ProcessPoolExecutor | None = None, extra: list | None = None):
     """Like :func:`usv_verify.claims.registry.run_claims` for registered ids, on ``workers`` processes.
 
-    ``extra`` is a list of ``(function, *args)`` run on the same pool, queued after the heavy groups
+    ``progress(k, n, claim_id, run)`` is called for each claim as its group finishes (as
+    :func:`~usv_verify.claims.registry.run_claims` does). ``extra`` is a list of ``(function, *args)`` run on
+    the same pool, queued after the heavy groups
     (``cost`` weight of at least :data:`COSTS` ``medium``) and before the many light ones, so that the
     queue ends with short tasks; their results are returned as a second list.
     """
@@ -69,11 +71,11 @@ def run_claims_parallel(ids: list[str], run: RunContext | Budget | str | None, *
         while pending:
             finished, _ = wait(pending, return_when=FIRST_COMPLETED)
             for fut in finished:
-                group = pending.pop(fut)
+                pending.pop(fut)
                 for cid, result, seconds in fut.result():
                     done[cid] = (result, seconds)
-                if progress is not None:
-                    progress(len(done), len(ids), group[-1])
+                    if progress is not None:  # each claim once, with its run (its verdict is counted)
+                        progress(len(done), len(ids), cid, ClaimRun(get_claim(cid), result, seconds))
         extras = [f.result() for f in extra_futs]
     finally:
         if own:

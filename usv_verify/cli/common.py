@@ -128,7 +128,9 @@ class Progress:
 
     def __call__(self, k: int, n: int, cid: str, run=None) -> None:
         now = self._clock()
-        seconds, self.last = now - self.last, now
+        # the claim's own check time when known (on a pool, claims finish in batches: the time since the
+        # previous line would be 0 for all but one)
+        seconds, self.last = (run.seconds if run is not None else now - self.last), now
         verdict = "-" if run is None else run.result.verdict.value
         if run is not None:
             self.counts[verdict] = self.counts.get(verdict, 0) + 1

@@ -183,6 +183,20 @@ def _clip_halfplane(poly: list[np.ndarray], a: np.ndarray, c: float) -> list[np.
     return out
 
 
+def _equal_aspect(ax, xlim, ylim) -> tuple[tuple[float, float], tuple[float, float]]:
+    """``xlim``, ``ylim`` widened about their centres so that a metre is as long on both axes of ``ax``'s box
+    (what ``adjustable="datalim"`` does when the figure is drawn, but without overriding limits already set,
+    and its "Ignoring fixed limits" warning). The axes' position is final: the figures use no layout engine."""
+    pos = ax.get_position()
+    box = (pos.width * ax.figure.get_figwidth()) / (pos.height * ax.figure.get_figheight())
+    (x0, x1), (y0, y1) = xlim, ylim
+    if (x1 - x0) / (y1 - y0) < box:
+        half, mid = 0.5 * (y1 - y0) * box, 0.5 * (x0 + x1)
+        return (mid - half, mid + half), (y0, y1)
+    half, mid = 0.5 * (x1 - x0) / box, 0.5 * (y0 + y1)
+    return (x0, x1), (mid - half, mid + half)
+
+
 def _xy_region(ax, P: Polytope, xlim, ylim):
     """Shade the x-y section of P_a (rows that do not involve the heading) inside the view, exactly.
 
@@ -224,7 +238,7 @@ def trajectory_xy(P: Polytope, title: str, runs: dict[str, tuple[np.ndarray, str
         allxy = allxy[np.all(np.isfinite(allxy), axis=1)]
         lo, hi = allxy.min(axis=0), allxy.max(axis=0)
         pad = 0.3 * max(hi - lo) + 0.3
-        xlim, ylim = (lo[0] - pad, hi[0] + pad), (lo[1] - pad, hi[1] + pad)
+        xlim, ylim = _equal_aspect(ax, (lo[0] - pad, hi[0] + pad), (lo[1] - pad, hi[1] + pad))
         _xy_region(ax, P, xlim, ylim)
         if reference is not None:
             ref = np.asarray(reference)
@@ -237,7 +251,7 @@ def trajectory_xy(P: Polytope, title: str, runs: dict[str, tuple[np.ndarray, str
             ax.plot(eta[0, 0], eta[0, 1], "o", color=colour, ms=3)
         ax.set_xlim(*xlim)
         ax.set_ylim(*ylim)
-        ax.set_aspect("equal", adjustable="datalim")
+        ax.set_aspect("equal", adjustable="box")  # keeps the limits above
         ax.set_xlabel("x (m)")
         ax.set_ylabel("y (m)")
         ax.set_title(title)

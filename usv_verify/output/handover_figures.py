@@ -12,7 +12,8 @@ import numpy as np
 
 from usv_verify.scenarios.scenario import Scenario
 
-from .figures import HALF, _legend_outside, _style, _subplots, _svg, _xy_region, decimate, series_colours
+from .figures import (HALF, _equal_aspect, _legend_outside, _style, _subplots, _svg, _xy_region, decimate,
+                      series_colours)
 
 __all__ = ["handover_figure", "handover_figure_for"]
 
@@ -30,7 +31,7 @@ def handover_figure(sc: Scenario, doc: dict) -> dict | None:
         xy = xy[np.all(np.isfinite(xy), axis=1)]
         lo, hi = xy.min(axis=0), xy.max(axis=0)
         pad = 0.1 * max(hi - lo) + 0.2
-        xlim, ylim = (lo[0] - pad, hi[0] + pad), (lo[1] - pad, hi[1] + pad)
+        xlim, ylim = _equal_aspect(ax, (lo[0] - pad, hi[0] + pad), (lo[1] - pad, hi[1] + pad))
         _xy_region(ax, P, xlim, ylim)
         for p in paths:
             eta = np.asarray(p["eta"])
@@ -45,7 +46,7 @@ def handover_figure(sc: Scenario, doc: dict) -> dict | None:
                 ax.plot(p["reference"][0], p["reference"][1], "x", color=c, ms=5)
         ax.set_xlim(*xlim)
         ax.set_ylim(*ylim)
-        ax.set_aspect("equal", adjustable="datalim")
+        ax.set_aspect("equal", adjustable="box")  # keeps the limits above
         ax.set_xlabel("x (m)")
         ax.set_ylabel("y (m)")
         rd = doc["reading"]
