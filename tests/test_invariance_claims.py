@@ -148,6 +148,42 @@ def test_campaign_parts_give_the_same_result_serially_and_on_processes(monkeypat
         [r.to_json()["best_robustness"] for r in serial.reports]
 
 
+class _CountingExecutor:
+    """An in-process executor that records what it was handed (the context's executor must reach the
+    campaign's parts)."""
+
+    workers = 2
+
+    def __init__(self):
+        self.calls = 0
+
+    def map(self, fn, *iterables):
+        self.calls += 1
+        return [fn(*args) for args in zip(*iterables)]
+
+
+def test_the_run_contexts_executor_runs_the_campaign_parts_and_its_cache_is_by_value(monkeypatch):
+    from usv_verify.claims.context import RunContext
+
+    monkeypatch.setattr(ic, "PART_TRAJECTORIES", 40)
+    budget = dataclasses.replace(QUICK, invariance_trajectories=161)
+    ex = _CountingExecutor()
+    ctx = RunContext(budget=budget, executor=ex)
+    sc = get_scenario("paper-fig3-pa2")
+    first = ic.scenario_campaign(sc, ctx, [ic.CONSISTENT])
+    assert ex.calls >= 2  # each family's parts went through the context's executor
+    # the same scenario loaded again (another object, the same value) is served from the context's cache
+    again = ic.scenario_campaign(dataclasses.replace(sc), ctx, [ic.CONSISTENT])
+    assert again["consistent"] is first["consistent"] and ctx.caches.hits >= 1
+    # a changed value is not (planted: the key by id() of an equal copy would have missed, by name would hit)
+    other = dataclasses.replace(sc, switch=dataclasses.replace(sc.switch, b1=sc.switch.b1 * 0.9))
+    assert ic.scenario_campaign(other, ctx, [ic.CONSISTENT])["consistent"] is not first["consistent"]
+    # a fresh context shares nothing
+    fresh = ic.scenario_campaign(sc, RunContext(budget=budget), [ic.CONSISTENT])
+    assert fresh["consistent"] is not first["consistent"]
+    assert fresh["consistent"].best()[0] == first["consistent"].best()[0]
+
+
 def test_the_certify_command(p_a3_witness, tmp_path, capsys):
     import json
 
