@@ -18,14 +18,15 @@ import pytest
 
 PACKAGE = Path(__file__).resolve().parents[1] / "usv_verify"
 
-#: opens the interpreter makes to import code (and numba's cache-directory probe at decoration)
+#: the opens the interpreter makes to import code are left out; everything else is recorded (numba's
+#: cache-folder probe, which njit(cache=True) made some 40 times per import, included)
 _PROBE = textwrap.dedent("""
     import json, sys
     opened = []
     def hook(event, args):
         if event == "open" and isinstance(args[0], str):
             path, mode = args[0], args[1]
-            if path.endswith((".py", ".pyc", ".so", ".pth", ".zip", ".txt")) or "__pycache__" in path:
+            if path.endswith((".py", ".pyc", ".so", ".pth", ".zip")):
                 return
             if path.startswith(("/proc/", "/sys/", "/dev/")) or "site-packages" in path or "/lib/python" in path:
                 return
@@ -47,14 +48,20 @@ def _probe(plant: str = "") -> dict:
 
 def test_import_reads_no_data_file_and_builds_no_claim_from_data():
     got = _probe()
-    data = [p for p in got["opened"] if p.endswith((".toml", ".json", ".csv", ".npz"))]
-    assert data == [], data
+    ours = [p for p in got["opened"] if str(PACKAGE) in p]
+    assert ours == [], ours  # no scenario file read, no temporary file made in sim/__pycache__
     assert got["pending"] > 0  # the shipped scenarios' claims are built when the registry is first read
     assert not got["pyplot"]  # python-control (which imports pyplot) is imported on first use
 
 
 def test_the_probe_sees_pyplot_imported_at_import():
     assert _probe("import control")["pyplot"]  # planted: the module-level `import control` margins had
+
+
+def test_the_probe_sees_numbas_cache_probe_at_decoration():
+    # planted: what njit(cache=True) did for every kernel function at import
+    got = _probe("import usv_verify.sim.compiled as c; c._enable_disk_cache()")
+    assert any("__pycache__" in p for p in got["opened"]), got["opened"]
 
 
 def test_the_probe_sees_a_registry_read_at_import():

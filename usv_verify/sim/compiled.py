@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import contextlib
 import contextvars
+import functools
 import math
 from typing import NamedTuple
 
@@ -149,8 +150,8 @@ def choose_engine(problem, options) -> tuple[str, str]:
 
 
 # -- the kernel -------------------------------------------------------------------------------------
-# Functions at module level so that numba's on-disk cache (``cache=True``) can keep them between
-# processes; they compile on first call, not at import.
+# Functions at module level so that numba's on-disk cache can keep them between processes; they
+# compile on first call, not at import.
 #
 # Without numba's reference counting (``_nrt=False``): the kernel allocates nothing (the work arrays
 # are made by the driver, :func:`_work`) and only reads and writes arrays whose owners the driver
@@ -159,10 +160,37 @@ def choose_engine(problem, options) -> tuple[str, str]:
 # of their ~80 arrays in and out per row and step: 19x slower on benchmarks/bench_sweep.py (3.2 s
 # against 0.17 s for 200 x 5 s, human mode), where the unsplit kernel with 68 array arguments had
 # its counts pruned by the compiler.
+#
+# The on-disk cache is switched on at the first run (:func:`_enable_disk_cache`), not at decoration:
+# ``njit(cache=True)`` calls ``Dispatcher.enable_caching()`` at import, which probes the cache folder by
+# creating temporary files in it (some 40 per import); deferred, importing this module does no file I/O.
+#: every dispatcher of the kernel, in definition order (their caches are enabled together, once)
+_KERNELS: list = []
+
+
+def _dispatcher(**flags):
+    jit = _numba.njit(cache=False, nogil=True, error_model="numpy", _nrt=False, **flags)
+
+    def register(f):
+        d = jit(f)
+        _KERNELS.append(d)
+        return d
+    return register
+
+
+@functools.cache
+def _enable_disk_cache() -> int:
+    """numba's on-disk cache for every kernel dispatcher (what ``cache=True`` does at decoration), once per
+    process, before the first compilation; returns how many."""
+    for d in _KERNELS:
+        d.enable_caching()
+    return len(_KERNELS)
+
+
 if _numba is not None:
-    _njit = _numba.njit(cache=True, nogil=True, error_model="numpy", _nrt=False)
+    _njit = _dispatcher()
     #: the per-step phases of the loop body: inlined into the row loop at numba's IR level
-    _phase = _numba.njit(cache=True, nogil=True, error_model="numpy", inline="always", _nrt=False)
+    _phase = _dispatcher(inline="always")
 else:  # pragma: no cover
     def _njit(f):
         return f
@@ -1024,6 +1052,7 @@ def run_compiled(problem, modes, options, row_clocks, row_blends):
     Arguments as there, already one per row; returns the same :class:`SimResult`, with
     ``engine="compiled"``.
     """
+    _enable_disk_cache()
     ctrl = problem.controller
     settle_after = ctrl.settling_time if options.settle_after is None else options.settle_after
     P = _params(problem, modes, options, row_clocks, row_blends, settle_after)
