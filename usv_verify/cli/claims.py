@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 from pathlib import Path
 
@@ -16,11 +17,37 @@ def add_parser(sub) -> None:
     add_config(cl, "a scenario file (repeatable): its claims instead of the paper's")
     cl.add_argument("--only", default=None, metavar="PREFIX",
                     help="only claims whose id starts with PREFIX (comma-separated list allowed)")
+    cl.add_argument("--tag", action="append", default=None, metavar="KEY:VALUE", type=_tag,
+                    help="only claims carrying this tag (repeatable: every one; e.g. study:invariance, set:P_a1, "
+                         "cost:expensive, group:theorem3; `--list` shows each claim's tags)")
     cl.add_argument("--json", action="store_true", help="one JSON document with every claim")
     cl.add_argument("--witness-dir", type=Path, metavar="DIR",
                     help="write each falsifying witness to DIR/<claim id>.json")
     cl.add_argument("--list", action="store_true", help="list the claims without running them")
     add_scheduler(cl)
+
+
+def _tag(text: str) -> str:
+    key, sep, value = text.partition(":")
+    if not sep or not key or not value or text != text.strip():
+        raise argparse.ArgumentTypeError(f"--tag={text!r} must be KEY:VALUE, e.g. study:invariance or set:P_a1")
+    return text
+
+
+def select_tags(claims: list, tags: list[str] | None) -> list:
+    """The claims carrying every tag of ``tags``; a usage error naming the key's known values when none does."""
+    if not tags:
+        return claims
+    from usv_verify.claims.registry import TAG_KEYS
+    for t in tags:
+        if t.partition(":")[0] not in TAG_KEYS:
+            raise UsageError(f"--tag {t!r}: unknown key {t.partition(':')[0]!r}; keys: {', '.join(TAG_KEYS)}")
+    chosen = [c for c in claims if all(t in c.tags for t in tags)]
+    if not chosen:
+        key = next((t for t in tags if not any(t in c.tags for c in claims)), tags[-1]).partition(":")[0]
+        known = sorted({v for c in claims for v in c.tag_values(key)})
+        raise UsageError(f"--tag {' '.join(tags)} matches no claim; {key}: values here: {', '.join(known)}")
+    return chosen
 
 
 def available_claims(configs) -> list:
@@ -49,10 +76,10 @@ def run(args) -> int:
     budget = budget_for(args.profile)
     if args.witness_dir is not None:
         check_out_dir(args.witness_dir, "--witness-dir")
-    claims = select(available_claims(configs), args.only)
+    claims = select_tags(select(available_claims(configs), args.only), args.tag)
     if args.list:
         for c in claims:
-            print(f"{c.id:44s} {c.method.value:16s} {c.source:28s} {c.statement}")
+            print(f"{c.id:44s} {c.method.value:16s} {c.source:28s} {c.statement}  [{' '.join(c.tags)}]")
         return 0
     from usv_verify.claims.registry import run_claims
     runs = run_claims(claims, run_context(args, budget, progress=None if args.json else Progress()))
