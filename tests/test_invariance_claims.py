@@ -121,10 +121,13 @@ def test_a_switch_that_never_hands_over_is_falsified(numpy_engine, monkeypatch):
     def never(k_prev, row_safe, row_dangerous, rows):  # planted fault: k_sf stays with the human
         return np.ones_like(k_prev)
     monkeypatch.setattr(simulator, "switch_update_rows", never)
-    small = dataclasses.replace(QUICK, invariance_trajectories=64)  # caught with an eighth of the quick budget
-    r = run_claim("thm3.invariance/P_a1", small).result
-    assert r.verdict is Verdict.FALSIFIED, r.summary
-    res = ic.replay_run(get_scenario("paper-fig3-pa1"), ic.CONSISTENT, r.witness["case"])
+    # caught by the search with an eighth of the quick budget; the claim's verdict on a planted switch fault
+    # (with its ladders, on the numpy engine: 170 s) is tests/test_planted_faults_switch.py's
+    sc = get_scenario("paper-fig3-pa1")
+    camp = ic.run_campaign(sc, ic.CONSISTENT, 64, QUICK.seed)
+    assert camp.violated, camp.to_json()
+    _rob, case, _by = camp.best()
+    res = ic.replay_run(sc, ic.CONSISTENT, case)
     assert res.summary.handovers[0] == 0 and res.summary.min_margin[0] < 0
 
 
