@@ -62,3 +62,28 @@ def test_claims_tag_selects_and_bad_tags_exit_2(capsys):
         assert main(["claims", *argv, "--list"]) == 2
         err = capsys.readouterr().err
         assert words in err and len(err.strip().splitlines()) == 1, err
+
+
+def test_deferred_claims_keep_their_place_and_a_failing_builder_fails_every_read():
+    from usv_verify.claims.registry import _Registry
+
+    def c(cid):
+        return Claim(id=cid, source="-", statement="-", method=Method.PROPERTY, check=None,
+                     expected=Verdict.NOT_REFUTED)
+
+    reg = _Registry()
+    reg.add(c("a"))
+    reg.defer(lambda: [c("b1"), c("b2")])
+    reg.add(c("z"))
+    assert reg._pending == 1 and list(reg) == ["a", "b1", "b2", "z"] and reg._pending == 0
+    with pytest.raises(ValueError, match="twice"):
+        reg.add(c("b1"))
+    bad = _Registry()
+    bad.add(c("a"))
+
+    def broken():
+        raise OSError("scenario file unreadable")
+    bad.defer(broken)
+    for _ in range(2):  # never a silently empty or partial registry
+        with pytest.raises(OSError, match="unreadable"):
+            len(bad)

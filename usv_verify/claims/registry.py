@@ -190,16 +190,14 @@ class _Registry(Mapping):
         self._pending += 1
 
     def _data(self) -> dict[str, Claim]:
-        if self._pending:
-            entries, self._entries, self._pending = self._entries, [], 0
+        if self._pending:  # state is replaced only when every builder succeeded: a failure repeats, loudly
             out: dict[str, Claim] = {}
-            for e in entries:
+            for e in self._entries:
                 for c in (e() if callable(e) and not isinstance(e, Claim) else [e]):
                     if c.id in out:
                         raise ValueError(f"claim id {c.id!r} registered twice")
                     out[c.id] = c
-            self._entries = list(out.values())
-            self._claims = out
+            self._entries, self._claims, self._pending = list(out.values()), out, 0
         return self._claims
 
     def __getitem__(self, claim_id: str) -> Claim:
