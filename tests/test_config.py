@@ -5,7 +5,6 @@ from __future__ import annotations
 import copy
 import hashlib
 import json
-import math
 import re
 import string
 import tomllib
@@ -16,6 +15,7 @@ import numpy as np
 import pytest
 from hypothesis import example, given, strategies as st
 
+import _toml
 from usv_verify.scenarios.config import DEFAULT_GATES, SCHEMA, ConfigError, Gate, Variants, load_scenario
 from usv_verify.model.constraints import PA1, PA2, PA3, PA4
 from usv_verify.model.controller import PAPER_DESIGN, TermForm
@@ -355,32 +355,7 @@ def test_text_source_is_named():
 # Fuzzer: mutations of a valid document either load or raise ConfigError
 # --------------------------------------------------------------------------------------
 
-_BARE = re.compile(r"[A-Za-z0-9_-]+")
-
-
-def _key(k: str) -> str:
-    return k if _BARE.fullmatch(k) else json.dumps(k)
-
-
-def _value(v) -> str:
-    """An inline TOML value (the subset the scenario files use)."""
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, int):
-        return str(v)
-    if isinstance(v, float):
-        if math.isnan(v):
-            return "nan"
-        if math.isinf(v):
-            return "inf" if v > 0 else "-inf"
-        return repr(v)
-    if isinstance(v, str):
-        return json.dumps(v)
-    if isinstance(v, list):
-        return "[" + ", ".join(_value(x) for x in v) + "]"
-    if isinstance(v, dict):
-        return "{" + ", ".join(f"{_key(k)} = {_value(x)}" for k, x in v.items()) + "}"
-    raise TypeError(f"cannot serialise {type(v).__name__}")
+_key, _value = _toml.key, _toml.value
 
 
 def _is_table_array(v) -> bool:

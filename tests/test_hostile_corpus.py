@@ -44,6 +44,7 @@ from pathlib import Path
 
 import pytest
 
+import _toml
 from usv_verify import _validate as lim
 
 REPO = Path(__file__).resolve().parents[1]
@@ -137,32 +138,8 @@ def fastest(*args, tries: int = 3, **kw) -> Run:
 # --------------------------------------------------------------------------------------
 
 
-def _key(k: str) -> str:
-    return k if re.fullmatch(r"[A-Za-z0-9_-]+", k) else json.dumps(k)
-
-
-def _val(v) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, int):
-        return str(v)
-    if isinstance(v, float):
-        if math.isnan(v):
-            return "nan"
-        if math.isinf(v):
-            return "inf" if v > 0 else "-inf"
-        return repr(v)
-    if isinstance(v, str):
-        return json.dumps(v)  # \uXXXX escapes are TOML escapes too
-    if isinstance(v, list):
-        return "[" + ", ".join(_val(x) for x in v) + "]"
-    if isinstance(v, dict):
-        return "{ " + ", ".join(f"{_key(k)} = {_val(x)}" for k, x in v.items()) + " }"
-    raise TypeError(type(v))
-
-
 def toml_dumps(doc: dict) -> str:
-    return "\n".join(f"{_key(k)} = {_val(v)}" for k, v in doc.items()) + "\n"
+    return _toml.dumps_inline(doc)
 
 
 def test_the_toml_writer_round_trips_the_shipped_file():
