@@ -195,15 +195,15 @@ def _finite(x: dict, base: FtppcDesign | None = None, stats: dict | None = None)
 def check_finite(ctx):
     stats = _finite_stats()
     return property_check(
-            ctx.claim_id, controller_cases(), lambda x: _finite(x, stats=stats), ctx.budget,
-            domain="both TermForm values; k_eta, k_V = 0.3 or in [0.05, 3]; |z| < k drawn per DOF and "
-                   "e = psi (2/pi) arctan(z); t in [0, 2.5 T]; restart widths psi0 in [1e-3, 10]; "
-                   "|eta_d| <= 10, |eta_d_dot| <= 1, |alpha_c| <= 5, kappa in [0, 100], Mhat' = M^-1 + "
-                   "perturbation; pinned z = 0, +-5e-324, k (1 - 1e-9), at t = 0 and t = T; "
-                   "FtppcDesign.output, batch 1",
-            examples=FINITE_EXAMPLES, evidence=lambda: dict(stats),
-            **_ONE_BUG,
-        )
+        ctx.claim_id, controller_cases(), lambda x: _finite(x, stats=stats), ctx.budget,
+        domain="both TermForm values; k_eta, k_V = 0.3 or in [0.05, 3]; |z| < k drawn per DOF and "
+               "e = psi (2/pi) arctan(z); t in [0, 2.5 T]; restart widths psi0 in [1e-3, 10]; "
+               "|eta_d| <= 10, |eta_d_dot| <= 1, |alpha_c| <= 5, kappa in [0, 100], Mhat' = M^-1 + "
+               "perturbation; pinned z = 0, +-5e-324, k (1 - 1e-9), at t = 0 and t = T; "
+               "FtppcDesign.output, batch 1",
+        examples=FINITE_EXAMPLES, evidence=lambda: dict(stats),
+        **_ONE_BUG,
+    )
 
 
 # == Remark 7: the guarded terms vanish as z -> 0 ===============================================
@@ -328,14 +328,14 @@ def _vanish_evidence(stats: dict) -> dict:
 def check_vanish(ctx):
     stats = dict(max_rel_dev_from_leading_term=0.0, guard_dead_zone_points=0)
     return property_check(
-            ctx.claim_id, small_z_cases(), lambda x: _vanish(x, stats), ctx.budget,
-            domain="k = 0.3 or in [0.05, 10], l in [0.1, 10], psi in [1e-3, 10], psi_dot = 0 or in "
-                   "[-10, -1e-3]; limit-stable: 12 z in [-1e-3 k, 1e-3 k] plus 0, +-5e-324, 1e-310, "
-                   "-1e-200, 1e-155; sigma-guard: sigma in [1e-6, 0.1] min(k, 1), 12 z in [-2 sigma, 2 sigma] "
-                   "plus 0, 5e-324, +-sigma and the floats just inside +-sigma",
-            evidence=lambda: _vanish_evidence(stats),
-            **_ONE_BUG,
-        )
+        ctx.claim_id, small_z_cases(), lambda x: _vanish(x, stats), ctx.budget,
+        domain="k = 0.3 or in [0.05, 10], l in [0.1, 10], psi in [1e-3, 10], psi_dot = 0 or in "
+               "[-10, -1e-3]; limit-stable: 12 z in [-1e-3 k, 1e-3 k] plus 0, +-5e-324, 1e-310, "
+               "-1e-200, 1e-155; sigma-guard: sigma in [1e-6, 0.1] min(k, 1), 12 z in [-2 sigma, 2 sigma] "
+               "plus 0, 5e-324, +-sigma and the floats just inside +-sigma",
+        evidence=lambda: _vanish_evidence(stats),
+        **_ONE_BUG,
+    )
 
 
 # == Remark 7: "does not affect the control effect" (measured) =====================================
@@ -660,12 +660,12 @@ def _v_evidence(stats: dict) -> dict:
 def check_v_positive(ctx):
     stats = dict(min_v=math.inf, at_k=None, at_z_over_k=None)
     return property_check(
-            ctx.claim_id, v_cases(), lambda x: _v_positive(x, stats), ctx.budget,
-            domain="k_eta, k_V in [1e-6, 10] (0.3, sqrt(pi) and 10 drawn often), z = k u with u in (-1, 1), "
-                   "6 columns (eta and V levels), psi in [1e-3, 10], both TermForm values",
-            evidence=lambda: _v_evidence(stats),
-            **_ONE_BUG,
-        )
+        ctx.claim_id, v_cases(), lambda x: _v_positive(x, stats), ctx.budget,
+        domain="k_eta, k_V in [1e-6, 10] (0.3, sqrt(pi) and 10 drawn often), z = k u with u in (-1, 1), "
+               "6 columns (eta and V levels), psi in [1e-3, 10], both TermForm values",
+        evidence=lambda: _v_evidence(stats),
+        **_ONE_BUG,
+    )
 
 
 # == Proposition 1: kappa_hat >= 0 ===============================================================
@@ -753,13 +753,13 @@ def _kappa_exact(x: dict, stats: dict | None = None) -> None:
 def check_kappa_exact(ctx):
     stats = dict(min_final_kappa=math.inf)
     return property_check(
-            ctx.claim_id, kappa_cases(), lambda x: _kappa_exact(x, stats), ctx.budget,
-            domain="b, b_bar = paper (5, 7) or in [1e-3, 100]; kappa0 = 0 or in [0, 100]^3; 1-30 pieces of "
-                   "constant omega in [-1e3, 1e3]^3 held for 1e-6 to 10 s; exact solution checked at the middle "
-                   "and end of each piece",
-            evidence=lambda: dict(stats),
-            **_ONE_BUG,
-        )
+        ctx.claim_id, kappa_cases(), lambda x: _kappa_exact(x, stats), ctx.budget,
+        domain="b, b_bar = paper (5, 7) or in [1e-3, 100]; kappa0 = 0 or in [0, 100]^3; 1-30 pieces of "
+               "constant omega in [-1e3, 1e3]^3 held for 1e-6 to 10 s; exact solution checked at the middle "
+               "and end of each piece",
+        evidence=lambda: dict(stats),
+        **_ONE_BUG,
+    )
 
 
 SIM_H = 0.0025  # s, the simulator's control period (I-19)
@@ -860,11 +860,11 @@ def _euler_beyond() -> dict:
 def check_kappa_euler(ctx):
     stats = dict(min_kappa=math.inf, max_h_b_bar=0.0, steps=0, roundoff_negatives=0)
     return property_check(
-            ctx.claim_id, euler_cases(), lambda x: _kappa_euler(x, stats), ctx.budget,
-            domain="half the cases h = 2.5 ms, b = 5, b_bar = 7 (paper, simulator); half h in [1e-6, 0.01], "
-                   "h b_bar in (0, 1] exactly (1 drawn often), b in [1e-3, 100]; kappa0 = 0 or in [0, 100]^3; 1-20 "
-                   "pieces of constant omega in [-1e3, 1e3]^3 held for 1-50 steps; round-off of "
-                   "-4 eps kappa_prev accepted",
-            evidence=lambda: {**stats, **_euler_beyond()},
-            **_ONE_BUG,
-        )
+        ctx.claim_id, euler_cases(), lambda x: _kappa_euler(x, stats), ctx.budget,
+        domain="half the cases h = 2.5 ms, b = 5, b_bar = 7 (paper, simulator); half h in [1e-6, 0.01], "
+               "h b_bar in (0, 1] exactly (1 drawn often), b in [1e-3, 100]; kappa0 = 0 or in [0, 100]^3; 1-20 "
+               "pieces of constant omega in [-1e3, 1e3]^3 held for 1-50 steps; round-off of "
+               "-4 eps kappa_prev accepted",
+        evidence=lambda: {**stats, **_euler_beyond()},
+        **_ONE_BUG,
+    )
