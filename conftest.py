@@ -20,9 +20,6 @@ from usv_verify.sim.compiled import check_engine, preferred_engine
 
 PROFILE = profile_from_environment()
 ENGINE = check_engine("USV_VERIFY_ENGINE", os.environ.get("USV_VERIFY_ENGINE") or "auto")
-#: what a test's run context prefers: the session's forcing when the environment asks for one, else None
-#: (the enclosing block decides, so that a test's ``numpy_engine`` is not undone by its context)
-CONTEXT_ENGINE = None
 
 register_hypothesis_profiles()
 settings.load_profile(PROFILE)
@@ -71,14 +68,14 @@ def shared_context(budget):
     """One run context for the whole session (per process): for the property runs, whose claims share
     campaigns as the CLI's do. Never for a planted fault (use ``run_context``)."""
     from usv_verify.claims.context import RunContext
-    return RunContext(budget=budget, engine=CONTEXT_ENGINE)
+    return RunContext(budget=budget, engine=None)  # the enclosing block's engine (the session's, or numpy_engine's)
 
 
 @pytest.fixture
 def run_context(budget):
     """A fresh run context for one test: the session's budget and engine, caches of its own."""
     from usv_verify.claims.context import RunContext
-    return RunContext(budget=budget, engine=CONTEXT_ENGINE)
+    return RunContext(budget=budget, engine=None)  # the enclosing block's engine (the session's, or numpy_engine's)
 
 
 @pytest.fixture
