@@ -179,11 +179,10 @@ class _Registry(Mapping):
         self._pending = 0
 
     def add(self, c: Claim) -> None:
-        if c.id in self._claims or any(getattr(e, "id", None) == c.id for e in self._entries):
+        if c.id in self._claims:  # deferred claims are checked when they are built (:meth:`_data`)
             raise ValueError(f"claim id {c.id!r} registered twice")
         self._entries.append(c)
-        if not self._pending:
-            self._claims[c.id] = c
+        self._claims[c.id] = c
 
     def defer(self, build: Callable[[], list[Claim]]) -> None:
         self._entries.append(build)
