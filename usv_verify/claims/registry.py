@@ -333,7 +333,7 @@ def run_claim(claim_id: str, run: RunContext | Budget | str | None = None) -> Cl
 def execute(c: Claim, run: RunContext | Budget | str | None = None) -> ClaimRun:
     """Run ``c``'s check (registered or not) with the context ``run`` (see :func:`run_claim`) given the
     claim's id; exceptions become verdict ``error``."""
-    ctx = as_context(run).for_claim(c.id)
+    ctx = as_context(run)
     b = ctx.budget
     t0 = time.perf_counter()
     if b.skips(c.tags, c.gated):
@@ -342,8 +342,7 @@ def execute(c: Claim, run: RunContext | Budget | str | None = None) -> ClaimRun:
             summary=f"not run in the {b.name} profile (an expensive sweep); run with --profile standard",
             evidence={"skipped_by_profile": b.name})), 0.0)
     try:
-        with ctx.simulating():
-            result = c.check(ctx)
+        result = c.checked(ctx)
         if not isinstance(result, CheckResult) or result.claim_id != c.id:
             raise TypeError(f"check of {c.id!r} returned {result!r}, not its CheckResult")
         result = with_strength(c, result)
