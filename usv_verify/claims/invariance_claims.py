@@ -200,10 +200,9 @@ def _family_search(sc: Scenario, family, variant: Variant, budget: int, seed: in
     n_parts = max(1, math.ceil(budget / PART_TRAJECTORIES))
     sizes = [budget // n_parts + (1 if i < budget % n_parts else 0) for i in range(n_parts)]
     seeds = [seed + 104_729 * i for i in range(n_parts)]
-    ex = executor
-    if n_parts > 1 and ex is not None and ex.workers > 1 and variant.patch is None:
+    if n_parts > 1 and executor is not None and executor.workers > 1 and variant.patch is None:
         engines = [current_preference()] * n_parts
-        return list(ex.map(_search_part, [sc] * n_parts, [family] * n_parts, [variant] * n_parts, sizes, seeds,
+        return list(executor.map(_search_part, [sc] * n_parts, [family] * n_parts, [variant] * n_parts, sizes, seeds,
                            engines))
     return [_search_part(sc, family, variant, n, s) for n, s in zip(sizes, seeds)]
 
