@@ -8,6 +8,8 @@ import time
 
 import pytest
 
+from usv_verify.sim.executor import WATCHDOG_PERIOD
+
 
 @pytest.mark.slow
 def test_sigint_during_claims_exits_cleanly(tmp_path):
@@ -26,19 +28,100 @@ def test_sigint_during_claims_exits_cleanly(tmp_path):
     assert not list(tmp_path.glob("w/.*"))  # no temporary file left behind
 
 
+#: most seconds from the interrupt to the exit. The report's claims run on a process pool; a pool shut
+#: down politely waits for its running claim groups (about a minute at the standard profile, more on
+#: a loaded CI machine), which is what this bound catches (usv_verify.sim.executor.stop_pool).
+PROMPT_EXIT = 20.0
+
+
+def _report_then_interrupt(out_dir, *, group: bool):
+    """Start the standard report, interrupt it after 6 s (its claims are on the pool by then), and
+    return (exit code, stdout, stderr, seconds from the interrupt to the exit, processes left)."""
+    proc = subprocess.Popen([sys.executable, "-m", "usv_verify.cli", "report", "--profile", "standard",
+                             "--out", str(out_dir)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    try:
+        time.sleep(6.0)  # the standard profile takes minutes
+        assert proc.poll() is None, "the report finished before the interrupt: this test would test nothing"
+        if group:  # Ctrl-C at a terminal: SIGINT to the whole foreground process group, workers included
+            os.killpg(proc.pid, signal.SIGINT)
+        else:      # kill -INT <pid>: the parent alone
+            proc.send_signal(signal.SIGINT)
+        t0 = time.monotonic()
+        out, err = proc.communicate(timeout=150)
+        seconds = time.monotonic() - t0
+        time.sleep(WATCHDOG_PERIOD * 4)  # orphaned workers would end within their watchdog's period anyway
+        left = subprocess.run(["pgrep", "-g", str(proc.pid)], capture_output=True, text=True).stdout.split()
+        return proc.returncode, out, err, seconds, left
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.communicate()
+
+
 @pytest.mark.slow
-def test_sigint_during_report_keeps_the_previous_report(tmp_path):
+@pytest.mark.parametrize("group", [False, True], ids=["kill-INT-parent", "ctrl-C-process-group"])
+def test_sigint_during_report_keeps_the_previous_report(tmp_path, group):
     out_dir = tmp_path / "reports"
     out_dir.mkdir()
     (out_dir / "safety-report.html").write_text("previous report")
-    proc = subprocess.Popen([sys.executable, "-m", "usv_verify.cli", "report", "--profile", "standard",
-                             "--out", str(out_dir)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(6.0)  # the standard profile takes about a minute
-    assert proc.poll() is None, "the report finished before the interrupt: this test would test nothing"
-    proc.send_signal(signal.SIGINT)
-    out, err = proc.communicate(timeout=120)
-    assert proc.returncode == 130, (out, err)
-    assert "Traceback" not in err
+    rc, out, err, seconds, left = _report_then_interrupt(out_dir, group=group)
+    assert rc == 130, (out, err)
+    assert "Traceback" not in err and err.strip() == "usv-verify: interrupted", err
+    assert seconds < PROMPT_EXIT, f"exited {seconds:.1f} s after the interrupt"
+    assert left == [], f"processes left running: {left}"
     assert (out_dir / "safety-report.html").read_text() == "previous report"
     assert not list(out_dir.glob(".*"))
+
+
+def _sleep(seconds: float) -> float:
+    time.sleep(seconds)
+    return seconds
+
+
+@pytest.mark.parametrize("abandon, least, most", [(True, 0.0, 4.0), (False, 6.0, 30.0)],
+                         ids=["abandoned-at-once", "polite-waits"])
+def test_stop_pool_abandons_running_tasks_only_when_asked(abandon, least, most):
+    from usv_verify.sim.executor import make_pool, stop_pool
+
+    pool = make_pool(2)
+    futures = [pool.submit(_sleep, 8.0) for _ in range(2)]
+    time.sleep(1.0)  # both tasks running
+    procs = list(pool._processes.values())
+    t0 = time.monotonic()
+    stop_pool(pool, abandon=abandon)
+    seconds = time.monotonic() - t0
+    assert least <= seconds < most, seconds
+    assert not any(p.is_alive() for p in procs)
+    if not abandon:
+        assert [f.result() for f in futures] == [8.0, 8.0]
+
+
+def test_process_executor_left_by_an_exception_does_not_wait_for_its_tasks():
+    from usv_verify.sim.executor import ProcessExecutor
+
+    t0 = time.monotonic()
+    with pytest.raises(KeyboardInterrupt):
+        with ProcessExecutor(2) as ex:
+            ex.pool.submit(_sleep, 8.0)
+            time.sleep(0.5)
+            raise KeyboardInterrupt
+    assert time.monotonic() - t0 < 4.0
+
+
+def test_pool_workers_leave_sigint_to_their_parent():
+    """A Ctrl-C reaches the whole process group; an idle worker that took it would die printing a
+    KeyboardInterrupt traceback and break the pool. The parent alone handles it."""
+    from usv_verify.sim.executor import make_pool, stop_pool
+
+    pool = make_pool(2)
+    try:
+        assert list(pool.map(_sleep, [0.0, 0.0])) == [0.0, 0.0]  # both workers started, now idle
+        procs = list(pool._processes.values())
+        for p in procs:
+            os.kill(p.pid, signal.SIGINT)
+        time.sleep(0.5)
+        assert all(p.is_alive() for p in procs)
+        assert pool.submit(_sleep, 0.0).result(timeout=10) == 0.0
+    finally:
+        stop_pool(pool, abandon=True)

@@ -15,7 +15,7 @@ from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from typing import Callable
 
 from usv_verify.profiles import Budget
-from usv_verify.sim.executor import default_workers, make_pool
+from usv_verify.sim.executor import default_workers, make_pool, stop_pool
 
 from .context import RunContext, as_context
 from .registry import COSTS, ClaimRun, get_claim, run_claims
@@ -77,7 +77,10 @@ def run_claims_parallel(ids: list[str], run: RunContext | Budget | str | None, *
                     if progress is not None:  # each claim once, with its run (its verdict is counted)
                         progress(len(done), len(ids), cid, ClaimRun(get_claim(cid), result, seconds))
         extras = [f.result() for f in extra_futs]
-    finally:
+    except BaseException:  # an interrupt (Ctrl-C) or a failed group: stop now, not after the running groups
         if own:
-            pool.shutdown(wait=True, cancel_futures=True)
+            stop_pool(pool, abandon=True)
+        raise
+    if own:
+        stop_pool(pool, abandon=False)
     return [ClaimRun(get_claim(cid), *done[cid]) for cid in ids], extras

@@ -49,7 +49,7 @@ from urllib.parse import urlsplit
 
 from usv_verify.errors import InvalidParameter
 
-__all__ = ["default_workers", "make_pool", "simulate_split", "positive_int", "chunk_size_for",
+__all__ = ["default_workers", "make_pool", "stop_pool", "simulate_split", "positive_int", "chunk_size_for",
            "Executor", "SerialExecutor", "ProcessExecutor", "DaskExecutor", "get_executor",
            "simulate_chunked", "merge_results"]
 
@@ -101,12 +101,42 @@ def die_with_parent(parent_pid: int | None = None) -> None:
     threading.Thread(target=_watch_parent, args=(parent,), name="usv-verify-parent-watchdog", daemon=True).start()
 
 
+def _pool_worker(parent_pid: int) -> None:
+    """Initializer of :func:`make_pool`'s workers: they end with their parent (:func:`die_with_parent`)
+    and ignore SIGINT. A Ctrl-C at a terminal reaches the whole process group; the parent alone
+    handles it (:func:`stop_pool`), so no worker prints a ``KeyboardInterrupt`` traceback."""
+    import signal
+
+    die_with_parent(parent_pid)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 def make_pool(workers: int | None = None) -> ProcessPoolExecutor:
     """A process pool (fork where available: the registry is already imported) whose workers end with
-    this process, ``kill -9`` included (:func:`die_with_parent`)."""
+    this process, ``kill -9`` included (:func:`die_with_parent`), and leave SIGINT to it. Shut it
+    down with :func:`stop_pool`."""
     ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else None
     return ProcessPoolExecutor(max_workers=default_workers() if workers is None else workers, mp_context=ctx,
-                               initializer=die_with_parent, initargs=(os.getpid(),))
+                               initializer=_pool_worker, initargs=(os.getpid(),))
+
+
+def stop_pool(pool: ProcessPoolExecutor, *, abandon: bool) -> None:
+    """Shut ``pool`` down: after its running tasks (``abandon=False``, the normal end), or at once
+    (``abandon=True``: an interrupt or an error in the caller; queued tasks are cancelled and the
+    workers still running one are terminated, so a Ctrl-C never waits for a minute of simulation).
+
+    Python 3.14 has ``ProcessPoolExecutor.terminate_workers``; before it the workers are the
+    executor's ``_processes`` (a private attribute, read defensively: if it is missing, the shutdown
+    waits for the running tasks, as without this function)."""
+    if abandon:
+        terminate = getattr(pool, "terminate_workers", None)
+        if terminate is not None:
+            terminate()
+        else:
+            for proc in list((getattr(pool, "_processes", None) or {}).values()):
+                if proc.is_alive():
+                    proc.terminate()
+    pool.shutdown(wait=True, cancel_futures=True)
 
 
 def _simulate_rows(problem, rows, mode, options, clocks, blends):
@@ -237,8 +267,14 @@ class ProcessExecutor(Executor):
         return list(self.pool.map(fn, *iterables))
 
     def close(self) -> None:
+        self._stop(abandon=False)
+
+    def __exit__(self, exc_type, *exc) -> None:
+        self._stop(abandon=exc_type is not None)  # an interrupt or an error: the running tasks are dropped
+
+    def _stop(self, *, abandon: bool) -> None:
         if self._own and self._pool is not None:
-            self._pool.shutdown(wait=True, cancel_futures=True)
+            stop_pool(self._pool, abandon=abandon)
         self._pool = None
 
     def describe(self) -> str:
