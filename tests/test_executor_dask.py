@@ -420,3 +420,38 @@ def test_a_dask_worker_address_is_not_a_scheduler(dask_executor):
     with pytest.raises(InvalidParameter, match="is a Dask Worker, not a scheduler"):
         DaskExecutor(worker, timeout=5.0)
     assert time.monotonic() - t0 < 10.0
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not Path("/proc").is_dir(), reason="reads /proc")
+def test_ctrl_c_with_a_local_cluster_is_one_line_and_leaves_no_worker(tmp_path):
+    """Ctrl-C at a terminal reaches the whole process group, the cluster's worker processes included:
+    they leave it to the parent (no KeyboardInterrupt traceback of theirs on stderr), which closes
+    the cluster and exits 130 promptly."""
+    pytest.importorskip("distributed")
+    proc = subprocess.Popen([sys.executable, "-m", "usv_verify.cli", "check", "--profile", "standard",
+                             "--scheduler", "local"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+    try:
+        deadline = time.monotonic() + 60.0
+        kids: set[int] = set()
+        while time.monotonic() < deadline and len(kids) < 2:
+            time.sleep(0.2)
+            kids = {int(p.name) for p in Path("/proc").iterdir() if p.name.isdigit() and _ppid(int(p.name)) == proc.pid}
+        assert len(kids) >= 2, "the local cluster started no workers within 60 s"
+        time.sleep(4.0)  # the workers are up and their plugin is registered; the campaign is running
+        assert proc.poll() is None, "the check ended before the interrupt: this test would test nothing"
+        os.killpg(proc.pid, signal.SIGINT)
+        t0 = time.monotonic()
+        _, err = proc.communicate(timeout=60)
+        seconds = time.monotonic() - t0
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.communicate()
+    assert proc.returncode == 130 and err.strip() == "usv-verify: interrupted", err[-2000:]
+    assert seconds < 20.0, seconds
+    deadline = time.monotonic() + 5.0
+    while time.monotonic() < deadline and any(_alive(p) for p in kids):
+        time.sleep(0.1)
+    assert not [p for p in kids if _alive(p)]

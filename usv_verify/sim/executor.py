@@ -101,14 +101,23 @@ def die_with_parent(parent_pid: int | None = None) -> None:
     threading.Thread(target=_watch_parent, args=(parent,), name="usv-verify-parent-watchdog", daemon=True).start()
 
 
+def leave_sigint_to_parent() -> None:
+    """Ignore SIGINT in this (worker) process. A Ctrl-C at a terminal reaches the whole process group;
+    the parent alone handles it (it stops its pool, :func:`stop_pool`, or closes its cluster), so no
+    worker prints a ``KeyboardInterrupt`` traceback or breaks the pool by dying of it. Only the main
+    thread may set a handler; elsewhere this does nothing."""
+    import signal
+    import threading
+
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 def _pool_worker(parent_pid: int) -> None:
     """Initializer of :func:`make_pool`'s workers: they end with their parent (:func:`die_with_parent`)
-    and ignore SIGINT. A Ctrl-C at a terminal reaches the whole process group; the parent alone
-    handles it (:func:`stop_pool`), so no worker prints a ``KeyboardInterrupt`` traceback."""
-    import signal
-
+    and leave SIGINT to it (:func:`leave_sigint_to_parent`)."""
     die_with_parent(parent_pid)
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    leave_sigint_to_parent()
 
 
 def make_pool(workers: int | None = None) -> ProcessPoolExecutor:
@@ -364,6 +373,7 @@ def _die_with_parent_plugin(parent_pid: int):
         def setup(self, worker=None) -> None:
             if os.getpid() != self.parent_pid:  # never in the starting process itself (threaded workers)
                 die_with_parent(self.parent_pid)
+                leave_sigint_to_parent()  # the worker's event loop runs on its main thread
 
     return DieWithParent(parent_pid)
 
