@@ -1,4 +1,5 @@
-"""Ctrl-C during a long command: a clean exit (130), one line, no traceback, no half-written file."""
+"""Ctrl-C or SIGTERM during a long command: a prompt clean exit (130 / 143), one line, no traceback, no
+worker left, no half-written file."""
 
 import os
 import signal
@@ -34,19 +35,27 @@ def test_sigint_during_claims_exits_cleanly(tmp_path):
 PROMPT_EXIT = 20.0
 
 
-def _report_then_interrupt(out_dir, *, group: bool):
-    """Start the standard report, interrupt it after 6 s (its claims are on the pool by then), and
-    return (exit code, stdout, stderr, seconds from the interrupt to the exit, processes left)."""
+#: how each test stops the report: (signal, to the whole process group?, exit code, the one line)
+STOPS = {
+    "kill-INT-parent": (signal.SIGINT, False, 130, "usv-verify: interrupted"),
+    "ctrl-C-process-group": (signal.SIGINT, True, 130, "usv-verify: interrupted"),  # workers get it too
+    "kill-TERM-parent": (signal.SIGTERM, False, 143, "usv-verify: terminated"),    # a cancelled CI job
+}
+
+
+def _report_then_stop(out_dir, sig, group: bool):
+    """Start the standard report, signal it after 6 s (its claims are on the pool by then), and
+    return (exit code, stdout, stderr, seconds from the signal to the exit, processes left)."""
     proc = subprocess.Popen([sys.executable, "-m", "usv_verify.cli", "report", "--profile", "standard",
                              "--out", str(out_dir)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
     try:
         time.sleep(6.0)  # the standard profile takes minutes
-        assert proc.poll() is None, "the report finished before the interrupt: this test would test nothing"
-        if group:  # Ctrl-C at a terminal: SIGINT to the whole foreground process group, workers included
-            os.killpg(proc.pid, signal.SIGINT)
-        else:      # kill -INT <pid>: the parent alone
-            proc.send_signal(signal.SIGINT)
+        assert proc.poll() is None, "the report finished before the signal: this test would test nothing"
+        if group:
+            os.killpg(proc.pid, sig)
+        else:
+            proc.send_signal(sig)
         t0 = time.monotonic()
         out, err = proc.communicate(timeout=150)
         seconds = time.monotonic() - t0
@@ -60,15 +69,16 @@ def _report_then_interrupt(out_dir, *, group: bool):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("group", [False, True], ids=["kill-INT-parent", "ctrl-C-process-group"])
-def test_sigint_during_report_keeps_the_previous_report(tmp_path, group):
+@pytest.mark.parametrize("stop", list(STOPS))
+def test_a_stopped_report_keeps_the_previous_report(tmp_path, stop):
+    sig, group, code, line = STOPS[stop]
     out_dir = tmp_path / "reports"
     out_dir.mkdir()
     (out_dir / "safety-report.html").write_text("previous report")
-    rc, out, err, seconds, left = _report_then_interrupt(out_dir, group=group)
-    assert rc == 130, (out, err)
-    assert "Traceback" not in err and err.strip() == "usv-verify: interrupted", err
-    assert seconds < PROMPT_EXIT, f"exited {seconds:.1f} s after the interrupt"
+    rc, out, err, seconds, left = _report_then_stop(out_dir, sig, group)
+    assert rc == code, (out, err)
+    assert "Traceback" not in err and err.strip() == line, err
+    assert seconds < PROMPT_EXIT, f"exited {seconds:.1f} s after the signal"
     assert left == [], f"processes left running: {left}"
     assert (out_dir / "safety-report.html").read_text() == "previous report"
     assert not list(out_dir.glob(".*"))
@@ -125,3 +135,21 @@ def test_pool_workers_leave_sigint_to_their_parent():
         assert pool.submit(_sleep, 0.0).result(timeout=10) == 0.0
     finally:
         stop_pool(pool, abandon=True)
+
+
+def test_a_pool_worker_forked_under_the_cli_dies_of_sigterm():
+    """The CLI's SIGTERM handler raises; a forked worker inherits it and must not: stop_pool's
+    terminate would become an exception inside the task and the worker would take the next one."""
+    from usv_verify.cli import _sigterm_unwinds
+    from usv_verify.sim.executor import make_pool, stop_pool
+
+    with _sigterm_unwinds():
+        pool = make_pool(1)
+        try:
+            assert pool.submit(_sleep, 0.0).result(timeout=30) == 0.0
+            (proc,) = pool._processes.values()
+            os.kill(proc.pid, signal.SIGTERM)
+            proc.join(5.0)
+            assert proc.exitcode == -signal.SIGTERM
+        finally:
+            stop_pool(pool, abandon=True)

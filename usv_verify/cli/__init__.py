@@ -2,7 +2,9 @@
 
 Exit codes: 0 success; 1 a gate mismatch (``check``, ``report --fail-on-gate``) or a witness that does
 not reproduce (``replay``, ``certify``); 2 bad input or usage (one line on stderr naming the value and
-what is allowed), refused before any heavy import or work; 130 interrupted. An unexpected failure
+what is allowed), refused before any heavy import or work; 130 interrupted (SIGINT, Ctrl-C); 143
+terminated (SIGTERM, e.g. a cancelled CI job): both unwind the command (worker processes stopped,
+temporary files removed, earlier outputs kept) and print one line. An unexpected failure
 prints one line without a traceback (``USV_VERIFY_DEBUG=1`` shows it).
 
 Each command module exposes ``add_parser(subparsers)`` and ``run(args)`` and imports the scientific
@@ -11,8 +13,11 @@ stack only inside ``run``.
 
 from __future__ import annotations
 
+import contextlib
 import os
+import signal
 import sys
+import threading
 from typing import Sequence
 
 from usv_verify import __version__
@@ -77,7 +82,36 @@ def _engine_from_environment() -> str | None:
     return value or None
 
 
+class Terminated(BaseException):
+    """SIGTERM, raised in the main thread (:func:`_sigterm_unwinds`) so that a terminated command unwinds
+    as an interrupted one does, instead of dying where it stands. A ``BaseException``, like
+    ``KeyboardInterrupt``: no ``except Exception`` of the suite swallows it."""
+
+
+@contextlib.contextmanager
+def _sigterm_unwinds():
+    """SIGTERM raises :class:`Terminated` during the block (main thread only; the previous handler is
+    restored after it). Pool workers forked meanwhile reset it (``sim.executor._pool_worker``)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum, frame):
+        raise Terminated
+
+    previous = signal.signal(signal.SIGTERM, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    with _sigterm_unwinds():
+        return _main(argv)
+
+
+def _main(argv: Sequence[str] | None) -> int:
     commands = _commands()
     parser = build_parser(commands)
     argv = sys.argv[1:] if argv is None else list(argv)
@@ -98,6 +132,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("usv-verify: interrupted", file=sys.stderr)
         return 130
+    except Terminated:
+        print("usv-verify: terminated", file=sys.stderr)
+        return 143
     except Exception as err:  # never a traceback for users; USV_VERIFY_DEBUG shows it
         if os.environ.get("USV_VERIFY_DEBUG"):
             raise

@@ -114,10 +114,16 @@ def leave_sigint_to_parent() -> None:
 
 
 def _pool_worker(parent_pid: int) -> None:
-    """Initializer of :func:`make_pool`'s workers: they end with their parent (:func:`die_with_parent`)
-    and leave SIGINT to it (:func:`leave_sigint_to_parent`)."""
+    """Initializer of :func:`make_pool`'s workers: they end with their parent (:func:`die_with_parent`),
+    leave SIGINT to it (:func:`leave_sigint_to_parent`) and die of SIGTERM. A forked worker inherits
+    its parent's handlers, and the CLI's SIGTERM handler raises (to unwind the command): in a worker
+    it would turn ``stop_pool``'s terminate into an exception inside the task, and the worker would
+    go on to the next one."""
+    import signal
+
     die_with_parent(parent_pid)
     leave_sigint_to_parent()
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
 
 def make_pool(workers: int | None = None) -> ProcessPoolExecutor:
