@@ -4,7 +4,8 @@ Exit codes: 0 success; 1 a gate mismatch (``check``, ``report --fail-on-gate``) 
 not reproduce (``replay``, ``certify``); 2 bad input or usage (one line on stderr naming the value and
 what is allowed), refused before any heavy import or work; 130 interrupted (SIGINT, Ctrl-C); 143
 terminated (SIGTERM, e.g. a cancelled CI job): both unwind the command (worker processes stopped,
-temporary files removed, earlier outputs kept) and print one line. An unexpected failure
+temporary files removed, earlier outputs kept) and print one line; 141, silently, when the reader
+of standard output has gone (``usv-verify claims --list | head``). An unexpected failure
 prints one line without a traceback (``USV_VERIFY_DEBUG=1`` shows it).
 
 Each command module exposes ``add_parser(subparsers)`` and ``run(args)`` and imports the scientific
@@ -135,12 +136,46 @@ def _main(argv: Sequence[str] | None) -> int:
     except Terminated:
         print("usv-verify: terminated", file=sys.stderr)
         return 143
+    except BrokenPipeError as err:
+        if _stdout_reader_gone():  # `usv-verify ... | head`: the reader has what it wanted; stop quietly,
+            _stdout_to_devnull()   # as a tool killed by SIGPIPE does (128 + 13)
+            return 141
+        if os.environ.get("USV_VERIFY_DEBUG"):
+            raise
+        return _unexpected(err)
     except Exception as err:  # never a traceback for users; USV_VERIFY_DEBUG shows it
         if os.environ.get("USV_VERIFY_DEBUG"):
             raise
-        print(f"usv-verify: unexpected failure: {type(err).__name__}: {err} "
-              f"(set USV_VERIFY_DEBUG=1 for the traceback)", file=sys.stderr)
-        return 1
+        return _unexpected(err)
+
+
+def _unexpected(err: BaseException) -> int:
+    print(f"usv-verify: unexpected failure: {type(err).__name__}: {err} "
+          f"(set USV_VERIFY_DEBUG=1 for the traceback)", file=sys.stderr)
+    return 1
+
+
+def _stdout_reader_gone() -> bool:
+    """Whether standard output is a pipe (or socket) whose reader has closed it: a broken pipe that is
+    the reader's doing (``| head``), not a failure of the command (a broken pipe to a worker is one)."""
+    import select
+    try:
+        poller = select.poll()
+        poller.register(sys.stdout.fileno(), select.POLLOUT)
+        return any(ev & select.POLLERR for _, ev in poller.poll(0))
+    except (AttributeError, OSError, ValueError):  # no poll, or stdout is not a file
+        return False
+
+
+def _stdout_to_devnull() -> None:
+    """Point file descriptor 1 at /dev/null, so that the interpreter's final flush of what is still
+    buffered for the gone reader does not fail again ("Exception ignored ... BrokenPipeError")."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        os.close(devnull)
+    except (AttributeError, OSError, ValueError):
+        pass
 
 
 def _edge(args):
