@@ -378,6 +378,15 @@ def test_report_workers_end_when_the_cli_is_killed(tmp_path):
     assert not [p for p in kids if _alive(p)]
 
 
+def _ignores_sigint(pid: int) -> bool:
+    """Whether process ``pid`` ignores SIGINT (bit 2 of the SigIgn mask in /proc/PID/status)."""
+    try:
+        line = next(x for x in Path(f"/proc/{pid}/status").read_text().splitlines() if x.startswith("SigIgn:"))
+    except (OSError, StopIteration):
+        return False
+    return bool(int(line.split()[1], 16) & (1 << (signal.SIGINT - 1)))
+
+
 def _ppid(pid: int) -> int | None:
     try:
         return int(Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[1])
@@ -424,10 +433,14 @@ def test_a_dask_worker_address_is_not_a_scheduler(dask_executor):
 
 @pytest.mark.slow
 @pytest.mark.skipif(not Path("/proc").is_dir(), reason="reads /proc")
-def test_ctrl_c_with_a_local_cluster_is_one_line_and_leaves_no_worker(tmp_path):
+@pytest.mark.parametrize("when", ["start-up", "running"])
+def test_ctrl_c_with_a_local_cluster_is_one_line_and_leaves_no_worker(tmp_path, when):
     """Ctrl-C at a terminal reaches the whole process group, the cluster's worker processes included:
     they leave it to the parent (no KeyboardInterrupt traceback of theirs on stderr), which closes
-    the cluster and exits 130 promptly."""
+    the cluster and ends promptly, by SIGINT (the shell's $? 130). ``start-up``: as soon as both
+    worker processes exist, while they are still importing (it was a "Nanny failed to start" failure,
+    exit 1, or Dask's tracebacks); ``running``: once every worker ignores SIGINT (it was lost in Dask's GC
+    callback, and the check went on)."""
     pytest.importorskip("distributed")
     proc = subprocess.Popen([sys.executable, "-m", "usv_verify.cli", "check", "--profile", "standard",
                              "--scheduler", "local"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
@@ -435,11 +448,17 @@ def test_ctrl_c_with_a_local_cluster_is_one_line_and_leaves_no_worker(tmp_path):
     try:
         deadline = time.monotonic() + 60.0
         kids: set[int] = set()
-        while time.monotonic() < deadline and len(kids) < 2:
-            time.sleep(0.2)
+        while time.monotonic() < deadline and len(kids) < 3:  # multiprocessing's resource tracker, 2 workers
+            time.sleep(0.02)
             kids = {int(p.name) for p in Path("/proc").iterdir() if p.name.isdigit() and _ppid(int(p.name)) == proc.pid}
-        assert len(kids) >= 2, "the local cluster started no workers within 60 s"
-        time.sleep(4.0)  # the workers are up and their plugin is registered; the campaign is running
+        assert len(kids) >= 3, "the local cluster started no workers within 60 s"
+        if when == "running":
+            # once every worker ignores SIGINT (the plugin has run), or after 30 s anyway (a worker without
+            # the plugin's effect then shows as its traceback on stderr)
+            deadline = time.monotonic() + 30.0
+            while time.monotonic() < deadline and not all(_ignores_sigint(p) for p in kids):
+                time.sleep(0.2)
+            time.sleep(2.0)  # into the campaign
         assert proc.poll() is None, "the check ended before the interrupt: this test would test nothing"
         os.killpg(proc.pid, signal.SIGINT)
         t0 = time.monotonic()
@@ -449,9 +468,60 @@ def test_ctrl_c_with_a_local_cluster_is_one_line_and_leaves_no_worker(tmp_path):
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
             proc.communicate()
-    assert proc.returncode == 130 and err.strip() == "usv-verify: interrupted", err[-2000:]
+    assert proc.returncode == -signal.SIGINT and err.strip() == "usv-verify: interrupted", (proc.returncode, err[-2000:])
     assert seconds < 20.0, seconds
+    kids |= {int(p.name) for p in Path("/proc").iterdir() if p.name.isdigit() and _ppid(int(p.name)) == proc.pid}
     deadline = time.monotonic() + 5.0
     while time.monotonic() < deadline and any(_alive(p) for p in kids):
         time.sleep(0.1)
     assert not [p for p in kids if _alive(p)]
+
+
+def test_a_local_cluster_leaves_no_gc_callback_in_this_process():
+    """The in-process scheduler switches Dask's GC diagnosis on: a gc callback, where Python ignores an
+    exception ("Exception ignored in ..."), so a Ctrl-C during a collection was lost and the command
+    went on (measured: 1 run in 3 interrupted 2 s into `check --scheduler local`)."""
+    pytest.importorskip("distributed")
+    import gc
+
+    from usv_verify.sim.executor import DaskExecutor
+
+    before = list(gc.callbacks)
+    with DaskExecutor("local") as ex:
+        assert ex.map(abs, [-1]) == [1]
+        assert gc.callbacks == before, gc.callbacks
+    assert gc.callbacks == before
+
+
+def test_sigint_deferred_holds_one_interrupt_and_not_a_second():
+    from usv_verify.sim.executor import sigint_deferred
+
+    done = []
+    with pytest.raises(KeyboardInterrupt):
+        with sigint_deferred():
+            signal.raise_signal(signal.SIGINT)
+            done.append("after the first")  # held: the block goes on
+    assert done == ["after the first"]
+    with pytest.raises(KeyboardInterrupt):
+        with sigint_deferred():
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(0.05)
+            os.kill(os.getpid(), signal.SIGINT)  # the user insists: at once
+            time.sleep(0.05)
+            done.append("not reached")
+    assert done == ["after the first"]
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
+def test_sigint_deferred_blocks_sigint_in_processes_started_in_the_block():
+    from usv_verify.sim.executor import sigint_deferred
+
+    with sigint_deferred():
+        child = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(30)"])
+    try:
+        time.sleep(0.2)
+        line = next(x for x in Path(f"/proc/{child.pid}/status").read_text().splitlines() if x.startswith("SigBlk:"))
+        assert int(line.split()[1], 16) & (1 << (signal.SIGINT - 1))
+    finally:
+        child.kill()
+        child.wait()

@@ -1,7 +1,8 @@
-"""Ctrl-C or SIGTERM during a long command: a prompt clean exit (130 / 143), one line, no traceback, no
-worker left, no half-written file."""
+"""Ctrl-C or SIGTERM during a long command: a prompt clean end (by SIGINT, $? 130 / exit 143), one line, no
+traceback, no worker left, no half-written file; a shell script running an interrupted command stops."""
 
 import os
+import shlex
 import signal
 import subprocess
 import sys
@@ -24,7 +25,7 @@ def test_sigint_during_claims_exits_cleanly(tmp_path):
     assert proc.poll() is None, "the command finished before the interrupt: this test would test nothing"
     proc.send_signal(signal.SIGINT)
     out, err = proc.communicate(timeout=60)
-    assert proc.returncode == 130, (out, err)
+    assert proc.returncode == -signal.SIGINT, (out, err)  # ended by SIGINT: the shell's $? is 130
     assert "Traceback" not in err and "interrupted" in err
     assert not list(tmp_path.glob("w/.*"))  # no temporary file left behind
 
@@ -35,10 +36,11 @@ def test_sigint_during_claims_exits_cleanly(tmp_path):
 PROMPT_EXIT = 20.0
 
 
-#: how each test stops the report: (signal, to the whole process group?, exit code, the one line)
+#: how each test stops the report: (signal, to the whole process group?, return code, the one line). An
+#: interrupted command ends by SIGINT once it has unwound (cli.entry): Popen's -2, the shell's $? 130.
 STOPS = {
-    "kill-INT-parent": (signal.SIGINT, False, 130, "usv-verify: interrupted"),
-    "ctrl-C-process-group": (signal.SIGINT, True, 130, "usv-verify: interrupted"),  # workers get it too
+    "kill-INT-parent": (signal.SIGINT, False, -signal.SIGINT, "usv-verify: interrupted"),
+    "ctrl-C-process-group": (signal.SIGINT, True, -signal.SIGINT, "usv-verify: interrupted"),  # workers too
     "kill-TERM-parent": (signal.SIGTERM, False, 143, "usv-verify: terminated"),    # a cancelled CI job
 }
 
@@ -89,6 +91,11 @@ def _sleep(seconds: float) -> float:
     return seconds
 
 
+def _pid_after(seconds: float) -> int:
+    time.sleep(seconds)
+    return os.getpid()
+
+
 @pytest.mark.parametrize("abandon, least, most", [(True, 0.0, 4.0), (False, 6.0, 30.0)],
                          ids=["abandoned-at-once", "polite-waits"])
 def test_stop_pool_abandons_running_tasks_only_when_asked(abandon, least, most):
@@ -126,8 +133,14 @@ def test_pool_workers_leave_sigint_to_their_parent():
 
     pool = make_pool(2)
     try:
-        assert list(pool.map(_sleep, [0.0, 0.0])) == [0.0, 0.0]  # both workers started, now idle
+        # a worker that has run a task has run its initializer; short tasks until both have (under load,
+        # one worker may take every task of a batch while the other is still starting)
+        seen: set[int] = set()
+        deadline = time.monotonic() + 60.0
+        while len(seen) < 2 and time.monotonic() < deadline:
+            seen.update(pool.map(_pid_after, [0.2, 0.2]))
         procs = list(pool._processes.values())
+        assert {p.pid for p in procs} == seen, "both workers should have run a task within 60 s"
         for p in procs:
             os.kill(p.pid, signal.SIGINT)
         time.sleep(0.5)
@@ -153,3 +166,25 @@ def test_a_pool_worker_forked_under_the_cli_dies_of_sigterm():
             assert proc.exitcode == -signal.SIGTERM
         finally:
             stop_pool(pool, abandon=True)
+
+
+@pytest.mark.slow
+def test_ctrl_c_stops_the_shell_script_that_runs_the_command(tmp_path):
+    """A shell waits for its interrupted child and stops the script only if the child died of SIGINT
+    (a plain exit 130 lets it run the next line). Planted fault, measured: with ``main`` as the entry
+    point (exit 130) the script printed its next line and ended 0."""
+    script = f"{shlex.quote(sys.executable)} -m usv_verify.cli claims --only thm1.autonomy.continuous --profile ci " \
+             f"--witness-dir {shlex.quote(str(tmp_path / 'w'))}; echo next-line-ran"
+    proc = subprocess.Popen(["bash", "-c", script], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+    try:
+        time.sleep(6.0)
+        assert proc.poll() is None, "the command finished before the interrupt: this test would test nothing"
+        os.killpg(proc.pid, signal.SIGINT)  # Ctrl-C: the shell and the command get it
+        out, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.communicate()
+    assert "usv-verify: interrupted" in err
+    assert "next-line-ran" not in out and proc.returncode != 0, (out, proc.returncode)

@@ -2,7 +2,8 @@
 
 Exit codes: 0 success; 1 a gate mismatch (``check``, ``report --fail-on-gate``) or a witness that does
 not reproduce (``replay``, ``certify``); 2 bad input or usage (one line on stderr naming the value and
-what is allowed), refused before any heavy import or work; 130 interrupted (SIGINT, Ctrl-C); 143
+what is allowed), refused before any heavy import or work; 130 interrupted (SIGINT, Ctrl-C: the process
+then ends by SIGINT, see :func:`entry`); 143
 terminated (SIGTERM, e.g. a cancelled CI job): both unwind the command (worker processes stopped,
 temporary files removed, earlier outputs kept) and print one line; 141, silently, when the reader
 of standard output has gone (``usv-verify claims --list | head``). An unexpected failure
@@ -26,7 +27,7 @@ from usv_verify.cli import check, claims, replay, report, scenarios, simulate
 from usv_verify.cli.common import Parser, UsageError
 from usv_verify.errors import InvalidParameter, UsvVerifyError
 
-__all__ = ["main", "build_parser", "COMMANDS"]
+__all__ = ["main", "entry", "build_parser", "COMMANDS"]
 
 #: command name -> (module registering the parser, function running it)
 COMMANDS = {
@@ -110,6 +111,37 @@ def _sigterm_unwinds():
 def main(argv: Sequence[str] | None = None) -> int:
     with _sigterm_unwinds():
         return _main(argv)
+
+
+def entry() -> None:
+    """The process edge (the console script and ``python -m usv_verify.cli``): :func:`main`, and the process
+    ends with its code; except after an interrupt (130), where, once the command has unwound and printed
+    its line, the process ends *by* SIGINT, after the interpreter's exit handlers. That is what a shell
+    expects of an interrupted program: ``$?`` is 130 either way, but a script running it stops too
+    only if it died of SIGINT (a plain exit 130 lets the script go on to its next line). CPython does
+    the same for an unhandled KeyboardInterrupt, and did it here by chance: it marks a KeyboardInterrupt
+    that escapes an ``exec`` of source text (a dataclass being created, for one) as unhandled even once
+    caught, so an interrupted command ended by SIGINT about one time in four and with 130 otherwise."""
+    import atexit
+
+    interrupted: list[bool] = []
+    atexit.register(_end_by_sigint, interrupted)  # registered first, so run last
+    code = main()
+    if code == 130:
+        interrupted.append(True)
+    sys.exit(code)
+
+
+def _end_by_sigint(interrupted: list[bool]) -> None:
+    if not interrupted:
+        return
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):
+            pass
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    os.kill(os.getpid(), signal.SIGINT)
 
 
 def _main(argv: Sequence[str] | None) -> int:

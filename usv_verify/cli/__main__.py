@@ -1,7 +1,5 @@
 """``python -m usv_verify.cli``."""
 
-import sys
+from usv_verify.cli import entry
 
-from usv_verify.cli import main
-
-sys.exit(main())
+entry()

@@ -40,6 +40,7 @@ spawned, so a script that starts one needs the usual ``if __name__ == "__main__"
 from __future__ import annotations
 
 import abc
+import contextlib
 import math
 import multiprocessing as mp
 import os
@@ -49,7 +50,7 @@ from urllib.parse import urlsplit
 
 from usv_verify.errors import InvalidParameter
 
-__all__ = ["default_workers", "make_pool", "stop_pool", "simulate_split", "positive_int", "chunk_size_for",
+__all__ = ["default_workers", "make_pool", "stop_pool", "sigint_deferred", "simulate_split", "positive_int", "chunk_size_for",
            "Executor", "SerialExecutor", "ProcessExecutor", "DaskExecutor", "get_executor",
            "simulate_chunked", "merge_results"]
 
@@ -384,6 +385,54 @@ def _die_with_parent_plugin(parent_pid: int):
     return DieWithParent(parent_pid)
 
 
+@contextlib.contextmanager
+def sigint_deferred():
+    """Hold a Ctrl-C (SIGINT) that arrives during the block until the block has ended, then deliver it
+    to the handler that was there before; a second Ctrl-C during the block is not held (the user
+    insists: KeyboardInterrupt at once). For start-ups that must not be cut in the middle (a local Dask
+    cluster, whose own clean-up fails on a half-started one). Main thread only; elsewhere the block
+    runs as it is. If the block raises, a held Ctrl-C is dropped: the exception already unwinds."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    held: list[int] = []
+
+    def hold(signum, frame):
+        if held:
+            raise KeyboardInterrupt
+        held.append(signum)
+
+    previous = signal.signal(signal.SIGINT, hold)
+    # blocked too, in this thread and so in the threads and processes started from it meanwhile (a mask
+    # survives fork and exec): a Ctrl-C reaches the whole process group, and a worker process still
+    # importing would die of it before it can ignore it (leave_sigint_to_parent)
+    mask = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT}) if hasattr(signal, "pthread_sigmask") else None
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+        if mask is not None:
+            signal.pthread_sigmask(signal.SIG_SETMASK, mask)  # a pending Ctrl-C now goes to `previous`
+    if held:
+        signal.raise_signal(signal.SIGINT)
+
+
+def _no_gc_diagnosis() -> None:
+    """Switch off Dask's GC diagnosis in this process, which the in-process scheduler of a local cluster
+    switches on: a ``gc.callbacks`` hook run at every collection (a log line when collections take long).
+    Python ignores an exception raised in a gc callback ("Exception ignored in ..."), so a Ctrl-C that
+    arrived during a collection was lost, and the campaigns, which collect often, went on. The
+    scheduler's own switch-off at close is then a no-op (``distributed.gc`` keeps a count)."""
+    try:
+        from distributed.gc import disable_gc_diagnosis
+    except ImportError:  # moved in some release: the diagnosis stays, as it was
+        return
+    disable_gc_diagnosis(force=True)
+
+
 def _bounded(call: Callable, timeout: float, what: str, spec: str):
     """``call()`` in a daemon thread, given up (InvalidParameter) after ``timeout`` seconds."""
     import threading
@@ -430,14 +479,12 @@ class DaskExecutor(Executor):
         self._client = None
         if address == "local":
             positive_int("n_workers", n_workers)
-            self._cluster = LocalCluster(
-                n_workers=n_workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-                # the scheduler always serves HTTP (health routes); keep it on loopback, on a free port
-                dashboard_address="127.0.0.1:0", scheduler_kwargs={"dashboard": False},
-                worker_dashboard_address=None)
+            # started now, not in the block: starting it unblocks SIGINT in the calling thread
+            from multiprocessing import resource_tracker
+            resource_tracker.ensure_running()
             try:
-                self._client = Client(self._cluster, set_as_default=False)
-                self._client.register_plugin(_die_with_parent_plugin(os.getpid()), name="usv-verify-die-with-parent")
+                with sigint_deferred():  # a Ctrl-C in the middle of Dask's start-up left a half-started
+                    self._start_local(LocalCluster, Client, n_workers)  # cluster and its tracebacks
             except BaseException:
                 self.close()
                 raise
@@ -446,6 +493,16 @@ class DaskExecutor(Executor):
             probe_dask_scheduler(parts.hostname, parts.port, timeout)
             self._client = _bounded(lambda: self._connect(Client, address, timeout), 2 * timeout + 5,
                                     "connecting to the Dask scheduler", address)
+
+    def _start_local(self, LocalCluster, Client, n_workers: int) -> None:
+        self._cluster = LocalCluster(
+            n_workers=n_workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+            # the scheduler always serves HTTP (health routes); keep it on loopback, on a free port
+            dashboard_address="127.0.0.1:0", scheduler_kwargs={"dashboard": False},
+            worker_dashboard_address=None)
+        _no_gc_diagnosis()
+        self._client = Client(self._cluster, set_as_default=False)
+        self._client.register_plugin(_die_with_parent_plugin(os.getpid()), name="usv-verify-die-with-parent")
 
     @staticmethod
     def _identity(address: str, timeout: float) -> dict:
