@@ -468,7 +468,8 @@ def test_ctrl_c_with_a_local_cluster_is_one_line_and_leaves_no_worker(tmp_path, 
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
             proc.communicate()
-    assert proc.returncode == -signal.SIGINT and err.strip() == "usv-verify: interrupted", (proc.returncode, err[-2000:])
+    assert proc.returncode == -signal.SIGINT, (proc.returncode, err[-2000:])  # by SIGINT: the shell's $? 130
+    assert err.strip() == "usv-verify: interrupted", err[-2000:]
     assert seconds < 20.0, seconds
     kids |= {int(p.name) for p in Path("/proc").iterdir() if p.name.isdigit() and _ppid(int(p.name)) == proc.pid}
     deadline = time.monotonic() + 5.0

@@ -50,8 +50,8 @@ from urllib.parse import urlsplit
 
 from usv_verify.errors import InvalidParameter
 
-__all__ = ["default_workers", "make_pool", "stop_pool", "sigint_deferred", "simulate_split", "positive_int", "chunk_size_for",
-           "Executor", "SerialExecutor", "ProcessExecutor", "DaskExecutor", "get_executor",
+__all__ = ["default_workers", "make_pool", "stop_pool", "sigint_deferred", "simulate_split", "positive_int",
+           "chunk_size_for", "Executor", "SerialExecutor", "ProcessExecutor", "DaskExecutor", "get_executor",
            "simulate_chunked", "merge_results"]
 
 #: most worker processes a spec may ask for (each one is a full copy of the suite, about 150 MB)
