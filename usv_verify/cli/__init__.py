@@ -6,7 +6,7 @@ what is allowed), refused before any heavy import or work; 130 interrupted (SIGI
 then ends by SIGINT, see :func:`entry`); 143
 terminated (SIGTERM, e.g. a cancelled CI job): both unwind the command (worker processes stopped,
 temporary files removed, earlier outputs kept) and print one line; 141, silently, when the reader
-of standard output has gone (``usv-verify claims --list | head``). An unexpected failure
+of standard output or error has gone (``usv-verify claims --list | head``). An unexpected failure
 prints one line without a traceback (``USV_VERIFY_DEBUG=1`` shows it).
 
 Each command module exposes ``add_parser(subparsers)`` and ``run(args)`` and imports the scientific
@@ -169,8 +169,9 @@ def _main(argv: Sequence[str] | None) -> int:
         print("usv-verify: terminated", file=sys.stderr)
         return 143
     except BrokenPipeError as err:
-        if _stdout_reader_gone():  # `usv-verify ... | head`: the reader has what it wanted; stop quietly,
-            _stdout_to_devnull()   # as a tool killed by SIGPIPE does (128 + 13)
+        gone = _gone_readers()
+        if gone:  # `usv-verify ... | head`: the reader has what it wanted; stop quietly, as a tool
+            _to_devnull(gone)  # killed by SIGPIPE does (128 + 13)
             return 141
         if os.environ.get("USV_VERIFY_DEBUG"):
             raise
@@ -187,27 +188,34 @@ def _unexpected(err: BaseException) -> int:
     return 1
 
 
-def _stdout_reader_gone() -> bool:
-    """Whether standard output is a pipe (or socket) whose reader has closed it: a broken pipe that is
-    the reader's doing (``| head``), not a failure of the command (a broken pipe to a worker is one)."""
+def _gone_readers() -> list:
+    """The standard streams (stdout, stderr) that are a pipe or socket whose reader has closed it: a
+    broken pipe that is the reader's doing (``| head``), not a failure of the command (a broken pipe
+    to a worker is one)."""
     import select
-    try:
-        poller = select.poll()
-        poller.register(sys.stdout.fileno(), select.POLLOUT)
-        return any(ev & select.POLLERR for _, ev in poller.poll(0))
-    except (AttributeError, OSError, ValueError):  # no poll, or stdout is not a file
-        return False
+
+    gone = []
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            poller = select.poll()
+            poller.register(stream.fileno(), select.POLLOUT)
+            if any(ev & select.POLLERR for _, ev in poller.poll(0)):
+                gone.append(stream)
+        except (AttributeError, OSError, ValueError):  # no poll, or the stream is not a file
+            pass
+    return gone
 
 
-def _stdout_to_devnull() -> None:
-    """Point file descriptor 1 at /dev/null, so that the interpreter's final flush of what is still
-    buffered for the gone reader does not fail again ("Exception ignored ... BrokenPipeError")."""
-    try:
-        devnull = os.open(os.devnull, os.O_WRONLY)
-        os.dup2(devnull, sys.stdout.fileno())
-        os.close(devnull)
-    except (AttributeError, OSError, ValueError):
-        pass
+def _to_devnull(streams: list) -> None:
+    """Point the file descriptors of ``streams`` at /dev/null, so that the interpreter's final flush of
+    what is still buffered for the gone reader does not fail again ("Exception ignored ... BrokenPipeError")."""
+    for stream in streams:
+        try:
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, stream.fileno())
+            os.close(devnull)
+        except (AttributeError, OSError, ValueError):
+            pass
 
 
 def _edge(args):
