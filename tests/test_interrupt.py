@@ -153,10 +153,10 @@ def test_pool_workers_leave_sigint_to_their_parent():
 def test_a_pool_worker_forked_under_the_cli_dies_of_sigterm():
     """The CLI's SIGTERM handler raises; a forked worker inherits it and must not: stop_pool's
     terminate would become an exception inside the task and the worker would take the next one."""
-    from usv_verify.cli import _sigterm_unwinds
+    from usv_verify.cli.process import sigterm_unwinds
     from usv_verify.sim.executor import make_pool, stop_pool
 
-    with _sigterm_unwinds():
+    with sigterm_unwinds():
         pool = make_pool(1)
         try:
             assert pool.submit(_sleep, 0.0).result(timeout=30) == 0.0

@@ -15,16 +15,14 @@ stack only inside ``run``.
 
 from __future__ import annotations
 
-import contextlib
 import os
-import signal
 import sys
-import threading
 from typing import Sequence
 
 from usv_verify import __version__
 from usv_verify.cli import check, claims, replay, report, scenarios, simulate
 from usv_verify.cli.common import Parser, UsageError
+from usv_verify.cli.process import Terminated, end_by_sigint, gone_readers, sigterm_unwinds, to_devnull
 from usv_verify.errors import InvalidParameter, UsvVerifyError
 
 __all__ = ["main", "entry", "build_parser", "COMMANDS"]
@@ -84,32 +82,8 @@ def _engine_from_environment() -> str | None:
     return value or None
 
 
-class Terminated(BaseException):
-    """SIGTERM, raised in the main thread (:func:`_sigterm_unwinds`) so that a terminated command unwinds
-    as an interrupted one does, instead of dying where it stands. A ``BaseException``, like
-    ``KeyboardInterrupt``: no ``except Exception`` of the suite swallows it."""
-
-
-@contextlib.contextmanager
-def _sigterm_unwinds():
-    """SIGTERM raises :class:`Terminated` during the block (main thread only; the previous handler is
-    restored after it). Pool workers forked meanwhile reset it (``sim.executor._pool_worker``)."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-
-    def handler(signum, frame):
-        raise Terminated
-
-    previous = signal.signal(signal.SIGTERM, handler)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGTERM, previous)
-
-
 def main(argv: Sequence[str] | None = None) -> int:
-    with _sigterm_unwinds():
+    with sigterm_unwinds():
         return _main(argv)
 
 
@@ -125,23 +99,11 @@ def entry() -> None:
     import atexit
 
     interrupted: list[bool] = []
-    atexit.register(_end_by_sigint, interrupted)  # registered first, so run last
+    atexit.register(end_by_sigint, interrupted)  # registered first, so run last
     code = main()
     if code == 130:
         interrupted.append(True)
     sys.exit(code)
-
-
-def _end_by_sigint(interrupted: list[bool]) -> None:
-    if not interrupted:
-        return
-    for stream in (sys.stdout, sys.stderr):
-        try:
-            stream.flush()
-        except (OSError, ValueError):
-            pass
-    signal.signal(signal.SIGINT, signal.SIG_DFL)
-    os.kill(os.getpid(), signal.SIGINT)
 
 
 def _main(argv: Sequence[str] | None) -> int:
@@ -169,9 +131,9 @@ def _main(argv: Sequence[str] | None) -> int:
         print("usv-verify: terminated", file=sys.stderr)
         return 143
     except BrokenPipeError as err:
-        gone = _gone_readers()
+        gone = gone_readers()
         if gone:  # `usv-verify ... | head`: the reader has what it wanted; stop quietly, as a tool
-            _to_devnull(gone)  # killed by SIGPIPE does (128 + 13)
+            to_devnull(gone)  # killed by SIGPIPE does (128 + 13)
             return 141
         if os.environ.get("USV_VERIFY_DEBUG"):
             raise
@@ -186,36 +148,6 @@ def _unexpected(err: BaseException) -> int:
     print(f"usv-verify: unexpected failure: {type(err).__name__}: {err} "
           f"(set USV_VERIFY_DEBUG=1 for the traceback)", file=sys.stderr)
     return 1
-
-
-def _gone_readers() -> list:
-    """The standard streams (stdout, stderr) that are a pipe or socket whose reader has closed it: a
-    broken pipe that is the reader's doing (``| head``), not a failure of the command (a broken pipe
-    to a worker is one)."""
-    import select
-
-    gone = []
-    for stream in (sys.stdout, sys.stderr):
-        try:
-            poller = select.poll()
-            poller.register(stream.fileno(), select.POLLOUT)
-            if any(ev & select.POLLERR for _, ev in poller.poll(0)):
-                gone.append(stream)
-        except (AttributeError, OSError, ValueError):  # no poll, or the stream is not a file
-            pass
-    return gone
-
-
-def _to_devnull(streams: list) -> None:
-    """Point the file descriptors of ``streams`` at /dev/null, so that the interpreter's final flush of
-    what is still buffered for the gone reader does not fail again ("Exception ignored ... BrokenPipeError")."""
-    for stream in streams:
-        try:
-            devnull = os.open(os.devnull, os.O_WRONLY)
-            os.dup2(devnull, stream.fileno())
-            os.close(devnull)
-        except (AttributeError, OSError, ValueError):
-            pass
 
 
 def _edge(args):
