@@ -367,7 +367,7 @@ def test_report_workers_end_when_the_cli_is_killed(tmp_path):
         deadline = time.monotonic() + 60.0
         while time.monotonic() < deadline and len(kids) < 1:
             time.sleep(0.2)
-            kids = {int(p.name) for p in Path("/proc").iterdir() if p.name.isdigit() and _ppid(int(p.name)) == proc.pid}
+            kids = _children(proc.pid)
         assert kids, "report started no worker process within 60 s"
     finally:
         proc.send_signal(signal.SIGKILL)
@@ -385,6 +385,11 @@ def _ignores_sigint(pid: int) -> bool:
     except (OSError, StopIteration):
         return False
     return bool(int(line.split()[1], 16) & (1 << (signal.SIGINT - 1)))
+
+
+def _children(pid: int) -> set[int]:
+    """The processes whose parent is ``pid``."""
+    return {int(p.name) for p in Path("/proc").iterdir() if p.name.isdigit() and _ppid(int(p.name)) == pid}
 
 
 def _ppid(pid: int) -> int | None:
@@ -450,7 +455,7 @@ def test_ctrl_c_with_a_local_cluster_is_one_line_and_leaves_no_worker(tmp_path, 
         kids: set[int] = set()
         while time.monotonic() < deadline and len(kids) < 3:  # multiprocessing's resource tracker, 2 workers
             time.sleep(0.02)
-            kids = {int(p.name) for p in Path("/proc").iterdir() if p.name.isdigit() and _ppid(int(p.name)) == proc.pid}
+            kids = _children(proc.pid)
         assert len(kids) >= 3, "the local cluster started no workers within 60 s"
         if when == "running":
             # once every worker ignores SIGINT (the plugin has run), or after 30 s anyway (a worker without
@@ -471,7 +476,6 @@ def test_ctrl_c_with_a_local_cluster_is_one_line_and_leaves_no_worker(tmp_path, 
     assert proc.returncode == -signal.SIGINT, (proc.returncode, err[-2000:])  # by SIGINT: the shell's $? 130
     assert err.strip() == "usv-verify: interrupted", err[-2000:]
     assert seconds < 20.0, seconds
-    kids |= {int(p.name) for p in Path("/proc").iterdir() if p.name.isdigit() and _ppid(int(p.name)) == proc.pid}
     deadline = time.monotonic() + 5.0
     while time.monotonic() < deadline and any(_alive(p) for p in kids):
         time.sleep(0.1)

@@ -130,24 +130,16 @@ def _main(argv: Sequence[str] | None) -> int:
     except Terminated:
         print("usv-verify: terminated", file=sys.stderr)
         return 143
-    except BrokenPipeError as err:
-        gone = gone_readers()
+    except Exception as err:  # never a traceback for users; USV_VERIFY_DEBUG shows it
+        gone = gone_readers() if isinstance(err, BrokenPipeError) else []
         if gone:  # `usv-verify ... | head`: the reader has what it wanted; stop quietly, as a tool
             to_devnull(gone)  # killed by SIGPIPE does (128 + 13)
             return 141
         if os.environ.get("USV_VERIFY_DEBUG"):
             raise
-        return _unexpected(err)
-    except Exception as err:  # never a traceback for users; USV_VERIFY_DEBUG shows it
-        if os.environ.get("USV_VERIFY_DEBUG"):
-            raise
-        return _unexpected(err)
-
-
-def _unexpected(err: BaseException) -> int:
-    print(f"usv-verify: unexpected failure: {type(err).__name__}: {err} "
-          f"(set USV_VERIFY_DEBUG=1 for the traceback)", file=sys.stderr)
-    return 1
+        print(f"usv-verify: unexpected failure: {type(err).__name__}: {err} "
+              f"(set USV_VERIFY_DEBUG=1 for the traceback)", file=sys.stderr)
+        return 1
 
 
 def _edge(args):
