@@ -47,7 +47,7 @@ import numpy as np
 
 from usv_verify.analyses.adversaries import InitialDomain, PiecewiseFamily, PolicyFamily
 from usv_verify.analyses.falsify import Objective, falsify
-from usv_verify.analyses.invariance import Variant
+from usv_verify.scenarios.reading import Variant
 from usv_verify.scenarios.shipped import get_scenario
 
 HERE = Path(__file__).resolve().parent

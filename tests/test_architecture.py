@@ -27,7 +27,6 @@ LAYERS: dict[str, int] = {
     "usv_verify._validate": 0,
     "usv_verify._fast": 0,
     "usv_verify.model": 1,
-    "usv_verify.performance": 1,  # compatibility alias of usv_verify.model.performance
     "usv_verify.sim": 2,
     "usv_verify.scenarios": 3,
     "usv_verify.analyses": 4,
@@ -225,7 +224,7 @@ def test_a_planted_long_function_is_caught():
     assert long_functions({"m": "def g():\n" + "    pass\n" * (MAX_FUNCTION_LINES - 1)}) == []
 
 
-@pytest.mark.parametrize("name", ["usv_verify.performance.FixedTimeEnvelope", "usv_verify.errors.InvalidParameter"])
+@pytest.mark.parametrize("name", ["usv_verify.model.performance.FixedTimeEnvelope", "usv_verify.errors.InvalidParameter"])
 def test_former_public_paths_still_import(name):
     import importlib
 

@@ -23,7 +23,7 @@ from usv_verify.model.controller import FtppcGains, TermForm
 from usv_verify.model.disturbance import Disturbance
 from usv_verify.errors import InvalidParameter
 from usv_verify.model.human import Joystick
-from usv_verify.analyses.invariance import AdversaryDomain, _problem, sample_candidates
+from usv_verify.analyses.adversaries import PiecewiseFamily
 from usv_verify.scenarios.shipped import get_scenario, scenario_names
 from usv_verify.sim.simulator import SimOptions, Status, simulate
 
@@ -82,9 +82,11 @@ def mixed_rows(n):
 
 
 def adversarial(sc, n, seed, horizon=6.0):
-    domain = AdversaryDomain(horizon=horizon)
-    cand = sample_candidates(sc, domain, n, np.random.default_rng(seed))
-    return _problem(sc, domain, cand), SimOptions(t_final=horizon, dt=sc.sim_options().dt)
+    family = PiecewiseFamily(n_segments=5, horizon=horizon)
+    cases = family.decode(sc, np.random.default_rng(seed).uniform(-1.0, 1.0, (n, family.dimension)))
+    problem = sc.problem(eta0=cases.eta0, V0=cases.V0, joystick=cases.joystick,
+                         names=tuple(f"{sc.name}#{i}" for i in range(n)))
+    return problem, SimOptions(t_final=horizon, dt=sc.sim_options().dt)
 
 
 @pytest.mark.parametrize("name", scenario_names())

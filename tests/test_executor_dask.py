@@ -1,28 +1,20 @@
-"""The executor interface: chunked simulations and the random-search campaign do not depend on how
-they are split (chunk size, executor, worker count), on a process pool or on a Dask cluster."""
+"""The executor interface: chunked simulations do not depend on how they are split (chunk size,
+executor, worker count), on a process pool or on a Dask cluster."""
 
 import math
 
 import numpy as np
 import pytest
 
-from usv_verify.analyses.invariance import Variant
 from usv_verify.sim.types import Mode
 from usv_verify.errors import InvalidParameter
 from usv_verify.sim.executor import (ProcessExecutor, SerialExecutor, get_executor, simulate_chunked,
                                  simulate_split)
 from usv_verify.model.human import Joystick
-from usv_verify.analyses.invariance import AdversaryDomain, campaign, random_campaign
-from usv_verify.profiles import get_budget
 from usv_verify.scenarios.shipped import get_scenario
 from usv_verify.sim.simulator import SimOptions, simulate
 
 SC = get_scenario("paper-fig3-pa1")
-DOMAIN = AdversaryDomain(horizon=4.0)
-CONSISTENT = Variant(name="consistent")
-HUMAN_ONLY = Variant(name="human-only", mode=Mode.HUMAN)
-VARIANTS = [CONSISTENT, HUMAN_ONLY]
-N_RANDOM, SEED = 16, 20261213
 
 
 def _problem(B=11):
@@ -85,58 +77,6 @@ def test_get_executor_rejects_anything_else(spec):
         get_executor(spec)
 
 
-def _serial_campaign(chunk_size):
-    return random_campaign(SC, DOMAIN, VARIANTS, n_random=N_RANDOM, chunk_size=chunk_size, seed=SEED,
-                           executor=SerialExecutor())
-
-
-def _verdict_view(rep):
-    ref = rep.refined
-    return {"n_trajectories": rep.n_trajectories, "best_robustness": rep.best_robustness,
-            "best_case": rep.best_case, "best_phase": rep.best_phase,
-            "first_violation_at": rep.first_violation_at, "margins": rep.margins, "phases": rep.phases,
-            "refined": (ref.min_margin.tolist(), ref.robustness.tolist(), ref.status, ref.max_speed.tolist())}
-
-
-
-
-@pytest.fixture(scope="module")
-def serial_reports():
-    return _serial_campaign(N_RANDOM)  # one chunk: the reference
-
-
-def test_random_campaign_does_not_depend_on_chunking_or_processes(serial_reports):
-    with ProcessExecutor(2) as ex:
-        chunked = random_campaign(SC, DOMAIN, VARIANTS, n_random=N_RANDOM, chunk_size=5, seed=SEED, executor=ex)
-    for v in VARIANTS:
-        assert _verdict_view(chunked[v.name]) == _verdict_view(serial_reports[v.name])
-        assert chunked[v.name].n_simulations == math.ceil(N_RANDOM / 5)
-    assert serial_reports["human-only"].violated  # the baseline leaves P_a: the comparison covers a violation
-    assert serial_reports["consistent"].n_trajectories == N_RANDOM
-
-
-def test_random_campaign_is_the_random_phase_of_campaign():
-    # with one draw (batch >= n_random) and no variant refuted by the paper case, campaign's random phase
-    # sees the same candidates in the same order
-    ref = campaign(SC, DOMAIN, VARIANTS, n_random=N_RANDOM, batch=N_RANDOM, hypothesis_batches=0,
-                   de_generations=0, seed=SEED)
-    got = random_campaign(SC, DOMAIN, VARIANTS, n_random=N_RANDOM, chunk_size=6, seed=SEED,
-                          executor=SerialExecutor(), include_paper=True)
-    for v in VARIANTS:
-        assert ref[v.name].phases == {"paper": 1, "random": N_RANDOM}
-        assert _verdict_view(got[v.name]) == _verdict_view(ref[v.name]), v.name
-
-
-def test_random_campaign_rejects_bad_arguments():
-    run = dict(n_random=4, chunk_size=2, seed=1, executor=SerialExecutor())
-    with pytest.raises(InvalidParameter, match="variants"):
-        random_campaign(SC, DOMAIN, [], **run)
-    with pytest.raises(InvalidParameter, match="distinct"):
-        random_campaign(SC, DOMAIN, [CONSISTENT, CONSISTENT], **run)
-    with pytest.raises(InvalidParameter, match="n_random"):
-        random_campaign(SC, DOMAIN, VARIANTS, **{**run, "n_random": 0})
-
-
 # Warnings: none is exempted. pytest's filterwarnings = error stays on for the Dask tests, on purpose: the
 # warnings a LocalCluster is known for are prevented by construction, not silenced -- "Port 8787 is already in
 # use" (the scheduler's HTTP endpoint is bound to 127.0.0.1:0, no dashboard), unclosed sockets and event loops
@@ -151,20 +91,6 @@ def dask_executor():
     ex = DaskExecutor("local")
     yield ex
     ex.close()
-
-
-def test_random_campaign_on_a_dask_cluster_equals_the_serial_run(dask_executor, serial_reports):
-    ex = dask_executor
-    assert ex.workers == 2
-    cluster = ex.client.cluster
-    assert cluster.scheduler_address.startswith("tcp://127.0.0.1:")
-    assert all(addr.startswith("tcp://127.0.0.1:") for addr in ex.client.nthreads())
-    assert cluster.scheduler.http_server.address == "127.0.0.1" and "dashboard" not in ex.describe()
-    dist = random_campaign(SC, DOMAIN, VARIANTS, n_random=N_RANDOM, chunk_size=3, seed=SEED, executor=ex)
-    assert set(dist) == {v.name for v in VARIANTS}
-    for v in VARIANTS:
-        assert _verdict_view(dist[v.name]) == _verdict_view(serial_reports[v.name]), v.name
-    assert dist["human-only"].violated
 
 
 def test_chunked_simulation_on_a_dask_cluster(dask_executor):

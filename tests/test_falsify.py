@@ -15,7 +15,7 @@ from usv_verify.analyses.adversaries import (InitialDomain, PiecewiseFamily, Pol
                                              family_from_json, policy_available, repair)
 from usv_verify.analyses.falsify import (METHODS, PENALTY, FalsificationReport, Objective, StopReason, falsify,
                                          replay_case)
-from usv_verify.analyses.invariance import Variant
+from usv_verify.scenarios.reading import Variant
 from usv_verify.errors import InvalidParameter, UnknownName
 from usv_verify.model.human import JoystickKind
 from usv_verify.scenarios.shipped import get_scenario

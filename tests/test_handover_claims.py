@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 from usv_verify.analyses import handover as H
-from usv_verify.analyses.invariance import in_safe_set
+from usv_verify.scenarios.safe_set import in_safe_set
 from usv_verify.claims import REGISTRY
 from usv_verify.claims import handover_claims as HC
 from usv_verify.claims.context import RunContext

@@ -8,7 +8,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from usv_verify.analyses.invariance import in_safe_set
+from usv_verify.scenarios.safe_set import in_safe_set
 from usv_verify.claims import invariance_claims as ic
 from usv_verify.claims import REGISTRY, run_claim
 from usv_verify.claims.witness import validate_witness

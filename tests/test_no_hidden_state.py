@@ -99,14 +99,14 @@ def test_a_cli_run_rebinds_no_module_global(tmp_path, capsys):
     capsys.readouterr()
     assert _rebound(before, _module_globals()) == []
     assert compiled.current_preference() is None
-    # the probe catches a rebinding (planted: what use_executor did to invariance._EXECUTOR)
-    from usv_verify.analyses import invariance
-    saved = invariance.in_safe_set
+    # the probe catches a rebinding (planted: a module-level name rebound at run time)
+    from usv_verify.scenarios import safe_set
+    saved = safe_set.in_safe_set
     try:
-        invariance.in_safe_set = lambda *a: None
-        assert _rebound(before, _module_globals()) == ["usv_verify.analyses.invariance.in_safe_set"]
+        safe_set.in_safe_set = lambda *a: None
+        assert _rebound(before, _module_globals()) == ["usv_verify.scenarios.safe_set.in_safe_set"]
     finally:
-        invariance.in_safe_set = saved
+        safe_set.in_safe_set = saved
 
 
 def _environment_reads(tree: ast.AST) -> list[int]:

@@ -16,9 +16,9 @@ Families:
   reacts to the state, the switch state and the time of the last switch, evaluated by the engines at
   every control sample.
 
-Initial states (as in :mod:`usv_verify.analyses.invariance`): ``eta0 = eta_d(0) + delta``,
+Initial states: ``eta0 = eta_d(0) + delta``,
 ``|delta| <= init_offset``, ``|V0| <= init_speed``, admissible only inside P_a and in R_s
-(:func:`usv_verify.analyses.invariance.in_safe_set`). An inadmissible point is *repaired* by
+(:func:`usv_verify.scenarios.safe_set.in_safe_set`). An inadmissible point is *repaired* by
 :func:`repair` (its initial-state coordinates shrunk towards the centre of the box), never
 simulated as is.
 """
@@ -32,7 +32,7 @@ from typing import Any, ClassVar, Union
 import numpy as np
 
 from usv_verify import _validate as v
-from usv_verify.analyses.invariance import in_safe_set
+from usv_verify.scenarios.safe_set import in_safe_set
 from usv_verify.errors import InvalidParameter, UnknownName
 from usv_verify.model.human import POLICY_DIM, POLICY_PARAMETERS, Joystick, JoystickKind
 from usv_verify.scenarios.shipped import Scenario

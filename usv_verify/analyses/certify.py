@@ -898,25 +898,16 @@ def certify_case(scenario, *, mode="shared", clock="restart", blend="consistent"
 def certify_witness(witness: dict, *, scenario=None, **kwargs) -> CertifyResult:
     """Certify an invariance witness (layout of :mod:`usv_verify.claims.invariance_claims`): its
     variant (mode, clock, blend, dt, control_every, with ``refine``), domain and case."""
-    from usv_verify.analyses.invariance import AdversaryDomain
+    from usv_verify.analyses.adversaries import family_from_json
     from usv_verify.scenarios import PAPER_SCENARIOS
 
     sc = scenario if scenario is not None else PAPER_SCENARIOS[witness["scenario"]]
     var = witness.get("variant", {})
     refine = int(witness.get("refine", 1))
     case = witness["case"]
-    if "family" in case:  # the falsifier's witnesses: an adversary family and a unit point of its box
-        from usv_verify.analyses.adversaries import family_from_json
-        family = family_from_json(case["family"])
-        cases = family.decode(sc, np.asarray(case["x"], dtype=float)[None])
-        js, eta0, V0, horizon = cases.joystick, cases.eta0[0], cases.V0[0], family.horizon
-    else:
-        dom = AdversaryDomain(**{k: v for k, v in witness["domain"].items() if k != "__type__"})
-        if "policy" in case:  # the closed-loop policy joystick (7 unit parameters)
-            js = Joystick(kind="policy", policy=np.asarray(case["policy"], dtype=float))
-        else:
-            js = Joystick(kind="piecewise", times=dom.times, values=np.asarray(case["levers"], dtype=float)[None])
-        eta0, V0, horizon = case["eta0"], case["V0"], dom.horizon
+    family = family_from_json(case["family"])  # an adversary family and a unit point of its box
+    cases = family.decode(sc, np.asarray(case["x"], dtype=float)[None])
+    js, eta0, V0, horizon = cases.joystick, cases.eta0[0], cases.V0[0], family.horizon
     return certify_case(
         sc, mode=var.get("mode", "shared"), clock=var.get("clock", "restart"), blend=var.get("blend", "consistent"),
         dt=float(var.get("dt", 0.0025)) / refine, control_every=int(var.get("control_every", 1)) * refine,

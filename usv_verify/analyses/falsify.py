@@ -1,14 +1,13 @@
 """Falsification of forward invariance (Theorem 3.1): model + specification + optimizers, batched.
 
-The *model* is the shared closed loop of a scenario under a :class:`~usv_verify.analyses.invariance.Variant`;
+The *model* is the shared closed loop of a scenario under a :class:`~usv_verify.scenarios.reading.Variant`;
 the *input space* is an adversary family's unit box (:mod:`usv_verify.analyses.adversaries`); the
 *specification* is "the vessel stays in P_a and the closed loop stays defined", with robustness
 (:class:`Objective`)
 
 * overall: the minimum over time of the signed margin to P_a (m or rad, positive inside; exact,
   every plant step, from the simulator's summary), and ``min(margin, -1)`` when the closed loop breaks
-  (status other than ``ok``: precondition failed, barrier breached, diverged), as
-  :mod:`usv_verify.analyses.invariance` does;
+  (status other than ``ok``: precondition failed, barrier breached, diverged);
 * per face (constraint row ``j``): the minimum over time of that row's margin, from the series
   recorded every ``record_dt`` (default 25 ms); the face on which the overall minimum lies gets the
   exact overall value, so the minimum over faces is the overall robustness exactly, and the other
@@ -55,7 +54,7 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from usv_verify.analyses.adversaries import Family, family_from_json, repair
-from usv_verify.analyses.invariance import Variant
+from usv_verify.scenarios.reading import Variant
 from usv_verify.errors import InvalidParameter, UnknownName
 from usv_verify.scenarios.shipped import Scenario
 from usv_verify.sim.simulator import SimOptions, Status, simulate

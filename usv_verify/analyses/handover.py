@@ -150,7 +150,7 @@ def face_label(sc: Scenario, j: int) -> str:
 
 
 def safe_set_test(sc: Scenario):
-    """``(eta, V) -> in R_s and in P_a`` (B,) for ``sc`` (as :func:`usv_verify.analyses.invariance.in_safe_set`,
+    """``(eta, V) -> in R_s and in P_a`` (B,) for ``sc`` (as :func:`usv_verify.scenarios.safe_set.in_safe_set`,
     with the constraint groups computed once)."""
     P = sc.polytope
     rows = constraint_groups(P).rows

@@ -37,7 +37,8 @@ from usv_verify.analyses.adversaries import PiecewiseFamily, PolicyFamily, famil
 from usv_verify.analyses.certify import certify_witness
 from usv_verify.analyses.falsify import EXTREMAL_P, FalsificationReport
 from usv_verify.analyses.falsify import falsify as falsify_search
-from usv_verify.analyses.invariance import Variant, in_safe_set
+from usv_verify.scenarios.reading import Variant
+from usv_verify.scenarios.safe_set import in_safe_set
 from usv_verify.analyses.ladder import PeriodLadder, period_ladder
 from usv_verify.model.disturbance import Disturbance
 from usv_verify.model.plant import CYBERSHIP2_THRUST_LIMITS

@@ -43,7 +43,8 @@ import numpy as np
 from usv_verify.analyses.adversaries import InitialDomain, PiecewiseFamily, family_from_json
 from usv_verify.analyses.falsify import FalsificationReport, Objective
 from usv_verify.analyses.falsify import falsify as falsify_search
-from usv_verify.analyses.invariance import Variant, in_safe_set
+from usv_verify.scenarios.reading import Variant
+from usv_verify.scenarios.safe_set import in_safe_set
 from usv_verify.analyses.stl import evaluate_result, reference_robustness, trace_signals
 from usv_verify.scenarios.stl_syntax import reach, signals_of, to_text
 from usv_verify.sim.simulator import Mode, SimOptions, simulate

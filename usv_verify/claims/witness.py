@@ -49,7 +49,7 @@ from usv_verify import _validate as _limits
 from usv_verify.errors import UnknownName, WitnessError
 
 __all__ = [
-    "WitnessShape", "PROPERTY_SHAPE", "INVARIANCE_SHAPE", "DEFAULT_SHAPE", "validate_witness", "claim_context",
+    "WitnessShape", "PROPERTY_SHAPE", "DEFAULT_SHAPE", "validate_witness", "claim_context",
     "require", "number", "vector", "in_range", "WitnessError", "read_witness_file",
 ]
 
@@ -71,8 +71,6 @@ class WitnessShape:
 
 #: what :func:`usv_verify.claims.runner.property_check` writes
 PROPERTY_SHAPE = WitnessShape.of({"claim_id", "input"}, {"message", "profile", "seed", "replay"})
-#: what the invariance claims write (``refine`` when the violation needs the halved step)
-INVARIANCE_SHAPE = WitnessShape.of({"claim_id", "scenario", "variant", "domain", "case"}, {"seed", "replay", "refine"})
 #: claims without a shape of their own: the fields any witness of the suite uses (the symbolic and
 #: certificate claims write theirs without ``claim_id``)
 DEFAULT_SHAPE = WitnessShape.of(set(), {
@@ -205,8 +203,6 @@ def claim_shape(c) -> WitnessShape:
     shape = getattr(c, "witness_shape", None)
     if shape is not None:
         return shape
-    if "study:invariance" in c.tags:
-        return INVARIANCE_SHAPE
     if getattr(c.method, "value", None) == "property-based":
         return PROPERTY_SHAPE
     return DEFAULT_SHAPE

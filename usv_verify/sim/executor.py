@@ -12,8 +12,8 @@ executor and the number of workers (every scenario of a batch is independent).
 
 Usage (the lead's ``--scheduler`` value goes to :func:`get_executor`)::
 
-    from usv_verify.analyses.invariance import AdversaryDomain, random_campaign
-    from usv_verify.claims.invariance_claims import CONSISTENT, HUMAN_ONLY, invariance_verdict
+    from usv_verify.claims.context import RunContext
+    from usv_verify.claims.invariance_claims import CONSISTENT, invariance_verdict, scenario_campaign
     from usv_verify.profiles import get_budget
     from usv_verify.scenarios import get_scenario
     from usv_verify.sim.executor import get_executor, simulate_chunked
@@ -22,12 +22,11 @@ Usage (the lead's ``--scheduler`` value goes to :func:`get_executor`)::
     sc = get_scenario("paper-fig3-pa1")
     # "serial" | "processes" | "processes:4" | "local" | "tcp://10.0.0.5:8786"; None: processes, both cores
     with get_executor("local") as ex:
-        reports = random_campaign(sc, AdversaryDomain(), [CONSISTENT, HUMAN_ONLY], n_random=512,
-                                  chunk_size=32, seed=20261213, executor=ex, include_paper=True)
         res = simulate_chunked(sc.problem(), "shared", SimOptions(t_final=12.0, keep_series=False),
                                executor=ex, chunk_size=64)
-    check = invariance_verdict("thm3.invariance/P_a1", sc, CONSISTENT, get_budget("quick"),
-                               report=reports["consistent"])
+        ctx = RunContext(budget=get_budget("quick"), executor=ex)
+        camp = scenario_campaign(sc, ctx, [CONSISTENT])["consistent"]
+    check = invariance_verdict("thm3.invariance/P_a1", sc, CONSISTENT, get_budget("quick"), campaign=camp)
 
 Functions and arguments sent to a :class:`ProcessExecutor` go through
 :mod:`pickle` (module-level functions, no lambdas: a :class:`Variant` with a
