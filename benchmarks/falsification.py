@@ -1,33 +1,39 @@
-"""Benchmark: simulations to the first counterexample of forward invariance, on hard planted targets.
+"""Benchmark: simulations to the first counterexample of forward invariance of P_a, side by side.
 
 Usage::
 
-    nice -n 10 python benchmarks/falsification.py                 # full run (20 seeds, budget 3000)
-    python benchmarks/falsification.py --quick                    # smoke run, under a minute, writes nothing
-    # the full run split over processes, then merged:
-    python benchmarks/falsification.py --methods uniform usv-verify --part /tmp/a.json
-    python benchmarks/falsification.py --methods psy-taliro-uniform --part /tmp/b.json
-    python benchmarks/falsification.py --merge /tmp/a.json /tmp/b.json ...
+    nice -n 10 python benchmarks/falsification.py            # full run: writes the results and the CSV
+    python benchmarks/falsification.py --quick               # smoke run, under 2 minutes, writes nothing
+    # the full run split over processes (one at a time on a shared machine), then merged:
+    nice -n 10 python benchmarks/falsification.py --methods usv-verify uniform --part /tmp/a.json
+    nice -n 10 python benchmarks/falsification.py --methods psy-taliro-uniform psy-taliro-dual-annealing --part /tmp/b.json
+    python benchmarks/falsification.py --merge /tmp/a.json /tmp/b.json
 
-Targets (``TARGETS``): shipped paper scenarios with planted weaknesses of graded subtlety, and the
-paper's own P_a3 case; each with one adversary family (:mod:`usv_verify.analyses.adversaries`) on a
-10 s horizon, and the same robustness for every method (:class:`usv_verify.analyses.falsify.Objective`:
-min over time of the signed margin to P_a, ``<= -1`` for a broken closed loop; an inadmissible
-initial state is repaired before it is simulated). Each target's uniform-random hit rate is measured
-on ``--hit-n`` (100,000) uniform points of its box (seed 12345).
+Every method minimises the same robustness, :class:`usv_verify.analyses.falsify.Objective` with
+``per_face=False`` (min over time of the signed margin to P_a; ``[-2, -1]`` for a broken closed loop;
+an inadmissible initial state is repaired, or skipped and not counted), on the same 6 initial-state
+coordinates (the family's :class:`InitialDomain` box) and the same 3 lever channels in [-1, 1].
 
-Methods, each per seed with the same budget of simulations (``--budget``, 3000; success at 300 is
-read from the first-hit index where the method does not depend on its budget):
+Methods and configurations (``CONFIGS``):
 
-* ``uniform``: ``falsify(methods=("uniform",))`` -- ours, batches of 64;
-* ``psy-taliro-uniform``: PSY-TaLiRo 3.2 ``UniformRandom(min_cost=0)`` over the same box (a
-  ``staliro.costfunc`` wrapping the same objective, one simulation per sample, as PSY-TaLiRo evaluates);
-* ``psy-taliro-dual-annealing``: PSY-TaLiRo's ``DualAnnealing(min_cost=0)`` (scipy's dual annealing,
-  no local search) on the same cost function;
-* ``usv-verify``: :func:`usv_verify.analyses.falsify.falsify` with its default portfolio, run
-  separately at budget 300 and 3000 (its phase shares depend on the budget).
+* ``usv-verify``: :func:`usv_verify.analyses.multiscale.search` with its default arms
+  (``default_arms(horizon, init)``) and ``deep_share=0`` (stops at the first counterexample); one run
+  per seed *and per budget* (its initial design is a share of the budget);
+* ``psy-taliro-uniform/K``, ``psy-taliro-dual-annealing/K`` for K = 5, 10, 20, 40: PSY-TaLiRo 3.2 set
+  up as its users would: ``TestOptions(tspan=(0, T), static_inputs={6 initial-state coordinates},
+  signals={u1, u2, u3: SignalInput(control_points=[(-1, 1)] * K)})`` with the default signal factory
+  (``pchip`` through K control points at ``linspace(0, T, K, endpoint=False)``), ``UniformRandom()`` or
+  ``DualAnnealing(min_cost=0)``. The signal is sampled every :data:`GRID` s and held (:class:`PchipFamily`,
+  checked against PSY-TaLiRo's own ``Signal.at_times`` on every run's first sample) and clipped to
+  [-1, 1] (pchip overshoots only when extrapolating past the last control point);
+* ``uniform/K``: plain uniform search of the piecewise-constant family with K segments
+  (:class:`usv_verify.analyses.adversaries.PiecewiseFamily`).
 
-A seed without a counterexample within the budget counts as the budget in the median.
+The uniform methods' samples do not depend on the outcomes, so they are simulated in batches and the
+first counterexample read off (the count PSY-TaLiRo's sequential loop would stop at); dual annealing is
+PSY-TaLiRo's own ``staliro.staliro`` loop, one simulation per sample. A seed without a counterexample
+counts as the budget in the median. The baselines' first-hit counts do not depend on the budget, so
+their success at a smaller budget is read from the run at the largest one.
 """
 
 from __future__ import annotations
@@ -41,23 +47,88 @@ import os
 import platform
 import sys
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
+from scipy.interpolate import PchipInterpolator
 
-from usv_verify.analyses.adversaries import InitialDomain, PiecewiseFamily, PolicyFamily
-from usv_verify.analyses.falsify import Objective, falsify
+from usv_verify.analyses.adversaries import InitialDomain, PiecewiseFamily, _FamilyBase, _check_horizon
+from usv_verify.analyses.falsify import Objective
+from usv_verify.analyses.multiscale import arm_label, default_arms, search
+from usv_verify.model.human import Joystick
 from usv_verify.scenarios.reading import Variant
 from usv_verify.scenarios.shipped import get_scenario
 
 HERE = Path(__file__).resolve().parent
 RESULTS = HERE / "falsification_results.json"
 ARCH = HERE / "falsification_arch.csv"
-HORIZON = 10.0
+#: control points per lever channel of every baseline
+KS = (5, 10, 20, 40)
+#: sampling grid (s) of the interpolated PSY-TaLiRo signals (4 control periods of 2.5 ms)
+GRID = 0.01
+SEEDS = 5
+BUDGETS = (100, 300, 1000, 2000)
 HIT_SEED = 12345
-METHODS = ("uniform", "psy-taliro-uniform", "psy-taliro-dual-annealing", "usv-verify")
-SMALL_INIT = InitialDomain(init_offset=(0.02, 0.02, 0.02), init_speed=(0.01, 0.01, 0.01))
+HIT_N = (384, 128)  # uniform and extremal points per arm for the hit rates
+METHODS = ("usv-verify", "psy-taliro-uniform", "psy-taliro-dual-annealing", "uniform")
+PROPERTY = "G(margin_P_a >= 0 and closed loop defined)"
 
+
+# -- the PSY-TaLiRo signal as a family of the suite ---------------------------------------------------
+
+@dataclass(frozen=True, kw_only=True)
+class PchipFamily(_FamilyBase):
+    """PSY-TaLiRo's default signal: per lever channel, ``pchip`` through ``n_points`` control values at
+    ``linspace(0, horizon, n_points, endpoint=False)``, sampled every ``resolution`` s and held, clipped
+    to [-1, 1]. ``D = 3 n_points + 6``; the lever coordinates are channel-major (u1's points, u2's, u3's)."""
+
+    horizon: float = 15.0
+    n_points: int = 10
+    resolution: float = GRID
+    init: InitialDomain = field(default_factory=InitialDomain)
+    name: ClassVar[str] = "pchip"
+
+    def __post_init__(self) -> None:
+        _check_horizon(self)
+
+    @property
+    def lever_dimension(self) -> int:
+        return 3 * self.n_points
+
+    @property
+    def control_times(self) -> np.ndarray:
+        return np.linspace(0.0, self.horizon, self.n_points, endpoint=False)
+
+    @property
+    def grid(self) -> np.ndarray:
+        return np.arange(int(math.ceil(self.horizon / self.resolution - 1e-9))) * self.resolution
+
+    def signal_values(self, xl: np.ndarray) -> np.ndarray:
+        """(B, N, 3) lever values on :attr:`grid` of the lever coordinates ``xl`` (B, 3 K)."""
+        K = self.n_points
+        out = np.empty((xl.shape[0], self.grid.size, 3))
+        for c in range(3):
+            out[:, :, c] = PchipInterpolator(self.control_times, xl[:, c * K:(c + 1) * K], axis=1)(self.grid)
+        return np.clip(out, -1.0, 1.0)
+
+    def _joystick(self, xl):
+        return Joystick(kind="piecewise", times=self.grid, values=self.signal_values(xl))
+
+    def describe(self) -> str:
+        return (f"PSY-TaLiRo pchip signal, {self.n_points} control points per lever over {self.horizon:g} s, "
+                f"sampled every {self.resolution:g} s; {self.init.describe()}; D = {self.dimension}")
+
+    def _json_fields(self):
+        return {"n_points": self.n_points, "resolution": self.resolution}
+
+    def _lever_params(self, xl):
+        return {"control_times": self.control_times.tolist(),
+                "control_values": xl.reshape(3, self.n_points).T.tolist()}
+
+
+# -- planted faults -----------------------------------------------------------------------------------
 
 def thresholds(scale):
     """Switch thresholds b1, b2 scaled by ``scale`` (too small: the autonomy is called too late)."""
@@ -68,323 +139,233 @@ def thresholds(scale):
 
 
 def lever_gain(g):
-    """A stronger lever: joystick gain times ``g`` (the human can out-push the autonomy's margin)."""
+    """A stronger lever: joystick gain times ``g`` (per channel if a triple)."""
     def patch(sc):
-        return dataclasses.replace(sc, joystick_gain=sc.joystick_gain * g)
+        return dataclasses.replace(sc, joystick_gain=sc.joystick_gain * np.asarray(g, dtype=float))
     return patch
 
 
-@dataclasses.dataclass(frozen=True)
+def both(*patches):
+    def patch(sc):
+        for p in patches:
+            sc = p(sc)
+        return sc
+    return patch
+
+
+@dataclass(frozen=True)
 class Target:
     name: str
     description: str
     scenario: str
-    family: object
+    horizon: float
     variant: Variant
+    kind: str  # "shipped" or "planted"
+    needs: str = ""  # what its counterexamples need, as measured by the hit rates
+    init: InitialDomain = field(default_factory=InitialDomain)
 
 
-def _targets():
-    pw = PiecewiseFamily(horizon=HORIZON)
-    pol = PolicyFamily(horizon=HORIZON)
-    return [
-        Target("pa1-thresholds-x0.35", "P_a1, switch b1/b2 x0.35 (0.105/0.1575), piecewise levers", "paper-fig3-pa1",
-               pw, Variant(name="thresholds-x0.35", patch=thresholds(0.35))),
-        Target("pa1-lever-x3", "P_a1, joystick gain x3, piecewise levers", "paper-fig3-pa1", pw,
-               Variant(name="lever-x3", patch=lever_gain(3.0))),
-        Target("pa1-period-x16", "P_a1, controller/switch period 16 x 2.5 ms = 40 ms, piecewise levers",
-               "paper-fig3-pa1", pw, Variant(name="period-x16", control_every=16)),
-        Target("pa1-thresholds-x0.4-policy", "P_a1, switch b1/b2 x0.4, closed-loop policy", "paper-fig3-pa1", pol,
-               Variant(name="thresholds-x0.4", patch=thresholds(0.4))),
-        Target("pa1-lever-x2-policy", "P_a1, joystick gain x2, closed-loop policy", "paper-fig3-pa1", pol,
-               Variant(name="lever-x2", patch=lever_gain(2.0))),
-        Target("pa4-lever-x3-policy", "P_a4 (quadrant), joystick gain x3, closed-loop policy", "paper-fig4-pa4", pol,
-               Variant(name="lever-x3", patch=lever_gain(3.0))),
-        Target("pa3-paper-lever-x0.3", "P_a3 as shipped (the paper's case, falsified by the consistent reading), "
-               "joystick gain x0.3, initial offsets <= 0.02, speeds <= 0.01, piecewise levers", "paper-fig4-pa3",
-               PiecewiseFamily(horizon=HORIZON, init=SMALL_INIT), Variant(name="lever-x0.3", patch=lever_gain(0.3))),
-    ]
+def _targets() -> list[Target]:
+    out = []
+    for name in ("paper-fig3-pa1", "paper-fig3-pa2", "paper-fig4-pa3", "paper-fig4-pa4"):
+        sc = get_scenario(name)
+        out.append(Target(name, f"{name} as shipped, consistent reading, shipped period, horizon {sc.t_final:g} s",
+                          name, float(sc.t_final), Variant(name="consistent"), "shipped"))
+    out += PLANTED
+    return out
 
 
-CONTROL = Target("pa1-control", "P_a1 as shipped, no fault (must not be falsified), piecewise levers",
-                 "paper-fig3-pa1", PiecewiseFamily(horizon=HORIZON), Variant(name="consistent"))
+PLANTED: list[Target] = []  # filled below (see the README for how they were chosen)
 
 
-def _objective(t: Target, per_face=False):
-    return Objective(sc=get_scenario(t.scenario), family=t.family, variant=t.variant, per_face=per_face)
+def family_of(method: str, K: int, t: Target):
+    if method == "uniform":
+        return PiecewiseFamily(horizon=t.horizon, n_segments=K, init=t.init)
+    return PchipFamily(horizon=t.horizon, n_points=K, init=t.init)
 
 
-def uniform_runs(t: Target, seeds, per_seed: int, budget: int, batch: int = 64, chunk: int = 2048):
-    """Our uniform search for every seed, and the hit rate from the same samples.
-
-    Seed ``s`` draws ``per_seed`` points from ``np.random.default_rng(s)`` in blocks of ``batch`` -- the
-    stream :func:`falsify` with ``methods=("uniform",)`` draws -- and they are simulated in chunks of
-    ``chunk`` (the draws do not depend on the outcomes). The first counterexample within ``budget`` is
-    the seed's count; every counterexample of all ``len(seeds) * per_seed`` points counts for the hit rate.
-    """
-    ob = _objective(t)
-    D = t.family.dimension
-    runs, hits, n = [], 0, 0
-    for s in seeds:
-        rng = np.random.default_rng(s)
-        x = np.concatenate([rng.uniform(-1.0, 1.0, (batch, D)) for _ in range(-(-per_seed // batch))])[:per_seed]
-        t0 = time.perf_counter()
-        first, used, best, best_x, seen = None, 0, math.inf, None, 0
-        for i in range(0, per_seed, chunk):
-            ev = ob(x[i:i + chunk])
-            sim = ev.simulated
-            idx = np.cumsum(sim) + seen
-            bad = sim & (ev.robustness < 0)
-            hits += int(bad.sum())
-            if first is None and bad.any():
-                first = int(idx[np.flatnonzero(bad)[0]])
-            inb = sim & (idx <= budget)
-            if inb.any():
-                k = int(np.argmin(np.where(inb, ev.robustness, np.inf)))
-                if ev.robustness[k] < best:
-                    best, best_x = float(ev.robustness[k]), ev.x[k].tolist()
-            seen += int(sim.sum())
-        n += seen
-        secs = time.perf_counter() - t0
-        f = first if first is not None and first <= budget else None
-        runs.append({"first": f, "n": f if f is not None else min(seen, budget),
-                     "seconds": secs * min(seen, budget) / max(seen, 1), "robustness": best,
-                     "found_by": "uniform" if f else None, "x": best_x if f else None})
-    return runs, {"hits": hits, "n": n, "rate": hits / max(n, 1)}
+def objective(t: Target, fam) -> Objective:
+    return Objective(sc=get_scenario(t.scenario), family=fam, variant=t.variant, per_face=False)
 
 
-def run_usv(t: Target, seed: int, budget: int, methods=None):
-    kw = {} if methods is None else {"methods": methods, "per_face": False}
-    r = falsify(get_scenario(t.scenario), t.family, t.variant, budget=budget, seed=seed, **kw)
-    x = r.best_case["x"] if r.falsified else None
-    return {"first": r.simulations_to_first, "n": r.n_simulations, "seconds": r.seconds,
-            "robustness": r.best_robustness, "found_by": r.found_by if r.falsified else None, "x": x}
+# -- the methods --------------------------------------------------------------------------------------
+
+class _Log:
+    """Simulated rows in order: the first counterexample's 1-based index, the best robustness up to it."""
+
+    def __init__(self, budget: int):
+        self.budget, self.n, self.first, self.best, self.x = budget, 0, None, math.inf, None
+
+    def absorb(self, ev) -> None:
+        for k in np.flatnonzero(ev.simulated):
+            if self.first is not None or self.n >= self.budget:
+                return
+            self.n += 1
+            r = float(ev.robustness[k])
+            if r < self.best:
+                self.best, self.x = r, ev.x[k].tolist()
+            if r < 0:
+                self.first = self.n
+
+    def result(self, seconds: float) -> dict:
+        return {"first": self.first, "n": self.n, "seconds": round(seconds, 3), "robustness": self.best,
+                "x": self.x if self.first is not None else None}
 
 
-def run_staliro(t: Target, seed: int, budget: int, kind: str):
-    """PSY-TaLiRo 3.2 on the same objective.
+def run_uniform(t: Target, K: int, seed: int, budget: int, chunk: int = 256) -> dict:
+    """Plain uniform search of the K-segment piecewise-constant family (numpy seed ``10_000 + seed``)."""
+    fam = family_of("uniform", K, t)
+    ob = objective(t, fam)
+    rng = np.random.default_rng(10_000 + seed)
+    log, t0 = _Log(budget), time.perf_counter()
+    while log.first is None and log.n < budget:
+        n = min(chunk, budget - log.n)
+        log.absorb(ob(rng.uniform(-1.0, 1.0, (n, fam.dimension))))
+    return log.result(time.perf_counter() - t0)
 
-    ``annealing``: ``staliro.staliro(costfunc, DualAnnealing(min_cost=0.0), TestOptions(...))`` -- one
-    simulation per sample, as PSY-TaLiRo evaluates, stopping at the first negative cost.
-    ``uniform``: PSY-TaLiRo's ``UniformRandom()`` optimizer driven through its ``ObjFunc`` protocol with a
-    batched ``eval_samples`` (without ``min_cost`` it asks for the whole budget in one call): the same
-    samples its sequential loop would draw, simulated in one batch; the first negative cost is read off.
+
+def _staliro_options(t: Target, K: int, seed: int, budget: int):
+    import staliro
+    from staliro.signals import SignalInput
+    return staliro.TestOptions(
+        tspan=(0.0, t.horizon), static_inputs={f"init{i}": (-1.0, 1.0) for i in range(6)},
+        signals={f"u{c + 1}": SignalInput(control_points=[(-1.0, 1.0)] * K) for c in range(3)},
+        iterations=budget, runs=1, seed=seed + 1)
+
+
+def _to_unit(values, K: int) -> np.ndarray:
+    """PSY-TaLiRo's sample (6 static values, then u1's K points, u2's, u3's) as a point of PchipFamily."""
+    v = np.asarray(values, dtype=float)
+    return np.concatenate([v[6:6 + 3 * K], v[:6]])
+
+
+def _check_signals(fam: PchipFamily, inputs, x: np.ndarray) -> None:
+    """The family's lever signal is PSY-TaLiRo's own (its ``pchip`` factory), up to the clip."""
+    ours = fam.signal_values(x[None, :fam.lever_dimension])[0]
+    for c in range(3):
+        theirs = np.clip(np.asarray(inputs.signals[f"u{c + 1}"].at_times(fam.grid.tolist())), -1.0, 1.0)
+        if not np.allclose(ours[:, c], theirs, atol=1e-9):
+            raise AssertionError("PchipFamily does not reproduce PSY-TaLiRo's pchip signal")
+
+
+def run_staliro(t: Target, K: int, seed: int, budget: int, kind: str) -> dict:
+    """PSY-TaLiRo 3.2 on the pchip signal with K control points per lever.
+
+    ``dual-annealing``: ``staliro.staliro(costfunc, DualAnnealing(min_cost=0.0), options)``, its own
+    sequential loop. ``uniform``: PSY-TaLiRo's ``UniformRandom()`` driven with the run seed
+    ``staliro.staliro`` would give it (``default_rng(options.seed).integers(0, 2**32 - 1)``) through its
+    ``ObjFunc`` protocol with a batched ``eval_samples`` (without ``min_cost`` it asks for the whole budget
+    in one call): the samples its loop draws, simulated in chunks until the first counterexample.
     """
     import staliro
-    from staliro.optimizers import DualAnnealing, ObjFunc, Optimizer, UniformRandom
-    from staliro.signals import Interval
+    from staliro.optimizers import DualAnnealing, Optimizer, UniformRandom
 
-    ob = _objective(t)
-    D = t.family.dimension
-    log = {"n": 0, "first": None, "best": math.inf, "x": None}
+    fam = family_of("psy-taliro", K, t)
+    ob = objective(t, fam)
+    opts = _staliro_options(t, K, seed, budget)
+    log, t0, checked = _Log(budget), time.perf_counter(), []
 
-    def absorb(ev):
-        for k in range(len(ev.robustness)):
-            r = float(ev.robustness[k])
-            if ev.simulated[k]:
-                log["n"] += 1
-                if r < 0 and log["first"] is None:
-                    log["first"] = log["n"]
-            if r < log["best"] and (log["first"] is None or log["n"] <= log["first"]):
-                log["best"], log["x"] = r, ev.x[k].tolist()
-        return [float(r) for r in ev.robustness]
+    def check(inputs, x):
+        if not checked:
+            _check_signals(fam, inputs, x)
+            checked.append(True)
 
-    t0 = time.perf_counter()
     if kind == "uniform":
-        class Batched(ObjFunc):
+        class Batched:
             def eval_sample(self, sample):
-                return absorb(ob(np.asarray(sample.values)[None]))[0]
+                return self.eval_samples([sample])[0]
 
-            def eval_samples(self, samples):
-                return absorb(ob(np.array([np.asarray(smp.values) for smp in samples])))
+            def eval_samples(self, samples, chunk=256):
+                samples = list(samples)
+                check(opts.parse_sample(samples[0]), _to_unit(samples[0].values, K))
+                out = []
+                for i in range(0, len(samples), chunk):
+                    if log.first is not None or log.n >= budget:
+                        out += [math.inf] * (len(samples) - i)  # PSY-TaLiRo stops here (min_cost 0)
+                        break
+                    ev = ob(np.array([_to_unit(s.values, K) for s in samples[i:i + chunk]]))
+                    log.absorb(ev)
+                    out += [float(r) for r in ev.robustness]
+                return out
 
-        UniformRandom().optimize(Batched(), Optimizer.Params(seed=seed + 1, budget=budget,
-                                                              input_bounds=[Interval(-1.0, 1.0)] * D))
-        secs = time.perf_counter() - t0
-        n_all = log["n"]
-        if log["first"] is not None:
-            log["n"] = log["first"]
-        secs *= log["n"] / max(n_all, 1)
+        run_seed = int(np.random.default_rng(opts.seed).integers(0, 2**32 - 1, dtype=int))
+        UniformRandom().optimize(Batched(), Optimizer.Params(seed=run_seed, budget=budget,
+                                                             input_bounds=opts.intervals()))
     else:
         @staliro.costfunc
         def cost(inputs):
-            x = np.array([inputs.static[f"x{i}"] for i in range(D)])
-            return absorb(ob(x[None]))[0]
+            x = _to_unit(inputs.sample.values, K)
+            check(inputs, x)
+            ev = ob(x[None])
+            log.absorb(ev)
+            return float(ev.robustness[0])
 
-        opts = staliro.TestOptions(static_inputs={f"x{i}": (-1.0, 1.0) for i in range(D)}, iterations=budget,
-                                   runs=1, seed=seed + 1)
         staliro.staliro(cost, DualAnnealing(min_cost=0.0), opts)
-        secs = time.perf_counter() - t0
-    return {"first": log["first"], "n": log["n"], "seconds": secs, "robustness": log["best"],
-            "found_by": kind if log["first"] else None, "x": log["x"] if log["first"] else None}
+    return log.result(time.perf_counter() - t0)
 
 
-def run_method(t: Target, method: str, seed: int, budget: int):
+def run_usv(t: Target, seed: int, budget: int) -> dict:
+    t0 = time.perf_counter()
+    rep = search(get_scenario(t.scenario), t.variant, budget=budget, seed=seed, horizon=t.horizon,
+                 arms=default_arms(t.horizon, init=t.init), deep_share=0.0)
+    f = rep.first
+    best = rep.deepest
+    return {"first": None if f is None else f.simulation, "n": rep.n_simulations,
+            "seconds": round(time.perf_counter() - t0, 3),
+            "robustness": None if best is None else best.robustness,
+            "x": None if f is None else f.case["x"], "arm": None if f is None else f.arm,
+            "phase": None if f is None else f.phase}
+
+
+def configs(method: str, ks=KS) -> list[str]:
+    return ["default"] if method == "usv-verify" else [f"K{k}" for k in ks]
+
+
+def run_config(t: Target, method: str, config: str, seed: int, budget: int) -> dict:
     if method == "usv-verify":
         return run_usv(t, seed, budget)
+    K = int(config[1:])
+    if method == "uniform":
+        return run_uniform(t, K, seed, budget)
     if method == "psy-taliro-uniform":
-        return run_staliro(t, seed, budget, "uniform")
+        return run_staliro(t, K, seed, budget, "uniform")
     if method == "psy-taliro-dual-annealing":
-        return run_staliro(t, seed, budget, "annealing")
-    raise ValueError(f"unknown method {method!r}")
+        return run_staliro(t, K, seed, budget, "dual-annealing")
+    raise ValueError(method)
 
 
-def summarise(runs, budgets):
+# -- hit rates per arm / resolution -------------------------------------------------------------------
+
+def _extremal(rng, n, D, p=0.9):
+    u = rng.uniform(-1.0, 1.0, (n, D))
+    r = rng.uniform(size=(n, D))
+    u[r < p / 2] = -1.0
+    u[(r >= p / 2) & (r < p)] = 1.0
+    return u
+
+
+def hit_families(t: Target, ks=KS):
+    fams = [(arm_label(f), f) for f in default_arms(t.horizon, init=t.init)]
+    fams += [(f"uniform/K{k} (piecewise-constant)", family_of("uniform", k, t)) for k in ks]
+    fams += [(f"psy-taliro/K{k} (pchip)", family_of("psy-taliro", k, t)) for k in ks]
+    return fams
+
+
+def hit_rates(t: Target, n_uniform: int, n_extremal: int, ks=KS) -> dict:
+    """Exit rate of ``n_uniform`` uniform and ``n_extremal`` extremal points of each arm's box
+    (numpy seed :data:`HIT_SEED`), simulated points only."""
     out = {}
-    for b in budgets:
-        firsts = [r["first"] if r["first"] is not None and r["first"] <= b else math.inf for r in runs[b]]
-        counted = [min(f, b) for f in firsts]
-        out[str(b)] = {"median_simulations": float(np.median(counted)),
-                       "success_rate": float(np.mean([f <= b for f in firsts])),
-                       "seeds": len(firsts)}
-    big = runs[max(budgets)]
-    sims = sum(r["n"] for r in big)
-    secs = sum(r["seconds"] for r in big)
-    top = out[str(max(budgets))]
-    return {"median_simulations": top["median_simulations"], "success_rate": top["success_rate"],
-            "budgets": out, "wall_seconds_per_simulation": secs / max(sims, 1), "simulations": sims,
-            "seconds": secs, "found_by": sorted({r["found_by"] for r in big if r["found_by"]}),
-            "firsts": [r["first"] for r in big]}
-
-
-def run_part(targets, methods, seeds, budgets, hit_n, progress, save=None):
-    """Every (target, method); ``save(part)`` after each, so that an interrupted run keeps what finished."""
-    part = {"targets": {}}
-    for t in targets:
-        entry = part["targets"].setdefault(t.name, {"methods": {}, "raw": {}})
-        for m in methods:
-            t0 = time.perf_counter()
-            # methods whose sample sequence does not depend on the budget: run once at the largest budget
-            once = m != "usv-verify"
-            runs = {}
-            if m == "uniform":
-                per_seed = max(budgets[-1], -(-hit_n // len(seeds))) if hit_n else budgets[-1]
-                runs[budgets[-1]], hr = uniform_runs(t, seeds, per_seed, budgets[-1])
-                entry["uniform_hit_rate"], entry["uniform_hit_rate_n"], entry["uniform_hits"] = hr["rate"], hr["n"], hr["hits"]
-                progress(f"{t.name}: hit rate {hr['hits']}/{hr['n']}")
-            else:
-                for b in (budgets[-1:] if once else budgets):
-                    runs[b] = [run_method(t, m, s, b) for s in seeds]
-            if once:
-                for b in budgets[:-1]:
-                    runs[b] = runs[budgets[-1]]
-            entry["methods"][m] = summarise(runs, budgets)
-            entry["raw"][m] = runs[budgets[-1]]
-            s = entry["methods"][m]
-            progress(f"{t.name} / {m}: median {s['median_simulations']:g}, success {s['success_rate']:.2f}, "
-                     f"{s['wall_seconds_per_simulation'] * 1e3:.2f} ms/sim, {time.perf_counter() - t0:.0f} s")
-            if save is not None:
-                save(part)
-    return part
-
-
-def merge(parts, targets, command, seeds, budgets):
-    res = {"targets": [], "control": None, "seeds": list(seeds), "budgets": list(budgets),
-           "horizon": HORIZON, "command": command, "machine": {
-               "platform": platform.platform(), "python": sys.version.split()[0], "cpus": os.cpu_count(),
-               "note": "2 cores shared with other jobs; wall times are indicative"}}
-    rows = []
-    for t in targets + [CONTROL]:
-        entry = {"name": t.name, "description": t.description, "scenario": t.scenario,
-                 "family": t.family.describe(), "variant": t.variant.name, "methods": {}}
-        for p in parts:
-            e = p["targets"].get(t.name)
-            if not e:
+    for label, fam in hit_families(t, ks):
+        rng = np.random.default_rng(HIT_SEED)
+        ob = objective(t, fam)
+        row = {}
+        for kind, n in (("uniform", n_uniform), ("extremal", n_extremal)):
+            if n == 0:
                 continue
-            for k in ("uniform_hit_rate", "uniform_hit_rate_n", "uniform_hits"):
-                if k in e:
-                    entry[k] = e[k]
-            entry["methods"].update(e["methods"])
-            for m, runs in e["raw"].items():
-                for s, r in zip(seeds, runs):
-                    rows.append([t.name, "G(margin_P_a >= 0 and loop ok)", r["n"], round(r["seconds"], 4),
-                                 r["robustness"], int(r["first"] is not None),
-                                 "" if r["x"] is None else " ".join(f"{v:.6g}" for v in r["x"]), m, s])
-        if t is CONTROL:
-            res["control"] = entry
-        else:
-            res["targets"].append(entry)
-    return res, rows
-
-
-def table(res):
-    lines = [f"{'target':30s} {'hit rate':>12s} {'method':28s} {'med@300':>8s} {'succ@300':>8s} "
-             f"{'med@3000':>8s} {'succ@3000':>9s} {'ms/sim':>7s}"]
-    for e in res["targets"] + ([res["control"]] if res.get("control") else []):
-        hr = e.get("uniform_hit_rate")
-        hrs = f"{e.get('uniform_hits')}/{e.get('uniform_hit_rate_n')}" if hr is not None else "-"
-        for m, s in e["methods"].items():
-            b = s["budgets"]
-            lo, hi = b[min(b, key=int)], b[max(b, key=int)]
-            lines.append(f"{e['name']:30s} {hrs:>12s} {m:28s} {lo['median_simulations']:8g} {lo['success_rate']:8.2f} "
-                         f"{hi['median_simulations']:8g} {hi['success_rate']:9.2f} "
-                         f"{s['wall_seconds_per_simulation'] * 1e3:7.2f}")
-            hrs = ""
-    return "\n".join(lines)
-
-
-def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--quick", action="store_true", help="smoke run: 2 targets, 2 seeds, budgets 30/100")
-    ap.add_argument("--seeds", type=int, default=20)
-    ap.add_argument("--budgets", type=int, nargs="+", default=[300, 3000])
-    ap.add_argument("--hit-n", type=int, default=100_000)
-    ap.add_argument("--methods", nargs="+", default=list(METHODS), choices=METHODS)
-    ap.add_argument("--targets", nargs="+", default=None, help="target names (default: all and the control)")
-    ap.add_argument("--no-hit-rate", action="store_true")
-    ap.add_argument("--part", type=Path, default=None, help="write this process's raw part here (no merge)")
-    ap.add_argument("--merge", type=Path, nargs="+", default=None, help="merge parts into the results")
-    args = ap.parse_args(argv)
-    command = "python " + " ".join([sys.argv[0]] + (sys.argv[1:] if argv is None else list(argv)))
-    targets = _targets()
-    budgets = sorted(args.budgets)
-    seeds = list(range(args.seeds))
-
-    def progress(msg):
-        print(f"[{time.strftime('%H:%M:%S')}] {msg}", flush=True)
-
-    if args.merge:
-        parts = [json.loads(p.read_text()) for p in args.merge]
-        meta = parts[0].get("meta", {})
-        res, rows = merge(parts, targets, meta.get("commands", command), meta.get("seeds", seeds),
-                          meta.get("budgets", budgets))
-        res["command"] = {"parts": [p.get("meta", {}).get("command") for p in parts], "merge": command}
-        RESULTS.write_text(json.dumps(res, indent=1) + "\n")
-        with ARCH.open("w", newline="") as fh:
-            w = csv.writer(fh)
-            w.writerow(["system", "property", "simulations", "time", "robustness", "falsified", "input", "method",
-                        "seed"])
-            w.writerows(rows)
-        print(table(res))
-        return 0
-    if args.quick:
-        targets, seeds, budgets, hit_n = [targets[0], targets[3]], [0, 1], [30, 100], 2000
-    else:
-        hit_n = 0 if args.no_hit_rate else args.hit_n
-    chosen = targets + [CONTROL]
-    if args.targets:
-        chosen = [t for t in chosen if t.name in args.targets]
-    meta = {"command": command, "seeds": seeds, "budgets": budgets}
-
-    def save(part):
-        if args.part is not None:
-            args.part.write_text(json.dumps({**part, "meta": meta}) + "\n")
-    part = run_part(chosen, args.methods, seeds, budgets, hit_n, progress, save=save)
-    part["meta"] = meta
-    if args.quick and args.part is None:
-        res, _ = merge([part], [t for t in chosen if t is not CONTROL], command, seeds, budgets)
-        print(table(res))
-        return 0
-    if args.part is not None:
-        return 0
-    res, rows = merge([part], targets, command, seeds, budgets)
-    RESULTS.write_text(json.dumps(res, indent=1) + "\n")
-    with ARCH.open("w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(["system", "property", "simulations", "time", "robustness", "falsified", "input", "method", "seed"])
-        w.writerows(rows)
-    print(table(res))
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())
+            x = rng.uniform(-1.0, 1.0, (n, fam.dimension)) if kind == "uniform" else _extremal(rng, n, fam.dimension)
+            ev = ob(x)
+            sim = ev.simulated
+            row[kind] = {"n": int(sim.sum()), "exits": int((sim & (ev.robustness < 0)).sum())}
+            row[kind]["rate"] = row[kind]["exits"] / max(row[kind]["n"], 1)
+        out[label] = row
+    return out

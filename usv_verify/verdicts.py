@@ -38,7 +38,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
-__all__ = ["Verdict", "Strength", "CheckResult", "clopper_pearson_upper", "CONFIDENCE"]
+__all__ = ["Verdict", "Strength", "CheckResult", "clopper_pearson_upper", "clopper_pearson_interval", "CONFIDENCE"]
 
 #: confidence level of the violation-probability bound of sampled verdicts
 CONFIDENCE = 0.95
@@ -103,6 +103,24 @@ def clopper_pearson_upper(k: int, n: int, confidence: float = CONFIDENCE) -> flo
         return -math.expm1(math.log(alpha) / n)  # 1 - alpha**(1/n), accurate for large n
     from scipy.stats import beta
     return float(beta.ppf(confidence, k + 1, n - k))
+
+
+def clopper_pearson_interval(k: int, n: int, confidence: float = CONFIDENCE) -> tuple[float, float]:
+    """Two-sided (equal-tailed) Clopper-Pearson interval ``(lower, upper)`` on a binomial proportion
+    from ``k`` successes in ``n`` independent draws: each end has ``(1 - confidence) / 2`` outside it
+    (the quantiles of ``Beta(k, n - k + 1)`` and ``Beta(k + 1, n - k)``); 0 and 1 at the edges."""
+    from usv_verify.errors import InvalidParameter
+    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+        raise InvalidParameter("n", n, "must be an integer >= 1")
+    if isinstance(k, bool) or not isinstance(k, int) or not 0 <= k <= n:
+        raise InvalidParameter("k", k, f"must be an integer in [0, n = {n}]")
+    if not (isinstance(confidence, (int, float)) and 0.0 < confidence < 1.0):
+        raise InvalidParameter("confidence", confidence, "must be a number in (0, 1)")
+    from scipy.stats import beta
+    tail = (1.0 - confidence) / 2.0
+    lower = 0.0 if k == 0 else float(beta.ppf(tail, k, n - k + 1))
+    upper = 1.0 if k == n else float(beta.ppf(1.0 - tail, k + 1, n - k))
+    return lower, upper
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -6,7 +6,9 @@ the *input space* is an adversary family's unit box (:mod:`usv_verify.analyses.a
 (:class:`Objective`)
 
 * overall: the minimum over time of the signed margin to P_a (m or rad, positive inside; exact,
-  every plant step, from the simulator's summary), and ``min(margin, -1)`` when the closed loop breaks
+  every plant step, from the simulator's summary), and the margin clipped to ``[-2, -1]`` when the
+  closed loop breaks (:func:`robustness`: a broken loop is worse than any exit within 1 m, and a
+  search is not rewarded for the size of the blow-up after a breach)
   (status other than ``ok``: precondition failed, barrier breached, diverged);
 * per face (constraint row ``j``): the minimum over time of that row's margin, from the series
   recorded every ``record_dt`` (default 25 ms); the face on which the overall minimum lies gets the
@@ -61,6 +63,7 @@ from usv_verify.sim.simulator import SimOptions, Status, simulate
 
 __all__ = [
     "PENALTY",
+    "robustness",
     "METHODS",
     "DEFAULT_METHODS",
     "StopReason",
@@ -98,6 +101,14 @@ def trace_chunk(horizon: float, period: float) -> int:
     return max(1, min(TRACE_CHUNK, int(TRACE_MEMORY / (samples * 40 * 8))))
 #: share of the budget of each method when run with others (the last method gets what is left)
 _SHARES = {"uniform": 0.1, "cma-es": 1.0, "annealing": 1.0, "local": 0.15}
+
+
+def robustness(min_margin, broken):
+    """The robustness of runs from their smallest margin to P_a (m, negative outside) and whether their
+    closed loop broke (status other than ``ok``): the margin, or for a broken loop the margin clipped
+    to ``[-2, -1]``."""
+    m = np.asarray(min_margin, dtype=float)
+    return np.where(np.asarray(broken, dtype=bool), np.clip(np.nan_to_num(m, nan=-2.0), -2.0, -1.0), m)
 
 
 class StopReason(str, enum.Enum):
@@ -195,7 +206,7 @@ class Objective:
         res = simulate(problem, [self.variant.mode] * B, opts)
         s = res.summary
         broken = np.array([st is not Status.OK for st in res.status])
-        rob = np.where(broken, np.minimum(s.min_margin, -1.0), s.min_margin)
+        rob = robustness(s.min_margin, broken)
         if custom:
             rob = np.asarray(self.trace_robustness(res), dtype=float).reshape(B)
         m = sc.polytope.m

@@ -42,11 +42,14 @@ from usv_verify.scenarios.shipped import PAPER_SCENARIOS, Scenario
 from usv_verify.sim.simulator import Mode, simulate
 from usv_verify.verdicts import CheckResult, Strength, Verdict
 
-from .invariance_claims import HORIZON, search_families
 from .context import as_context
+from .invariance_claims import search_families
 from .registry import Claim, Method, defer
 from .runner import jsonable
 from .witness import WitnessError, WitnessShape, in_range, number, require, vector
+
+#: horizon of the hand-over studies' collecting searches (s; at most the scenario's own)
+HANDOVER_HORIZON = 15.0
 
 __all__ = ["handover_claims", "FAMILY_AFTER", "FAMILY_EFFORT", "FAMILY_DWELL", "CHATTER_PERIODS",
            "analysis_for", "HANDOVER_SHAPE", "DWELL_SHAPE"]
@@ -90,7 +93,7 @@ class _Analysis:
         self._time, self._cpu = time.perf_counter, time.process_time
         self.sc, self.hb = sc, hb
         t0, c0 = self._time(), self._cpu()
-        self.camp = H.collect_handovers(sc, search_families(min(HORIZON, float(sc.t_final))), hb.samples, hb.seed)
+        self.camp = H.collect_handovers(sc, search_families(min(HANDOVER_HORIZON, float(sc.t_final))), hb.samples, hb.seed)
         self.selected = H.select_states(self.camp, hb.states)
         self.perturbed, self.pert_dist = H.perturb(sc, self.selected, hb.perturbations, hb.seed)
         self.rows = self.selected + self.perturbed
@@ -496,7 +499,7 @@ def _case_doc(an: _Analysis, label: str):
     if label == "own-case":
         return "own-case"
     tr = next(t for t in an.camp.trajectories if t.label == label)
-    fam = next(f for f in search_families(min(HORIZON, float(an.sc.t_final))) if f.name == tr.family)
+    fam = next(f for f in search_families(min(HANDOVER_HORIZON, float(an.sc.t_final))) if f.name == tr.family)
     return {"family": fam.to_json(), "x": tr.x}
 
 
@@ -596,7 +599,7 @@ def _dwell_replay(sc: Scenario):
 
 
 def _dwell_validate(sc: Scenario, shipped: bool):
-    fams = [f.to_json() for f in search_families(min(HORIZON, float(sc.t_final)))]
+    fams = [f.to_json() for f in search_families(min(HANDOVER_HORIZON, float(sc.t_final)))]
 
     def validate(w: dict) -> None:
         if shipped and w.get("scenario") != sc.name:

@@ -1,10 +1,10 @@
 """Theorem 3 and eq. 46-48 as claims: invariance of P_a, transparency, the latch, switching.
 
-Invariance (Theorem 3.1) is checked per paper set and per reading of the shared law, by the
-falsifier of :mod:`usv_verify.analyses.falsify` over two adversaries
-(:mod:`usv_verify.analyses.adversaries`): the closed-loop ``policy`` human, who reacts to the
-state and to the switch, and open-loop piecewise-constant lever sequences (40 segments), each with
-the initial state in R_s:
+Invariance (Theorem 3.1) is checked per paper set and per reading of the shared law by one campaign
+(:mod:`usv_verify.claims.invariance_campaign`): the multiscale search of
+:mod:`usv_verify.analyses.multiscale` over every time scale of the human (piecewise levers of 3 to
+48 segments, one pulse, one step, the closed-loop ``policy`` human), each with the initial state in
+R_s, over the scenario's whole horizon (``[simulation] t_final``, shipped or from a file alike):
 
 * ``thm3.invariance/<set>`` -- the consistent reading (envelope restarted at
   handover, ``u_s = k u_h + (1 - k) tau``); gated;
@@ -16,11 +16,12 @@ the initial state in R_s:
   wave-like load, model mismatch, a slower controller.
 
 Every campaign has an exact trajectory budget (``Budget.invariance_trajectories`` for the
-consistent reading, a quarter of it for the other readings; every family's search stops at its
-first counterexample). A counterexample is reported ``falsified`` only when it survives the plant step
-halved, and its controller-period ladder (:mod:`usv_verify.analyses.ladder`) says whether it is a
-sampling effect. A closest approach that the inter-step slack ``dt * max|V|`` cannot separate from
-zero is ``inconclusive``, never ``not-refuted`` (docs/interpretations.md, I-42).
+consistent reading, a quarter of it for the other readings); after its first counterexample a
+quarter of the budget goes on the deepest exit. The evidence reports both (``first``, ``deepest``,
+``deepest_margin``), each with its halved-step margin and controller-period ladder
+(:mod:`usv_verify.analyses.ladder`). A counterexample is reported ``falsified`` only when it survives
+the plant step halved. A closest approach that the inter-step slack ``dt * max|V|`` cannot separate
+from zero is ``inconclusive``, never ``not-refuted`` (docs/interpretations.md, I-42).
 """
 
 from __future__ import annotations
@@ -35,209 +36,47 @@ from threadpoolctl import threadpool_limits
 
 from usv_verify.analyses.adversaries import PiecewiseFamily, PolicyFamily, family_from_json
 from usv_verify.analyses.certify import certify_witness
-from usv_verify.analyses.falsify import EXTREMAL_P, FalsificationReport
-from usv_verify.analyses.falsify import falsify as falsify_search
+from usv_verify.analyses.falsify import robustness
 from usv_verify.scenarios.reading import Variant
 from usv_verify.scenarios.safe_set import in_safe_set
-from usv_verify.analyses.ladder import PeriodLadder, period_ladder
 from usv_verify.model.disturbance import Disturbance
 from usv_verify.model.plant import CYBERSHIP2_THRUST_LIMITS
 from usv_verify.model.shared import BlendLaw, blend, classify, update_switch
 from usv_verify.scenarios.shipped import PAPER_SCENARIOS, Scenario
-from usv_verify.sim.compiled import current_preference, preferred_engine
-from usv_verify.sim.simulator import ClockMode, Mode, SimOptions, SimResult, simulate
+from usv_verify.sim.simulator import ClockMode, Mode, SimOptions, simulate
 from usv_verify.verdicts import CheckResult, Strength, Verdict
 
 from .context import as_context
+from .invariance_campaign import (Campaign, Candidate, arms_doc, case_ladder, exit_detail, paper_point, replay_run,
+                                  run_campaign, variant_doc)
 from .registry import Method, claim, defer
 from .runner import PropertyFailed, jsonable, predicate_replay, property_check
 from .witness import WitnessError, WitnessShape, in_range, require, vector
-
-#: horizon of every adversarial trajectory (s)
-HORIZON = 15.0
 
 #: CyberShip II thrust limits, order of magnitude (surge N, sway N, yaw N m); ledger I-31
 THRUST_LIMITS = np.array(CYBERSHIP2_THRUST_LIMITS)
 
 
-def search_families(horizon: float = HORIZON) -> tuple:
-    """The adversaries of the invariance claims, searched in this order on equal shares of the budget."""
+def search_families(horizon: float) -> tuple:
+    """The two adversaries of the hand-over studies and the requirement campaigns (the closed-loop
+    policy human and 40-segment levers); the invariance campaigns search every arm of
+    :func:`usv_verify.analyses.multiscale.default_arms`."""
     return (PolicyFamily(horizon=horizon), PiecewiseFamily(horizon=horizon))
 
 
-FAMILIES_DOC = [f.to_json() for f in search_families()]
 WITNESS_SHAPE = WitnessShape.of({"claim_id", "scenario", "variant", "case"},
                                 {"seed", "replay", "refine", "search", "certified"})
 
 
-# -- the campaign -----------------------------------------------------------------------------------
-@dataclass
-class Campaign:
-    """What the falsifier saw for one reading of one scenario (the claim turns it into a verdict).
-
-    ``paper`` is the scenario's own case (its joystick on the piecewise grid, its initial state),
-    simulated first; ``reports`` one :class:`FalsificationReport` per adversary family searched.
-    """
-
-    variant: Variant
-    budget: int
-    paper_case: dict
-    paper_robustness: float
-    reports: list[FalsificationReport] = field(default_factory=list)
-    seconds: float = 0.0
-
-    @property
-    def n_trajectories(self) -> int:
-        return 1 + sum(r.n_simulations for r in self.reports)
-
-    @property
-    def n_design(self) -> int:
-        """Trajectories of the families' initial designs (independent draws: the falsifier labels them
-        ``initial-design``, or ``uniform`` when its uniform method runs without the extremal half)."""
-        return sum(r.phase_simulations.get("initial-design", 0) + r.phase_simulations.get("uniform", 0)
-                   for r in self.reports)
-
-    def candidates(self) -> list[tuple[float, dict, str]]:
-        """``(robustness, case, found_by)`` of the paper's case and each family's best, smallest first."""
-        out = [(self.paper_robustness, self.paper_case, "paper-grid")]
-        out += [(r.best_robustness, r.best_case, f"{r.family}/{r.found_by}") for r in self.reports
-                if r.best_case is not None]
-        return sorted(out, key=lambda c: c[0])
-
-    def best(self) -> tuple[float, dict, str]:
-        """``(robustness, case, found_by)`` of the decisive run (the paper's case first on ties)."""
-        return self.candidates()[0]
-
-    def counterexamples(self) -> list[tuple[float, dict, str]]:
-        return [c for c in self.candidates() if c[0] < 0]
-
-    def _firsts(self) -> list[tuple[str, int]]:
-        """``(label, trajectories up to and including it)`` of every search that found a
-        counterexample, in search order (the paper's case is the first trajectory)."""
-        out = [("paper-grid", 1)] if self.paper_robustness < 0 else []
-        used = 1
-        for r in self.reports:
-            if r.simulations_to_first is not None:
-                out.append((r.family, used + r.simulations_to_first))
-            used += r.n_simulations
-        return out
-
-    def simulations_to(self, found_by: str) -> int | None:
-        """Trajectories simulated up to and including the first counterexample of the search that
-        ``found_by`` names (``paper-grid`` or ``<family>/<method>``)."""
-        label = found_by.split("/", 1)[0]
-        return next((n for lab, n in self._firsts() if lab == label), None)
-
-    @property
-    def violated(self) -> bool:
-        return self.best()[0] < 0
-
-    @property
-    def simulations_to_first(self) -> int | None:
-        """Trajectories simulated up to and including the first counterexample of the campaign."""
-        firsts = self._firsts()
-        return firsts[0][1] if firsts else None
-
-    def to_json(self) -> dict:
-        return {"budget": self.budget, "n_trajectories": self.n_trajectories, "n_design": self.n_design,
-                "paper_robustness": self.paper_robustness,
-                "families": [{k: v for k, v in r.to_json().items() if k != "best_case"} for r in self.reports],
-                "simulations_to_first": self.simulations_to_first, "seconds": round(self.seconds, 2)}
-
-
-def paper_point(sc: Scenario, family: PiecewiseFamily) -> np.ndarray:
-    """The scenario's own case as a point of ``family``'s box ("paper-grid"): its joystick sampled on
-    the segment grid, its initial state as offsets from ``eta_d(0)`` clipped to the box (so it is the
-    paper's case only where the box contains it; the witness says what was run)."""
-    levers = np.stack([sc.joystick.evaluate(float(t))[0] for t in family.times])
-    eta_d0, _ = sc.reference.evaluate(0.0)
-    off = np.asarray(family.init.init_offset)
-    spd = np.asarray(family.init.init_speed)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        u_eta = np.where(off > 0, (sc.eta0 - eta_d0[0]) / off, 0.0)
-        u_V = np.where(spd > 0, sc.V0 / spd, 0.0)
-    return np.clip(np.concatenate([levers.reshape(-1), u_eta, u_V]), -1.0, 1.0)
-
-
-def run_campaign(sc: Scenario, variant: Variant, n_trajectories: int, seed: int,
-                 horizon: float = HORIZON, executor=None) -> Campaign:
-    """The paper's case, then each family of :func:`search_families` on an equal share of the
-    remaining exact budget, each stopping at its own first counterexample (so that a violated
-    reading has up to one counterexample per family to ladder, not only the first found).
-    ``horizon`` (s): every trajectory's (a scenario file's ``[simulation] t_final``); ``executor``
-    (:mod:`usv_verify.sim.executor`, None: this process) runs a family's independent parts."""
-    t0 = time.perf_counter()
-    fams = search_families(horizon)
-    grid = next(f for f in fams if isinstance(f, PiecewiseFamily))
-    x0 = paper_point(variant.scenario(sc), grid)
-    row0 = grid.decode(variant.scenario(sc), x0[None]).row(0)
-    own = replay_run(sc, variant, row0)
-    rob0 = _robustness(own)
-    paper = {**row0, "robustness": rob0,
-             "min_margin": float(own.summary.min_margin[0]), "t_min_margin": float(own.summary.t_min_margin[0]),
-             "status": own.status[0].value, "message": own.messages[0], "found_by": "paper-grid"}
-    camp = Campaign(variant=variant, budget=int(n_trajectories), paper_case=paper, paper_robustness=rob0)
-    left = int(n_trajectories) - 1
-    for k, fam in enumerate(fams):
-        if left <= 0:
-            break
-        share = left // (len(fams) - k)
-        for rep in _family_search(sc, fam, variant, max(1, share), seed + 7919 * k, executor):
-            camp.reports.append(rep)
-            left -= rep.n_simulations
-    camp.seconds = time.perf_counter() - t0
-    return camp
-
-
-#: trajectories per independent search of one family: a larger share is cut into parts with their own
-#: seeds (a fixed function of the budget, so the result does not depend on where the parts run)
-PART_TRAJECTORIES = 50_000
-
-
-def _family_search(sc: Scenario, family, variant: Variant, budget: int, seed: int,
-                   executor=None) -> list[FalsificationReport]:
-    """``budget`` trajectories of ``family``: one search, or several independent ones (parts) run on
-    ``executor`` when there is one (each part in the engine preferred here: a worker does not inherit it)."""
-    n_parts = max(1, math.ceil(budget / PART_TRAJECTORIES))
-    sizes = [budget // n_parts + (1 if i < budget % n_parts else 0) for i in range(n_parts)]
-    seeds = [seed + 104_729 * i for i in range(n_parts)]
-    if n_parts > 1 and executor is not None and executor.workers > 1 and variant.patch is None:
-        engines = [current_preference()] * n_parts
-        return list(executor.map(_search_part, [sc] * n_parts, [family] * n_parts, [variant] * n_parts, sizes, seeds,
-                           engines))
-    return [_search_part(sc, family, variant, n, s) for n, s in zip(sizes, seeds)]
-
-
-def _search_part(sc: Scenario, family, variant: Variant, budget: int, seed: int,
-                 engine: str | None = None) -> FalsificationReport:
-    # CMA-ES decomposes a D x D covariance every few generations; a multi-threaded BLAS on this size
-    # only contends with the simulations (measured: eigh of 126 x 126 took 352 ms on 2 threads under
-    # load, 2.3 ms on one)
-    with threadpool_limits(limits=1, user_api="blas"), preferred_engine(engine):
-        return falsify_search(sc, family, variant, budget=budget, seed=seed, stop_at_first=True)
-
-
-def _robustness(res: SimResult) -> float:
-    m = float(res.summary.min_margin[0])
-    return m if res.status[0].value == "ok" else min(m, -1.0)
-
-
-def replay_run(sc: Scenario, variant: Variant, case: dict, refine: int = 1) -> SimResult:
-    """Simulate one witness case (its family and unit point) under ``variant``, plant step / refine."""
-    family = family_from_json(case["family"])
-    psc = variant.scenario(sc)
-    cases = family.decode(psc, np.asarray(case["x"], dtype=float)[None])
-    problem = psc.problem(eta0=cases.eta0, V0=cases.V0, joystick=cases.joystick, names=(f"{sc.name}#witness",))
-    return simulate(problem, variant.mode, variant.options(family.horizon, refine=refine))
-
-
-def scenario_campaign(sc: Scenario, run, variants=None, horizon: float = HORIZON) -> dict[str, Campaign]:
-    """The readings of one scenario, each searched on its own budget, in the run context ``run`` (a
-    :class:`~usv_verify.claims.context.RunContext`, or a budget for a fresh one): memoised there by the
-    scenario's value, the budget and the horizon, so the claims of one scenario share it; one scenario's
-    campaigns are kept at a time. Its executor runs the searches' independent parts."""
+def scenario_campaign(sc: Scenario, run, variants=None, horizon: float | None = None) -> dict[str, Campaign]:
+    """The readings of one scenario, each searched on its own budget over ``horizon`` (s; default the
+    scenario's ``t_final``), in the run context ``run`` (a :class:`~usv_verify.claims.context.RunContext`,
+    or a budget for a fresh one): memoised there by the scenario's value, the budget and the horizon, so
+    the claims of one scenario share it; one scenario's campaigns are kept at a time. Its executor runs
+    the searches' independent parts."""
     ctx = as_context(run)
     budget = ctx.budget
+    horizon = float(sc.t_final) if horizon is None else float(horizon)
     variants = [v for _, v, *_ in _VARIANTS] if variants is None else variants
     got = ctx.cached("campaigns", (sc, budget, horizon), dict, keep=1)
     for v in variants:
@@ -251,34 +90,61 @@ def paper_campaign(scenario_name: str, run) -> dict[str, Campaign]:
     return scenario_campaign(PAPER_SCENARIOS[scenario_name], run)
 
 
-def _variant_doc(variant: Variant) -> dict:
-    return {"name": variant.name, "mode": variant.mode.value, "clock": variant.clock.value,
-            "blend": variant.blend.value, "dt": variant.dt, "control_every": variant.control_every}
+def _first_doc(camp: Campaign) -> dict | None:
+    f = camp.first()
+    if f is None:
+        return None
+    c = f.case
+    return {"simulations": f.simulations, "found_by": f.found_by, "margin": c["min_margin"], "t": c["t_min_margin"],
+            "status": c["status"], "robustness": f.robustness}
 
 
-def case_ladder(sc: Scenario, variant: Variant, case: dict) -> PeriodLadder:
-    """The controller-period ladder of one case (:mod:`usv_verify.analyses.ladder`)."""
-    def run(dt, control_every):
-        res = replay_run(sc, replace(variant, dt=dt, control_every=control_every), case)
-        return float(res.summary.min_margin[0]), res.status[0].value, res.messages[0]
-    return period_ladder(run, dt=variant.dt, control_every=variant.control_every)
+def _search_evidence(sc: Scenario, variant: Variant, camp: Campaign) -> dict:
+    """``first``, ``deepest`` (with face, halved step and ladder), ``deepest_defined``, ``deepest_margin``,
+    the searched horizon and the design's exit rate."""
+    deepest = camp.best()
+    out = {"horizon": camp.horizon, "first": _first_doc(camp), "deepest": exit_detail(sc, variant, deepest),
+           "design": camp.design()}
+    out["deepest_margin"] = out["deepest"]["margin"]
+    defined = camp.deepest_defined()
+    if defined is not None and defined.case is not deepest.case:
+        out["deepest_defined"] = exit_detail(sc, variant, defined)
+    elif defined is not None:
+        out["deepest_defined"] = out["deepest"]
+    return out
 
 
 def _distribution(camp: Campaign) -> str:
-    fams = "; ".join(f.describe() for f in search_families())
-    return (f"the initial designs of the falsifier's families ({camp.n_design} independent points, half uniform "
-            f"on the unit cube and half with each unit coordinate at a bound with probability {EXTREMAL_P:g}, else "
-            f"uniform; with no violation among them the bound holds for the even mixture of the two), over {fams}; "
-            f"plus one push at each face, then CMA-ES (face bandit) and local descent, which are not independent draws")
+    d = camp.design()
+    return (f"the initial designs of the campaign's search ({d['n']} independent points: {d['distribution']}), "
+            f"then CMA-ES on every arm (a bandit by progress, coarse-to-fine lifting) and local descent, which "
+            f"are not independent draws")
+
+
+def _deepest_text(ev: dict) -> str:
+    d = ev["deepest"]
+    lad = d["period_ladder"]["finding"]
+    if d["loop_broke"]:
+        what = f"the closed loop breaks ({d['status']}) at t = {d['t']:.4g} s"
+    else:
+        what = f"leaves P_a by {-d['margin'] * 1e3:.3g} mm at t = {d['t']:.4g} s on {d['face']['constraint']}"
+    extra = ""
+    dd = ev.get("deepest_defined")
+    if d["loop_broke"] and dd is not None:
+        extra = (f"; deepest exit with the loop defined {-dd['margin'] * 1e3:.3g} mm at t = {dd['t']:.4g} s "
+                 f"(period ladder: {dd['period_ladder']['finding']})")
+    return f"deepest: {what} (period ladder: {lad}){extra}"
 
 
 def invariance_verdict(claim_id: str, sc: Scenario, variant: Variant, budget, campaign: Campaign | None = None
                        ) -> CheckResult:
     """Search (or take ``campaign``), confirm the decisive run with the plant step halved (controller
-    period kept), ladder a counterexample, and refuse to call a closest approach within the inter-step
-    slack "not refuted"."""
-    camp = run_campaign(sc, variant, budget.invariance_trajectories, budget.seed) if campaign is None else campaign
-    rob, case, found_by = camp.best()
+    period kept), ladder the counterexamples, report the first and the deepest, and refuse to call a
+    closest approach within the inter-step slack "not refuted"."""
+    camp = (run_campaign(sc, variant, budget.invariance_trajectories, budget.seed, float(sc.t_final))
+            if campaign is None else campaign)
+    best = camp.best()
+    rob, case, found_by = best.robustness, best.case, best.found_by
     coarse = replay_run(sc, variant, case)
     if abs(_robustness(coarse) - rob) > 1e-9 * max(1.0, abs(rob)):
         return CheckResult(claim_id=claim_id, verdict=Verdict.ERROR, evidence={"search": camp.to_json()},
@@ -290,18 +156,19 @@ def invariance_verdict(claim_id: str, sc: Scenario, variant: Variant, budget, ca
     slack = variant.dt * float(coarse.summary.max_speed[0])
     evidence = {
         "n_trajectories": camp.n_trajectories, "budget": camp.budget, "n_simulations": camp.n_trajectories,
-        "scenario": sc.name, "variant": _variant_doc(variant), "families": FAMILIES_DOC,
+        "scenario": sc.name, "variant": variant_doc(variant), "families": arms_doc(camp.horizon),
         "search": camp.to_json(), "found_by": found_by, "smallest_margin": float(coarse.summary.min_margin[0]),
         "robustness": rob, "halved_step_margin": fine_margin, "halved_step_status": fine_status,
         "inter_step_slack": slack, "first_violation_at": camp.simulations_to_first,
-        "seconds": round(camp.seconds, 2)}
-    witness = {"claim_id": claim_id, "scenario": sc.name, "variant": _variant_doc(variant), "case": jsonable(case),
+        "seconds": round(camp.seconds, 2), **_search_evidence(sc, variant, camp)}
+    witness = {"claim_id": claim_id, "scenario": sc.name, "variant": variant_doc(variant), "case": jsonable(case),
                "seed": budget.seed, "search": {"found_by": found_by, "simulations_to_first": camp.simulations_to_first,
                                                "n_trajectories": camp.n_trajectories},
                "replay": f"usv-verify replay WITNESS.json  # claim {claim_id}"}
     where = sc.polytope.name or sc.name
+    searched = f"{camp.n_trajectories} adversarial trajectories of {camp.horizon:g} s"
     if camp.violated or fine_refuted:
-        return _falsified(claim_id, sc, variant, camp, case, found_by, fine, evidence, witness, where, budget)
+        return _falsified(claim_id, sc, variant, camp, best, fine, evidence, witness, where, budget)
     if rob <= slack:
         note = ""
         if budget.certifies(variant.name):
@@ -312,15 +179,18 @@ def invariance_verdict(claim_id: str, sc: Scenario, variant: Variant, budget, ca
                     f"numerics), the other trajectories are resolved only to their sampled margins")
         return CheckResult(
             claim_id=claim_id, verdict=Verdict.INCONCLUSIVE, strength=Strength.SAMPLED, evidence=evidence,
-            summary=(f"{where}, {variant.name}: no exit in {camp.n_trajectories} adversarial trajectories, but the "
-                     f"closest approach {rob * 1e3:.3g} mm is within the inter-step slack {slack * 1e3:.3g} mm "
-                     f"(dt x max speed): a continuous-time exit between plant steps cannot be excluded{note}"))
+            summary=(f"{where}, {variant.name}: no exit in {searched}, but the closest approach {rob * 1e3:.3g} mm "
+                     f"is within the inter-step slack {slack * 1e3:.3g} mm (dt x max speed): a continuous-time exit "
+                     f"between plant steps cannot be excluded{note}"))
     evidence.update(n_cases=camp.n_design if camp.n_design else 1, distribution=_distribution(camp))
     return CheckResult(
         claim_id=claim_id, verdict=Verdict.NOT_REFUTED, strength=Strength.SAMPLED, evidence=evidence,
-        summary=(f"{where}, {variant.name}: no exit in {camp.n_trajectories} adversarial trajectories "
-                 f"(found_by {found_by}); smallest margin {rob * 1e3:.3g} mm > inter-step slack {slack * 1e3:.3g} mm "
-                 f"(halved step {fine_margin * 1e3:.3g} mm)"))
+        summary=(f"{where}, {variant.name}: no exit in {searched} (closest by {found_by}); smallest margin "
+                 f"{rob * 1e3:.3g} mm > inter-step slack {slack * 1e3:.3g} mm (halved step {fine_margin * 1e3:.3g} mm)"))
+
+
+def _robustness(res) -> float:
+    return float(robustness(res.summary.min_margin[:1], [res.status[0].value != "ok"])[0])
 
 
 def certified(sc: Scenario, variant: Variant, witness: dict) -> dict:
@@ -330,31 +200,41 @@ def certified(sc: Scenario, variant: Variant, witness: dict) -> dict:
     return {k: v for k, v in res.items() if k not in ("width_trace", "width_at_handovers")}
 
 
-def _falsified(claim_id, sc, variant, camp, case, found_by, fine, evidence, witness, where, budget) -> CheckResult:
+def _decisive(sc, variant, camp: Campaign, best: Candidate, fine):
+    """Ladder every counterexample; the deepest decides unless its exit vanishes down the ladder while
+    another's persists (and survives the halved step): then that one (a finding about the design)."""
+    ladder = case_ladder(sc, variant, best.case)
+    ladders = [{"found_by": best.found_by, "robustness": best.robustness, "simulations": best.simulations,
+                **ladder.to_json()}]
+    chosen = best
+    for cand in camp.counterexamples():
+        if cand.case is best.case:
+            continue
+        lad = case_ladder(sc, variant, cand.case)
+        ladders.append({"found_by": cand.found_by, "robustness": cand.robustness, "simulations": cand.simulations,
+                        **lad.to_json()})
+        if ladder.finding != "persists" and lad.finding == "persists":
+            fine_k = replay_run(sc, variant, cand.case, refine=2)
+            if float(fine_k.summary.min_margin[0]) < 0 or fine_k.status[0].value != "ok":
+                chosen, ladder, fine = cand, lad, fine_k
+    return chosen, ladder, ladders, fine
+
+
+def _falsified(claim_id, sc, variant, camp, best: Candidate, fine, evidence, witness, where, budget) -> CheckResult:
     fine_margin, fine_status = float(fine.summary.min_margin[0]), fine.status[0].value
+    case = best.case
     if camp.violated and fine_margin >= 0 and fine_status == "ok":
         return CheckResult(
             claim_id=claim_id, verdict=Verdict.INCONCLUSIVE, strength=Strength.SAMPLED, evidence=evidence,
             summary=(f"{where}, {variant.name}: a violation at dt = {variant.dt:g} s (margin "
                      f"{case['min_margin']:.3g}) vanishes with the step halved (margin {fine_margin:.3g}): "
                      f"an integration artefact?"))
-    ladder = case_ladder(sc, variant, case)
-    ladders = [{"found_by": found_by, "robustness": case.get("robustness"), **ladder.to_json()}]
-    for rob_k, case_k, by_k in camp.counterexamples():
-        if case_k is case:
-            continue
-        lad_k = case_ladder(sc, variant, case_k)
-        ladders.append({"found_by": by_k, "robustness": rob_k, **lad_k.to_json()})
-        if ladder.finding != "persists" and lad_k.finding == "persists":  # the design finding decides
-            fine_k = replay_run(sc, variant, case_k, refine=2)
-            if float(fine_k.summary.min_margin[0]) < 0 or fine_k.status[0].value != "ok":
-                case, found_by, ladder, fine = case_k, by_k, lad_k, fine_k
-                witness = {**witness, "case": jsonable(case_k),
-                           "search": {**witness["search"], "found_by": by_k}}
-                fine_margin, fine_status = float(fine.summary.min_margin[0]), fine.status[0].value
-    evidence["period_ladder"] = ladder.to_json()
-    evidence["counterexample_ladders"] = ladders
-    evidence["found_by"] = found_by
+    chosen, ladder, ladders, fine = _decisive(sc, variant, camp, best, fine)
+    if chosen is not best:
+        case = chosen.case
+        witness = {**witness, "case": jsonable(case), "search": {**witness["search"], "found_by": chosen.found_by}}
+        fine_margin, fine_status = float(fine.summary.min_margin[0]), fine.status[0].value
+    evidence.update(period_ladder=ladder.to_json(), counterexample_ladders=ladders, found_by=chosen.found_by)
     if not camp.violated:
         witness = {**witness, "refine": 2}
         why = f"the closest run leaves P_a when the plant step is halved (margin {fine_margin:.3g}, {fine_status})"
@@ -372,11 +252,14 @@ def _falsified(claim_id, sc, variant, camp, case, found_by, fine, evidence, witn
         cert_note = (f"; certified by validated numerics: {cert['status']}, margin in "
                      f"[{cert['min_margin_lower'] * 1e3:.4g}, {cert['min_margin_upper'] * 1e3:.4g}] mm"
                      if exit_proved else f"; validated numerics could not certify it ({cert['status']})")
+    first = evidence["first"]
+    first_text = (f"first counterexample after {first['simulations']} trajectories ({first['found_by']})"
+                  if first is not None else "found only with the step halved")
     return CheckResult(
         claim_id=claim_id, verdict=Verdict.FALSIFIED, strength=strength, evidence=evidence, witness=witness,
-        summary=(f"{where}, {variant.name}: {why}{cert_note} (found by {found_by} after "
-                 f"{camp.simulations_to(found_by) or camp.simulations_to_first} trajectories; halved step: margin {fine_margin:.3g}, {fine_status}; period ladder: "
-                 f"{ladder.finding})"))
+        summary=(f"{where}, {variant.name}: {why}{cert_note} ({first_text}, {camp.horizon:g} s horizon; decisive run "
+                 f"by {chosen.found_by}: halved step margin {fine_margin:.3g}, {fine_status}; period ladder "
+                 f"{ladder.finding}); {_deepest_text(evidence)}"))
 
 
 # -- replay, certification and witness validation ------------------------------------------------------
@@ -423,16 +306,15 @@ def _witness_variant(variant: Variant, witness: dict) -> Variant:
 
 
 def _validator(variant: Variant, scenario: Scenario | None = None, robustness: str | None = None,
-               horizon: float = HORIZON, levels: dict | None = None):
+               horizon: float | None = None, levels: dict | None = None):
     """The premise and domain of an invariance witness: the reading's settings, a family the claims
-    search, a unit point in its box that decodes to the witness's initial state, in P_a and R_s.
-    ``levels`` (name -> Variant) replaces the paper ladder's levels of ``robustness``."""
+    search (over ``horizon``, default the scenario's ``t_final``), a unit point in its box that decodes
+    to the witness's initial state, in P_a and R_s. ``levels`` (name -> Variant) replaces the paper
+    ladder's levels of ``robustness``."""
     allowed = levels
     if robustness and allowed is None:
         _desc, lvls, _unit, make_level = ROBUSTNESS[robustness]
         allowed = {make_level(lvl).name: make_level(lvl) for lvl in lvls}
-    fam_docs = [f.to_json() for f in search_families(horizon)]
-
     def validate(w: dict) -> None:
         doc = require(w, "variant", dict)
         name = require(doc, "name", str, where="witness.variant")
@@ -441,19 +323,19 @@ def _validator(variant: Variant, scenario: Scenario | None = None, robustness: s
             if name not in allowed:
                 raise WitnessError("witness.variant.name", f"must be one of the ladder's levels {sorted(allowed)}")
             var = allowed[name]
-        for key, want in _variant_doc(var).items():
+        for key, want in variant_doc(var).items():
             if doc.get(key) != want:
                 raise WitnessError(f"witness.variant.{key}", f"must be {want!r} for the reading {var.name!r}, "
                                                              f"got {doc.get(key)!r}")
         sc = scenario if scenario is not None else PAPER_SCENARIOS[require(w, "scenario", str)]
+        fam_docs = arms_doc(float(sc.t_final) if horizon is None else horizon)
         _validate_case(require(w, "case", dict), var.scenario(sc), fam_docs)
         if "refine" in w and w["refine"] not in (1, 2):
             raise WitnessError("witness.refine", f"must be 1 or 2 (the halved-step confirmation), got {w['refine']!r}")
     return validate
 
 
-def _validate_case(case: dict, sc: Scenario, families_doc: list | None = None) -> None:
-    families_doc = FAMILIES_DOC if families_doc is None else families_doc
+def _validate_case(case: dict, sc: Scenario, families_doc: list) -> None:
     fam_doc = require(case, "family", dict, where="witness.case")
     if fam_doc not in families_doc:
         raise WitnessError("witness.case.family", f"must be one of the claims' adversaries {families_doc}, "
@@ -480,13 +362,10 @@ HUMAN_ONLY = Variant(name="human-only", mode=Mode.HUMAN)
 #: every search stops at its first counterexample)
 FULL_BUDGET = ("consistent",)
 
-_EXPECTED = {
-    # measured with the ci (standard) profile; see docs/interpretations.md I-44 for the evidence
-    ("consistent", "P_a1"): Verdict.FALSIFIED, ("consistent", "P_a2"): Verdict.INCONCLUSIVE,
-    ("consistent", "P_a3"): Verdict.FALSIFIED, ("consistent", "P_a4"): Verdict.INCONCLUSIVE,
-    ("printed-eq46", "P_a1"): Verdict.INCONCLUSIVE, ("printed-eq46", "P_a2"): Verdict.INCONCLUSIVE,
-    ("printed-eq46", "P_a3"): Verdict.FALSIFIED, ("printed-eq46", "P_a4"): Verdict.INCONCLUSIVE,
-}
+#: the verdicts expected of the shipped readings, measured with the standard profile over each scenario's
+#: 30 s horizon (docs/interpretations.md I-44): every reading of every set is falsified, so the table holds
+#: only departures from FALSIFIED (none today)
+_EXPECTED: dict[tuple[str, str], Verdict] = {}
 
 _VARIANTS = [
     ("thm3.invariance", CONSISTENT, True, "Theorem 3.1 (consistent reading)", ("I-21", "I-26", "I-28")),
@@ -527,7 +406,7 @@ def robustness_levels(key: str, sc: Scenario | None = None) -> dict[str, tuple[f
 
 
 def scenario_claims(sc: Scenario, families: list[str], expected: dict[str, Verdict] | None = None, *,
-                    horizon: float = HORIZON, own_sim: bool = False) -> list:
+                    horizon: float | None = None, own_sim: bool = False) -> list:
     """Invariance claims of ``families`` (e.g. ``"thm3.invariance"``) for a user scenario.
 
     They are not registered (ids ``<family>/<scenario name>``); ``expected``
@@ -565,7 +444,7 @@ def scenario_claims(sc: Scenario, families: list[str], expected: dict[str, Verdi
 
 
 def scenario_robustness_claim(sc: Scenario, key: str, expected: Verdict = Verdict.NOT_REFUTED, *,
-                              horizon: float = HORIZON):
+                              horizon: float | None = None):
     """The robustness ladder ``key`` (saturation, disturbance, mismatch, period) on a scenario file, at
     its step and controller period (:func:`robustness_levels`), id ``thm3.invariance.<key>/<name>``."""
     from .registry import Claim
@@ -655,7 +534,7 @@ ROBUST_LEVEL_SHARE = 8
 
 
 def _make_robust(claim_id: str, key: str, *, scenario: Scenario | None = None, levels: dict | None = None,
-                 horizon: float = HORIZON):
+                 horizon: float | None = None):
     desc, _lvls, unit, make = ROBUSTNESS[key]
     steps = list(levels.values()) if levels is not None else [(lvl, make(lvl)) for lvl in _lvls]
 
@@ -664,10 +543,11 @@ def _make_robust(claim_id: str, key: str, *, scenario: Scenario | None = None, l
         sc = PAPER_SCENARIOS["paper-fig3-pa1"] if scenario is None else scenario
         where = sc.polytope.name or sc.name
         n = max(16, budget.invariance_trajectories // ROBUST_LEVEL_SHARE)
+        span = float(sc.t_final) if horizon is None else float(horizon)
         ladder, first_fail, decisive = [], None, None
         for lvl, var in steps:
             res = invariance_verdict(claim_id, sc, var, budget,
-                                     campaign=run_campaign(sc, var, n, budget.seed, horizon, executor=ctx.executor))
+                                     campaign=run_campaign(sc, var, n, budget.seed, span, executor=ctx.executor))
             ladder.append({unit: lvl, "verdict": res.verdict.value, "smallest_margin": res.evidence["smallest_margin"],
                            "n_trajectories": res.evidence["n_trajectories"], "summary": res.summary})
             if res.verdict in (Verdict.FALSIFIED, Verdict.ERROR):  # an inconclusive level goes on to the next
@@ -676,7 +556,7 @@ def _make_robust(claim_id: str, key: str, *, scenario: Scenario | None = None, l
             if res.verdict is Verdict.INCONCLUSIVE and decisive is None:
                 decisive = res
         total = sum(r["n_trajectories"] for r in ladder)
-        evidence = {"n_trajectories": total, "families": FAMILIES_DOC, "ladder": ladder,
+        evidence = {"n_trajectories": total, "families": arms_doc(span), "horizon": span, "ladder": ladder,
                     "stops_holding_at": first_fail, "parameter": desc}
         if decisive is not None and decisive.verdict is Verdict.FALSIFIED:
             return CheckResult(claim_id=claim_id, verdict=Verdict.FALSIFIED, strength=decisive.strength,
@@ -695,7 +575,8 @@ def _make_robust(claim_id: str, key: str, *, scenario: Scenario | None = None, l
     return check
 
 
-_ROBUST_EXPECTED = {"saturation": Verdict.FALSIFIED, "disturbance": Verdict.INCONCLUSIVE,
+#: measured with the standard profile (30 s horizon): the consistent reading already fails at every first level
+_ROBUST_EXPECTED = {"saturation": Verdict.FALSIFIED, "disturbance": Verdict.FALSIFIED,
                     "mismatch": Verdict.FALSIFIED, "period": Verdict.FALSIFIED}
 
 for _key, (_desc, _levels, _unit, _mk) in ROBUSTNESS.items():

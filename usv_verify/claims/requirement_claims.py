@@ -50,7 +50,8 @@ from usv_verify.scenarios.stl_syntax import reach, signals_of, to_text
 from usv_verify.sim.simulator import Mode, SimOptions, simulate
 from usv_verify.verdicts import CheckResult, Strength, Verdict
 
-from .invariance_claims import paper_point, search_families
+from .invariance_campaign import paper_point
+from .invariance_claims import search_families
 from .registry import Claim, Method
 from .runner import jsonable
 from .witness import WitnessError, WitnessShape, in_range, require, vector

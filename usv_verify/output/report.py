@@ -488,7 +488,10 @@ EVIDENCE_LABELS: dict[str, tuple[str, str]] = {
     "halved_step_status": ("status at dt/2", ""), "inter_step_slack": ("inter-step slack dt max|V|", "m"),
     "first_violation_at": ("trajectories to the first counterexample", ""), "seconds": ("wall time", "s"),
     "period_ladder": ("controller-period ladder", ""), "counterexample_ladders": ("ladders of each counterexample", ""),
-    "families": ("adversary families", ""), "search": ("search", ""), "ladder": ("robustness ladder", ""),
+    "families": ("adversary families", ""), "search": ("search", ""), "horizon": ("horizon searched", "s"),
+    "first": ("first counterexample", ""), "deepest": ("deepest run", ""),
+    "deepest_defined": ("deepest exit with the loop defined", ""), "deepest_margin": ("deepest margin", "m"),
+    "design": ("initial design (independent draws)", ""), "ladder": ("robustness ladder", ""),
     "stops_holding_at": ("stops holding at", ""), "parameter": ("parameter varied", ""),
     "per_scenario": ("per scenario", ""), "failing_scenarios": ("failing scenarios", ""),
     "settling_time_T": ("settling time T", "s"), "psi_T": ("envelope at T", "m"),
@@ -733,12 +736,43 @@ def _group_models(entries: list[dict]) -> list[dict]:
     return out
 
 
+def _exit_text(d: dict) -> str:
+    """One exit of an invariance campaign's evidence (``deepest`` or ``deepest_defined``) in words, with
+    its controller-period ladder."""
+    margin, t = d.get("margin"), d.get("t")
+    if d.get("loop_broke"):
+        what = f"the closed loop breaks ({d.get('status')}) at t = {t:.4g} s"
+    elif isinstance(margin, (int, float)) and margin < 0:
+        face = (d.get("face") or {}).get("constraint", "")
+        what = f"out by {-margin * 1e3:.3g} mm at t = {t:.4g} s on {face}"
+    else:
+        return f"closest approach {margin * 1e3:.3g} mm (no exit)" if isinstance(margin, (int, float)) else ""
+    lad = d.get("period_ladder") or {}
+    rungs = ", ".join(f"h/{r['factor']}: " + (r["status"] if r["status"] != "ok" else
+                                              (f"{-r['min_margin'] * 1e3:.3g} mm out" if r["exits"] else "inside"))
+                      for r in lad.get("rungs", []))
+    return f"{what}; period ladder {lad.get('finding', 'not run')} ({rungs})"
+
+
+def deepest_line(evidence: dict) -> str:
+    """The deepest exit an invariance campaign found, and the deepest with the closed loop defined when
+    that differs (empty for other claims)."""
+    d = evidence.get("deepest")
+    if not isinstance(d, dict):
+        return ""
+    line = f"deepest: {_exit_text(d)}"
+    dd = evidence.get("deepest_defined")
+    if isinstance(dd, dict) and dd is not d and dd.get("simulations") != d.get("simulations"):
+        line += f". Deepest with the loop defined: {_exit_text(dd)}"
+    return line
+
+
 def _finding_models(runs: list[ClaimRun], entries: dict[str, dict]) -> list[dict]:
     out = []
     for r in report_findings(runs):
         e = entries[r.claim.id]
         out.append({**e, "category": finding_category(r), "headline": headline(r.result.summary),
-                    "unexpected": not r.matches_expected})
+                    "deepest": deepest_line(r.result.evidence), "unexpected": not r.matches_expected})
     return out
 
 
