@@ -20,8 +20,8 @@ def _claim(tags):
     (("invariance",), "must be 'key:value'"),
     (("colour:red",), "must be 'key:value'"),
     (("family:a", "family:b"), "more than one family"),
-    (("group:nowhere",), "is not one of"),
-    (("cost:free",), "is not one of"),
+    (("group:nowhere",), "group=.nowhere. is invalid: must be one of"),
+    (("cost:free",), "cost=.free. is invalid: must be one of"),
 ])
 def test_a_malformed_tag_is_refused(tags, what):
     with pytest.raises(ValueError, match=what):

@@ -182,7 +182,8 @@ def test_budget_fields_and_validation():
         handover_ladder: tuple = (1, 3)
 
     hb = H.handover_budget(B())
-    assert hb.states == 7 and hb.ladder == (1, 3) and hb.seed == 5 and hb.samples == H.PROFILE_DEFAULTS["ci"]["samples"]
+    assert hb.states == 7 and hb.ladder == (1, 3) and hb.seed == 5
+    assert hb.samples == H.PROFILE_DEFAULTS["standard"]["samples"]  # ci reads the standard entry
     for bad in (dict(hold=4.0), dict(states=0), dict(ladder=(2, 4)), dict(ladder=(1,)), dict(samples=-1)):
         with pytest.raises(InvalidParameter):
             H.HandoverBudget(**bad)

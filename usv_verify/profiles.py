@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 from hypothesis import HealthCheck, settings
 
-from usv_verify.errors import UnknownName
+from usv_verify.errors import InvalidParameter, UnknownName
 
 __all__ = ["Budget", "PROFILES", "get_budget", "profile_from_environment", "DEFAULT_PROFILE", "register_hypothesis_profiles"]
 
@@ -61,9 +61,9 @@ class Budget:
     def __post_init__(self) -> None:
         if isinstance(self.invariance_trajectories, bool) or not isinstance(self.invariance_trajectories, int) \
                 or self.invariance_trajectories < 16:
-            raise ValueError(f"invariance_trajectories={self.invariance_trajectories!r} must be an integer >= 16")
+            raise InvalidParameter("invariance_trajectories", self.invariance_trajectories, "must be an integer >= 16")
         if self.certify not in ("none", "consistent", "all"):
-            raise ValueError(f"certify={self.certify!r} must be 'none', 'consistent' or 'all'")
+            raise InvalidParameter("certify", self.certify, "must be 'none', 'consistent' or 'all'")
 
     def certifies(self, reading: str) -> bool:
         """Whether the decisive case of an invariance claim on ``reading`` is certified."""
@@ -105,7 +105,7 @@ PROFILES: dict[str, Budget] = {
     "thorough": Budget(name="thorough", max_examples=3000, sim_batch=256, sim_batches=16, deadline_ms=None,
                        derandomize=False, invariance_trajectories=1_000_000, certify="all"),
 }
-#: older names: ``ci`` is the standard profile (what CI runs)
+#: other names of profiles: ``ci`` is the standard profile (what CI runs)
 ALIASES = {"ci": "standard"}
 
 

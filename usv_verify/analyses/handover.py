@@ -47,11 +47,12 @@ from usv_verify.analyses.adversaries import repair
 from usv_verify.model.constraints import constraint_groups
 from usv_verify.model.plant import body_to_earth
 from usv_verify.model.shared import row_conditions
-from usv_verify.errors import InvalidParameter, coerce_enum
+from usv_verify.errors import InvalidChoice, InvalidParameter, coerce_enum
 from usv_verify.model.controller import ControllerState, FilterInit, tracking_error
 from usv_verify.model.handover_readings import (DEFAULT_THRUST_LIMITS, PAPER_HANDOVER, HandoverReading,
                                                 NearestShrunkenTarget, shrunken_nearest_point)
 from usv_verify.model.reference import Reference
+from usv_verify.profiles import ALIASES, DEFAULT_PROFILE
 from usv_verify.scenarios.scenario import Scenario
 from usv_verify.sim.continuous import ClosedLoop
 from usv_verify.sim.simulator import ClockMode, Mode, SimOptions, Status, _NumpyLoop, simulate
@@ -81,7 +82,7 @@ class HandoverBudget:
     of the dwell ladder; ``seed``.
     """
 
-    name: str = "ci"
+    name: str = "standard"
     samples: int = 8
     states: int = 32
     perturbations: int = 3
@@ -98,17 +99,18 @@ class HandoverBudget:
         if self.states < 1:
             raise InvalidParameter("handover_states", self.states, "must be an integer >= 1")
         if not (isinstance(self.hold, (int, float)) and math.isfinite(self.hold) and self.hold >= 5.0):
-            raise InvalidParameter("handover_hold", self.hold, "must be a number of seconds >= 5 (issue 17)")
+            raise InvalidParameter("handover_hold", self.hold, "must be a number of seconds >= 5")
         lad = tuple(self.ladder)
         if len(lad) < 2 or lad[0] != 1 or any(not isinstance(f, int) or f < 1 for f in lad) or list(lad) != sorted(set(lad)):
             raise InvalidParameter("handover_ladder", lad, "must be increasing integers starting at 1, at least two")
         object.__setattr__(self, "ladder", lad)
 
 
-#: defaults per profile (the lead may add ``handover_*`` fields to :class:`usv_verify.profiles.Budget`)
+#: defaults per profile, one entry for each of :data:`usv_verify.profiles.PROFILES` (an alias, ``ci``, reads
+#: its profile's; a ``handover_*`` field of a :class:`usv_verify.profiles.Budget` overrides its entry)
 PROFILE_DEFAULTS: dict[str, dict[str, Any]] = {
     "quick": dict(samples=2, states=12, perturbations=1, continuous=1, ladder=(1, 2)),
-    "ci": dict(samples=8, states=32, perturbations=3, continuous=2, ladder=(1, 2, 4, 10)),
+    "standard": dict(samples=8, states=32, perturbations=3, continuous=2, ladder=(1, 2, 4, 10)),
     "dev": dict(samples=16, states=96, perturbations=8, continuous=12, ladder=(1, 2, 4, 10)),
     "thorough": dict(samples=64, states=400, perturbations=16, continuous=48, ladder=(1, 2, 4, 10)),
 }
@@ -116,13 +118,18 @@ PROFILE_DEFAULTS: dict[str, dict[str, Any]] = {
 
 def handover_budget(budget) -> HandoverBudget:
     """The :class:`HandoverBudget` of a profile ``Budget`` (its ``handover`` when set), or ``budget`` itself
-    if it is one."""
+    if it is one. The defaults are :data:`PROFILE_DEFAULTS`' entry of the budget's profile (an alias reads
+    its profile's); a name that is neither raises :class:`~usv_verify.errors.InvalidChoice` naming the known
+    ones."""
     if isinstance(budget, HandoverBudget):
         return budget
     if isinstance(getattr(budget, "handover", None), HandoverBudget):
         return budget.handover
-    name = getattr(budget, "name", "ci")
-    base = dict(PROFILE_DEFAULTS.get(name, PROFILE_DEFAULTS["ci"]))
+    name = getattr(budget, "name", DEFAULT_PROFILE)
+    try:
+        base = dict(PROFILE_DEFAULTS[ALIASES.get(name, name)])
+    except (KeyError, TypeError):
+        raise InvalidChoice("profile", name, list(PROFILE_DEFAULTS) + list(ALIASES)) from None
     for key in ("samples", "states", "perturbations", "hold", "continuous", "ladder"):
         if hasattr(budget, f"handover_{key}"):
             base[key] = getattr(budget, f"handover_{key}")

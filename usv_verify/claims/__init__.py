@@ -13,7 +13,7 @@ from . import invariance_claims  # noqa: F401
 from . import controller_claims, plant_claims  # noqa: F401  (registration side effects)
 from . import margin_claims  # noqa: F401
 from . import continuous_claims  # noqa: F401
-from . import handover_claims  # noqa: F401  (issue 17: the hand-over claims)
+from . import handover_claims  # noqa: F401  (the hand-over claims)
 
 __all__ = [
     "REGISTRY", "Claim", "ClaimRun", "Method", "RunContext", "claim", "claim_ids", "get_claim", "run_claim",

@@ -683,7 +683,7 @@ def handover_claims(scenario: Scenario, key: str | None = None, readings=None) -
                 return _fn(ctx.claim_id, sc, _rd, ctx, shipped)
 
             exp = EXPECTED.get((fam, rd.name, where), Verdict.NOT_REFUTED) if shipped else Verdict.NOT_REFUTED
-            src = "Theorem 3 (the hand-over step), issue 17" if rd.paper else "Theorem 3, beyond the paper (issue 17)"
+            src = "Theorem 3 (the hand-over step)" if rd.paper else "Theorem 3 (the hand-over step), beyond the paper"
             rdg = {"paper": ("I-21", "I-50", "I-54"), "nearest-shrunken": ("I-50", "I-51", "I-54"),
                    "capped-envelope": ("I-50", "I-52", "I-54"), "saturated-antiwindup": ("I-50", "I-53", "I-54")}
             out.append(Claim(id=cid, source=src, statement=_statement(fam, sc, rd), method=Method.SIMULATION,
@@ -693,7 +693,7 @@ def handover_claims(scenario: Scenario, key: str | None = None, readings=None) -
                              validate=_make_validate(sc, rd, shipped),
                              context={"scenario": sc.name} if shipped else None, witness_shape=HANDOVER_SHAPE))
     cid = f"{FAMILY_DWELL}/{key}"
-    out.append(Claim(id=cid, source="Theorem 3, eq. 47-48 (dwell of the autonomy), issue 17",
+    out.append(Claim(id=cid, source="Theorem 3, eq. 47-48 (dwell of the autonomy)",
                      statement=_statement(FAMILY_DWELL, sc, PAPER_HANDOVER), method=Method.SIMULATION,
                      check=lambda ctx: dwell_verdict(ctx.claim_id, sc, ctx, shipped),
                      expected=EXPECTED.get((FAMILY_DWELL, "paper", where), Verdict.NOT_REFUTED) if shipped

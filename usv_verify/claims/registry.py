@@ -35,7 +35,7 @@ from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, replace
 from typing import Callable
 
-from usv_verify.errors import UnknownName
+from usv_verify.errors import InvalidParameter, UnknownName
 from usv_verify.profiles import Budget, get_budget
 from usv_verify.verdicts import CheckResult, Strength, Verdict
 
@@ -111,17 +111,18 @@ class Claim:
     def __post_init__(self) -> None:
         tags = tuple(self.tags)
         object.__setattr__(self, "tags", tags)
+        where = f"claim[{self.id!r}]"  # the parameter's name: claim['thm3.invariance/P_a1'].tags
         for t in tags:
             key, sep, value = t.partition(":")
             if not sep or key not in TAG_KEYS or not value:
-                raise ValueError(f"claim {self.id!r}: tag {t!r} must be 'key:value' with key one of {list(TAG_KEYS)}")
+                raise InvalidParameter(f"{where}.tags", t, f"must be 'key:value' with key one of {list(TAG_KEYS)}")
         for key in ("family", "group", "cost"):
             if len(self.tag_values(key)) > 1:
-                raise ValueError(f"claim {self.id!r}: more than one {key}: tag in {tags}")
+                raise InvalidParameter(f"{where}.tags", tags, f"more than one {key}: tag; at most one is allowed")
         if self.group is not None and self.group not in GROUPS:
-            raise ValueError(f"claim {self.id!r}: group {self.group!r} is not one of {list(GROUPS)}")
+            raise InvalidParameter(f"{where}.group", self.group, f"must be one of {list(GROUPS)}")
         if self.tag("cost") is not None and self.tag("cost") not in COSTS:
-            raise ValueError(f"claim {self.id!r}: cost {self.tag('cost')!r} is not one of {list(COSTS)}")
+            raise InvalidParameter(f"{where}.cost", self.tag("cost"), f"must be one of {list(COSTS)}")
 
     def checked(self, run: RunContext | Budget | str | None = None) -> CheckResult:
         """The raw result of this claim's check in the context ``run`` (a budget or profile name: a fresh

@@ -228,17 +228,14 @@ def check_out_dir(path: Path, option: str = "--out") -> None:
 
 def user_claims(configs) -> list:
     """Every claim family on the scenario files (:mod:`usv_verify.claims.user_claims`)."""
-    try:
-        from usv_verify.claims.user_claims import user_claims as build
-    except ImportError:  # pragma: no cover - the earlier, smaller set
-        from usv_verify.output.report import user_claims as build
+    from usv_verify.claims.user_claims import user_claims as build
     return build(configs)
 
 
 def print_unexpected(runs, stream=None, budget=None) -> None:
     """A finding the user did not expect is loud: every claim whose verdict differs from its expectation,
     gated or not, listed before the table (the claims ``budget`` does not run are counted on one line)."""
-    skipped = [r for r in runs if budget is not None and budget.skips(r.claim.id, r.claim.gated)]
+    skipped = [r for r in runs if budget is not None and budget.skips(r.claim.tags, r.claim.gated)]
     skipped_ids = {r.claim.id for r in skipped}
     odd = [r for r in runs if not r.matches_expected and r.claim.id not in skipped_ids]
     out = stream if stream is not None else sys.stdout

@@ -31,7 +31,7 @@ from .atomic import write_atomic, write_pair_atomic
 from usv_verify.claims import claim_ids
 from usv_verify.claims.context import RunContext, as_context
 from usv_verify.claims.registry import GROUPS, Claim, ClaimRun, Method, run_claims
-from usv_verify.claims.user_claims import user_claims  # noqa: F401  (its former home; importable from here)
+from usv_verify.claims.user_claims import user_claims  # noqa: F401  (re-exported: in this module's __all__)
 from usv_verify.profiles import Budget, get_budget
 from usv_verify.scenarios.shipped import PAPER_SCENARIOS, Scenario
 from usv_verify.sim.simulator import Mode, simulate
@@ -82,10 +82,10 @@ class ReportOutcome:
     counts: dict[str, int]
     wall_time: float
     results: dict = field(repr=False)
+    #: the claim runs the results were built from
     runs: tuple[ClaimRun, ...] = field(default=(), repr=False)
     #: claim id -> the witness file written beside results.json (falsified claims with a witness)
     witnesses: dict[str, Path] = field(default_factory=dict, repr=False)
-    runs: tuple = field(default=(), repr=False)  # the claim runs the results were built from
 
 
 def witness_file_name(claim_id: str) -> str:
@@ -414,7 +414,7 @@ def _margins_figure(runs: list[ClaimRun]) -> dict | None:
 
 
 def _handover_figures(runs: list[ClaimRun], scenarios, ctx: RunContext) -> list[dict]:
-    """The autonomy-only path from each failing hand-over state, drawn over the set (issue 17), for every
+    """The autonomy-only path from each failing hand-over state, drawn over the set, for every
     scenario whose ``thm3.autonomy-after-handover`` claim came out falsified in this run. The paths are
     recomputed here by the claim's own deterministic analysis at the same budget (the claims may have run
     in other processes), so the figure shows the states the claim's verdict rests on."""

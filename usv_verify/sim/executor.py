@@ -422,12 +422,12 @@ def sigint_deferred():
 def _no_gc_diagnosis() -> None:
     """Switch off Dask's GC diagnosis in this process, which the in-process scheduler of a local cluster
     switches on: a ``gc.callbacks`` hook run at every collection (a log line when collections take long).
-    Python ignores an exception raised in a gc callback ("Exception ignored in ..."), so a Ctrl-C that
-    arrived during a collection was lost, and the campaigns, which collect often, went on. The
+    Python ignores an exception raised in a gc callback ("Exception ignored in ..."), so with the hook on
+    a Ctrl-C that arrives during a collection is lost and the campaigns, which collect often, go on. The
     scheduler's own switch-off at close is then a no-op (``distributed.gc`` keeps a count)."""
     try:
         from distributed.gc import disable_gc_diagnosis
-    except ImportError:  # moved in some release: the diagnosis stays, as it was
+    except ImportError:  # a distributed without this function: the diagnosis stays on
         return
     disable_gc_diagnosis(force=True)
 
