@@ -2,7 +2,8 @@
 
 Usage::
 
-    nice -n 10 python benchmarks/falsification.py            # full run: writes the results and the CSV
+    nice -n 10 python benchmarks/falsification.py            # full run (5 seeds, budgets 100/300/1000/1500,
+                                                             # about 47 min): writes the results and the CSV
     python benchmarks/falsification.py --quick               # smoke run, under 2 minutes, writes nothing
     # the full run split over processes (one at a time on a shared machine), then merged:
     nice -n 10 python benchmarks/falsification.py --methods usv-verify uniform --part /tmp/a.json
@@ -69,9 +70,9 @@ KS = (5, 10, 20, 40)
 #: sampling grid (s) of the interpolated PSY-TaLiRo signals (4 control periods of 2.5 ms)
 GRID = 0.01
 SEEDS = 5
-BUDGETS = (100, 300, 1000, 2000)
+BUDGETS = (100, 300, 1000, 1500)
 HIT_SEED = 12345
-HIT_N = (384, 128)  # uniform and extremal points per arm for the hit rates
+HIT_N = (256, 128)  # uniform and extremal points per arm for the hit rates
 METHODS = ("usv-verify", "psy-taliro-uniform", "psy-taliro-dual-annealing", "uniform")
 PROPERTY = "G(margin_P_a >= 0 and closed loop defined)"
 
@@ -369,3 +370,261 @@ def hit_rates(t: Target, n_uniform: int, n_extremal: int, ks=KS) -> dict:
             row[kind]["rate"] = row[kind]["exits"] / max(row[kind]["n"], 1)
         out[label] = row
     return out
+
+
+SMALL_INIT = InitialDomain(init_offset=(0.02, 0.02, 0.02), init_speed=(0.01, 0.01, 0.01))
+PLANTED_HORIZON = 12.0
+PLANTED += [
+    Target("pa1-thresholds-x0.35", "P_a1, switch thresholds b1/b2 x0.35 (0.105/0.1575 m): the autonomy is "
+           "called too late", "paper-fig3-pa1", PLANTED_HORIZON,
+           Variant(name="thresholds-x0.35", patch=thresholds(0.35)), "planted", "coarse pushes"),
+    Target("pa3-lever-x0.3-small-init", "P_a3 as shipped (falsified on the default domain), joystick gain x0.3, "
+           "initial offsets <= 0.02, speeds <= 0.01", "paper-fig4-pa3", PLANTED_HORIZON,
+           Variant(name="lever-x0.3", patch=lever_gain(0.3)), "planted", "coarse pushes", SMALL_INIT),
+    Target("pa1-period-x16", "P_a1, controller/switch period 16 x 2.5 ms = 40 ms", "paper-fig3-pa1",
+           PLANTED_HORIZON, Variant(name="period-x16", control_every=16), "planted", "medium resolution"),
+    Target("pa4-period-x24", "P_a4 (open quadrant), controller/switch period 24 x 2.5 ms = 60 ms", "paper-fig4-pa4",
+           PLANTED_HORIZON, Variant(name="period-x24", control_every=24), "planted", "coarse pushes"),
+    Target("pa4-period-x40-lever-x0.3", "P_a4, period 40 x 2.5 ms = 100 ms and joystick gain x0.3",
+           "paper-fig4-pa4", PLANTED_HORIZON,
+           Variant(name="period-x40-lever-x0.3", control_every=40, patch=lever_gain(0.3)), "planted",
+           "bang-bang levers"),
+    Target("pa1-thresholds-x0.5", "P_a1, switch thresholds b1/b2 x0.5 (0.15/0.225 m)", "paper-fig3-pa1",
+           PLANTED_HORIZON, Variant(name="thresholds-x0.5", patch=thresholds(0.5)), "planted", "bang-bang levers"),
+]
+
+
+# -- summaries, goals, files --------------------------------------------------------------------------
+
+def summarise(runs: dict, budgets) -> dict:
+    """``runs``: budget (str) -> per-seed results (the baselines: one list, read at every budget)."""
+    out = {}
+    for b in budgets:
+        rs = runs.get(str(b), runs.get(str(max(budgets))))
+        firsts = [r["first"] if r["first"] is not None and r["first"] <= b else None for r in rs]
+        out[str(b)] = {"firsts": firsts,
+                       "median_simulations": float(np.median([b if f is None else f for f in firsts])),
+                       "success_rate": float(np.mean([f is not None for f in firsts]))}
+    top = runs[str(max(budgets))] if str(max(budgets)) in runs else next(iter(runs.values()))
+    sims, secs = sum(r["n"] for r in top), sum(r["seconds"] for r in top)
+    return {"budgets": out, "median_simulations": out[str(max(budgets))]["median_simulations"],
+            "success_rate": out[str(max(budgets))]["success_rate"], "simulations": sims,
+            "seconds": round(secs, 2), "ms_per_simulation": round(1e3 * secs / max(sims, 1), 3),
+            "first_arms": [r.get("arm") for r in top] if "arm" in top[0] else None}
+
+
+def _key(s: dict, budgets):
+    """Best configuration: smallest median at the largest budget, then the highest success at each budget
+    from the largest down, then the smallest mean count."""
+    bs = sorted(budgets, reverse=True)
+    f = [max(budgets) if x is None else x for x in s["budgets"][str(max(budgets))]["firsts"]]
+    return (s["median_simulations"], *[-s["budgets"][str(b)]["success_rate"] for b in bs], float(np.mean(f)))
+
+
+def goals(entry: dict, budgets) -> dict:
+    ms = entry["methods"]
+    if "usv-verify" not in ms:
+        return {}
+    usv = ms["usv-verify"]["default"]
+    B = max(budgets)
+    out = {}
+    best = {}
+    for fam, names in (("psy-taliro", ("psy-taliro-uniform", "psy-taliro-dual-annealing")), ("uniform", ("uniform",))):
+        cands = [(m, c, s) for m in names if m in ms for c, s in ms[m].items()]
+        if not cands:
+            continue
+        m, c, s = min(cands, key=lambda mcs: _key(mcs[2], budgets))
+        best[fam] = {"method": m, "config": c, "median_simulations": s["median_simulations"],
+                     "success_rate": s["success_rate"], "censored": s["median_simulations"] >= B}
+    out["best"] = best
+    u = usv["median_simulations"]
+    for fam, factor in (("psy-taliro", 3.0), ("uniform", 10.0)):
+        if fam not in best:
+            continue
+        o = best[fam]["median_simulations"]
+        ratio = o / u if u > 0 else math.inf
+        out[f"median_ratio_vs_{fam}"] = round(ratio, 3)
+        out[f"median_{factor:g}x_vs_{fam}"] = bool(ratio >= factor)
+        out[f"median_vs_{fam}_is_lower_bound"] = bool(best[fam]["censored"])
+    # success at every budget >= every baseline configuration's (not only the best one's)
+    worst = {}
+    for b in budgets:
+        theirs = max(s["budgets"][str(b)]["success_rate"] for m in ms if m != "usv-verify" for s in ms[m].values())
+        worst[str(b)] = {"usv-verify": usv["budgets"][str(b)]["success_rate"], "best_baseline": theirs,
+                         "met": bool(usv["budgets"][str(b)]["success_rate"] >= theirs)}
+    out["success_at_budgets"] = worst
+    out["success_met"] = all(w["met"] for w in worst.values())
+    out["all_met"] = bool(out.get("median_3x_vs_psy-taliro") and out.get("median_10x_vs_uniform") and out["success_met"])
+    return out
+
+
+def run_part(targets, methods, seeds, budgets, ks, hit_n, progress, part, save):
+    """Every (target, method) not already in ``part``; ``save(part)`` after each (the run can resume)."""
+    for t in targets:
+        e = part["targets"].setdefault(t.name, {"raw": {}})
+        if hit_n and "hit_rates" not in e:
+            t0 = time.perf_counter()
+            e["hit_rates"] = hit_rates(t, *hit_n, ks=ks)
+            best = max(e["hit_rates"].items(), key=lambda kv: kv[1]["uniform"]["rate"])
+            progress(f"{t.name}: hit rates done in {time.perf_counter() - t0:.0f} s (best uniform: {best[0]} "
+                     f"{best[1]['uniform']['exits']}/{best[1]['uniform']['n']})")
+            save(part)
+        for m in methods:
+            if m in e["raw"]:
+                continue
+            t0 = time.perf_counter()
+            raw = {}
+            for c in configs(m, ks):
+                if m == "usv-verify":
+                    raw[c] = {str(b): [run_config(t, m, c, s, b) for s in seeds] for b in budgets}
+                else:
+                    raw[c] = {str(max(budgets)): [run_config(t, m, c, s, max(budgets)) for s in seeds]}
+                fs = [r["first"] for r in raw[c][str(max(budgets))]]
+                progress(f"{t.name} / {m}/{c}: firsts {fs} ({time.perf_counter() - t0:.0f} s)")
+            e["raw"][m] = raw
+            save(part)
+    return part
+
+
+def merge(parts, targets, meta) -> tuple[dict, list]:
+    budgets, seeds = meta["budgets"], meta["seeds"]
+    res = {"description": "simulations to the first counterexample of forward invariance of P_a "
+                          "(benchmarks/falsification.py; see benchmarks/README.md)",
+           "seeds": seeds, "budgets": budgets, "control_points": meta["ks"], "pchip_grid_s": GRID,
+           "hit_rate_points_per_arm": {"uniform": meta["hit_n"][0], "extremal": meta["hit_n"][1],
+                                       "seed": HIT_SEED},
+           "command": meta["command"],
+           "machine": {"platform": platform.platform(), "python": sys.version.split()[0], "cpus": os.cpu_count(),
+                       "note": "2 cores shared with another developer's tests, run under nice -n 10, one process; "
+                               "wall times are indicative"},
+           "targets": []}
+    rows = []
+    for t in targets:
+        e = {"name": t.name, "kind": t.kind, "description": t.description, "scenario": t.scenario,
+             "horizon": t.horizon, "variant": t.variant.name, "control_every": t.variant.control_every,
+             "init": t.init.describe(), "needs": t.needs, "methods": {}}
+        raw_all = {}
+        for p in parts:
+            pe = p["targets"].get(t.name)
+            if not pe:
+                continue
+            if "hit_rates" in pe:
+                e["hit_rates"] = pe["hit_rates"]
+            raw_all.update(pe["raw"])
+        if not raw_all:
+            continue
+        for m in METHODS:
+            if m not in raw_all:
+                continue
+            e["methods"][m] = {}
+            for c, runs in raw_all[m].items():
+                s = summarise(runs, budgets)
+                s["runs"] = runs[str(max(budgets))]
+                e["methods"][m][c] = s
+                for seed, r in zip(seeds, runs[str(max(budgets))]):
+                    # simulations: to the first counterexample (else all simulated); time: the whole run (s)
+                    rows.append([t.name, PROPERTY, m, c, seed, r["first"] if r["first"] is not None else r["n"],
+                                 r["seconds"],
+                                 "" if r["robustness"] is None else f"{r['robustness']:.6g}",
+                                 int(r["first"] is not None),
+                                 "" if r["x"] is None else " ".join(f"{v:.6g}" for v in r["x"])])
+        if "hit_rates" in e:  # the arm / resolution with the highest exit rate per kind of sample (None: no exit)
+            hr = e["hit_rates"]
+            e["winning_arm"] = {}
+            for kind in ("uniform", "extremal"):
+                if any(kind in h for h in hr.values()):
+                    a = max(hr, key=lambda a: (hr[a].get(kind, {}).get("rate", -1), hr[a].get("uniform", {}).get("rate", -1)))
+                    e["winning_arm"][kind] = a if hr[a][kind]["exits"] > 0 else None
+        e["goals"] = goals(e, budgets)
+        res["targets"].append(e)
+    met = [x["name"] for x in res["targets"] if x["goals"].get("all_met")]
+    res["goals_met_on"] = met
+    res["goals_not_met_on"] = [x["name"] for x in res["targets"] if x["goals"] and not x["goals"].get("all_met")]
+    return res, rows
+
+
+def write(res, rows):
+    RESULTS.write_text(json.dumps(res, indent=1) + "\n")
+    with ARCH.open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["system", "property", "method", "config", "seed", "simulations", "time", "robustness",
+                    "falsified", "input"])
+        w.writerows(rows)
+
+
+def table(res) -> str:
+    B = max(res["budgets"])
+    lines = [f"{'target':28s} {'usv med':>8s} {'succ':>5s} | {'best psy-taliro':34s} {'med':>7s} {'succ':>5s} | "
+             f"{'best uniform':12s} {'med':>7s} {'succ':>5s} | goals (3x psy, 10x unif, success)"]
+    for e in res["targets"]:
+        g = e.get("goals") or {}
+        u = e["methods"].get("usv-verify", {}).get("default")
+        bp, bu = g.get("best", {}).get("psy-taliro"), g.get("best", {}).get("uniform")
+        fmt = lambda b: ("-", "-", "-") if b is None else (f"{b['method'].replace('psy-taliro-', '')}/{b['config']}",
+                                                       f"{b['median_simulations']:g}", f"{b['success_rate']:.1f}")
+        p, q = fmt(bp), fmt(bu)
+        lines.append(f"{e['name']:28s} {u['median_simulations'] if u else float('nan'):8g} "
+                     f"{u['success_rate'] if u else float('nan'):5.1f} | {p[0]:34s} {p[1]:>7s} {p[2]:>5s} | "
+                     f"{q[0]:12s} {q[1]:>7s} {q[2]:>5s} | {g.get('median_3x_vs_psy-taliro')} "
+                     f"{g.get('median_10x_vs_uniform')} {g.get('success_met')}")
+    lines.append(f"(medians over seeds at budget {B}; a seed without a counterexample counts as {B})")
+    return "\n".join(lines)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--quick", action="store_true", help="smoke run: 2 targets, 2 seeds, K 5/20, budgets 30/100")
+    ap.add_argument("--seeds", type=int, default=SEEDS)
+    ap.add_argument("--budgets", type=int, nargs="+", default=list(BUDGETS))
+    ap.add_argument("--methods", nargs="+", default=list(METHODS), choices=METHODS)
+    ap.add_argument("--targets", nargs="+", default=None, help="target names (default: all)")
+    ap.add_argument("--part", type=Path, default=None,
+                    help="write this process's raw part here instead of the results (resumes from it if present)")
+    ap.add_argument("--merge", type=Path, nargs="+", default=None, help="merge parts into the results")
+    args = ap.parse_args(argv)
+    command = "python " + " ".join(["benchmarks/falsification.py"] + (sys.argv[1:] if argv is None else list(argv)))
+    targets = _targets()
+
+    def progress(msg):
+        print(f"[{time.strftime('%H:%M:%S')}] {msg}", flush=True)
+
+    if args.merge:
+        parts = [json.loads(p.read_text()) for p in args.merge]
+        meta = dict(parts[0]["meta"])
+        meta["command"] = {"parts": [p["meta"]["command"] for p in parts], "merge": command}
+        res, rows = merge(parts, targets, meta)
+        write(res, rows)
+        print(table(res))
+        return 0
+    budgets, seeds, ks, hit_n = sorted(args.budgets), list(range(args.seeds)), KS, HIT_N
+    if args.quick:
+        by = {t.name: t for t in targets}
+        targets = [by["pa1-thresholds-x0.35"], by["pa4-period-x24"]]
+        seeds, budgets, ks, hit_n = [0, 1], [30, 100], (5, 20), (32, 0)
+    if args.targets:
+        targets = [t for t in targets if t.name in args.targets]
+    meta = {"command": command, "seeds": seeds, "budgets": budgets, "ks": list(ks), "hit_n": list(hit_n),
+            "methods": args.methods}
+    part = {"targets": {}, "meta": meta}
+    if args.part is not None and args.part.exists():
+        part = json.loads(args.part.read_text())
+        progress(f"resuming from {args.part}")
+
+    def save(p):
+        if args.part is not None:
+            args.part.write_text(json.dumps(p) + "\n")
+
+    t0 = time.perf_counter()
+    run_part(targets, args.methods, seeds, budgets, ks, hit_n, progress, part, save)
+    progress(f"done in {time.perf_counter() - t0:.0f} s")
+    if args.part is not None and not args.quick:
+        return 0
+    res, rows = merge([part], targets, meta)
+    if not args.quick:
+        write(res, rows)
+    print(table(res))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
