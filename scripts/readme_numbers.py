@@ -28,9 +28,6 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 BLOCKS = ("findings", "performance")
-#: the falsification benchmark's methods, in the README's column order
-METHODS = (("uniform", "uniform"), ("psy-taliro-uniform", "PSY-TaLiRo uniform"),
-           ("psy-taliro-dual-annealing", "PSY-TaLiRo dual annealing"), ("usv-verify", "usv-verify"))
 
 
 def marker(name: str, end: bool = False) -> str:
@@ -138,33 +135,30 @@ def _speed_rows(b: dict) -> list[str]:
     return rows
 
 
-def _method_cell(m: dict | None, budget: str, best: bool, control: bool) -> str:
-    """``median, success rate`` at the budget; ``none`` for the unfaulted control when nothing was found."""
-    if m is None:
-        return "-"
-    at = m["budgets"][budget]
-    if control and at["success_rate"] == 0:
-        return "none"
-    text = f"{math.floor(at['median_simulations'] + 0.5):.0f}, {at['success_rate'] * 100:.0f} %"
-    return f"**{text}**" if best else text
+def _med(x: dict) -> str:
+    """``median, success rate`` of one method at the largest budget (``>=`` when the median is censored)."""
+    text = f"{math.floor(x['median_simulations'] + 0.5):.0f}, {x['success_rate'] * 100:.0f} %"
+    return (">= " + text) if x.get("censored") else text
 
 
 def _falsification_rows(f: dict) -> list[str]:
+    """usv-verify against the best PSY-TaLiRo and the best uniform configuration (chosen with hindsight)
+    per target, with the goals (3x, 10x, success at every budget) met or not."""
     budget = str(max(f["budgets"]))
     rows = [f"Falsification, median simulations to the first counterexample over {len(f['seeds'])} seeds (a seed "
             f"that fails counts as the budget, {int(budget):,}) and the success rate at {int(budget):,} "
-            f"(`benchmarks/falsification_results.json`; `{f['command']['merge']}`):", "",
-            "| target | " + " | ".join(label for _, label in METHODS) + " |", "|---|" + "---|" * len(METHODS)]
-    for t in [*f["targets"], f["control"]]:
-        control = t is f["control"]
-        at = {k: t["methods"][k]["budgets"][budget] for k, _ in METHODS if k in t["methods"]}
-        low = min(a["median_simulations"] for a in at.values())
-        top = max(a["success_rate"] for a in at.values())
-        # bold: the one method with the fewest simulations that also has the highest success rate
-        best = [k for k, a in at.items() if a["median_simulations"] == low]
-        best = best[0] if len(best) == 1 and low < float(budget) and at[best[0]]["success_rate"] == top else None
-        cells = [_method_cell(t["methods"].get(k), budget, k == best, control) for k, _ in METHODS]
-        rows.append(f"| {_cell(t['description'])} | " + " | ".join(cells) + " |")
+            f"(`benchmarks/falsification_results.json`; `{f['command']['merge']}`). Goals met on "
+            f"{len(f['goals_met_on'])} of {len(f['targets'])} targets:", "",
+            "| target | usv-verify | best PSY-TaLiRo (config) | best uniform (config) | 3x / 10x / success |",
+            "|---|---|---|---|---|"]
+    for t in f["targets"]:
+        g = t["goals"]
+        ours = t["methods"]["usv-verify"]["default"]["budgets"][budget]
+        psy, uni = g["best"]["psy-taliro"], g["best"]["uniform"]
+        marks = "/".join("yes" if g[k] else "no" for k in ("median_3x_vs_psy-taliro", "median_10x_vs_uniform",
+                                                            "success_met"))
+        rows.append(f"| {_cell(t['description'])} | {_med(ours)} | {_med(psy)} ({psy['method'].removeprefix('psy-taliro-')}, "
+                    f"{psy['config']}) | {_med(uni)} ({uni['config']}) | {marks} |")
     return rows
 
 

@@ -160,7 +160,9 @@ def invariance_verdict(claim_id: str, sc: Scenario, variant: Variant, budget, ca
         "search": camp.to_json(), "found_by": found_by, "smallest_margin": float(coarse.summary.min_margin[0]),
         "robustness": rob, "halved_step_margin": fine_margin, "halved_step_status": fine_status,
         "inter_step_slack": slack, "first_violation_at": camp.simulations_to_first,
-        "seconds": round(camp.seconds, 2), **_search_evidence(sc, variant, camp)}
+        "seconds": round(camp.seconds, 2),
+        "trajectories_per_second": round(camp.n_trajectories / camp.seconds, 1) if camp.seconds > 0 else None,
+        **_search_evidence(sc, variant, camp)}
     witness = {"claim_id": claim_id, "scenario": sc.name, "variant": variant_doc(variant), "case": jsonable(case),
                "seed": budget.seed, "search": {"found_by": found_by, "simulations_to_first": camp.simulations_to_first,
                                                "n_trajectories": camp.n_trajectories},
