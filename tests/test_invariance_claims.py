@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from usv_verify.scenarios.safe_set import in_safe_set
+from usv_verify.claims import invariance_campaign
 from usv_verify.claims import invariance_claims as ic
 from usv_verify.claims import REGISTRY, run_claim
 from usv_verify.claims.witness import validate_witness
@@ -124,10 +125,9 @@ def test_a_switch_that_never_hands_over_is_falsified(numpy_engine, monkeypatch):
     # caught by the search with an eighth of the quick budget; the claim's verdict on a planted switch fault
     # (with its ladders, on the numpy engine: 170 s) is tests/test_planted_faults_switch.py's
     sc = get_scenario("paper-fig3-pa1")
-    camp = ic.run_campaign(sc, ic.CONSISTENT, 64, QUICK.seed)
+    camp = ic.run_campaign(sc, ic.CONSISTENT, 64, QUICK.seed, sc.t_final)
     assert camp.violated, camp.to_json()
-    _rob, case, _by = camp.best()
-    res = ic.replay_run(sc, ic.CONSISTENT, case)
+    res = ic.replay_run(sc, ic.CONSISTENT, camp.best().case)
     assert res.summary.handovers[0] == 0 and res.summary.min_margin[0] < 0
 
 
@@ -139,16 +139,15 @@ def test_certification_proves_the_p_a3_exit(p_a3_witness):
 
 
 def test_campaign_parts_give_the_same_result_serially_and_on_processes(monkeypatch):
-    monkeypatch.setattr(ic, "PART_TRAJECTORIES", 40)
+    monkeypatch.setattr(invariance_campaign, "PART_TRAJECTORIES", 40)
     sc = get_scenario("paper-fig3-pa2")
-    serial = ic.run_campaign(sc, ic.CONSISTENT, 241, seed=5)
-    assert len(serial.reports) == 6  # 3 parts of 40 per family
+    serial = ic.run_campaign(sc, ic.CONSISTENT, 241, 5, sc.t_final)
+    assert len(serial.reports) == 6  # 240 trajectories after the paper's case, in parts of 40
     with ProcessExecutor(2) as ex:
-        pooled = ic.run_campaign(sc, ic.CONSISTENT, 241, seed=5, executor=ex)
-    assert pooled.n_trajectories == serial.n_trajectories == 241
-    assert pooled.best()[0] == serial.best()[0]
-    assert [r.to_json()["best_robustness"] for r in pooled.reports] == \
-        [r.to_json()["best_robustness"] for r in serial.reports]
+        pooled = ic.run_campaign(sc, ic.CONSISTENT, 241, 5, sc.t_final, executor=ex)
+    assert pooled.n_trajectories == serial.n_trajectories
+    assert pooled.best().robustness == serial.best().robustness
+    assert [r.to_json()["deepest"] for r in pooled.reports] == [r.to_json()["deepest"] for r in serial.reports]
 
 
 class _CountingExecutor:
@@ -168,13 +167,13 @@ class _CountingExecutor:
 def test_the_run_contexts_executor_runs_the_campaign_parts_and_its_cache_is_by_value(monkeypatch):
     from usv_verify.claims.context import RunContext
 
-    monkeypatch.setattr(ic, "PART_TRAJECTORIES", 40)
+    monkeypatch.setattr(invariance_campaign, "PART_TRAJECTORIES", 40)
     budget = dataclasses.replace(QUICK, invariance_trajectories=161)
     ex = _CountingExecutor()
     ctx = RunContext(budget=budget, executor=ex)
     sc = get_scenario("paper-fig3-pa2")
     first = ic.scenario_campaign(sc, ctx, [ic.CONSISTENT])
-    assert ex.calls >= 2  # each family's parts went through the context's executor
+    assert ex.calls >= 1  # the campaign's parts went through the context's executor
     # the same scenario loaded again (another object, the same value) is served from the context's cache
     again = ic.scenario_campaign(dataclasses.replace(sc), ctx, [ic.CONSISTENT])
     assert again["consistent"] is first["consistent"] and ctx.caches.hits >= 1
@@ -184,7 +183,7 @@ def test_the_run_contexts_executor_runs_the_campaign_parts_and_its_cache_is_by_v
     # a fresh context shares nothing
     fresh = ic.scenario_campaign(sc, RunContext(budget=budget), [ic.CONSISTENT])
     assert fresh["consistent"] is not first["consistent"]
-    assert fresh["consistent"].best()[0] == first["consistent"].best()[0]
+    assert fresh["consistent"].best().robustness == first["consistent"].best().robustness
 
 
 def test_the_certify_command(p_a3_witness, tmp_path, capsys):
@@ -208,16 +207,22 @@ def test_the_certify_command(p_a3_witness, tmp_path, capsys):
 
 
 def test_trajectories_to_a_counterexample_count_every_search_before_it():
-    from types import SimpleNamespace as NS
+    from usv_verify.analyses.multiscale import Run
 
-    def rep(family, n, first, rob):
-        return NS(family=family, n_simulations=n, simulations_to_first=first, best_robustness=rob,
-                  best_case={"robustness": rob}, found_by="cma-es")
+    def run(sim, rob, arm="piecewise/6", status="ok"):
+        return Run(case={"family": {}, "x": []}, robustness=rob, min_margin=rob, t_min_margin=1.0, status=status,
+                   message="", arm=arm, phase="bandit", simulation=sim)
 
-    camp = ic.Campaign(variant=ic.CONSISTENT, budget=301, paper_case={}, paper_robustness=0.01,
-                       reports=[rep("policy", 100, None, 0.001), rep("piecewise", 100, None, 0.002),
-                                rep("piecewise", 60, 60, -0.003)])  # the piecewise family's second part
-    assert camp.simulations_to_first == 1 + 100 + 100 + 60
-    assert camp.simulations_to("piecewise/cma-es") == 261
-    assert camp.simulations_to("policy/cma-es") is None and camp.simulations_to("paper-grid") is None
-    assert camp.best()[2] == "piecewise/cma-es"
+    def part(n, first=None, deepest=None):
+        from types import SimpleNamespace as NS
+        exits = [r for r in (deepest, first) if r is not None and r.exits]
+        return NS(n_simulations=n, first=first, deepest=deepest, deepest_defined=None,
+                  counterexamples=lambda: sorted(exits, key=lambda r: r.robustness))
+
+    camp = ic.Campaign(variant=ic.CONSISTENT, budget=301, horizon=30.0, paper_case={}, paper_robustness=0.01,
+                       reports=[part(100, deepest=run(40, 0.001)), part(100, deepest=run(70, 0.002)),
+                                part(100, first=run(60, -0.003), deepest=run(90, -0.02, arm="pulse"))])
+    assert camp.simulations_to_first == 1 + 100 + 100 + 60  # the third part's first, after both others
+    best = camp.best()
+    assert best.robustness == -0.02 and best.simulations == 1 + 200 + 90 and best.found_by == "pulse (bandit)"
+    assert [c.robustness for c in camp.counterexamples()] == [-0.02, -0.003]

@@ -148,11 +148,16 @@ def test_the_settled_lyapunov_certificate_is_numerical_not_a_proof():
 
 
 def test_an_invariance_campaign_counts_its_initial_design_as_its_independent_cases():
-    """The falsifier labels its design phase ``initial-design``: those points are the campaign's independent
-    draws (a count of 0 made every not-refuted invariance verdict state n_cases = 1)."""
+    """The search counts its initial design's independent draws (not its face pushes, nor CMA-ES): they are
+    the campaign's independent cases (a count of 0 made every not-refuted invariance verdict state
+    n_cases = 1)."""
     from usv_verify.claims.invariance_claims import paper_campaign
     from usv_verify.profiles import get_budget
     camp = paper_campaign("paper-fig4-pa4", get_budget("quick"))["consistent"]
-    designs = sum(r.phase_simulations.get("initial-design", 0) for r in camp.reports)
+    designs = sum(r.design.n for r in camp.reports)
     assert designs > 0 and camp.n_design == designs
     assert camp.n_design < camp.n_trajectories
+    d = camp.design()
+    assert d["n"] == designs and 0 <= d["exits"] <= d["n"]
+    lo, hi = d["clopper_pearson_95"]
+    assert 0.0 <= lo <= d["rate"] <= hi <= 1.0

@@ -286,6 +286,8 @@ class _Ledger:
         sim = ev.simulated
         self.unrepairable += int((~sim).sum())
         for i in np.flatnonzero(sim):
+            if self.used >= self.cap:  # the cap fell inside this batch (its first counterexample): the rest is not seen
+                break
             self.used += 1
             if self.first is not None:
                 self.deep_used += 1

@@ -546,20 +546,23 @@ def _make_robust(claim_id: str, key: str, *, scenario: Scenario | None = None, l
         where = sc.polytope.name or sc.name
         n = max(16, budget.invariance_trajectories // ROBUST_LEVEL_SHARE)
         span = float(sc.t_final) if horizon is None else float(horizon)
-        ladder, first_fail, decisive = [], None, None
+        ladder, first_fail, decisive, res = [], None, None, None
         for lvl, var in steps:
             res = invariance_verdict(claim_id, sc, var, budget,
                                      campaign=run_campaign(sc, var, n, budget.seed, span, executor=ctx.executor))
             ladder.append({unit: lvl, "verdict": res.verdict.value, "smallest_margin": res.evidence["smallest_margin"],
-                           "n_trajectories": res.evidence["n_trajectories"], "summary": res.summary})
+                           "n_trajectories": res.evidence["n_trajectories"], "first": res.evidence.get("first"),
+                           "deepest_margin": res.evidence.get("deepest_margin"), "summary": res.summary})
             if res.verdict in (Verdict.FALSIFIED, Verdict.ERROR):  # an inconclusive level goes on to the next
                 first_fail, decisive = lvl, res
                 break
             if res.verdict is Verdict.INCONCLUSIVE and decisive is None:
                 decisive = res
         total = sum(r["n_trajectories"] for r in ladder)
+        top = (decisive or res).evidence  # the deciding level's search (the last level's when none decided)
         evidence = {"n_trajectories": total, "families": arms_doc(span), "horizon": span, "ladder": ladder,
-                    "stops_holding_at": first_fail, "parameter": desc}
+                    "stops_holding_at": first_fail, "parameter": desc,
+                    **{k: top.get(k) for k in ("first", "deepest", "deepest_margin", "deepest_defined", "design")}}
         if decisive is not None and decisive.verdict is Verdict.FALSIFIED:
             return CheckResult(claim_id=claim_id, verdict=Verdict.FALSIFIED, strength=decisive.strength,
                                summary=f"invariance on {where} stops holding at {unit} = {first_fail:g}: {decisive.summary}",
