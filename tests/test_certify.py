@@ -111,11 +111,13 @@ def test_autonomy_mode_certifies_the_barrier():
 
 
 def test_witness_replay():
+    from usv_verify.analyses.adversaries import PiecewiseFamily
+    fam = PiecewiseFamily(horizon=3.0, n_segments=3)
+    x = np.array([1, 0, 0, 0, 1, 0, -1, 0, 0.5, 0, 0, 0, 0, 0, 0], dtype=float)  # three levers, start at eta_d(0)
     w = {"claim_id": "thm3.invariance.human-only/P_a1", "scenario": SC.name,
          "variant": {"name": "human-only", "mode": "human", "clock": "restart", "blend": "consistent",
                      "dt": 0.0025, "control_every": 1},
-         "domain": {"horizon": 3.0, "n_segments": 3, "init_offset": [0.1, 0.1, 0.1], "init_speed": [0.05] * 3},
-         "case": {"eta0": list(SC.eta0), "V0": list(SC.V0), "levers": [[1, 0, 0], [0, 1, 0], [-1, 0, 0.5]]}}
+         "case": fam.decode(SC, x[None]).row(0)}
     r = certify_witness(w)
     assert r.certified and r.t_reached == pytest.approx(3.0)
     assert r.scenario.endswith("human-only/P_a1")

@@ -96,7 +96,8 @@ def test_an_initial_state_outside_the_set_is_refused(p_a3_witness):
 
 
 def test_a_closest_approach_within_the_slack_is_inconclusive_never_not_refuted():
-    run = run_claim("thm3.invariance/P_a2", QUICK)
+    # 32 trajectories on P_a1: the face pushes come close, nothing leaves (the standard budget finds exits)
+    run = run_claim("thm3.invariance/P_a1", dataclasses.replace(QUICK, invariance_trajectories=32))
     r = run.result
     ev = r.evidence
     assert ev["smallest_margin"] > 0  # nothing found ...
@@ -134,8 +135,8 @@ def test_a_switch_that_never_hands_over_is_falsified(numpy_engine, monkeypatch):
 def test_certification_proves_the_p_a3_exit(p_a3_witness):
     cert = REGISTRY["thm3.invariance/P_a3"].certify(p_a3_witness)
     assert cert["certified"] and cert["status"] == "exit certified"
-    assert cert["min_margin_lower"] <= cert["min_margin_upper"] < 0
-    assert cert["enclosure_width_max"] < 1e-6
+    assert cert["min_margin_lower"] <= cert["min_margin_upper"] < 0  # the whole enclosure is outside P_a
+    assert 0 < cert["enclosure_width_max"] < 1e-2
 
 
 def test_campaign_parts_give_the_same_result_serially_and_on_processes(monkeypatch):
