@@ -10,7 +10,9 @@ keeps it in P_a. This module measures that step on its own:
    engagement of the autonomy, the full state: time, eta, V, the reference, the controller state
    before and after the engagement (filter ``alpha_c``, ``kappa_hat``, ``Mhat'``, the envelope's clock
    origin and restarted widths) and the switch state. It also records how long each engagement holds
-   (until the switch hands back; censored at the horizon).
+   (until the switch hands back; censored at the horizon). The same loop with the same records runs
+   compiled (:mod:`usv_verify.sim.compiled_snapshots`, the compiled engine's phases) wherever the compiled
+   engine can run the trajectories and no engine is forced; the two agree to rounding.
 2. **Holds** (:func:`hold_sampled`). From each hand-over state (and from perturbations of it,
    :func:`perturb`) the switch is held on the autonomy (k = 0, ``Mode.AUTO`` with the snapshot's
    controller state installed by the subclass :class:`_HoldLoop`) for ``hold`` seconds, or until the
@@ -19,9 +21,13 @@ keeps it in P_a. This module measures that step on its own:
    settled; the metrics stop there). The margin to
    P_a is evaluated after every plant step. The rows of a batch start at different hand-over times: each
    row's reference (and a disturbance) is shifted to its own clock, the envelope clock origin with it.
-3. **Continuous time** (:func:`hold_continuous`). The same hold integrated by ``solve_ivp`` (DOP853) with
+   Compiled (:mod:`usv_verify.sim.compiled_sampled`) where it can (no disturbance, no path kept, no
+   engine forced), else the numpy loop.
+3. **Continuous time** (:func:`hold_continuous`). The same hold integrated by DOP853 (rtol 1e-8) with
    the controller evaluated inside the right-hand side (the continuous controller of the theorems; the
-   21-state loop of :class:`usv_verify.sim.continuous.ClosedLoop`), the first exit located by an event.
+   21-state loop of :class:`usv_verify.sim.continuous.ClosedLoop`), the first exit located by an event:
+   compiled (:mod:`usv_verify.sim.compiled_holds`: scipy's DOP853 step for step, events on its dense
+   output) or, as the reference, ``solve_ivp`` (``integrator="solve_ivp"``).
 4. **Readings** (:mod:`usv_verify.model.handover_readings`, none of them the paper's) are applied from the
    hand-over on: the controller state is re-engaged from the snapshot's pre-engagement state under the
    reading's design and reference.
@@ -54,6 +60,12 @@ from usv_verify.model.handover_readings import (DEFAULT_THRUST_LIMITS, PAPER_HAN
 from usv_verify.model.reference import Reference
 from usv_verify.profiles import ALIASES, DEFAULT_PROFILE
 from usv_verify.scenarios.scenario import Scenario
+from usv_verify.sim import compiled_holds as _CH
+from usv_verify.sim import compiled_sampled as _CS
+from usv_verify.sim import compiled_snapshots as _CSN
+from usv_verify.sim.compiled import requested_engine
+from usv_verify.sim.closed_loop import pack
+from usv_verify.sim.compiled_holds import choose_integrator, run_holds
 from usv_verify.sim.continuous import ClosedLoop
 from usv_verify.sim.simulator import ClockMode, Mode, SimOptions, Status, _NumpyLoop, simulate
 from usv_verify.model.shared import BlendLaw
@@ -61,7 +73,7 @@ from usv_verify.model.shared import BlendLaw
 __all__ = [
     "HandoverBudget", "handover_budget", "actuator_limits", "face_label", "CSTATE_FIELDS",
     "HandoverState", "Trajectory", "HandoverCampaign", "collect_handovers", "select_states", "perturb",
-    "engage_under", "HoldOutcome", "hold_sampled", "ContinuousOutcome", "hold_continuous",
+    "engage_under", "HoldOutcome", "hold_sampled", "ContinuousOutcome", "hold_continuous", "hold_continuous_many",
     "hold_durations", "dwell_ladder", "case_holds", "quantiles", "restart_widths_for", "stack_states", "safe_set_test",
 ]
 
@@ -307,21 +319,53 @@ class HandoverCampaign:
 
 
 def _shared_run(sc: Scenario, problem, horizon: float, labels, family: str, xs) -> tuple[list, list]:
+    """The shared-mode run of ``problem``: its hand-over states and trajectories, on the compiled loop
+    (:mod:`usv_verify.sim.compiled_snapshots`) where it runs and no engine is forced, else the numpy
+    :class:`_SnapshotLoop`."""
     opts = sc.sim_options(t_final=horizon, keep_series=False, engine="numpy")
     B = problem.batch
-    loop = _SnapshotLoop(problem, _per_row(Mode.SHARED, B), opts, _per_row(ClockMode.RESTART, B),
-                         _per_row(BlendLaw.CONSISTENT, B))
-    t_end = _run(loop, opts)
-    loop.finish(t_end)
-    res = loop.result()
-    states = [replace(s, source=labels[i]) for i, s in loop.snaps]
+    modes, clocks, blends = _per_row(Mode.SHARED, B), _per_row(ClockMode.RESTART, B), _per_row(BlendLaw.CONSISTENT, B)
+    got = None
+    if requested_engine("auto") != "numpy" and _CSN.unsupported_reason(problem, opts) is None:
+        got = _CSN.run_with_snapshots(problem, modes, opts, clocks, blends, _SnapshotLoop.max_per_row)
+    if got is not None:
+        res, snaps = got
+        states, holds = _snapshot_states(snaps, labels), [
+            [(float(a), float(d), bool(c)) for a, d, c in snaps.holds[i, :snaps.n_holds[i]]] for i in range(B)]
+        counts = snaps.count
+    else:
+        loop = _SnapshotLoop(problem, modes, opts, clocks, blends)
+        t_end = _run(loop, opts)
+        loop.finish(t_end)
+        res = loop.result()
+        states = [replace(s, source=labels[i]) for i, s in loop.snaps]
+        holds = [[(a, d, c) for (r, a, d, c) in loop.holds if r == i] for i in range(B)]
+        counts = loop.count
     trajs = []
     for i in range(B):
-        holds = [(a, d, c) for (r, a, d, c) in loop.holds if r == i]
         trajs.append(Trajectory(label=labels[i], family=family, x=None if xs is None else [float(v) for v in xs[i]],
-                                horizon=horizon, handovers=int(loop.count[i]), status=res.status[i],
-                                min_margin=float(res.summary.min_margin[i]), holds=holds))
+                                horizon=horizon, handovers=int(counts[i]), status=res.status[i],
+                                min_margin=float(res.summary.min_margin[i]), holds=holds[i]))
     return states, trajs
+
+
+def _snapshot_states(snaps, labels) -> list[HandoverState]:
+    """The :class:`HandoverState` records of :func:`usv_verify.sim.compiled_snapshots.run_with_snapshots`, in the
+    numpy loop's order (by time, then row)."""
+    O = _CSN.OFFSETS
+    keyed = []
+    for i in range(len(labels)):
+        for c in range(min(int(snaps.count[i]), snaps.rec.shape[1])):
+            r = snaps.rec[i, c]
+            keyed.append((float(r[O["t"]]), i, c, HandoverState(
+                t=float(r[O["t"]]), eta=r[O["eta"]:O["eta"] + 3].copy(), V=r[O["V"]:O["V"] + 3].copy(),
+                eta_d=r[O["eta_d"]:O["eta_d"] + 3].copy(), eta_d_dot=r[O["eta_d_dot"]:O["eta_d_dot"] + 3].copy(),
+                before=_CSN.cstate_of(r, O["before"]), after=_CSN.cstate_of(r, O["after"]),
+                switch={"k_groups": r[O["k_groups"]:].copy(), "k": np.array(float(r[O["k"]])),
+                        "last_switch": np.array(float(r[O["last_switch"]]))},
+                source=labels[i], index=c)))
+    keyed.sort(key=lambda e: (e[0], e[1]))
+    return [e[3] for e in keyed]
 
 
 def collect_handovers(sc: Scenario, families=(), n_samples: int = 8, seed: int = 0) -> HandoverCampaign:
@@ -562,9 +606,14 @@ class HoldOutcome:
 
 
 def hold_sampled(sc: Scenario, reading: HandoverReading, states: list[HandoverState], cstates: list[dict],
-                 targets, hold: float, *, refine: int = 1, design=None, keep_path: bool = False):
+                 targets, hold: float, *, refine: int = 1, design=None, keep_path: bool = False,
+                 engine: str | None = None):
     """Hold k = 0 from each state (batched): ``(outcomes, paths)`` with ``paths`` (N, B, 3) of eta at every
-    control sample if ``keep_path``. ``cstates`` are the engaged controller states (absolute clock)."""
+    control sample if ``keep_path``. ``cstates`` are the engaged controller states (absolute clock).
+
+    ``engine`` (None: the enclosing :func:`usv_verify.sim.compiled.preferred_engine`, else ``auto``): the
+    compiled loop (:mod:`usv_verify.sim.compiled_sampled`) where it can run the hold and no path is kept,
+    else (or with ``numpy``) the numpy loop :class:`_HoldLoop`."""
     limits, _ = actuator_limits(sc)
     design = reading.wrap(sc.controller, limits) if design is None else design
     t_h = np.array([s.t for s in states])
@@ -576,6 +625,8 @@ def hold_sampled(sc: Scenario, reading: HandoverReading, states: list[HandoverSt
                          reference=ref, disturbance=dist, names=tuple(f"{s.source}@{s.t:.4f}" for s in states))
     opts = sc.sim_options(t_final=hold, dt=sc.dt / refine, control_every=sc.control_every * refine,
                           keep_series=False, engine="numpy")
+    if not keep_path and requested_engine(engine or "auto") != "numpy" and _CS.unsupported_reason(problem, opts) is None:
+        return _sampled_outcomes(sc, _CS.run_sampled_holds(problem, opts, cs)), None
     loop = _HoldLoop(sc, problem, opts, cs)
     if keep_path:
         loop.path = []
@@ -596,11 +647,26 @@ def hold_sampled(sc: Scenario, reading: HandoverReading, states: list[HandoverSt
     return out, paths
 
 
+def _sampled_outcomes(sc: Scenario, r) -> list[HoldOutcome]:
+    """The :class:`HoldOutcome` of each row of :func:`usv_verify.sim.compiled_sampled.run_sampled_holds`."""
+    out = []
+    for i in range(len(r.status)):
+        ex, face = r.exit_time[i], int(r.exit_face[i])
+        out.append(HoldOutcome(
+            min_margin=float(r.min_margin[i]), t_min=float(r.t_min[i]), face_min=face_label(sc, int(r.face_min[i])),
+            exit_time=None if np.isnan(ex) else float(ex), exit_face=None if face < 0 else face_label(sc, face),
+            peak_speed=float(r.peak_speed[i]), peak_tau=r.peak_tau[i].tolist(),
+            tau_at_handover=np.nan_to_num(r.tau0[i]).tolist(),
+            recovered_at=None if np.isnan(r.recovered[i]) else float(r.recovered[i]),
+            status=r.status[i], message=r.messages[i] or "completed", slack_at_min=float(r.slack[i])))
+    return out
+
+
 # -- continuous-time holds --------------------------------------------------------------------------------
 
 @dataclass(frozen=True)
 class ContinuousOutcome:
-    """One hold integrated in continuous time (``solve_ivp`` DOP853, rtol 1e-8); times relative (s).
+    """One hold integrated in continuous time (DOP853, rtol 1e-8: compiled or ``solve_ivp``); times relative (s).
 
     ``status``: ``OK``, ``BARRIER_BREACHED``, ``PRECONDITION_FAILED`` or ``SOLVER_FAILED``."""
 
@@ -647,13 +713,73 @@ AFTER_EXIT = 1.0
 
 
 def hold_continuous(sc: Scenario, reading: HandoverReading, state: HandoverState, cstate: dict, target,
-                    hold: float, *, design=None) -> ContinuousOutcome:
+                    hold: float, *, design=None, integrator: str | None = None) -> ContinuousOutcome:
     """The hold of one state in continuous time, in chunks of 0.5 s; it stops at the horizon, when the
     vessel has recovered, once it has left P_a and is back inside at the end of a chunk, or
     :data:`AFTER_EXIT` s after its first exit (the depth is that of the excursion up to there), or after
-    :data:`MAX_NFEV` right-hand-side evaluations (``solver_failed``)."""
+    :data:`MAX_NFEV` right-hand-side evaluations (``solver_failed``).
+
+    ``integrator`` (:data:`usv_verify.sim.compiled_holds.INTEGRATORS`; None: the enclosing
+    :func:`~usv_verify.sim.compiled_holds.preferred_integrator`, else ``auto``): ``compiled`` runs the
+    same algorithm in machine code (:func:`hold_continuous_many`), ``solve_ivp`` is the reference."""
+    tg = None if target is None else np.asarray(target)[None]
+    return hold_continuous_many(sc, reading, [state], [cstate], tg, hold, design=design, integrator=integrator)[0]
+
+
+def hold_continuous_many(sc: Scenario, reading: HandoverReading, states: list[HandoverState], cstates: list[dict],
+                         targets, hold: float, *, design=None, integrator: str | None = None) -> list[ContinuousOutcome]:
+    """:func:`hold_continuous` of each state (``targets`` (B, 3) or None), the compiled ones in one batch."""
     limits, _ = actuator_limits(sc)
     design = reading.wrap(sc.controller, limits) if design is None else design
+    ref = sc.reference if targets is None else NearestShrunkenTarget(np.asarray(targets))
+    problem = sc.problem(controller=design, eta0=np.stack([s.eta for s in states]),
+                         V0=np.stack([s.V for s in states]), reference=ref,
+                         names=tuple(f"{s.source}@{s.t:.4f}" for s in states))
+    which, _ = choose_integrator(problem, integrator)
+    if which == "solve_ivp":
+        return [_hold_continuous_ivp(sc, design, s, c, None if targets is None else targets[i], hold)
+                for i, (s, c) in enumerate(zip(states, cstates))]
+    clock = stack_states(cstates)
+    y0 = pack(problem.eta0, problem.V0, clock.alpha_c, clock.kappa_hat, clock.Mhat)
+    r = run_holds(problem, clock, y0, np.array([s.t for s in states]), hold, grid_dt=GRID_DT,
+                  after_exit=AFTER_EXIT, max_nfev=MAX_NFEV)
+    return [_outcome_of(sc, r, i, hold) for i in range(len(states))]
+
+
+def _outcome_of(sc: Scenario, r, i: int, hold: float) -> ContinuousOutcome:
+    """The :class:`ContinuousOutcome` of hold ``i`` of :func:`usv_verify.sim.compiled_holds.run_holds`, with
+    the messages of the ``solve_ivp`` path."""
+    code, t_end, nfev = int(r.status[i]), float(r.t_end[i]), int(r.nfev[i])
+    face = face_label(sc, int(r.face_min[i]))
+    ex = None if np.isnan(r.exit_time[i]) else float(r.exit_time[i])
+    ex_face = None if ex is None else face_label(sc, int(r.exit_face[i]))
+    rec = None if np.isnan(r.recovered_at[i]) else float(r.recovered_at[i])
+    mm, speed = float(r.min_margin[i]), float(r.peak_speed[i])
+    if code == _CH.PRECONDITION:
+        return ContinuousOutcome(Status.PRECONDITION_FAILED, "|z| >= k at the hand-over (Remark 6)", mm, 0.0, face,
+                                 None, None, speed, None, 0.0, 0)
+    if code == _CH.FAILED_NFEV:
+        status, msg = (Status.SOLVER_FAILED, f"solve_ivp stopped after t = {t_end:.4f} s: more than {MAX_NFEV} "
+                       f"right-hand-side evaluations")
+    elif code == _CH.FAILED_STEP:
+        status, msg = (Status.SOLVER_FAILED, f"solve_ivp stopped at t = {float(r.t_fail[i]):.4f} s (Required step "
+                       f"size is less than spacing between numbers., {nfev} evaluations)")
+    elif code == _CH.BREACHED:
+        status, msg = Status.BARRIER_BREACHED, f"the barrier |z| = k is reached {t_end:.4f} s after the hand-over"
+    else:
+        status = Status.OK
+        msg = {_CH.MSG_INSIDE: f"inside P_a for the {hold:g} s hold",
+               _CH.MSG_RECOVERED: "recovered (in R_s, settled on the reference)",
+               _CH.MSG_BACK: "left P_a and came back",
+               _CH.MSG_STILL_OUT: f"left P_a and still outside {AFTER_EXIT:g} s later (integration stopped there)",
+               _CH.MSG_OUT_AT_END: f"left P_a and still outside at the end of the {hold:g} s hold",
+               _CH.MSG_OUTSIDE: f"outside P_a during the {hold:g} s hold (smallest margin {mm:.3g})"}[int(r.message[i])]
+    return ContinuousOutcome(status, msg, mm, float(r.t_min[i]), face, ex, ex_face, speed, rec, t_end, nfev)
+
+
+def _hold_continuous_ivp(sc: Scenario, design, state: HandoverState, cstate: dict, target,
+                         hold: float) -> ContinuousOutcome:
+    """:func:`hold_continuous` by ``solve_ivp`` (DOP853), the right-hand side and the events in Python."""
     ref = sc.reference if target is None else NearestShrunkenTarget(np.asarray(target)[None])
     problem = sc.problem(controller=design, eta0=state.eta[None], V0=state.V[None], reference=ref)
     ode = ClosedLoop(problem, state0=stack_states([cstate]))
