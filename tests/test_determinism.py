@@ -27,6 +27,7 @@ TIMING_FIELDS: tuple[tuple[str, ...], ...] = (
     ("wall_time_s",),  # the report's wall time
     ("claims", "*", "seconds"),  # each check's wall time
     ("claims", "*", "evidence", "**", "seconds"),  # a campaign's wall time (thm3.invariance evidence)
+    ("claims", "*", "evidence", "**", "trajectories_per_second"),  # a campaign's throughput
 )
 
 PACKAGE_ROOT = Path(usv_verify.__file__).resolve().parents[1]

@@ -32,7 +32,7 @@ from usv_verify.sim.simulator import SimResult, simulate
 from usv_verify.verdicts import clopper_pearson_interval
 
 __all__ = ["PART_TRAJECTORIES", "Candidate", "Campaign", "run_campaign", "paper_point", "replay_run",
-           "case_ladder", "exit_detail", "arms_doc", "variant_doc"]
+           "case_ladder", "LadderMemo", "exit_detail", "arms_doc", "variant_doc"]
 
 #: trajectories per independent part of one campaign (a larger budget is cut into parts)
 PART_TRAJECTORIES = 50_000
@@ -251,12 +251,26 @@ def _face(sc: Scenario, variant: Variant, case: dict) -> dict:
     return {"row": int(j), "constraint": text, "t_sample": float(res.series.t[i])}
 
 
-def exit_detail(sc: Scenario, variant: Variant, cand: Candidate) -> dict:
+class LadderMemo:
+    """The controller-period ladders of one verdict's runs, each computed once (keyed by the run's
+    position in the campaign)."""
+
+    def __init__(self, sc: Scenario, variant: Variant):
+        self.sc, self.variant, self._done = sc, variant, {}
+
+    def __call__(self, cand: Candidate) -> PeriodLadder:
+        key = (cand.simulations, cand.found_by)
+        if key not in self._done:
+            self._done[key] = case_ladder(self.sc, self.variant, cand.case)
+        return self._done[key]
+
+
+def exit_detail(sc: Scenario, variant: Variant, cand: Candidate, ladders: LadderMemo | None = None) -> dict:
     """One run, re-simulated for the evidence: margin (m), time, face, status, the halved-step margin
-    and status, and its controller-period ladder."""
+    and status, and its controller-period ladder (from ``ladders`` when given)."""
     case = cand.case
     fine = replay_run(sc, variant, case, refine=2)
-    ladder = case_ladder(sc, variant, case)
+    ladder = (ladders or LadderMemo(sc, variant))(cand)
     return {"margin": case["min_margin"], "t": case["t_min_margin"], "face": _face(sc, variant, case),
             "status": case["status"], "loop_broke": case["status"] != "ok", "message": case["message"],
             "robustness": cand.robustness, "found_by": cand.found_by, "simulations": cand.simulations,

@@ -47,7 +47,7 @@ from usv_verify.sim.simulator import ClockMode, Mode, SimOptions, simulate
 from usv_verify.verdicts import CheckResult, Strength, Verdict
 
 from .context import as_context
-from .invariance_campaign import (Campaign, Candidate, arms_doc, case_ladder, exit_detail, paper_point, replay_run,
+from .invariance_campaign import (Campaign, Candidate, LadderMemo, arms_doc, exit_detail, paper_point, replay_run,
                                   run_campaign, variant_doc)
 from .registry import Method, claim, defer
 from .runner import PropertyFailed, jsonable, predicate_replay, property_check
@@ -99,16 +99,16 @@ def _first_doc(camp: Campaign) -> dict | None:
             "status": c["status"], "robustness": f.robustness}
 
 
-def _search_evidence(sc: Scenario, variant: Variant, camp: Campaign) -> dict:
+def _search_evidence(sc: Scenario, variant: Variant, camp: Campaign, ladders: LadderMemo) -> dict:
     """``first``, ``deepest`` (with face, halved step and ladder), ``deepest_defined``, ``deepest_margin``,
     the searched horizon and the design's exit rate."""
     deepest = camp.best()
-    out = {"horizon": camp.horizon, "first": _first_doc(camp), "deepest": exit_detail(sc, variant, deepest),
+    out = {"horizon": camp.horizon, "first": _first_doc(camp), "deepest": exit_detail(sc, variant, deepest, ladders),
            "design": camp.design()}
     out["deepest_margin"] = out["deepest"]["margin"]
     defined = camp.deepest_defined()
     if defined is not None and defined.case is not deepest.case:
-        out["deepest_defined"] = exit_detail(sc, variant, defined)
+        out["deepest_defined"] = exit_detail(sc, variant, defined, ladders)
     elif defined is not None:
         out["deepest_defined"] = out["deepest"]
     return out
@@ -154,6 +154,7 @@ def invariance_verdict(claim_id: str, sc: Scenario, variant: Variant, budget, ca
     fine_margin, fine_status = float(fine.summary.min_margin[0]), fine.status[0].value
     fine_refuted = fine_margin < 0 or fine_status != "ok"
     slack = variant.dt * float(coarse.summary.max_speed[0])
+    ladders = LadderMemo(sc, variant)
     evidence = {
         "n_trajectories": camp.n_trajectories, "budget": camp.budget, "n_simulations": camp.n_trajectories,
         "scenario": sc.name, "variant": variant_doc(variant), "families": arms_doc(camp.horizon),
@@ -162,7 +163,7 @@ def invariance_verdict(claim_id: str, sc: Scenario, variant: Variant, budget, ca
         "inter_step_slack": slack, "first_violation_at": camp.simulations_to_first,
         "seconds": round(camp.seconds, 2),
         "trajectories_per_second": round(camp.n_trajectories / camp.seconds, 1) if camp.seconds > 0 else None,
-        **_search_evidence(sc, variant, camp)}
+        **_search_evidence(sc, variant, camp, ladders)}
     witness = {"claim_id": claim_id, "scenario": sc.name, "variant": variant_doc(variant), "case": jsonable(case),
                "seed": budget.seed, "search": {"found_by": found_by, "simulations_to_first": camp.simulations_to_first,
                                                "n_trajectories": camp.n_trajectories},
@@ -170,7 +171,7 @@ def invariance_verdict(claim_id: str, sc: Scenario, variant: Variant, budget, ca
     where = sc.polytope.name or sc.name
     searched = f"{camp.n_trajectories} adversarial trajectories of {camp.horizon:g} s"
     if camp.violated or fine_refuted:
-        return _falsified(claim_id, sc, variant, camp, best, fine, evidence, witness, where, budget)
+        return _falsified(claim_id, sc, variant, camp, best, fine, evidence, witness, where, budget, ladders)
     if rob <= slack:
         note = ""
         if budget.certifies(variant.name):
@@ -202,17 +203,38 @@ def certified(sc: Scenario, variant: Variant, witness: dict) -> dict:
     return {k: v for k, v in res.items() if k not in ("width_trace", "width_at_handovers")}
 
 
-def _decisive(sc, variant, camp: Campaign, best: Candidate, fine):
-    """Ladder every counterexample; the deepest decides unless its exit vanishes down the ladder while
-    another's persists (and survives the halved step): then that one (a finding about the design)."""
-    ladder = case_ladder(sc, variant, best.case)
+#: runs laddered per verdict: the deepest, the first counterexample, the deepest with the loop defined,
+#: then the deepest of each other arm, up to this many in all (each ladder is 17 trajectories' worth)
+LADDERED = 10
+
+
+def _to_ladder(camp: Campaign, best: Candidate) -> list[Candidate]:
+    """The deepest run's rivals for the decision: the first counterexample, the deepest exit with the loop
+    defined, then the other counterexamples by depth (one per arm), :data:`LADDERED` in all."""
+    out, arms = [], set()
+    for cand in [camp.first(), camp.deepest_defined(), *camp.counterexamples()]:
+        arm = cand.found_by.split(" (")[0] if cand is not None else None
+        if cand is None or cand.robustness >= 0 or cand.case is best.case or any(c.case is cand.case for c in out):
+            continue
+        if len(out) >= 2 and arm in arms:
+            continue
+        out.append(cand)
+        arms.add(arm)
+        if len(out) >= LADDERED - 1:
+            break
+    return out
+
+
+def _decisive(sc, variant, camp: Campaign, best: Candidate, fine, memo: LadderMemo):
+    """Ladder the deepest run and its rivals (:func:`_to_ladder`); the deepest decides unless its exit
+    vanishes down the ladder while a rival's persists (and survives the halved step): then that one (a
+    finding about the design)."""
+    ladder = memo(best)
     ladders = [{"found_by": best.found_by, "robustness": best.robustness, "simulations": best.simulations,
                 **ladder.to_json()}]
     chosen = best
-    for cand in camp.counterexamples():
-        if cand.case is best.case:
-            continue
-        lad = case_ladder(sc, variant, cand.case)
+    for cand in _to_ladder(camp, best):
+        lad = memo(cand)
         ladders.append({"found_by": cand.found_by, "robustness": cand.robustness, "simulations": cand.simulations,
                         **lad.to_json()})
         if ladder.finding != "persists" and lad.finding == "persists":
@@ -222,7 +244,8 @@ def _decisive(sc, variant, camp: Campaign, best: Candidate, fine):
     return chosen, ladder, ladders, fine
 
 
-def _falsified(claim_id, sc, variant, camp, best: Candidate, fine, evidence, witness, where, budget) -> CheckResult:
+def _falsified(claim_id, sc, variant, camp, best: Candidate, fine, evidence, witness, where, budget,
+               memo: LadderMemo) -> CheckResult:
     fine_margin, fine_status = float(fine.summary.min_margin[0]), fine.status[0].value
     case = best.case
     if camp.violated and fine_margin >= 0 and fine_status == "ok":
@@ -231,7 +254,7 @@ def _falsified(claim_id, sc, variant, camp, best: Candidate, fine, evidence, wit
             summary=(f"{where}, {variant.name}: a violation at dt = {variant.dt:g} s (margin "
                      f"{case['min_margin']:.3g}) vanishes with the step halved (margin {fine_margin:.3g}): "
                      f"an integration artefact?"))
-    chosen, ladder, ladders, fine = _decisive(sc, variant, camp, best, fine)
+    chosen, ladder, ladders, fine = _decisive(sc, variant, camp, best, fine, memo)
     if chosen is not best:
         case = chosen.case
         witness = {**witness, "case": jsonable(case), "search": {**witness["search"], "found_by": chosen.found_by}}

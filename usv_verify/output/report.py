@@ -606,7 +606,8 @@ def results_document(runs, gate, *, budget: Budget, configs, scenarios, wall_tim
     * ``wall_time_s`` -- the report's wall time;
     * ``claims[*].seconds`` -- each check's wall time;
     * ``claims[*].evidence`` ... ``seconds`` at any depth -- a campaign's wall time (the
-      ``thm3.invariance*`` evidence).
+      ``thm3.invariance*`` evidence);
+    * ``claims[*].evidence`` ... ``trajectories_per_second`` at any depth -- a campaign's throughput.
 
     ``environment`` (versions, platform, git commit) describes the installation and changes only with it.
     """
