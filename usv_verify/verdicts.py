@@ -71,6 +71,17 @@ class Strength(str, enum.Enum):
         return self.value
 
 
+def _check_binomial(k, n, confidence) -> None:
+    """``k`` of ``n`` draws (integers, ``0 <= k <= n``, ``n >= 1``) at a ``confidence`` in (0, 1)."""
+    from usv_verify.errors import InvalidParameter
+    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+        raise InvalidParameter("n", n, "must be an integer >= 1")
+    if isinstance(k, bool) or not isinstance(k, int) or not 0 <= k <= n:
+        raise InvalidParameter("k", k, f"must be an integer in [0, n = {n}]")
+    if not (isinstance(confidence, (int, float)) and 0.0 < confidence < 1.0):
+        raise InvalidParameter("confidence", confidence, "must be a number in (0, 1)")
+
+
 def clopper_pearson_upper(k: int, n: int, confidence: float = CONFIDENCE) -> float:
     """One-sided Clopper-Pearson upper bound on a binomial proportion.
 
@@ -89,13 +100,7 @@ def clopper_pearson_upper(k: int, n: int, confidence: float = CONFIDENCE) -> flo
     confidence : float
         In (0, 1).
     """
-    from usv_verify.errors import InvalidParameter
-    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
-        raise InvalidParameter("n", n, "must be an integer >= 1")
-    if isinstance(k, bool) or not isinstance(k, int) or not 0 <= k <= n:
-        raise InvalidParameter("k", k, f"must be an integer in [0, n = {n}]")
-    if not (isinstance(confidence, (int, float)) and 0.0 < confidence < 1.0):
-        raise InvalidParameter("confidence", confidence, "must be a number in (0, 1)")
+    _check_binomial(k, n, confidence)
     alpha = 1.0 - confidence
     if k == n:
         return 1.0
@@ -109,13 +114,7 @@ def clopper_pearson_interval(k: int, n: int, confidence: float = CONFIDENCE) -> 
     """Two-sided (equal-tailed) Clopper-Pearson interval ``(lower, upper)`` on a binomial proportion
     from ``k`` successes in ``n`` independent draws: each end has ``(1 - confidence) / 2`` outside it
     (the quantiles of ``Beta(k, n - k + 1)`` and ``Beta(k + 1, n - k)``); 0 and 1 at the edges."""
-    from usv_verify.errors import InvalidParameter
-    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
-        raise InvalidParameter("n", n, "must be an integer >= 1")
-    if isinstance(k, bool) or not isinstance(k, int) or not 0 <= k <= n:
-        raise InvalidParameter("k", k, f"must be an integer in [0, n = {n}]")
-    if not (isinstance(confidence, (int, float)) and 0.0 < confidence < 1.0):
-        raise InvalidParameter("confidence", confidence, "must be a number in (0, 1)")
+    _check_binomial(k, n, confidence)
     from scipy.stats import beta
     tail = (1.0 - confidence) / 2.0
     lower = 0.0 if k == 0 else float(beta.ppf(tail, k, n - k + 1))
