@@ -70,13 +70,13 @@ def _report(out: Path, hash_seed: str) -> dict:
 
 def test_strip_timing_removes_exactly_the_listed_fields():
     doc = {"generated_at": "t", "wall_time_s": 1.0, "seed": 1,
-           "claims": [{"id": "a", "seconds": 0.1, "evidence": {"seconds": 2.0, "n": 3,
+           "claims": [{"id": "a", "seconds": 0.1, "evidence": {"seconds": 2.0, "n": 3, "trajectories_per_second": 9.5,
                                                                  "runs": [{"seconds": 4.0, "x": [1, {"seconds": 5}]}]}},
                       {"id": "b", "seconds": 0.2, "evidence": {}, "witness": {"seconds": 9.0}}]}
     out, removed = strip_timing(doc)
     assert out == {"seed": 1, "claims": [{"id": "a", "evidence": {"n": 3, "runs": [{"x": [1, {}]}]}},
                                          {"id": "b", "evidence": {}, "witness": {"seconds": 9.0}}]}
-    assert list(removed.values()) == [1, 1, 2, 3]
+    assert list(removed.values()) == [1, 1, 2, 3, 1]
     assert doc["claims"][0]["seconds"] == 0.1  # the input is left alone
 
 

@@ -282,9 +282,9 @@ def _falsified(claim_id, sc, variant, camp, best: Candidate, fine, evidence, wit
                   if first is not None else "found only with the step halved")
     return CheckResult(
         claim_id=claim_id, verdict=Verdict.FALSIFIED, strength=strength, evidence=evidence, witness=witness,
-        summary=(f"{where}, {variant.name}: {why}{cert_note} ({first_text}, {camp.horizon:g} s horizon; decisive run "
-                 f"by {chosen.found_by}: halved step margin {fine_margin:.3g}, {fine_status}; period ladder "
-                 f"{ladder.finding}); {_deepest_text(evidence)}"))
+        summary=(f"{where}, {variant.name}: {why}; {cert_note.removeprefix('; ') + '; ' if cert_note else ''}"
+                 f"{first_text}, {camp.horizon:g} s horizon; decisive run by {chosen.found_by}: halved step margin "
+                 f"{fine_margin:.3g}, {fine_status}, period ladder {ladder.finding}; {_deepest_text(evidence)}"))
 
 
 # -- replay, certification and witness validation ------------------------------------------------------

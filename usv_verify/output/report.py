@@ -750,10 +750,7 @@ def _exit_text(d: dict) -> str:
     else:
         return f"closest approach {margin * 1e3:.3g} mm (no exit)" if isinstance(margin, (int, float)) else ""
     lad = d.get("period_ladder") or {}
-    rungs = ", ".join(f"h/{r['factor']}: " + (r["status"] if r["status"] != "ok" else
-                                              (f"{-r['min_margin'] * 1e3:.3g} mm out" if r["exits"] else "inside"))
-                      for r in lad.get("rungs", []))
-    return f"{what}; period ladder {lad.get('finding', 'not run')} ({rungs})"
+    return f"{what} (period ladder: {lad.get('finding', 'not run')})"
 
 
 def deepest_line(evidence: dict) -> str:
