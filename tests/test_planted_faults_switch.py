@@ -27,13 +27,17 @@ def _never_release(k_prev, row_safe, row_dangerous, rows):
 @pytest.mark.slow
 def test_switch_ignoring_the_dangerous_set_is_caught_within_the_ci_budget(numpy_engine, monkeypatch):
     monkeypatch.setattr(simulator, "switch_update_rows", _ignore_dangerous)
-    # 64 trajectories, an eighth of the quick budget: caught with less than any profile spends
+    # 64 trajectories, an eighth of the quick budget: caught with less than any profile spends; a 5 s horizon
+    # (the numpy engine, which the fault patches, re-runs every counterexample's ladder at up to 10x the steps)
     small = dataclasses.replace(get_budget("quick"), invariance_trajectories=64)
-    run = run_claim("thm3.invariance/P_a1", small)
-    assert run.result.verdict is Verdict.FALSIFIED, run.result.summary
-    w = run.result.witness
+    sc = dataclasses.replace(get_scenario("paper-fig3-pa1"), t_final=5.0)
+    ic = invariance_claims
+    camp = ic.run_campaign(sc, ic.CONSISTENT, 64, small.seed, sc.t_final)
+    result = ic.invariance_verdict("thm3.invariance/P_a1", sc, ic.CONSISTENT, small, campaign=camp)
+    assert result.verdict is Verdict.FALSIFIED, result.summary
+    w = result.witness
     assert w["case"]["min_margin"] < 0
-    res = invariance_claims.replay_run(get_scenario("paper-fig3-pa1"), invariance_claims.CONSISTENT, w["case"])
+    res = ic.replay_run(sc, ic.CONSISTENT, w["case"])
     assert res.summary.handovers[0] == 0  # the faulty switch never handed over
     assert w["scenario"] == "paper-fig3-pa1"
 
