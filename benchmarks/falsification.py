@@ -56,7 +56,7 @@ import numpy as np
 from scipy.interpolate import PchipInterpolator
 
 from usv_verify.analyses.adversaries import InitialDomain, PiecewiseFamily, _FamilyBase, _check_horizon
-from usv_verify.analyses.falsify import Objective
+from usv_verify.analyses.falsify import Objective, extremal_points
 from usv_verify.analyses.multiscale import arm_label, default_arms, search
 from usv_verify.model.human import Joystick
 from usv_verify.scenarios.reading import Variant
@@ -337,14 +337,6 @@ def run_config(t: Target, method: str, config: str, seed: int, budget: int) -> d
 
 # -- hit rates per arm / resolution -------------------------------------------------------------------
 
-def _extremal(rng, n, D, p=0.9):
-    u = rng.uniform(-1.0, 1.0, (n, D))
-    r = rng.uniform(size=(n, D))
-    u[r < p / 2] = -1.0
-    u[(r >= p / 2) & (r < p)] = 1.0
-    return u
-
-
 def hit_families(t: Target, ks=KS):
     fams = [(arm_label(f), f) for f in default_arms(t.horizon, init=t.init)]
     fams += [(f"uniform/K{k} (piecewise-constant)", family_of("uniform", k, t)) for k in ks]
@@ -363,7 +355,7 @@ def hit_rates(t: Target, n_uniform: int, n_extremal: int, ks=KS) -> dict:
         for kind, n in (("uniform", n_uniform), ("extremal", n_extremal)):
             if n == 0:
                 continue
-            x = rng.uniform(-1.0, 1.0, (n, fam.dimension)) if kind == "uniform" else _extremal(rng, n, fam.dimension)
+            x = rng.uniform(-1.0, 1.0, (n, fam.dimension)) if kind == "uniform" else extremal_points(rng, n, fam.dimension)
             ev = ob(x)
             sim = ev.simulated
             row[kind] = {"n": int(sim.sum()), "exits": int((sim & (ev.robustness < 0)).sum())}

@@ -64,6 +64,8 @@ from usv_verify.sim.simulator import SimOptions, Status, simulate
 __all__ = [
     "PENALTY",
     "robustness",
+    "extremal_points",
+    "row_text",
     "METHODS",
     "DEFAULT_METHODS",
     "StopReason",
@@ -365,7 +367,7 @@ class _Ledger:
 
 # -- the optimizers ---------------------------------------------------------------------------------
 
-def _extremal(rng: np.random.Generator, n: int, D: int, p: float = EXTREMAL_P) -> np.ndarray:
+def extremal_points(rng: np.random.Generator, n: int, D: int, p: float = EXTREMAL_P) -> np.ndarray:
     """Points whose coordinates are -1 or +1 with probability ``p`` (each half), uniform otherwise."""
     u = rng.uniform(-1.0, 1.0, (n, D))
     r = rng.uniform(size=(n, D))
@@ -377,7 +379,7 @@ def _extremal(rng: np.random.Generator, n: int, D: int, p: float = EXTREMAL_P) -
 def _uniform(ledger: _Ledger, rng: np.random.Generator, D: int, budget: int, batch: int, seeds=(),
              extremal: bool = False) -> None:
     """Uniform points in batches; with ``extremal`` (the portfolio's initial design) the face seeds
-    first, then every other point from :func:`_extremal`."""
+    first, then every other point from :func:`extremal_points`."""
     seeds = [s for s in seeds if s is not None]
     if seeds:
         ledger.run(np.array(seeds[:budget]), "face-seed")
@@ -387,7 +389,7 @@ def _uniform(ledger: _Ledger, rng: np.random.Generator, D: int, budget: int, bat
         n = min(batch, budget - done)
         x = rng.uniform(-1.0, 1.0, (n, D))
         if extremal:
-            x[1::2] = _extremal(rng, x[1::2].shape[0], D)
+            x[1::2] = extremal_points(rng, x[1::2].shape[0], D)
         ledger.run(x, "initial-design" if extremal else "uniform")
         done += n
 
@@ -433,7 +435,7 @@ def _cma_bandit(ledger: _Ledger, rng: np.random.Generator, D: int, budget: int, 
         if restarts[j] == 0 and seen is not None:
             x0 = seen
         else:  # restarts alternate between an extremal and a uniform start
-            x0 = _extremal(rng, 1, D)[0] if restarts[j] % 2 else rng.uniform(-1, 1, D)
+            x0 = extremal_points(rng, 1, D)[0] if restarts[j] % 2 else rng.uniform(-1, 1, D)
         opts = {"bounds": [-CMA_BOUND, CMA_BOUND], "popsize": base_pop * 2 ** int(restarts[j]), "verbose": -9,
                 "seed": int(rng.integers(1, 2**31 - 1)), "tolfun": 1e-7, "tolx": 1e-6,
                 "tolstagnation": 30, "maxiter": 10**6}
@@ -661,7 +663,7 @@ def falsify(sc: Scenario, family: Family, variant: Variant | None = None, *, bud
         reason = stop.reason
     if ledger.first is not None and stop_at_first:
         reason = StopReason.FOUND
-    names = tuple(f"row {j}: {_row_text(psc, j)}" for j in range(psc.polytope.m))
+    names = tuple(f"row {j}: {row_text(psc, j)}" for j in range(psc.polytope.m))
     return FalsificationReport(
         n_simulations=ledger.used, budget=int(budget), best_robustness=ledger.best, best_case=ledger.best_case,
         found_by=ledger.found_by, simulations_to_first=ledger.first, stop_reason=reason,
@@ -671,7 +673,8 @@ def falsify(sc: Scenario, family: Family, variant: Variant | None = None, *, bud
         variant=variant.name)
 
 
-def _row_text(sc: Scenario, j: int) -> str:
+def row_text(sc: Scenario, j: int) -> str:
+    """Constraint row ``j`` of ``sc``'s set as text (``+1 x -1 <= 0``)."""
     s, t = sc.polytope.S[j], sc.polytope.T[j]
     terms = " ".join(f"{c:+g} {n}" for c, n in zip(s, ("x", "y", "phi")) if c != 0)
     return f"{terms} {t:+g} <= 0"

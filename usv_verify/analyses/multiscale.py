@@ -50,7 +50,7 @@ from usv_verify.scenarios.shipped import Scenario
 from usv_verify.verdicts import clopper_pearson_interval
 
 from .adversaries import Family, InitialDomain, PiecewiseFamily, PolicyFamily, PulseFamily, StepFamily
-from .falsify import CMA_BOUND, PENALTY, Evaluation, Objective, StopReason
+from .falsify import CMA_BOUND, EXTREMAL_P, PENALTY, Evaluation, Objective, StopReason, extremal_points
 
 __all__ = ["RESOLUTIONS", "PATIENCE", "default_arms", "arm_label", "lift", "Run", "ArmStats", "DesignSample",
            "MultiscaleReport", "search"]
@@ -61,8 +61,6 @@ RESOLUTIONS = (3, 6, 12, 24, 48)
 PATIENCE = 8
 #: discount of the bandit's statistics per pull (recent progress counts, old progress fades)
 GAMMA = 0.95
-#: probability that a coordinate of an extremal design point is at a bound
-EXTREMAL_P = 0.9
 
 
 def default_arms(horizon: float, init: InitialDomain | None = None,
@@ -326,14 +324,6 @@ def _prefix(ev: Evaluation, n: int) -> Evaluation:
 
 # -- the phases ---------------------------------------------------------------------------------------
 
-def _extremal(rng: np.random.Generator, n: int, D: int) -> np.ndarray:
-    u = rng.uniform(-1.0, 1.0, (n, D))
-    r = rng.uniform(size=(n, D))
-    u[r < EXTREMAL_P / 2] = -1.0
-    u[(r >= EXTREMAL_P / 2) & (r < EXTREMAL_P)] = 1.0
-    return u
-
-
 def _seeds(arm: _Arm) -> np.ndarray:
     """The arm's pushes straight at each face (distinct), with the initial state at the reference."""
     sc = arm.objective.variant.scenario(arm.objective.sc)
@@ -357,7 +347,7 @@ def _design(ledger: _Ledger, arms: list[_Arm], rng: np.random.Generator, n_desig
             ledger.run(arm, seeds, "face-seed")
         n = per_arm - len(seeds)
         x = rng.uniform(-1.0, 1.0, (n, arm.family.dimension))
-        x[1::2] = _extremal(rng, x[1::2].shape[0], arm.family.dimension)
+        x[1::2] = extremal_points(rng, x[1::2].shape[0], arm.family.dimension)
         ledger.run(arm, x, "design", sample=True)
 
 
@@ -398,7 +388,7 @@ def _new_es(arm: _Arm, arms: list[_Arm], rng: np.random.Generator):
             x0, sigma = lifted, 0.3
             arm.lifted += 1
         elif kind == 2:
-            x0 = _extremal(rng, 1, D)[0]
+            x0 = extremal_points(rng, 1, D)[0]
         else:
             x0 = rng.uniform(-1, 1, D)
     pop = (4 + int(3 * math.log(D))) * 2 ** min(arm.restarts, 4)

@@ -22,16 +22,15 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 from usv_verify.analyses.adversaries import PiecewiseFamily, family_from_json
-from usv_verify.analyses.falsify import robustness
+from usv_verify.analyses.falsify import robustness, row_text
 from usv_verify.analyses.ladder import PeriodLadder, period_ladder
-from usv_verify.analyses.multiscale import MultiscaleReport, Run, default_arms, search
+from usv_verify.analyses.multiscale import DesignSample, MultiscaleReport, Run, default_arms, search
 from usv_verify.scenarios.reading import Variant
 from usv_verify.scenarios.shipped import Scenario
 from usv_verify.sim.compiled import current_preference, preferred_engine
 from usv_verify.sim.simulator import SimResult, simulate
-from usv_verify.verdicts import clopper_pearson_interval
 
-__all__ = ["PART_TRAJECTORIES", "Candidate", "Campaign", "run_campaign", "paper_point", "replay_run",
+__all__ = ["PART_TRAJECTORIES", "Candidate", "Campaign", "run_campaign", "run_robustness", "paper_point", "replay_run",
            "case_ladder", "LadderMemo", "exit_detail", "arms_doc", "variant_doc"]
 
 #: trajectories per independent part of one campaign (a larger budget is cut into parts)
@@ -88,11 +87,10 @@ class Campaign:
         return sum(r.design.n for r in self.reports)
 
     def design(self) -> dict:
-        """The exits among the independent design draws, with a two-sided 95 % Clopper-Pearson interval."""
-        n, k = self.n_design, sum(r.design.exits for r in self.reports)
-        ci = clopper_pearson_interval(k, n) if n else None
-        return {"n": n, "exits": k, "rate": k / n if n else None, "clopper_pearson_95": None if ci is None else list(ci),
-                "distribution": self.reports[0].design.distribution if self.reports else ""}
+        """The exits among the independent design draws of every part, with a two-sided 95 % Clopper-Pearson
+        interval (:class:`~usv_verify.analyses.multiscale.DesignSample`)."""
+        return DesignSample(n=self.n_design, exits=sum(r.design.exits for r in self.reports),
+                            distribution=self.reports[0].design.distribution if self.reports else "").to_json()
 
     def _offsets(self) -> list[int]:
         out, used = [], 1
@@ -171,7 +169,8 @@ def paper_point(sc: Scenario, family: PiecewiseFamily) -> np.ndarray:
     return np.clip(np.concatenate([levers.reshape(-1), u_eta, u_V]), -1.0, 1.0)
 
 
-def _robustness(res: SimResult) -> float:
+def run_robustness(res: SimResult) -> float:
+    """The robustness of a one-row simulation (:func:`usv_verify.analyses.falsify.robustness`)."""
     return float(robustness(res.summary.min_margin[:1], [res.status[0].value != "ok"])[0])
 
 
@@ -180,7 +179,7 @@ def _paper_case(sc: Scenario, variant: Variant, horizon: float) -> tuple[dict, f
     psc = variant.scenario(sc)
     row0 = grid.decode(psc, paper_point(psc, grid)[None]).row(0)
     own = replay_run(sc, variant, row0)
-    rob = _robustness(own)
+    rob = run_robustness(own)
     return ({**row0, "robustness": rob, "min_margin": float(own.summary.min_margin[0]),
              "t_min_margin": float(own.summary.t_min_margin[0]), "status": own.status[0].value,
              "message": own.messages[0], "found_by": "paper-grid"}, rob)
@@ -246,9 +245,7 @@ def _face(sc: Scenario, variant: Variant, case: dict) -> dict:
         rm = P.row_margins(res.series.eta)[:, 0, :]  # (N, m)
     rm = np.where(np.isfinite(rm), rm, np.inf)
     i, j = np.unravel_index(int(np.argmin(rm)), rm.shape)
-    s, t = P.S[j], P.T[j]
-    text = " ".join(f"{c:+g} {n}" for c, n in zip(s, ("x", "y", "phi")) if c != 0) + f" {t:+g} <= 0"
-    return {"row": int(j), "constraint": text, "t_sample": float(res.series.t[i])}
+    return {"row": int(j), "constraint": row_text(variant.scenario(sc), int(j)), "t_sample": float(res.series.t[i])}
 
 
 class LadderMemo:

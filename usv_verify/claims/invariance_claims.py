@@ -36,7 +36,6 @@ from threadpoolctl import threadpool_limits
 
 from usv_verify.analyses.adversaries import PiecewiseFamily, PolicyFamily, family_from_json
 from usv_verify.analyses.certify import certify_witness
-from usv_verify.analyses.falsify import robustness
 from usv_verify.scenarios.reading import Variant
 from usv_verify.scenarios.safe_set import in_safe_set
 from usv_verify.model.disturbance import Disturbance
@@ -48,7 +47,7 @@ from usv_verify.verdicts import CheckResult, Strength, Verdict
 
 from .context import as_context
 from .invariance_campaign import (Campaign, Candidate, LadderMemo, arms_doc, exit_detail, paper_point, replay_run,
-                                  run_campaign, variant_doc)
+                                  run_campaign, run_robustness, variant_doc)
 from .registry import Method, claim, defer
 from .runner import PropertyFailed, jsonable, predicate_replay, property_check
 from .witness import WitnessError, WitnessShape, in_range, require, vector
@@ -146,10 +145,10 @@ def invariance_verdict(claim_id: str, sc: Scenario, variant: Variant, budget, ca
     best = camp.best()
     rob, case, found_by = best.robustness, best.case, best.found_by
     coarse = replay_run(sc, variant, case)
-    if abs(_robustness(coarse) - rob) > 1e-9 * max(1.0, abs(rob)):
+    if abs(run_robustness(coarse) - rob) > 1e-9 * max(1.0, abs(rob)):
         return CheckResult(claim_id=claim_id, verdict=Verdict.ERROR, evidence={"search": camp.to_json()},
                            summary=f"the decisive case does not replay: robustness {rob:.6g} in the search, "
-                                   f"{_robustness(coarse):.6g} on replay")
+                                   f"{run_robustness(coarse):.6g} on replay")
     fine = replay_run(sc, variant, case, refine=2)
     fine_margin, fine_status = float(fine.summary.min_margin[0]), fine.status[0].value
     fine_refuted = fine_margin < 0 or fine_status != "ok"
@@ -190,10 +189,6 @@ def invariance_verdict(claim_id: str, sc: Scenario, variant: Variant, budget, ca
         claim_id=claim_id, verdict=Verdict.NOT_REFUTED, strength=Strength.SAMPLED, evidence=evidence,
         summary=(f"{where}, {variant.name}: no exit in {searched} (closest by {found_by}); smallest margin "
                  f"{rob * 1e3:.3g} mm > inter-step slack {slack * 1e3:.3g} mm (halved step {fine_margin * 1e3:.3g} mm)"))
-
-
-def _robustness(res) -> float:
-    return float(robustness(res.summary.min_margin[:1], [res.status[0].value != "ok"])[0])
 
 
 def certified(sc: Scenario, variant: Variant, witness: dict) -> dict:
