@@ -198,20 +198,28 @@ def output_row(H, i, t, y, W, ed, edd):
         W.tau[p] = tmp[0] * CM[p, 0] + tmp[1] * CM[p, 1] + tmp[2] * CM[p, 2]
         finite = finite and math.isfinite(W.tau[p])
     valid = ok and finite
+    if not valid:
+        for p in range(3):
+            W.tau[p] = 0.0
+    any_sat = saturate_tau(W, H.sat_lim) if H.sat else False
+    return valid, any_sat
+
+
+@_njit
+def saturate_tau(W, sat_lim):
+    """:class:`SaturatedDesign`: clip ``W.tau``, stop the filter's windup; returns whether any DOF saturated
+    (then ``Mhat'`` is frozen)."""
     any_sat = False
     for p in range(3):
-        if not valid:
-            W.tau[p] = 0.0
-        if H.sat:
-            lim = H.sat_lim[p]
-            if abs(W.tau[p]) > lim:
-                any_sat = True
-                sgn = 1.0 if W.tau[p] > 0.0 else -1.0
-                if W.acd[p] * sgn > 0.0:
-                    W.acd[p] = 0.0
-                W.kd[p] = min(W.kd[p], 0.0)
-                W.tau[p] = min(max(W.tau[p], -lim), lim)
-    return valid, any_sat
+        lim = sat_lim[p]
+        if abs(W.tau[p]) > lim:
+            any_sat = True
+            sgn = 1.0 if W.tau[p] > 0.0 else -1.0
+            if W.acd[p] * sgn > 0.0:
+                W.acd[p] = 0.0
+            W.kd[p] = min(W.kd[p], 0.0)
+            W.tau[p] = min(max(W.tau[p], -lim), lim)
+    return any_sat
 
 
 @_njit

@@ -101,23 +101,6 @@ def _in_rs_settled(P, eta, V, ed, edd, ee, psi_inf, psi_inf_v, rs, rd):
 
 
 @_njit
-def _saturate(W, sat_lim):
-    """:class:`SaturatedDesign`: clip ``W.tau``, stop the filter's windup; returns whether any DOF saturated
-    (then ``Mhat'`` is frozen)."""
-    any_sat = False
-    for p in range(3):
-        lim = sat_lim[p]
-        if abs(W.tau[p]) > lim:
-            any_sat = True
-            sgn = 1.0 if W.tau[p] > 0.0 else -1.0
-            if W.acd[p] * sgn > 0.0:
-                W.acd[p] = 0.0
-            W.kd[p] = min(W.kd[p], 0.0)
-            W.tau[p] = min(max(W.tau[p], -lim), lim)
-    return any_sat
-
-
-@_njit
 def _advance(i, P, St, W, frozen):
     """Explicit Euler over one period (:func:`compiled._advance_row`, ``Mhat`` kept when ``frozen``)."""
     g, h, Mhat = P.g, P.h, St.Mhat
@@ -140,7 +123,7 @@ def _control_sample(i, n, t, same_env, P, St, X, W, sat, sat_lim, psi_inf, psi_i
         St.t_stop[i] = t
         St.alive[i] = False
         return False
-    frozen = _saturate(W, sat_lim) if sat else False
+    frozen = _L.saturate_tau(W, sat_lim) if sat else False
     _advance(i, P, St, W, frozen)
     if active:
         if n == 0:
