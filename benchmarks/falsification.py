@@ -10,8 +10,8 @@ Usage::
     nice -n 10 python benchmarks/falsification.py --methods psy-taliro-uniform psy-taliro-dual-annealing --part /tmp/b.json
     python benchmarks/falsification.py --merge /tmp/a.json /tmp/b.json
 
-Every method minimises the same robustness, :class:`usv_verify.analyses.falsify.Objective` with
-``per_face=False`` (min over time of the signed margin to P_a; ``[-2, -1]`` for a broken closed loop;
+Every method minimises the same robustness, :class:`usv_verify.analyses.objective.Objective`
+(min over time of the signed margin to P_a; ``[-2, -1]`` for a broken closed loop;
 an inadmissible initial state is repaired, or skipped and not counted), on the same 6 initial-state
 coordinates (the family's :class:`InitialDomain` box) and the same 3 lever channels in [-1, 1].
 
@@ -56,7 +56,7 @@ import numpy as np
 from scipy.interpolate import PchipInterpolator
 
 from usv_verify.analyses.adversaries import InitialDomain, PiecewiseFamily, _FamilyBase, _check_horizon
-from usv_verify.analyses.falsify import Objective, extremal_points
+from usv_verify.analyses.objective import Objective, extremal_points
 from usv_verify.analyses.multiscale import arm_label, default_arms, search
 from usv_verify.model.human import Joystick
 from usv_verify.scenarios.reading import Variant
@@ -186,7 +186,7 @@ def family_of(method: str, K: int, t: Target):
 
 
 def objective(t: Target, fam) -> Objective:
-    return Objective(sc=get_scenario(t.scenario), family=fam, variant=t.variant, per_face=False)
+    return Objective(sc=get_scenario(t.scenario), family=fam, variant=t.variant)
 
 
 # -- the methods --------------------------------------------------------------------------------------

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from usv_verify.scenarios.safe_set import in_safe_set
-from usv_verify.claims import invariance_campaign
+from usv_verify.claims import campaign
 from usv_verify.claims import invariance_claims as ic
 from usv_verify.claims import REGISTRY, run_claim
 from usv_verify.claims.witness import validate_witness
@@ -140,7 +140,7 @@ def test_certification_proves_the_p_a3_exit(p_a3_witness):
 
 
 def test_campaign_parts_give_the_same_result_serially_and_on_processes(monkeypatch):
-    monkeypatch.setattr(invariance_campaign, "PART_TRAJECTORIES", 40)
+    monkeypatch.setattr(campaign, "PART_TRAJECTORIES", 40)
     sc = get_scenario("paper-fig3-pa2")
     serial = ic.run_campaign(sc, ic.CONSISTENT, 241, 5, sc.t_final)
     assert len(serial.reports) == 6  # 240 trajectories after the paper's case, in parts of 40
@@ -168,7 +168,7 @@ class _CountingExecutor:
 def test_the_run_contexts_executor_runs_the_campaign_parts_and_its_cache_is_by_value(monkeypatch):
     from usv_verify.claims.context import RunContext
 
-    monkeypatch.setattr(invariance_campaign, "PART_TRAJECTORIES", 40)
+    monkeypatch.setattr(campaign, "PART_TRAJECTORIES", 40)
     budget = dataclasses.replace(QUICK, invariance_trajectories=161)
     ex = _CountingExecutor()
     ctx = RunContext(budget=budget, executor=ex)

@@ -23,7 +23,7 @@ import pytest
 
 from usv_verify.analyses import stl
 from usv_verify.analyses.adversaries import PiecewiseFamily
-from usv_verify.analyses.falsify import Objective
+from usv_verify.analyses.objective import Objective
 from usv_verify.claims.registry import execute
 from usv_verify.claims.requirement_claims import requirement_budget, requirement_claims
 from usv_verify.claims.witness import validate_witness
@@ -135,7 +135,7 @@ def test_a_requirement_that_holds_is_not_refuted_with_the_campaigns_evidence():
     assert r.verdict is Verdict.NOT_REFUTED, r.summary
     ev = r.evidence
     assert ev["n_trajectories"] == requirement_budget(QUICK)  # the scenario's case + every family's share
-    assert ev["n_cases"] >= 1 and "initial designs" in ev["distribution"]
+    assert ev["n_cases"] >= 1 and "initial design" in ev["distribution"]
     assert 0 < ev["robustness"] <= 2.0  # 2 m/s minus the fastest surge speed found
     assert ev["reference_robustness"] == pytest.approx(ev["robustness_at_t0"], abs=1e-12)
     assert ev["search"]["runs_undefined"] == 0
@@ -171,14 +171,12 @@ def test_a_monitor_with_min_and_max_swapped_is_caught(monkeypatch):
 def test_the_objective_hook_of_the_falsifier():
     sc = PAPER_SCENARIOS["paper-fig3-pa1"]
     fam = PiecewiseFamily(horizon=1.0, n_segments=2)
-    with pytest.raises(InvalidParameter, match="per_face"):
-        Objective(sc=sc, family=fam, trace_robustness=lambda res: np.zeros(1))
     seen = []
 
     def f(res):
         seen.append(res.series.t.size)
         return np.full(len(res.names), 0.125)
-    ev = Objective(sc=sc, family=fam, per_face=False, trace_robustness=f)(np.zeros((40, fam.dimension)))
+    ev = Objective(sc=sc, family=fam, trace_robustness=f)(np.zeros((40, fam.dimension)))
     assert np.all(ev.robustness[ev.simulated] == 0.125)
     assert sum(1 for _ in seen) >= 3  # 40 rows in chunks of 16
     assert seen[0] == int(round(1.0 / 0.0025)) + 1  # every controller sample recorded
@@ -247,11 +245,11 @@ def test_a_falsifier_that_ignores_the_requirement_is_caught(monkeypatch):
     decisive run then does not replay to the robustness the search reported: verdict error."""
     import usv_verify.claims.requirement_claims as rc
 
-    real = rc.falsify_search
+    real = rc.run_campaign
 
     def ignores(*args, trace_robustness=None, **kw):
         return real(*args, **kw)
-    monkeypatch.setattr(rc, "falsify_search", ignores)
+    monkeypatch.setattr(rc, "run_campaign", ignores)
     c = next(c for c in requirement_claims(load_scenario(EXAMPLE)) if c.id.startswith("req.surge-limit/"))
     r = execute(c, QUICK).result
     assert r.verdict is Verdict.ERROR, r.summary

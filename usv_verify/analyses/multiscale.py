@@ -4,7 +4,7 @@ One exact budget of simulated trajectories is shared by *arms*, each an adversar
 :mod:`usv_verify.analyses.adversaries` at one resolution (:func:`default_arms`): open-loop
 piecewise-constant levers of 3, 6, 12, 24 and 48 segments, one lever pulse, one lever step, and the
 closed-loop ``policy`` human. Every arm minimises the same robustness
-(:class:`~usv_verify.analyses.falsify.Objective`: the minimum over time of the signed margin to P_a,
+(:class:`~usv_verify.analyses.objective.Objective`: the minimum over time of the signed margin to P_a,
 ``<= -1`` when the closed loop breaks), so their results are comparable and no verdict rests on one
 family.
 
@@ -50,7 +50,7 @@ from usv_verify.scenarios.shipped import Scenario
 from usv_verify.verdicts import clopper_pearson_interval
 
 from .adversaries import Family, InitialDomain, PiecewiseFamily, PolicyFamily, PulseFamily, StepFamily
-from .falsify import CMA_BOUND, EXTREMAL_P, PENALTY, Evaluation, Objective, StopReason, extremal_points
+from .objective import CMA_BOUND, EXTREMAL_P, PENALTY, Evaluation, Objective, StopReason, extremal_points
 
 __all__ = ["RESOLUTIONS", "PATIENCE", "default_arms", "arm_label", "lift", "Run", "ArmStats", "DesignSample",
            "MultiscaleReport", "search"]
@@ -276,7 +276,7 @@ class _Ledger:
         sim = ev.simulated
         fits = np.cumsum(sim) <= self.remaining
         keep = int(np.flatnonzero(fits)[-1]) + 1 if fits.any() else 0
-        ev = _prefix(ev, keep)
+        ev = ev.prefix(keep)
         self._absorb(arm, ev, phase, sample)
         return ev
 
@@ -314,12 +314,6 @@ class _Ledger:
         return Run(case=cases.row(0), robustness=float(ev.robustness[i]), min_margin=float(ev.min_margin[i]),
                    t_min_margin=float(ev.t_min[i]), status=ev.status[i].value, message=ev.messages[i],
                    arm=arm.label, phase=phase, simulation=self.used)
-
-
-def _prefix(ev: Evaluation, n: int) -> Evaluation:
-    return Evaluation(x=ev.x[:n], simulated=ev.simulated[:n], robustness=ev.robustness[:n], faces=ev.faces[:n],
-                      min_margin=ev.min_margin[:n], t_min=ev.t_min[:n], status=ev.status[:n],
-                      messages=ev.messages[:n], stress=ev.stress[:n])
 
 
 # -- the phases ---------------------------------------------------------------------------------------
@@ -482,8 +476,10 @@ def _check(budget, design_share, deep_share) -> None:
 
 def search(sc: Scenario, variant: Variant | None = None, *, budget: int, seed: int, horizon: float,
            arms: Sequence[Family] | None = None, design_share: float = 0.1, deep_share: float = 0.25,
-           time_limit: float | None = None, progress: Callable[[str], None] | None = None) -> MultiscaleReport:
-    """Search every arm for a run of ``sc`` under ``variant`` that leaves P_a or breaks the loop.
+           time_limit: float | None = None, progress: Callable[[str], None] | None = None,
+           trace_robustness: Callable[[Any], np.ndarray] | None = None) -> MultiscaleReport:
+    """Search every arm for a run of ``sc`` under ``variant`` that leaves P_a or breaks the loop (or,
+    with ``trace_robustness``, whose custom robustness is negative: an STL requirement's).
 
     Parameters
     ----------
@@ -499,6 +495,9 @@ def search(sc: Scenario, variant: Variant | None = None, *, budget: int, seed: i
         Share of the budget for the initial design.
     deep_share : float
         Share of the budget spent after the first counterexample on deepening it (0: stop there).
+    trace_robustness : callable, optional
+        ``f(res) -> (B,)`` replacing the margin robustness of every arm's
+        :class:`~usv_verify.analyses.objective.Objective` (see there).
     """
     _check(budget, design_share, deep_share)
     variant = variant if variant is not None else Variant()
@@ -507,7 +506,8 @@ def search(sc: Scenario, variant: Variant | None = None, *, budget: int, seed: i
         raise InvalidParameter("arms", [arm_label(f) for f in fams], f"must be non-empty, each on horizon {horizon:g} s")
     t0 = time.perf_counter()
     rng = np.random.default_rng(seed)
-    state = [_Arm(family=f, objective=Objective(sc=sc, family=f, variant=variant, per_face=False), label=arm_label(f))
+    state = [_Arm(family=f, objective=Objective(sc=sc, family=f, variant=variant,
+                                                        trace_robustness=trace_robustness), label=arm_label(f))
              for f in fams]
     deep = int(math.ceil(deep_share * budget))
     ledger = _Ledger(budget=int(budget), deep_budget=deep, deadline=None if time_limit is None else t0 + time_limit,

@@ -35,15 +35,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from usv_verify.analyses import handover as H
-from usv_verify.analyses.adversaries import family_from_json
-from usv_verify.model.controller import FilterInit
+from usv_verify.analyses.adversaries import PiecewiseFamily, PolicyFamily, family_from_json
 from usv_verify.model.handover_readings import PAPER_HANDOVER, READINGS, HandoverReading, shrunken_nearest_point
 from usv_verify.scenarios.shipped import PAPER_SCENARIOS, Scenario
-from usv_verify.sim.simulator import Mode, simulate
 from usv_verify.verdicts import CheckResult, Strength, Verdict
 
 from .context import as_context
-from .invariance_claims import search_families
 from .registry import Claim, Method, defer
 from .runner import jsonable
 from .witness import WitnessError, WitnessShape, in_range, number, require, vector
@@ -69,6 +66,12 @@ HANDOVER_SHAPE = WitnessShape.of({"claim_id", "reading", "handover", "simulation
                                  {"scenario", "seed", "replay", "scenario_file", "limits"})
 DWELL_SHAPE = WitnessShape.of({"claim_id", "case", "ladder", "recorded"}, {"scenario", "seed", "replay",
                                                                             "scenario_file"})
+
+
+def search_families(horizon: float) -> tuple:
+    """The two adversaries whose hand-overs the studies collect: the closed-loop policy human and
+    40-segment levers, over ``horizon`` (s)."""
+    return (PolicyFamily(horizon=horizon), PiecewiseFamily(horizon=horizon))
 
 
 # -- the shared analysis of one scenario -------------------------------------------------------------------

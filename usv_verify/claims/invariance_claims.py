@@ -1,7 +1,7 @@
 """Theorem 3 and eq. 46-48 as claims: invariance of P_a, transparency, the latch, switching.
 
 Invariance (Theorem 3.1) is checked per paper set and per reading of the shared law by one campaign
-(:mod:`usv_verify.claims.invariance_campaign`): the multiscale search of
+(:mod:`usv_verify.claims.campaign`): the multiscale search of
 :mod:`usv_verify.analyses.multiscale` over every time scale of the human (piecewise levers of 3 to
 48 segments, one pulse, one step, the closed-loop ``policy`` human), each with the initial state in
 R_s, over the scenario's whole horizon (``[simulation] t_final``, shipped or from a file alike):
@@ -26,15 +26,12 @@ from zero is ``inconclusive``, never ``not-refuted`` (docs/interpretations.md, I
 
 from __future__ import annotations
 
-import math
-import time
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 
 import numpy as np
 from hypothesis import strategies as st
-from threadpoolctl import threadpool_limits
 
-from usv_verify.analyses.adversaries import PiecewiseFamily, PolicyFamily, family_from_json
+from usv_verify.analyses.adversaries import family_from_json
 from usv_verify.analyses.certify import certify_witness
 from usv_verify.scenarios.reading import Variant
 from usv_verify.scenarios.safe_set import in_safe_set
@@ -46,7 +43,7 @@ from usv_verify.sim.simulator import ClockMode, Mode, SimOptions, simulate
 from usv_verify.verdicts import CheckResult, Strength, Verdict
 
 from .context import as_context
-from .invariance_campaign import (Campaign, Candidate, LadderMemo, arms_doc, exit_detail, paper_point, replay_run,
+from .campaign import (Campaign, Candidate, LadderMemo, arms_doc, exit_detail, replay_run,
                                   run_campaign, run_robustness, variant_doc)
 from .registry import Method, claim, defer
 from .runner import PropertyFailed, jsonable, predicate_replay, property_check
@@ -54,13 +51,6 @@ from .witness import WitnessError, WitnessShape, in_range, require, vector
 
 #: CyberShip II thrust limits, order of magnitude (surge N, sway N, yaw N m); ledger I-31
 THRUST_LIMITS = np.array(CYBERSHIP2_THRUST_LIMITS)
-
-
-def search_families(horizon: float) -> tuple:
-    """The two adversaries of the hand-over studies and the requirement campaigns (the closed-loop
-    policy human and 40-segment levers); the invariance campaigns search every arm of
-    :func:`usv_verify.analyses.multiscale.default_arms`."""
-    return (PolicyFamily(horizon=horizon), PiecewiseFamily(horizon=horizon))
 
 
 WITNESS_SHAPE = WitnessShape.of({"claim_id", "scenario", "variant", "case"},

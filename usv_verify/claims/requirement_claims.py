@@ -2,20 +2,21 @@
 
 Each requirement is an STL formula over the closed loop's signals
 (:mod:`usv_verify.scenarios.stl_syntax`, monitored by :mod:`usv_verify.analyses.stl`). Its claim is
-checked by a falsification campaign whose target is the requirement's quantitative robustness
-(the falsifier of :mod:`usv_verify.analyses.falsify` with a custom per-trajectory objective):
+checked by the campaign of the invariance claims (:mod:`usv_verify.claims.campaign`) whose target is
+the requirement's quantitative robustness (a custom per-trajectory objective):
 
-* mode ``shared`` or ``human``: the human-input families of the invariance claims
-  (:func:`usv_verify.claims.invariance_claims.search_families`: the closed-loop policy human and
-  open-loop piecewise-constant levers), initial states in P_a and R_s, the scenario's own case first;
+* mode ``shared`` or ``human``: every arm of the invariance campaign
+  (:func:`usv_verify.analyses.multiscale.default_arms`: the closed-loop policy human, a pulse, a step
+  and piecewise-constant levers from 3 to 48 segments), initial states in P_a and R_s, the scenario's
+  own case first;
 * mode ``auto``: the joystick plays no part; the search is over the initial states of the same
   domain (a one-segment lever family whose levers have no effect).
 
 The file's ``[simulation]`` table sets the runs: horizon ``t_final``, plant step ``dt`` and
 controller period ``dt * control_every`` (the monitor samples at every controller sample). The
 consistent reading of the shared law (envelope restarted at a handover, ``u_s = k u_h + (1-k) tau``).
-Budget: a quarter of the profile's invariance budget (at least 64 trajectories), split equally over
-the families, each stopping at its first counterexample.
+Budget: a quarter of the profile's invariance budget (at least 64 trajectories), shared by the arms
+by the campaign's bandit, stopping at the first counterexample.
 
 A trajectory's objective is the requirement's robustness at t = 0; a run whose closed loop stopped
 (precondition failed, barrier breached, diverged) counts as violating (``min(robustness, -1)``, as
@@ -34,24 +35,21 @@ disagree on it.
 from __future__ import annotations
 
 import math
-import time
 import zlib
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from usv_verify.analyses.adversaries import InitialDomain, PiecewiseFamily, family_from_json
-from usv_verify.analyses.falsify import FalsificationReport, Objective
-from usv_verify.analyses.falsify import falsify as falsify_search
+from usv_verify.analyses.multiscale import default_arms
 from usv_verify.scenarios.reading import Variant
 from usv_verify.scenarios.safe_set import in_safe_set
 from usv_verify.analyses.stl import evaluate_result, reference_robustness, trace_signals
 from usv_verify.scenarios.stl_syntax import reach, signals_of, to_text
-from usv_verify.sim.simulator import Mode, SimOptions, simulate
+from usv_verify.sim.simulator import Mode
 from usv_verify.verdicts import CheckResult, Strength, Verdict
 
-from .invariance_campaign import paper_point
-from .invariance_claims import search_families
+from .campaign import Campaign, replay_run, run_campaign, variant_doc
 from .registry import Claim, Method
 from .runner import jsonable
 from .witness import WitnessError, WitnessShape, in_range, require, vector
@@ -90,11 +88,11 @@ def auto_domain(sc) -> InitialDomain:
 
 
 def requirement_families(sc, req) -> tuple:
-    """``auto``: one family of initial states (its one lever segment has no effect); otherwise the
-    invariance claims' human-input families over the file's horizon."""
+    """``auto``: one family of initial states (its one lever segment has no effect); otherwise every
+    arm of the invariance campaign over the file's horizon (:func:`~usv_verify.analyses.multiscale.default_arms`)."""
     if req.mode == "auto":
         return (PiecewiseFamily(horizon=sc.t_final, n_segments=1, init=auto_domain(sc)),)
-    return tuple(search_families(sc.t_final))
+    return default_arms(sc.t_final)
 
 
 @dataclass
@@ -133,81 +131,50 @@ def _objective(formula, tally: _Tally, auto: bool = False):
 
 @dataclass
 class RequirementCampaign:
-    """The scenario's own case and one :class:`FalsificationReport` per family, with the tally."""
+    """The campaign (:class:`~usv_verify.claims.campaign.Campaign`: the scenario's own case, then the
+    multiscale search on the requirement's robustness) with the tally of what its objective saw."""
 
-    budget: int
-    own_case: dict
-    own_robustness: float
-    reports: list[FalsificationReport] = field(default_factory=list)
+    campaign: Campaign
     tally: _Tally = field(default_factory=_Tally)
-    seconds: float = 0.0
 
     @property
     def n_trajectories(self) -> int:
-        return 1 + sum(r.n_simulations for r in self.reports)
+        return self.campaign.n_trajectories
 
     @property
     def n_design(self) -> int:
-        """Runs of the families' initial designs (independent draws of one distribution)."""
-        return sum(r.phase_simulations.get("initial-design", 0) + r.phase_simulations.get("uniform", 0)
-                   for r in self.reports)
+        """Independent draws of the initial design."""
+        return self.campaign.n_design
+
+    @property
+    def seconds(self) -> float:
+        return self.campaign.seconds
 
     def best(self) -> tuple[float, dict, str]:
-        out = [(self.own_robustness, self.own_case, "scenario-case")]
-        out += [(r.best_robustness, r.best_case, f"{r.family}/{r.found_by}") for r in self.reports
-                if r.best_case is not None]
-        return min(out, key=lambda c: c[0])
+        best = self.campaign.best()
+        found_by = "scenario-case" if best.found_by == "paper-grid" else best.found_by
+        return best.robustness, best.case, found_by
 
     def to_json(self) -> dict:
-        return {"budget": self.budget, "n_trajectories": self.n_trajectories, "n_design": self.n_design,
-                "scenario_case_robustness": self.own_robustness,
-                "families": [{k: v for k, v in r.to_json().items() if k != "best_case"} for r in self.reports],
+        return {**self.campaign.to_json(), "design": self.campaign.design(),
                 "runs_undefined": self.tally.undefined, "runs_broken": self.tally.broken,
-                "runs_outside_premise": self.tally.outside_premise,
-                "seconds": round(self.seconds, 2)}
+                "runs_outside_premise": self.tally.outside_premise}
 
 
 def run_requirement_campaign(sc, req, n_trajectories: int, seed: int) -> RequirementCampaign:
-    """The scenario's own case, then each family on an equal share of the remaining budget."""
-    t0 = time.perf_counter()
-    variant = requirement_variant(sc, req)
-    fams = requirement_families(sc, req)
+    """The campaign of the invariance claims (:func:`~usv_verify.claims.campaign.run_campaign`) on the
+    requirement's robustness, over the file's horizon, stopping at the first violation."""
     tally = _Tally()
-    objective_fn = _objective(req.formula, tally, auto=req.mode == "auto")
-    grid = next(f for f in fams if isinstance(f, PiecewiseFamily))
-    x0 = paper_point(variant.scenario(sc), grid)
-    own = Objective(sc=sc, family=grid, variant=variant, per_face=False, trace_robustness=objective_fn)(x0[None])
-    own_case = grid.decode(variant.scenario(sc), own.x).row(0)
-    rob0 = float(own.robustness[0]) if bool(own.simulated[0]) else math.inf  # not admissible: not a candidate
-    own_case.update({"robustness": rob0, "min_margin": float(own.min_margin[0]), "t_min_margin": float(own.t_min[0]),
-                     "status": own.status[0].value if own.status[0] is not None else "not-admissible",
-                     "message": own.messages[0], "found_by": "scenario-case"})
-    camp = RequirementCampaign(budget=int(n_trajectories), own_case=own_case, own_robustness=rob0, tally=tally)
-    left = int(n_trajectories) - 1
-    for k, fam in enumerate(fams):
-        if left <= 0:
-            break
-        share = max(1, left // (len(fams) - k))
-        rep = falsify_search(sc, fam, variant, budget=share, seed=seed + 7919 * k, stop_at_first=True,
-                             per_face=False, trace_robustness=objective_fn)
-        camp.reports.append(rep)
-        left -= rep.n_simulations
-    camp.seconds = time.perf_counter() - t0
-    return camp
+    camp = run_campaign(sc, requirement_variant(sc, req), int(n_trajectories), seed, float(sc.t_final),
+                        arms=requirement_families(sc, req), deep_share=0.0,
+                        trace_robustness=_objective(req.formula, tally, auto=req.mode == "auto"))
+    return RequirementCampaign(campaign=camp, tally=tally)
 
 
 def replay_requirement(sc, req, case: dict, refine: int = 1):
     """Re-simulate one case (its family and unit point) and re-evaluate the requirement:
     ``(objective value, robustness at t = 0, SimResult)``."""
-    variant = requirement_variant(sc, req)
-    family = family_from_json(case["family"])
-    psc = variant.scenario(sc)
-    cases = family.decode(psc, np.asarray(case["x"], dtype=float)[None])
-    problem = psc.problem(eta0=cases.eta0, V0=cases.V0, joystick=cases.joystick, names=(f"{sc.name}#witness",))
-    base = variant.options(family.horizon, refine=refine)
-    opts = SimOptions(t_final=base.t_final, dt=base.dt, control_every=base.control_every, clock=base.clock,
-                      blend=base.blend, keep_series=True, record_every=1)
-    res = simulate(problem, variant.mode, opts)
+    res = replay_run(sc, requirement_variant(sc, req), case, refine=refine, keep_series=True)
     tr = evaluate_result(req.formula, res)
     value = float(_objective(req.formula, _Tally(), auto=req.mode == "auto")(res)[0])
     return value, float(tr.value[0]), res
@@ -229,11 +196,6 @@ def _reference_check(req, res, fast: float) -> float:
     return float(reference_robustness(req.formula, sig, tr.period)[0]) if n else math.nan
 
 
-def _variant_doc(v: Variant) -> dict:
-    return {"name": v.name, "mode": v.mode.value, "clock": v.clock.value, "blend": v.blend.value, "dt": v.dt,
-            "control_every": v.control_every}
-
-
 def requirement_verdict(claim_id: str, sc, req, budget, *, source: str = "", sha256: str = "") -> CheckResult:
     """Search, replay the decisive run, check the monitor against the reference on it, confirm a
     violation with the plant step halved, and turn it into a verdict (see the module docstring)."""
@@ -244,7 +206,7 @@ def requirement_verdict(claim_id: str, sc, req, budget, *, source: str = "", sha
     variant = requirement_variant(sc, req)
     value, rho, res = replay_requirement(sc, req, case)
     evidence = {"requirement": {"id": req.id, "mode": req.mode, "stl": req.stl, "parsed": to_text(req.formula)},
-                "scenario": sc.name, "variant": _variant_doc(variant), "n_trajectories": camp.n_trajectories,
+                "scenario": sc.name, "variant": variant_doc(variant), "n_trajectories": camp.n_trajectories,
                 "n_simulations": camp.n_trajectories, "budget": n, "search": camp.to_json(), "found_by": found_by,
                 "robustness": rob, "robustness_at_t0": rho, "status": res.status[0].value,
                 "families": [f.to_json() for f in requirement_families(sc, req)],
@@ -284,11 +246,10 @@ def requirement_verdict(claim_id: str, sc, req, budget, *, source: str = "", sha
                                                       f"quantitative semantics decides no strict comparison)")
     aside = camp.tally.outside_premise
     note = f"; {aside} runs outside the autonomy's precondition at t = 0 (Remark 6) set aside" if aside else ""
+    design = camp.campaign.design()
     evidence.update(n_cases=max(1, camp.n_design - aside), distribution=(
-        f"the initial designs of the falsifier's families ({camp.n_design} independent points: each unit "
-        f"coordinate at a bound with probability 0.9, else uniform, plus one push at each face), over "
-        f"{'; '.join(f.describe() for f in requirement_families(sc, req))}; then CMA-ES and local descent, "
-        f"which are not independent draws"))
+        f"the campaign's initial design ({camp.n_design} independent points: {design['distribution']}); then "
+        f"the arms' CMA-ES, which are not independent draws"))
     return CheckResult(
         claim_id=claim_id, verdict=Verdict.NOT_REFUTED, strength=Strength.SAMPLED, evidence=evidence,
         summary=(f"{what}: no violation in {camp.n_trajectories} adversarial runs, monitored at every controller "
@@ -305,7 +266,7 @@ def _falsified(claim_id, sc, req, camp, case, found_by, rho, res, evidence, what
             claim_id=claim_id, verdict=Verdict.INCONCLUSIVE, strength=Strength.SAMPLED, evidence=evidence,
             summary=(f"{what}: a violation at dt = {sc.dt:g} s (robustness {case['robustness']:.4g}) vanishes with "
                      f"the plant step halved (robustness {fine_value:.4g}): an integration artefact?"))
-    witness = {"claim_id": claim_id, "scenario": sc.name, "variant": _variant_doc(requirement_variant(sc, req)),
+    witness = {"claim_id": claim_id, "scenario": sc.name, "variant": variant_doc(requirement_variant(sc, req)),
                "requirement": {"id": req.id, "mode": req.mode, "stl": req.stl}, "case": jsonable(case),
                "seed": budget.seed,
                "replay": f"usv-verify replay --config {source if source and source != '<file>' else 'FILE.toml'} "
@@ -348,7 +309,7 @@ def _validator(sc, req):
             if doc.get(key) != want:
                 raise WitnessError(f"witness.requirement.{key}", f"must be {want!r}, got {doc.get(key)!r}")
         vdoc = require(w, "variant", dict)
-        for key, want in _variant_doc(variant).items():
+        for key, want in variant_doc(variant).items():
             if vdoc.get(key) != want:
                 raise WitnessError(f"witness.variant.{key}", f"must be {want!r}, got {vdoc.get(key)!r}")
         case = require(w, "case", dict)

@@ -1,15 +1,20 @@
-"""One invariance campaign (Theorem 3.1) and the replays that turn its runs into evidence.
+"""One falsification campaign and the replays that turn its runs into evidence.
 
-A campaign simulates the scenario's own case first (its joystick on the finest piecewise grid, its
-initial state), then spends the rest of an exact trajectory budget on the multiscale search of
-:mod:`usv_verify.analyses.multiscale` over the scenario's whole horizon (``[simulation] t_final``):
-every time scale of the human at once, and after the first counterexample a fixed share of the
-budget on the deepest exit. A budget above :data:`PART_TRAJECTORIES` is cut into independent parts
-with their own seeds (a fixed function of the budget), run on the context's executor.
+The one campaign of the suite: the invariance claims (Theorem 3.1: the margin to P_a) and the
+user's STL requirements (:mod:`usv_verify.claims.requirement_claims`: a custom per-trajectory
+robustness, ``trace_robustness``) both run it. A campaign simulates the scenario's own case first
+(its joystick on the finest piecewise grid, its initial state), then spends the rest of an exact
+trajectory budget on the multiscale search of :mod:`usv_verify.analyses.multiscale` over the
+scenario's whole horizon (``[simulation] t_final``): every time scale of the human at once, and after
+the first counterexample a fixed share of the budget (``deep_share``) on the deepest exit. A budget
+above :data:`PART_TRAJECTORIES` is cut into independent parts with their own seeds (a fixed function
+of the budget), run on the context's executor.
 
-:func:`exit_detail` re-simulates one run for the evidence: its margin (m, negative outside), the time
-and the face of P_a where it is smallest, its status, the margin with the plant step halved, and its
-controller-period ladder (:mod:`usv_verify.analyses.ladder`).
+:func:`replay_run` re-simulates one case (a witness's, or a candidate's) at the campaign's period or
+with the plant step divided; :func:`case_ladder` runs its controller-period ladder
+(:mod:`usv_verify.analyses.ladder`); :func:`exit_detail` gathers, for an exit from P_a, its margin
+(m, negative outside), the time and the face where it is smallest, its status, the margin with the
+plant step halved, and its ladder.
 """
 
 from __future__ import annotations
@@ -22,7 +27,7 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 from usv_verify.analyses.adversaries import PiecewiseFamily, family_from_json
-from usv_verify.analyses.falsify import robustness, row_text
+from usv_verify.analyses.objective import Objective, robustness, row_text
 from usv_verify.analyses.ladder import PeriodLadder, period_ladder
 from usv_verify.analyses.multiscale import DesignSample, MultiscaleReport, Run, default_arms, search
 from usv_verify.scenarios.reading import Variant
@@ -35,6 +40,8 @@ __all__ = ["PART_TRAJECTORIES", "Candidate", "Campaign", "run_campaign", "run_ro
 
 #: trajectories per independent part of one campaign (a larger budget is cut into parts)
 PART_TRAJECTORIES = 50_000
+#: default share of a campaign's budget spent deepening its first counterexample
+DEEP_SHARE = 0.25
 
 
 @dataclass(frozen=True)
@@ -170,27 +177,36 @@ def paper_point(sc: Scenario, family: PiecewiseFamily) -> np.ndarray:
 
 
 def run_robustness(res: SimResult) -> float:
-    """The robustness of a one-row simulation (:func:`usv_verify.analyses.falsify.robustness`)."""
+    """The robustness of a one-row simulation (:func:`usv_verify.analyses.objective.robustness`)."""
     return float(robustness(res.summary.min_margin[:1], [res.status[0].value != "ok"])[0])
 
 
-def _paper_case(sc: Scenario, variant: Variant, horizon: float) -> tuple[dict, float]:
-    grid = [f for f in default_arms(horizon) if isinstance(f, PiecewiseFamily)][-1]
+def _paper_case(sc: Scenario, variant: Variant, arms: tuple, trace_robustness=None) -> tuple[dict, float]:
+    """The scenario's own case on the finest piecewise arm, simulated as the search simulates its points."""
+    grid = [f for f in arms if isinstance(f, PiecewiseFamily)][-1]
     psc = variant.scenario(sc)
-    row0 = grid.decode(psc, paper_point(psc, grid)[None]).row(0)
-    own = replay_run(sc, variant, row0)
-    rob = run_robustness(own)
-    return ({**row0, "robustness": rob, "min_margin": float(own.summary.min_margin[0]),
-             "t_min_margin": float(own.summary.t_min_margin[0]), "status": own.status[0].value,
-             "message": own.messages[0], "found_by": "paper-grid"}, rob)
+    ev = Objective(sc=sc, family=grid, variant=variant,
+                   trace_robustness=trace_robustness)(paper_point(psc, grid)[None])
+    row0 = grid.decode(psc, ev.x).row(0)
+    rob = float(ev.robustness[0]) if bool(ev.simulated[0]) else math.inf  # not admissible: not a candidate
+    return ({**row0, "robustness": rob, "min_margin": float(ev.min_margin[0]), "t_min_margin": float(ev.t_min[0]),
+             "status": ev.status[0].value if ev.status[0] is not None else "not-admissible",
+             "message": ev.messages[0], "found_by": "paper-grid"}, rob)
 
 
 def run_campaign(sc: Scenario, variant: Variant, n_trajectories: int, seed: int, horizon: float,
-                 executor=None) -> Campaign:
+                 executor=None, *, arms: tuple | None = None, trace_robustness=None,
+                 deep_share: float = DEEP_SHARE) -> Campaign:
     """The paper's case, then the multiscale search on the rest of the exact budget over ``horizon`` (s),
-    in parts of at most :data:`PART_TRAJECTORIES` (on ``executor`` when it has several workers)."""
+    in parts of at most :data:`PART_TRAJECTORIES` (on ``executor`` when it has several workers).
+
+    ``arms``: default :func:`~usv_verify.analyses.multiscale.default_arms` over ``horizon``;
+    ``trace_robustness``: a custom per-trajectory robustness (an STL requirement's; its parts then run
+    in this process, since the objective may count what it sees); ``deep_share``: the share of the
+    budget spent deepening the first counterexample (0: stop there)."""
     t0 = time.perf_counter()
-    paper, rob0 = _paper_case(sc, variant, horizon)
+    arms = tuple(arms) if arms is not None else default_arms(horizon)
+    paper, rob0 = _paper_case(sc, variant, arms, trace_robustness)
     camp = Campaign(variant=variant, budget=int(n_trajectories), horizon=float(horizon), paper_case=paper,
                     paper_robustness=rob0)
     left = int(n_trajectories) - 1
@@ -198,23 +214,26 @@ def run_campaign(sc: Scenario, variant: Variant, n_trajectories: int, seed: int,
         n_parts = max(1, math.ceil(left / PART_TRAJECTORIES))
         sizes = [left // n_parts + (1 if i < left % n_parts else 0) for i in range(n_parts)]
         seeds = [seed + 104_729 * i for i in range(n_parts)]
-        if n_parts > 1 and executor is not None and executor.workers > 1 and variant.patch is None:
+        common = dict(horizon=float(horizon), arms=arms, deep_share=deep_share)
+        if (n_parts > 1 and executor is not None and executor.workers > 1 and variant.patch is None
+                and trace_robustness is None):
             engines = [current_preference()] * n_parts
             camp.reports = list(executor.map(_search_part, [sc] * n_parts, [variant] * n_parts, sizes, seeds,
-                                             [float(horizon)] * n_parts, engines))
+                                             engines, [common] * n_parts))
         else:
-            camp.reports = [_search_part(sc, variant, n, s, float(horizon)) for n, s in zip(sizes, seeds)]
+            camp.reports = [_search_part(sc, variant, n, s, None, {**common, "trace_robustness": trace_robustness})
+                            for n, s in zip(sizes, seeds)]
     camp.seconds = time.perf_counter() - t0
     return camp
 
 
-def _search_part(sc: Scenario, variant: Variant, budget: int, seed: int, horizon: float,
-                 engine: str | None = None) -> MultiscaleReport:
+def _search_part(sc: Scenario, variant: Variant, budget: int, seed: int, engine: str | None,
+                 kwargs: dict) -> MultiscaleReport:
     # CMA-ES decomposes a D x D covariance every few generations; a multi-threaded BLAS on this size
     # only contends with the simulations (measured: eigh of 126 x 126 took 352 ms on 2 threads under
     # load, 2.3 ms on one)
     with threadpool_limits(limits=1, user_api="blas"), preferred_engine(engine):
-        return search(sc, variant, budget=budget, seed=seed, horizon=horizon)
+        return search(sc, variant, budget=budget, seed=seed, **kwargs)
 
 
 def replay_run(sc: Scenario, variant: Variant, case: dict, refine: int = 1, *, keep_series: bool = False) -> SimResult:
