@@ -8,7 +8,7 @@ consistent reading under ci) are the gate's claims: under ci and quick they are 
 `.ci/run` runs right after the tests at the same budget, and here under dev and
 thorough. The mechanics of those claims (halving, ladder, witnesses,
 certification, the slack rule) are tested at the quick budget in
-`tests/test_invariance_claims.py`.
+`tests/claims/test_invariance_claims.py`.
 """
 
 import pytest
@@ -25,7 +25,7 @@ def _params():
         c = get_claim(cid)
         marks = list(p.marks) + [pytest.mark.slow]
         if "study:handover" in c.tags:
-            marks.append(pytest.mark.long_study("hand-over study (15-20 s of CPU per set): tests/test_handover_claims.py "
+            marks.append(pytest.mark.long_study("hand-over study (15-20 s of CPU per set): tests/claims/test_handover_claims.py "
                                                    "checks its verdicts and planted faults, the report runs it"))
         elif "study:robustness" in c.tags:
             marks.append(pytest.mark.long_study("long robustness sweep"))

@@ -7,7 +7,7 @@ figures from the shipped benchmark files, as Markdown.
     python scripts/readme_numbers.py --check README.md   # exit 1 when README's blocks differ
 
 Each block sits in README.md between ``<!-- generated:NAME -->`` and ``<!-- /generated:NAME -->``
-(NAME: ``findings``, ``performance``); ``tests/test_readme_numbers.py`` regenerates them from a quick
+(NAME: ``findings``, ``performance``); ``tests/output/test_readme_numbers.py`` regenerates them from a quick
 report made in the test and the shipped ``benchmarks/*.json`` and fails when README disagrees.
 
 The findings are the report's own (:func:`usv_verify.output.report.report_findings`, with the same

@@ -1,5 +1,5 @@
 """A minimal TOML writer for the tests (the subset the scenario files use, plus nan and inf), shared by the
-config fuzzer (tests/test_config.py, tables as headers) and the hostile corpus (tests/test_hostile_corpus.py,
+config fuzzer (tests/scenarios/test_config.py, tables as headers) and the hostile corpus (tests/cli/test_hostile_corpus.py,
 every table inline); tomllib reads back the same document."""
 
 from __future__ import annotations

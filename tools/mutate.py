@@ -67,7 +67,7 @@ COPIED = (PACKAGE, "tests", "properties", "pyproject.toml", "conftest.py")
 KILLER_GLOB = "test_mutation_killers*.py"
 PYTEST_ARGS = ("-p", "no:cacheprovider", "-x", "-q", "-n", "0")
 
-_SIM = "tests/test_simulator.py::"
+_SIM = "tests/sim/test_simulator.py::"
 #: closed-loop tests of the simulator with absolute expectations (the solve_ivp agreement tests are left
 #: out: both of their sides run the same mutated model)
 SIM_SUBSET = tuple(
@@ -92,14 +92,14 @@ INVARIANCE_SUBSET = tuple(
 KILLERS: dict[str, tuple[str, ...]] = {
     # the compiled kernel mirrors the numpy engine; the agreement tests hold it to it (they choose their
     # engines themselves, whatever USV_VERIFY_ENGINE says)
-    "sim/compiled.py": ("tests/test_compiled.py",),
-    "model/plant.py": ("tests/test_plant.py", "tests/test_controller.py", "properties/test_prop_plant.py", *SIM_SUBSET),
+    "sim/compiled.py": ("tests/sim/test_compiled.py",),
+    "model/plant.py": ("tests/model/test_plant.py", "tests/model/test_controller.py", "properties/test_prop_plant.py", *SIM_SUBSET),
     "model/performance.py": (
-        "tests/test_performance.py", "tests/test_controller.py", "properties/test_prop_envelope.py", *SIM_SUBSET,
+        "tests/model/test_performance.py", "tests/model/test_controller.py", "properties/test_prop_envelope.py", *SIM_SUBSET,
     ),
-    "model/controller.py": ("tests/test_controller.py", "properties/test_prop_controller.py", *SIM_SUBSET),
-    "model/filter.py": ("tests/test_controller.py", "properties/test_prop_controller.py", *SIM_SUBSET),
-    "model/shared.py": ("tests/test_shared.py", *INVARIANCE_SUBSET, *SIM_SUBSET),
+    "model/controller.py": ("tests/model/test_controller.py", "properties/test_prop_controller.py", *SIM_SUBSET),
+    "model/filter.py": ("tests/model/test_controller.py", "properties/test_prop_controller.py", *SIM_SUBSET),
+    "model/shared.py": ("tests/model/test_shared.py", *INVARIANCE_SUBSET, *SIM_SUBSET),
 }
 #: every module that can be mutated (``--only``); the default run leaves out the compiled kernel, whose
 #: mutants each cost a numba compile plus the agreement tests (about 2 min)

@@ -41,7 +41,7 @@ from usv_verify.verdicts import Verdict
 
 MALFORMED = Path(__file__).parent / "malformed"
 CORPUS = sorted(MALFORMED.glob("*.toml"))
-PAPER_FILES = Path(__file__).parent.parent / "usv_verify" / "scenarios" / "files"
+PAPER_FILES = Path(__file__).resolve().parents[2] / "usv_verify" / "scenarios" / "files"
 
 MINIMAL = f"""
 schema = "{SCHEMA}"

@@ -47,7 +47,7 @@ import pytest
 import _toml
 from usv_verify import _validate as lim
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 SHIPPED = REPO / "usv_verify" / "scenarios" / "files" / "paper-fig3-pa1.toml"
 MAX_RSS_KB = 1024 * 1024  # 1 GB
 FAST_S = 1.5

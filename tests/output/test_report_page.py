@@ -13,7 +13,7 @@ from usv_verify.scenarios.config import load_scenario
 from usv_verify.output.report import build_report
 from usv_verify.scenarios.shipped import scenario_text
 
-SCHEMA = Path(__file__).resolve().parents[1] / "docs" / "results.schema.json"
+SCHEMA = Path(__file__).resolve().parents[2] / "docs" / "results.schema.json"
 EVIL = "<script>alert(1)</script>"
 
 

@@ -124,7 +124,7 @@ def test_a_switch_that_never_hands_over_is_falsified(numpy_engine, monkeypatch):
         return np.ones_like(k_prev)
     monkeypatch.setattr(simulator, "switch_update_rows", never)
     # caught by the search with an eighth of the quick budget; the claim's verdict on a planted switch fault
-    # (with its ladders, on the numpy engine: 170 s) is tests/test_planted_faults_switch.py's
+    # (with its ladders, on the numpy engine: 170 s) is tests/claims/test_planted_faults_switch.py's
     sc = dataclasses.replace(get_scenario("paper-fig3-pa1"), t_final=5.0)  # 5 s: the numpy engine is slow
     camp = ic.run_campaign(sc, ic.CONSISTENT, 64, QUICK.seed, sc.t_final)
     assert camp.violated, camp.to_json()

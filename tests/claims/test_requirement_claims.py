@@ -33,7 +33,7 @@ from usv_verify.scenarios.config import ConfigError, load_scenario
 from usv_verify.scenarios.shipped import PAPER_SCENARIOS
 from usv_verify.verdicts import Verdict
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 SHIPPED = (ROOT / "usv_verify/scenarios/files/paper-fig3-pa1.toml").read_text()
 EXAMPLE = ROOT / "examples/requirements.toml"
 QUICK = get_budget("quick")

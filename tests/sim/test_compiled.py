@@ -204,7 +204,7 @@ def test_auto_uses_the_compiled_engine_for_the_ftppc_and_numpy_otherwise():
 
 def test_a_fault_passed_as_a_value_sends_the_run_to_numpy():
     """A planted fault is a value (a subclass, or SimOptions.faults): the kernel runs only the exact
-    types it knows, so the fault reaches the simulation (tests/test_fault_reach.py: every method)."""
+    types it knows, so the fault reaches the simulation (tests/model/test_fault_reach.py: every method)."""
     from usv_verify.model.controller import FtppcDesign
 
     class Subclassed(FtppcDesign):
