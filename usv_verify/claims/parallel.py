@@ -6,7 +6,8 @@ caches; groups are dealt to workers largest first by their ``cost:`` weights. Ev
 deterministic for a given budget, so the verdicts do not depend on the number of workers or on the order
 in which groups finish; results are returned in the order the ids were given. The pool itself is
 :func:`usv_verify.sim.executor.make_pool`; a worker rebuilds the context from its budget and engine
-(:meth:`RunContext.worker_args`).
+(:meth:`RunContext.worker_args`) and first loads the claim plugins loaded here
+(:func:`usv_verify.claims.plugins.loaded`: a forked worker has them already, a spawned one imports them).
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ from usv_verify.profiles import Budget
 from usv_verify.sim.executor import default_workers, make_pool, stop_pool
 
 from .context import RunContext, as_context
+from .plugins import load_plugins, loaded
 from .registry import COSTS, ClaimRun, get_claim, run_claims
 
 __all__ = ["group_claims", "run_claims_parallel"]
@@ -36,7 +38,8 @@ def _weight(group: list[str]) -> float:
     return sum(get_claim(c).weight for c in group)
 
 
-def _run_group(ids: list[str], budget: Budget, engine: str | None):
+def _run_group(ids: list[str], budget: Budget, engine: str | None, plugins: tuple[str, ...] = ()):
+    load_plugins(plugins, entry_points=False)  # the parent's plugins (no-op where they are loaded already)
     ctx = RunContext(budget=budget, engine=engine)
     return [(r.claim.id, r.result, r.seconds) for r in run_claims(ids, ctx)]
 
@@ -64,7 +67,7 @@ def run_claims_parallel(ids: list[str], run: RunContext | Budget | str | None, *
         groups = group_claims(ids)
         heavy = [g for g in groups if _weight(g) >= COSTS["medium"]]
         light = [g for g in groups if _weight(g) < COSTS["medium"]]
-        args = ctx.worker_args()
+        args = (*ctx.worker_args(), loaded())
         pending = {pool.submit(_run_group, g, *args): g for g in heavy}
         extra_futs = [pool.submit(fn, *a) for fn, *a in (extra or [])]
         pending.update({pool.submit(_run_group, g, *args): g for g in light})

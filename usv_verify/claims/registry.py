@@ -18,7 +18,8 @@ report, the scenario-file builders -- never by parsing its id. A tag is ``key:va
 
 * ``family:<name>`` -- the claim family (one per claim; a claim without one is its own family): the
   registered ``thm3.invariance/P_a1`` and a file's ``thm3.invariance/mine`` are both ``thm3.invariance``;
-* ``group:<key>`` -- the report section (one per registered claim, :data:`GROUPS`);
+* ``group:<key>`` -- the report section (one per registered claim, :data:`GROUPS`; a plugin adds its own
+  with :func:`register_group`, :mod:`usv_verify.claims.plugins`);
 * ``set:<name>``, ``reading:<name>`` -- the constraint set or scenario and the reading it is about;
 * ``study:<name>`` -- the kind of study (``invariance``, ``robustness``, ``handover``, ``requirement``);
 * ``cost:<level>`` -- :data:`COSTS`; the quick profile skips ``cost:expensive``;
@@ -29,6 +30,7 @@ report, the scenario-file builders -- never by parsing its id. A tag is ``key:va
 from __future__ import annotations
 
 import enum
+import re
 import time
 import traceback
 from collections.abc import Iterator, Mapping
@@ -42,7 +44,8 @@ from usv_verify.verdicts import CheckResult, Strength, Verdict
 from .context import RunContext, as_context
 
 __all__ = ["Method", "Claim", "claim", "defer", "REGISTRY", "get_claim", "claim_ids", "run_claim", "run_claims",
-           "execute", "default_strength", "with_strength", "TAG_KEYS", "GROUPS", "COSTS"]
+           "execute", "default_strength", "with_strength", "TAG_KEYS", "GROUPS", "COSTS", "register_group",
+           "DuplicateClaim"]
 
 #: the keys a tag may have (``key:value``; see the module docstring)
 TAG_KEYS = ("family", "group", "set", "reading", "study", "cost", "share")
@@ -58,6 +61,10 @@ GROUPS: dict[str, str] = {
     "margins": "Margins of the linearized loop",
     "requirements": "User requirements",
 }
+#: a group key: a lowercase letter, then up to 31 lowercase letters, digits, ``-`` or ``_``
+_GROUP_KEY = re.compile(r"[a-z][a-z0-9_-]{0,31}")
+#: keys no plugin may take: the report's section for claims without a known group
+_RESERVED_GROUPS = ("other",)
 #: ``cost:`` levels and their relative weights for load balancing (measured in the quick profile);
 #: ``expensive`` claims cost seconds even on the compiled engine, and the quick profile skips them
 COSTS: dict[str, float] = {"light": 0.3, "medium": 5.0, "heavy": 10.0, "expensive": 8.0}
@@ -120,7 +127,8 @@ class Claim:
             if len(self.tag_values(key)) > 1:
                 raise InvalidParameter(f"{where}.tags", tags, f"more than one {key}: tag; at most one is allowed")
         if self.group is not None and self.group not in GROUPS:
-            raise InvalidParameter(f"{where}.group", self.group, f"must be one of {list(GROUPS)}")
+            raise InvalidParameter(f"{where}.group", self.group, f"must be one of {list(GROUPS)} (a new report "
+                                   "section is added first with register_group(key, title))")
         if self.tag("cost") is not None and self.tag("cost") not in COSTS:
             raise InvalidParameter(f"{where}.cost", self.tag("cost"), f"must be one of {list(COSTS)}")
 
@@ -170,6 +178,39 @@ class Claim:
         }
 
 
+def register_group(key: str, title: str) -> str:
+    """Add the report section ``key`` (a ``group:`` value claims may then use) titled ``title``, after the
+    built-in ones; returns ``key``. Registering a key again with the same title does nothing.
+
+    ``key`` is a short identifier (a lowercase letter, then up to 31 lowercase letters, digits, ``-``
+    or ``_``; not ``other``, the report's section for claims of no known group); ``title`` one line of
+    at most 120 characters. A key that exists with a different title is refused
+    (:class:`~usv_verify.errors.InvalidParameter`), so that no plugin renames a built-in section.
+    """
+    if not isinstance(key, str) or not _GROUP_KEY.fullmatch(key) or key in _RESERVED_GROUPS:
+        raise InvalidParameter("register_group(key)", key, "must be a short identifier: a lowercase letter, then "
+                               "up to 31 lowercase letters, digits, '-' or '_' (not 'other')")
+    if not isinstance(title, str) or not title.strip() or len(title) > 120 or "\n" in title or "\r" in title:
+        raise InvalidParameter("register_group(title)", title, "must be one line of 1 to 120 characters")
+    known = GROUPS.get(key)
+    if known is not None and known != title:
+        raise InvalidParameter("register_group(key)", key, f"is already the report section {known!r}; use that "
+                               "title or another key")
+    GROUPS[key] = title  # in place: the report reads this dict (usv_verify.output.report.CLAIM_GROUPS)
+    return key
+
+
+class DuplicateClaim(ValueError):
+    """A claim id registered twice (``claim_id``: the id)."""
+
+    def __init__(self, claim_id: str) -> None:
+        self.claim_id = claim_id
+        super().__init__(f"claim id {claim_id!r} registered twice")
+
+    def __reduce__(self):  # from a worker process to its parent
+        return (type(self), (self.claim_id,))
+
+
 class _Registry(Mapping):
     """The registered claims by id, in registration order. Entries are claims or deferred builders
     (:func:`defer`); the builders run, in place and once, when the registry is first read."""
@@ -181,7 +222,7 @@ class _Registry(Mapping):
 
     def add(self, c: Claim) -> None:
         if c.id in self._claims:  # deferred claims are checked when they are built (:meth:`_data`)
-            raise ValueError(f"claim id {c.id!r} registered twice")
+            raise DuplicateClaim(c.id)
         self._entries.append(c)
         self._claims[c.id] = c
 
@@ -195,7 +236,7 @@ class _Registry(Mapping):
             for e in self._entries:
                 for c in (e() if callable(e) and not isinstance(e, Claim) else [e]):
                     if c.id in out:
-                        raise ValueError(f"claim id {c.id!r} registered twice")
+                        raise DuplicateClaim(c.id)
                     out[c.id] = c
             self._entries, self._claims, self._pending = list(out.values()), out, 0
         return self._claims

@@ -12,7 +12,7 @@ import os
 import sys
 from pathlib import Path
 
-from usv_verify.cli.common import add_config, add_profile, add_scheduler
+from usv_verify.cli.common import add_config, add_plugin, add_profile, add_scheduler
 
 HELP = "the CI gate: run the gated claims, exit 1 on any unexpected verdict"
 
@@ -25,6 +25,7 @@ def add_parser(sub) -> None:
     r.add_argument("--json", action="store_true", help="print the gate result as JSON")
     r.add_argument("--junit", type=Path, metavar="FILE", help="write the gated claims as JUnit XML to FILE")
     r.add_argument("--summary", type=Path, metavar="FILE", help="write a Markdown summary to FILE")
+    add_plugin(r)
 
 
 def gated_claims(configs) -> list:
@@ -36,14 +37,16 @@ def gated_claims(configs) -> list:
 
 
 def run(args) -> int:
-    from usv_verify.cli.common import Progress, budget_for, check_out_file, load_configs, print_unexpected, run_context
+    from usv_verify.cli.common import (Progress, budget_for, check_out_file, load_configs, load_plugins, print_unexpected,
+                                       run_context)
     configs = load_configs(args.config)
     budget = budget_for(args.profile)
     for opt, path in (("--junit", args.junit), ("--summary", args.summary)):
         if path is not None:
             check_out_file(path, opt)
+    load_plugins(args)
     from usv_verify.claims.registry import run_claims
-    from usv_verify.output.report import gate_outcome
+    from usv_verify.claims.session import gate_outcome
     runs = run_claims(gated_claims(configs), run_context(args, budget, progress=Progress()))
     gate = gate_outcome(runs, budget, configs)
     publish(runs, gate, budget, junit=args.junit, summary=args.summary)

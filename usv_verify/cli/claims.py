@@ -6,7 +6,7 @@ import argparse
 import json
 from pathlib import Path
 
-from usv_verify.cli.common import UsageError, add_config, add_profile, add_scheduler
+from usv_verify.cli.common import UsageError, add_config, add_plugin, add_profile, add_scheduler
 
 HELP = "run the claims and print a verdict table (unexpected verdicts first)"
 
@@ -25,6 +25,7 @@ def add_parser(sub) -> None:
                     help="write each falsifying witness to DIR/<claim id>.json")
     cl.add_argument("--list", action="store_true", help="list the claims without running them")
     add_scheduler(cl)
+    add_plugin(cl)
 
 
 def _tag(text: str) -> str:
@@ -71,11 +72,13 @@ def select(claims: list, only: str | None) -> list:
 
 
 def run(args) -> int:
-    from usv_verify.cli.common import Progress, budget_for, check_out_dir, load_configs, print_unexpected, run_context
+    from usv_verify.cli.common import (Progress, budget_for, check_out_dir, load_configs, load_plugins, print_unexpected,
+                                       run_context)
     configs = load_configs(args.config)
     budget = budget_for(args.profile)
     if args.witness_dir is not None:
         check_out_dir(args.witness_dir, "--witness-dir")
+    load_plugins(args)
     claims = select_tags(select(available_claims(configs), args.only), args.tag)
     if args.list:
         for c in claims:
@@ -110,7 +113,7 @@ def counts(runs) -> dict[str, int]:
 
 def write_witnesses(runs, folder: Path) -> None:
     from usv_verify.output.atomic import write_atomic
-    from usv_verify.output.report import witness_file_name, witness_text
+    from usv_verify.claims.session import witness_file_name, witness_text
     folder.mkdir(parents=True, exist_ok=True)
     for r in runs:
         if r.result.witness is not None:

@@ -14,7 +14,7 @@ from pathlib import Path
 from usv_verify.errors import UsvVerifyError
 
 __all__ = ["UsageError", "Parser", "positive_float", "positive_int", "pick", "fmt", "PROFILES_HELP",
-           "add_profile", "add_scheduler", "add_config", "load_configs", "Progress"]
+           "add_profile", "add_scheduler", "add_config", "load_configs", "add_plugin", "load_plugins", "Progress"]
 
 #: one profile vocabulary for ``claims``, ``report`` and ``check`` (same default everywhere)
 PROFILES_HELP = ("quick | standard (default) | thorough; dev is a larger standard run, ci an alias of standard "
@@ -84,6 +84,49 @@ def add_scheduler(p: argparse.ArgumentParser) -> None:
 
 def add_config(p: argparse.ArgumentParser, what: str = "a scenario file (repeatable)") -> None:
     p.add_argument("--config", type=Path, action="append", default=[], metavar="FILE", help=what)
+
+
+#: the entry-point group of claim plugins (:data:`usv_verify.claims.plugins.ENTRY_POINT_GROUP`), named here
+#: too so that a command finds none without importing the claims
+PLUGIN_GROUP = "usv_verify.claims"
+_PLUGIN_ALLOWED = "give a dotted module name importable from sys.path, or a path to a .py file"
+
+
+def plugin_spec(text: str) -> str:
+    """``--plugin`` as given, refused at parsing when it names no file or is no module name (the import
+    itself, and what it registers, are checked by :func:`load_plugins`)."""
+    import re
+    if text.endswith(".py") or "/" in text or "\\" in text:
+        path = Path(text)
+        if not path.exists():
+            raise argparse.ArgumentTypeError(f"{text!r}: no such file; {_PLUGIN_ALLOWED}")
+        if not path.is_file() or path.suffix != ".py":
+            raise argparse.ArgumentTypeError(f"{text!r} is not a .py file; {_PLUGIN_ALLOWED}")
+    elif not re.fullmatch(r"[A-Za-z_]\w*(\.[A-Za-z_]\w*)*", text, flags=re.ASCII):
+        raise argparse.ArgumentTypeError(f"{text!r} is neither a module name nor a .py file; {_PLUGIN_ALLOWED}")
+    return text
+
+
+def add_plugin(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--plugin", type=plugin_spec, action="append", default=[], metavar="MODULE_OR_FILE",
+                   help="also load the claims a module (dotted name) or a .py file registers (repeatable); "
+                        f"installed packages' `{PLUGIN_GROUP}` entry points are always loaded (README, Adding "
+                        "your own claims)")
+
+
+def load_plugins(args) -> None:
+    """Load the claim plugins of a command (:mod:`usv_verify.claims.plugins`): the installed entry points,
+    then ``--plugin`` in order. A plugin that cannot be loaded is a usage error (exit 2), before any claim
+    runs; with neither, nothing is imported."""
+    from importlib.metadata import entry_points
+    specs = getattr(args, "plugin", None) or []
+    if not specs and not entry_points(group=PLUGIN_GROUP):
+        return
+    from usv_verify.claims.plugins import PluginError, load_plugins as load
+    try:
+        load(specs)
+    except PluginError as err:
+        raise UsageError(str(err)) from None
 
 
 def load_configs(paths: list[Path]):

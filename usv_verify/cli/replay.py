@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from usv_verify.cli.common import UsageError, add_config
+from usv_verify.cli.common import UsageError, add_config, add_plugin, load_plugins
 
 HELP = "replay a witness file written by `claims --witness-dir` (exit 0 when it reproduces)"
 CERTIFY_HELP = ("re-run an invariance witness under validated numerics (arb balls): a rigorous interval for its "
@@ -17,6 +17,7 @@ def add_parser(sub) -> None:
     rp.add_argument("file", type=Path, metavar="FILE")
     add_config(rp, "the scenario file a user-scenario witness came from (repeatable; default: the file the "
                    "witness carries)")
+    add_plugin(rp)
 
 
 def add_certify_parser(sub) -> None:
@@ -25,6 +26,7 @@ def add_certify_parser(sub) -> None:
     ce.add_argument("--json", action="store_true", help="print the certificate as one JSON object")
     add_config(ce, "the scenario file a user-scenario witness came from (repeatable; default: the file the "
                    "witness carries)")
+    add_plugin(ce)
 
 
 def read_witness(path: Path):
@@ -51,7 +53,9 @@ def witness_claim(doc, config_paths=()):
 def run(args) -> int:
     """Validate the witness (exit 2 naming the field and the rule), then replay it: exit 0 when it
     reproduces the falsification, 1 when a well-formed witness does not reproduce."""
-    c, witness = witness_claim(read_witness(args.file), getattr(args, "config", ()) or ())
+    doc = read_witness(args.file)
+    load_plugins(args)  # a plugin claim's witness needs its plugin
+    c, witness = witness_claim(doc, getattr(args, "config", ()) or ())
     if c.replay is None:
         raise UsageError(f"claim {c.id!r} has no replay (its witness is the evidence itself)")
     import warnings
@@ -71,7 +75,9 @@ def run_certify(args) -> int:
     """Validate the witness (exit 2), then certify its trajectory: exit 0 when the enclosure decides
     the question (an exit, or no exit, or a certain barrier stop), 1 when it cannot."""
     from usv_verify.claims.user_claims import SCENARIO_FILE_KEY
-    c, witness = witness_claim(read_witness(args.file), getattr(args, "config", ()) or ())
+    doc = read_witness(args.file)
+    load_plugins(args)
+    c, witness = witness_claim(doc, getattr(args, "config", ()) or ())
     if c.certify is None:
         raise UsageError(f"claim {c.id!r}: certify re-runs invariance witnesses (thm3.invariance*) only")
     cert = c.certify({k: v for k, v in witness.items() if k != SCENARIO_FILE_KEY})
