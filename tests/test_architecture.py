@@ -26,6 +26,7 @@ LAYERS: dict[str, int] = {
     "usv_verify.profiles": 0,
     "usv_verify._validate": 0,
     "usv_verify._fast": 0,
+    "usv_verify._json": 0,
     "usv_verify.model": 1,
     "usv_verify.sim": 2,
     "usv_verify.scenarios": 3,

@@ -170,11 +170,12 @@ def test_planted_string_status_is_flagged_by_the_scan():
 def test_certification_speaks_the_run_vocabulary_for_how_a_run_stopped():
     """The validated-numerics path stops with a :class:`Status` member and reports what it proved as a
     :class:`CertStatus`; a made-up stop status is refused (planted)."""
-    from usv_verify.analyses import certify as C
+    from usv_verify.analyses.certify.enclosure import _Stop
+    from usv_verify.analyses.certify.run import CertStatus
     from usv_verify.errors import InvalidParameter
 
-    assert C._Stop(Status.BARRIER_BREACHED, "x").status is Status.BARRIER_BREACHED
+    assert _Stop(Status.BARRIER_BREACHED, "x").status is Status.BARRIER_BREACHED
     with pytest.raises(InvalidParameter, match="status"):
-        C._Stop("barrier_breeched", "x")
-    assert {s.value for s in C.CertStatus} == {"exit certified", "barrier", "inside certified", "undecided"}
-    assert not {s.value for s in C.CertStatus} & {s.value for s in Status}
+        _Stop("barrier_breeched", "x")
+    assert {s.value for s in CertStatus} == {"exit certified", "barrier", "inside certified", "undecided"}
+    assert not {s.value for s in CertStatus} & {s.value for s in Status}

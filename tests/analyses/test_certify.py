@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 from flint import arb, ctx
 
-from usv_verify.analyses.certify import _Plant, _taylor, certify_case, certify_witness, float_containment
+from usv_verify.analyses.certify.arb_plant import _Plant, _taylor
+from usv_verify.analyses.certify.run import certify_case, certify_witness, float_containment
 from usv_verify.analyses.intervals import Dual, atan_over, tan_over
 from usv_verify.model.plant import derivatives
 from usv_verify.scenarios import get_scenario
@@ -152,7 +153,7 @@ def test_two_precisions_enclose_the_same_trajectory():
 def test_straddling_switch_row_is_undecided():
     """A row of eq. 20 whose ball straddles the dangerous threshold cannot be decided; the same row
     away from it is."""
-    from usv_verify.analyses.certify import _Loop
+    from usv_verify.analyses.certify.enclosure import _Loop
     from usv_verify.analyses.intervals import Undecided
     from usv_verify.model.human import Joystick
     from usv_verify.sim.types import ClockMode, Mode

@@ -14,7 +14,11 @@ import numpy as np
 import pytest
 
 from usv_verify.analyses import exact as ex
-from usv_verify.analyses import feasibility as F
+from usv_verify.analyses.feasibility.assumption1 import _exact_farkas, nonempty, rank_condition
+from usv_verify.analyses.feasibility.catalogue import check_all
+from usv_verify.analyses.feasibility.certificate_check import _Ctx
+from usv_verify.analyses.feasibility.compactness import _exact_dual, bounded
+from usv_verify.analyses.feasibility.lemma1 import max_active, max_near, max_violated
 from usv_verify.model.constraints import PA1, PA2, PA3, PA4, Polytope
 from usv_verify.verdicts import Strength, Verdict
 
@@ -39,7 +43,7 @@ DUPLICATE = Polytope(S=np.vstack([PA1.S, [[1.0, 0.0, 0.0]]]), T=np.append(PA1.T,
 
 @pytest.mark.parametrize("P", PAPER_SETS, ids=[P.name for P in PAPER_SETS])
 def test_every_paper_proof_is_exact(P):
-    for r in F.check_all(P, B2[P.name]):
+    for r in check_all(P, B2[P.name]):
         ev = r.evidence["exact_verification"]
         if r.verdict is Verdict.PROVED:
             assert r.strength is Strength.RIGOROUS and ev["passed"] and ev["certificates_checked"] >= 1, r.summary
@@ -49,7 +53,7 @@ def test_every_paper_proof_is_exact(P):
 @pytest.mark.parametrize("seed", [3, 11, 13])
 def test_rounded_certificates_are_repaired_exactly(seed):
     P = _random_polytope(seed)
-    r = F.bounded(P)
+    r = bounded(P)
     ev = r.evidence["exact_verification"]
     assert r.verdict is Verdict.PROVED and r.strength is Strength.RIGOROUS
     assert ev["repaired"] >= 1  # generic data: the solver's floats never satisfy S^T y = c exactly
@@ -61,16 +65,16 @@ def test_rounded_certificates_are_repaired_exactly(seed):
 
 
 def test_the_float_hexagon_is_repaired_where_it_can_be():
-    r = F.bounded(_hex_prism())
+    r = bounded(_hex_prism())
     assert r.verdict is Verdict.PROVED and r.evidence["exact_verification"]["repaired"] >= 1
-    act = F.max_active(_hex_prism())
+    act = max_active(_hex_prism())
     assert act.verdict is Verdict.PROVED and act.strength is Strength.RIGOROUS, act.summary
 
 
 # -- planted faults: a perturbed certificate fails ---------------------------------------------
 
 def _ctx():
-    return F._Ctx()
+    return _Ctx()
 
 
 def _st(P):
@@ -88,7 +92,7 @@ def test_a_repaired_dual_is_exact_and_one_changed_entry_breaks_it(seed):
     cp.Problem(cp.Maximize(c @ eta), [con]).solve(solver="HIGHS")
     y_float = np.clip(con.dual_value, 0, None)
     assert not ex.is_nonneg_solution(_st(P), ex.qvec(c), ex.qvec(y_float))  # rounding: not exact as solved
-    y = F._exact_dual(P, ctx, y_float, c, "genuine")
+    y = _exact_dual(P, ctx, y_float, c, "genuine")
     assert y is not None and ex.is_nonneg_solution(_st(P), ex.qvec(c), y)
     j = next(k for k, v in enumerate(y) if v > 0)
     for bad_value in (y[j] * (1 + Fraction(1, 10**12)), y[j] + 1, Fraction(0)):
@@ -103,16 +107,16 @@ def test_a_repaired_dual_is_exact_and_one_changed_entry_breaks_it(seed):
 
 def test_a_repair_never_invents_a_certificate():
     ctx = _ctx()  # max eta_0 + 0 over P_a2 is unbounded: no y >= 0 has S^T y = e_0
-    assert F._exact_dual(PA2, ctx, np.ones(PA2.m), np.array([1.0, 0.0, 0.0]), "impossible") is None
+    assert _exact_dual(PA2, ctx, np.ones(PA2.m), np.array([1.0, 0.0, 0.0]), "impossible") is None
     assert ctx.exact_failures
 
 
 def test_a_perturbed_farkas_certificate_fails():
     y = np.array([1.0, 1.0]) / 0.3  # genuine: rows sum to 0, T.y = 0.3/0.3 = 1
     ctx = _ctx()
-    assert F._exact_farkas(EMPTY, ctx, y) is not None
+    assert _exact_farkas(EMPTY, ctx, y) is not None
     ctx = _ctx()
-    assert F._exact_farkas(PA1, ctx, np.array([1.0, 1.0, 0, 0, 0, 0])) is None  # P_a1 is not empty
+    assert _exact_farkas(PA1, ctx, np.array([1.0, 1.0, 0, 0, 0, 0])) is None  # P_a1 is not empty
     assert ctx.exact_failures
 
 
@@ -136,25 +140,29 @@ def test_exact_rank_sees_what_floats_round_away():
 # -- planted faults: a set where Assumption 1 fails is never proved ----------------------------
 
 def test_an_empty_set_is_falsified_with_an_exact_farkas_certificate():
-    r = F.nonempty(EMPTY)
+    r = nonempty(EMPTY)
     assert r.verdict is Verdict.FALSIFIED and r.strength is Strength.RIGOROUS
 
 
 def test_four_planes_through_a_vertex_fail_the_rank_condition_exactly():
-    r = F.rank_condition(DUPLICATE)
+    r = rank_condition(DUPLICATE)
     assert r.verdict is Verdict.FALSIFIED and r.strength is Strength.RIGOROUS
 
 
 def test_an_unbounded_set_is_not_proved_compact():
-    r = F.bounded(PA2)
+    r = bounded(PA2)
     assert r.verdict is Verdict.FALSIFIED and r.strength is Strength.RIGOROUS
+
+
+#: the checks the parametrized tests name
+_CHECKS = {f.__name__: f for f in (nonempty, bounded, max_active, max_violated, max_near)}
 
 
 @pytest.mark.parametrize("check", ["nonempty", "bounded", "max_active"])
 def test_a_failing_exact_check_downgrades_to_numerical(check, monkeypatch):
     monkeypatch.setattr(ex, "point_in", lambda S, T, x: (False, Fraction(1)))
     monkeypatch.setattr(ex, "nonneg_solution", lambda *a, **k: (None, "failed"))
-    r = getattr(F, check)(_random_polytope(3))
+    r = _CHECKS[check](_random_polytope(3))
     assert r.verdict is not Verdict.PROVED
     if r.verdict is Verdict.NOT_REFUTED:
         assert r.strength is Strength.NUMERICAL and r.evidence["downgraded_from"] == "proved"
@@ -174,11 +182,11 @@ def test_a_point_on_the_wrong_side_by_one_ulp_fails_exactly():
 def test_lemma1_witness_points_are_checked_exactly(check, monkeypatch):
     P = _random_polytope(3)
     args = (0.3,) if check == "max_near" else ()
-    r = getattr(F, check)(P, *args)
+    r = _CHECKS[check](P, *args)
     assert r.verdict is Verdict.FALSIFIED and r.strength is Strength.RIGOROUS, r.summary
     # planted: the exact row values disagree with the floats (no row violated, nothing in P_a)
     wrong = Fraction(1) if check == "max_near" else Fraction(-1)
     monkeypatch.setattr(ex, "row_values", lambda S, T, x: [wrong] * len(T))
-    r = getattr(F, check)(P, *args)
+    r = _CHECKS[check](P, *args)
     assert r.verdict is Verdict.FALSIFIED and r.strength is Strength.NUMERICAL
     assert any(f.startswith("witness:") for f in r.evidence["exact_verification"]["failures"])

@@ -16,7 +16,12 @@ import control as ct
 import numpy as np
 import pytest
 
-from usv_verify.analyses import margins as mg
+from usv_verify.analyses.margins.crosscheck import siso_crosscheck
+from usv_verify.analyses.margins.delays import pade_delay
+from usv_verify.analyses.margins.frequency_margins import default_omega, json_margin, loop_margins, siso_margins
+from usv_verify.analyses.margins.linearization import _scales
+from usv_verify.analyses.margins.loops import ChannelLoop, LoopModel, is_stable, sampled_loop
+from usv_verify.analyses.margins.operating_point import N_STATE, PointKind, equilibrium_point, trajectory_points
 from usv_verify import scenarios as scenarios
 from usv_verify.claims import margin_claims as mc
 from usv_verify.model.controller import PAPER_DESIGN
@@ -29,12 +34,12 @@ from usv_verify.verdicts import Verdict
 SCENARIO = scenarios.get_scenario("paper-fig3-pa1")
 
 
-def siso(num, den, dt: float = 0.0) -> mg.ChannelLoop:
+def siso(num, den, dt: float = 0.0) -> ChannelLoop:
     """A ChannelLoop (state space) of the transfer function ``num/den``."""
     sys = ct.ss(ct.tf(num, den, dt) if dt else ct.tf(num, den))
     A, B, C, D = (np.asarray(m, dtype=float) for m in ct.ssdata(sys))
     assert np.all(D == 0)
-    return mg.ChannelLoop(channel=0, A=A, b=B[:, 0], c=C[0], dt=dt)
+    return ChannelLoop(channel=0, A=A, b=B[:, 0], c=C[0], dt=dt)
 
 
 def rel_err(a: float, b: float) -> float:
@@ -48,7 +53,7 @@ def test_first_order_loop_has_infinite_gain_margin_and_the_analytic_phase_and_de
     # L = 2/(s + 1): |L| = 1 at w = sqrt(3), arg L = -60 deg, so PM = 120 deg and the delay margin is
     # (2 pi / 3) / sqrt(3) s; L never crosses the negative real axis.
     ch = siso([2.0], [1.0, 1.0])
-    m = mg.siso_margins(ch)
+    m = siso_margins(ch)
     assert m.gain_margin == math.inf and m.w_phase_cross is None
     assert m.gain_margin_low == 0.0  # L(0) = 2 > 0: only negative gains would destabilize
     assert rel_err(m.w_gain_cross, math.sqrt(3.0)) < 1e-12
@@ -61,7 +66,7 @@ def test_first_order_loop_has_infinite_gain_margin_and_the_analytic_phase_and_de
 def test_third_order_loop_with_integrator_has_gain_margin_6():
     # L = 1/(s (s + 1)(s + 2)): arg L = -180 deg at w = sqrt(2), where |L| = 1/6
     ch = siso([1.0], [1.0, 3.0, 2.0, 0.0])
-    m = mg.siso_margins(ch)
+    m = siso_margins(ch)
     assert rel_err(m.gain_margin, 6.0) < 1e-10 and rel_err(m.w_phase_cross, math.sqrt(2.0)) < 1e-10
     assert m.gain_margin_low == 0.0 and (0.0, 0.0) in m.critical_gains  # the integrator: k -> 0 is the boundary
     gm, pm, _, wpc, wgc, _ = ct.stability_margins(ct.tf([1.0], [1.0, 3.0, 2.0, 0.0]))
@@ -73,18 +78,18 @@ def test_third_order_loop_with_integrator_has_gain_margin_6():
 def test_open_loop_unstable_loop_has_the_analytic_lower_gain_margin():
     # L = 2/(s - 1): closed-loop pole s = -1; it reaches s = 0 when the gain drops to 1/2
     ch = siso([2.0], [1.0, -1.0])
-    m = mg.siso_margins(ch)
+    m = siso_margins(ch)
     assert m.gain_margin == math.inf
     assert rel_err(m.gain_margin_low, 0.5) < 1e-12 and m.w_phase_cross_low == 0.0
     assert m.open_loop_unstable_poles == 1
-    checks, _ = mg.siso_crosscheck(ch, m)
+    checks, _ = siso_crosscheck(ch, m)
     assert all(c.agrees for c in checks), [c.detail for c in checks]
 
 
 def test_known_delay_margin_is_confirmed_by_the_pade_crosscheck():
     ch = siso([2.0], [1.0, 1.0])
-    m = mg.siso_margins(ch)
-    checks, pade_err = mg.siso_crosscheck(ch, m)
+    m = siso_margins(ch)
+    checks, pade_err = siso_crosscheck(ch, m)
     delay = next(c for c in checks if c.quantity == "delay_margin")
     assert delay.agrees and delay.measure_inside < 0 < delay.measure_outside
     assert rel_err(delay.eigen_value, (2.0 * math.pi / 3.0) / math.sqrt(3.0)) < 1e-6
@@ -95,7 +100,7 @@ def test_integrator_loop_has_disk_margin_2():
     # L = k/s: S - 1/2 = (s - k)/(2 (s + k)) has modulus 1/2 at every frequency, so alpha = 2:
     # every gain in (0, inf) and +-90 deg at once
     ch = siso([3.0], [1.0, 0.0])
-    m = mg.siso_margins(ch, np.logspace(-2, 3, 400))
+    m = siso_margins(ch, np.logspace(-2, 3, 400))
     assert rel_err(m.disk_margin_alpha, 2.0) < 1e-9
     assert m.disk_gain_range[0] < 1e-8 and m.disk_gain_range[1] > 1e8
     assert rel_err(m.disk_phase_deg, 90.0) < 1e-6
@@ -103,8 +108,8 @@ def test_integrator_loop_has_disk_margin_2():
 
 def test_disk_margin_agrees_with_its_definition_on_a_resonant_loop():
     ch = siso([4.0], [1.0, 0.4, 1.0, 0.0])  # lightly damped: the worst disk sits near the resonance
-    omega = mg.default_omega(ch)
-    m = mg.siso_margins(ch, omega)
+    omega = default_omega(ch)
+    m = siso_margins(ch, omega)
     fine = np.linspace(0.5 * m.w_disk, 1.5 * m.w_disk, 200001)
     S = 1.0 / (1.0 + ch.response(fine))
     alpha = 1.0 / np.max(np.abs(S - 0.5))
@@ -117,13 +122,13 @@ def test_discrete_first_order_loop_has_the_analytic_nyquist_gain_margin():
     h, k = 0.1, 2.0
     a = math.exp(-h)
     ch = siso([k * (1 - a)], [1.0, -a], dt=h)
-    m = mg.siso_margins(ch)
+    m = siso_margins(ch)
     gm = (1 + a) / (k * (1 - a))
     assert rel_err(m.gain_margin, gm) < 1e-10 and rel_err(m.w_phase_cross, math.pi / h) < 1e-12
     _, pm_pc, *_ = ct.stability_margins(ct.tf([k * (1 - a)], [1.0, -a], h), method="poly")
     assert rel_err(m.phase_margin_deg, pm_pc) < 1e-8
     assert any("Nyquist" in n for n in m.notes)  # python-control's miss is recorded (see the xfail below)
-    checks, _ = mg.siso_crosscheck(ch, m)
+    checks, _ = siso_crosscheck(ch, m)
     assert all(c.agrees for c in checks), [c.detail for c in checks]
     delay = next(c for c in checks if c.quantity == "delay_margin")
     assert delay.probe_outside == math.ceil(m.delay_margin_samples)  # exact integer-sample delay
@@ -142,17 +147,17 @@ def test_python_control_finds_the_nyquist_gain_margin(method):
 
 def test_crosscheck_flags_a_wrong_margin():
     ch = siso([1.0], [1.0, 3.0, 2.0, 0.0])
-    m = mg.siso_margins(ch)
+    m = siso_margins(ch)
     wrong = replace(m, gain_margin=5.0)  # the true margin is 6
-    checks, _ = mg.siso_crosscheck(ch, wrong)
+    checks, _ = siso_crosscheck(ch, wrong)
     gm = next(c for c in checks if c.quantity == "gain_margin")
     assert not gm.agrees and rel_err(gm.eigen_value, 6.0) < 1e-8
 
 
 def test_multiloop_disk_margin_of_a_decoupled_loop_is_its_worst_channel():
     k, a = np.array([2.0, 5.0, 1.5]), np.array([1.0, 0.5, 2.0])
-    model = mg.LoopModel(label="diagonal", A=np.diag(-a), B=np.eye(3), C=np.diag(k), dt=0.0)
-    lm = mg.loop_margins(model)
+    model = LoopModel(label="diagonal", A=np.diag(-a), B=np.eye(3), C=np.diag(k), dt=0.0)
+    lm = loop_margins(model)
     worst = min(c.disk_margin_alpha for c in lm.channels)
     assert rel_err(lm.multiloop_disk.alpha_lower, worst) < 1e-6
     assert lm.multiloop_disk.alpha_lower <= lm.multiloop_disk.alpha_upper * (1 + 1e-9)
@@ -167,13 +172,13 @@ def settled():
 
 
 @pytest.mark.parametrize("call", [
-    pytest.param(lambda st: mg.sampled_loop(st.linearization, 0.0), id="period-zero"),
-    pytest.param(lambda st: mg.sampled_loop(st.linearization, math.nan), id="period-nan"),
+    pytest.param(lambda st: sampled_loop(st.linearization, 0.0), id="period-zero"),
+    pytest.param(lambda st: sampled_loop(st.linearization, math.nan), id="period-nan"),
     pytest.param(lambda st: st.continuous.channel(3), id="channel-3"),
-    pytest.param(lambda st: mg.pade_delay(0.0), id="pade-zero-delay"),
-    pytest.param(lambda st: mg.equilibrium_point(scenarios.get_scenario("paper-fig4-pa3"), 30.0),
+    pytest.param(lambda st: pade_delay(0.0), id="pade-zero-delay"),
+    pytest.param(lambda st: equilibrium_point(scenarios.get_scenario("paper-fig4-pa3"), 30.0),
                  id="curved-reference"),
-    pytest.param(lambda st: mg.trajectory_points(SCENARIO, [-1.0]), id="negative-time"),
+    pytest.param(lambda st: trajectory_points(SCENARIO, [-1.0]), id="negative-time"),
 ])
 def test_invalid_inputs_raise_invalid_parameter(settled, call):
     with pytest.raises(InvalidParameter):
@@ -185,7 +190,7 @@ def test_invalid_inputs_raise_invalid_parameter(settled, call):
 
 def test_settled_point_is_a_relative_equilibrium_close_to_the_simulated_trajectory(settled):
     p = settled.point
-    assert p.kind is mg.PointKind.EQUILIBRIUM and p.residual < 1e-10
+    assert p.kind is PointKind.EQUILIBRIUM and p.residual < 1e-10
     assert np.allclose(p.psi_eta, PAPER_DESIGN.env_eta.psi_inf) and np.all(p.psi_eta_dot == 0)
     assert np.all(np.abs(p.e_eta) < 1e-3 * p.psi_eta)  # the residual error that makes tau = D V
     doc = mc._cached(None, "trajectory", PAPER_DESIGN, lambda: mc._trajectory_distance(PAPER_DESIGN, p))
@@ -194,8 +199,8 @@ def test_settled_point_is_a_relative_equilibrium_close_to_the_simulated_trajecto
 
 def test_trajectory_points_rebuild_the_simulators_controller_state():
     # trajectory_points raises unless the rebuilt state reproduces the simulator's tau bit for bit
-    p0, p1 = mg.trajectory_points(SCENARIO, [0.0, 1.0])
-    assert p0.kind is mg.PointKind.TRAJECTORY and p1.t == pytest.approx(1.0)
+    p0, p1 = trajectory_points(SCENARIO, [0.0, 1.0])
+    assert p0.kind is PointKind.TRAJECTORY and p1.t == pytest.approx(1.0)
     assert np.allclose(p1.psi_eta, PAPER_DESIGN.env_eta.value(1.0))
     assert p1.residual > 1e-3  # the transient is far from any equilibrium
     assert np.all(p1.kappa_hat > 0)  # eq. 22 has adapted
@@ -220,7 +225,7 @@ def test_sampled_loop_is_one_step_of_the_loop_the_simulator_runs(settled):
     p, h = settled.point, mc.PERIODS[0]
     design, plant = p.design, p.plant
     rng = np.random.default_rng(7)
-    dx = rng.standard_normal(mg.N_STATE) * mg._scales(p) * 1e-6
+    dx = rng.standard_normal(N_STATE) * _scales(p) * 1e-6
 
     def step(x):
         st = p.controller_state(x[None])
@@ -280,7 +285,7 @@ def test_sampling_costs_margin_and_the_critical_period_is_between_10_and_20_ms(s
         assert m.stable and m.channels[0].gain_margin == pytest.approx(0.0573 / h, rel=0.01)
     h_crit = mc._critical_period(settled.linearization, 0.01, 0.1)
     assert 0.017 < h_crit < 0.018
-    assert not mg.is_stable(mg.sampled_loop(settled.linearization, 0.02).closed_loop(), 0.02)
+    assert not is_stable(sampled_loop(settled.linearization, 0.02).closed_loop(), 0.02)
 
 
 def test_infinite_margins_are_explicit_and_json_safe(settled):
@@ -290,7 +295,7 @@ def test_infinite_margins_are_explicit_and_json_safe(settled):
     assert doc["channels"][0]["gain_margin"] == "inf"
     json.dumps(doc, allow_nan=False)
     with pytest.raises(ValueError):
-        mg._num(math.nan)
+        json_margin(math.nan)
 
 
 @pytest.mark.parametrize("check", [
@@ -310,8 +315,8 @@ def test_claim_evidence_is_plain_json(check):
 def test_a_channel_gain_beyond_the_lower_margin_destabilizes_the_loop(settled):
     cm = settled.continuous_margins.channels[0]
     ch = settled.continuous.channel(0)
-    assert mg.is_stable(ch.closed_loop(0.9), 0.0)
-    assert not mg.is_stable(ch.closed_loop(0.95 * cm.gain_margin_low), 0.0)
+    assert is_stable(ch.closed_loop(0.9), 0.0)
+    assert not is_stable(ch.closed_loop(0.95 * cm.gain_margin_low), 0.0)
     r = mc.check_settled_targets(None)
     assert r.verdict is Verdict.FALSIFIED and r.witness["input"]["gain_factor"] == 0.5
     replayed = mc._replay_gain(r.witness)

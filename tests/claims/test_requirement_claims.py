@@ -29,7 +29,8 @@ from usv_verify.claims.requirement_claims import requirement_budget, requirement
 from usv_verify.claims.witness import validate_witness
 from usv_verify.errors import InvalidParameter, WitnessError
 from usv_verify.profiles import get_budget
-from usv_verify.scenarios.config import ConfigError, load_scenario
+from usv_verify.scenarios.config import load_scenario
+from usv_verify.scenarios.config_errors import ConfigError
 from usv_verify.scenarios.shipped import PAPER_SCENARIOS
 from usv_verify.verdicts import Verdict
 

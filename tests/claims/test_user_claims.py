@@ -233,7 +233,7 @@ def test_a_file_whose_set_is_unbounded_is_found_not_compact():
 # -- every numeric key of the plant, controller, filter and envelope tables (derived from the loader) --
 
 def _derived_keys() -> list[tuple[str, str]]:
-    from usv_verify.scenarios import config as C
+    from usv_verify.scenarios import config_tables as C
     keys = [("plant", k) for k in C._VESSEL_FLOATS if k not in ("m32",)]  # m23 = m32 is edited as one pair
     keys += [("controller", k) for k in C._GAIN_KEYS]
     keys += [("controller.filter", k) for k in C._FILTER_KEYS]

@@ -720,7 +720,8 @@ def test_nesting_is_measured_outside_strings():
 
 
 def test_the_memory_estimate_check_can_refuse(tmp_path, monkeypatch):
-    from usv_verify.scenarios.config import ConfigError, load_scenario
+    from usv_verify.scenarios.config import load_scenario
+    from usv_verify.scenarios.config_errors import ConfigError
 
     monkeypatch.setattr(lim, "MAX_RUN_BYTES", 1000)
     with pytest.raises(ConfigError, match="MiB"):

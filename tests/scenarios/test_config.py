@@ -16,7 +16,9 @@ import pytest
 from hypothesis import example, given, strategies as st
 
 import _toml
-from usv_verify.scenarios.config import DEFAULT_GATES, SCHEMA, ConfigError, Gate, Variants, load_scenario
+from usv_verify.scenarios.config import SCHEMA, load_scenario
+from usv_verify.scenarios.config_errors import ConfigError
+from usv_verify.scenarios.gates import DEFAULT_GATES, Gate, Variants
 from usv_verify.model.constraints import PA1, PA2, PA3, PA4
 from usv_verify.model.controller import PAPER_DESIGN, TermForm
 from usv_verify.model.disturbance import NO_DISTURBANCE

@@ -86,7 +86,7 @@ def test_the_state_vector_packs_and_unpacks_in_the_documented_order():
 def test_every_continuous_path_uses_the_one_right_hand_side(monkeypatch):
     """A fault planted in ``closed_loop.plant_rhs`` reaches the continuous loop, the solve_ivp
     reference and the margins' linearization: none of them packs or integrates eq. 2 itself."""
-    from usv_verify.analyses import margins as mg
+    from usv_verify.analyses.margins.operating_point import _closed_loop_rhs
     from usv_verify.claims.margin_claims import settled_study
     from usv_verify.scenarios.shipped import get_scenario
     from usv_verify.sim import closed_loop as cl
@@ -100,7 +100,7 @@ def test_every_continuous_path_uses_the_one_right_hand_side(monkeypatch):
     def evaluate():
         loop = ClosedLoop(problem)
         return (loop.rhs(0.1, loop.y0).copy(), simulate_reference(sc.problem(), "human", opts).eta[-1].copy(),
-                mg._closed_loop_rhs(point, point.state[None], point.design, point.plant)[0][0].copy())
+                _closed_loop_rhs(point, point.state[None], point.design, point.plant)[0][0].copy())
 
     clean = evaluate()
     good = cl.plant_rhs

@@ -13,7 +13,11 @@ from fractions import Fraction
 
 import numpy as np
 
-from usv_verify.analyses import feasibility
+from usv_verify.analyses.feasibility.assumption1 import nonempty, rank_condition
+from usv_verify.analyses.feasibility.catalogue import CLAIM_IDS
+from usv_verify.analyses.feasibility.compactness import bounded
+from usv_verify.analyses.feasibility.lemma1 import max_active, max_near, max_violated
+from usv_verify.analyses.feasibility.remark4 import groups_invertible
 from usv_verify.scenarios.shipped import PAPER_SCENARIOS
 from usv_verify.verdicts import CheckResult, Strength, Verdict
 from .registry import Claim, Method, defer
@@ -39,19 +43,19 @@ _EXPECTED = {
 }
 
 _FUNCS = {
-    "assumption1.nonempty": feasibility.nonempty,
-    "assumption.compact": feasibility.bounded,
-    "assumption1.rank": feasibility.rank_condition,
-    "lemma1.literal": feasibility.max_violated,
-    "lemma1.active": feasibility.max_active,
-    "remark4.groups": feasibility.groups_invertible,
+    "assumption1.nonempty": nonempty,
+    "assumption.compact": bounded,
+    "assumption1.rank": rank_condition,
+    "lemma1.literal": max_violated,
+    "lemma1.active": max_active,
+    "remark4.groups": groups_invertible,
 }
 
 
 def run_check(base_id: str, P, b2: float, claim_id: str):
     """The certificate check ``base_id`` on the set ``P`` (``b2``: the switch threshold of lemma1.near-b2),
     as ``claim_id``; a witness carries its claim id (``usv-verify replay`` needs it)."""
-    result = feasibility.max_near(P, b2) if base_id == "lemma1.near-b2" else _FUNCS[base_id](P)
+    result = max_near(P, b2) if base_id == "lemma1.near-b2" else _FUNCS[base_id](P)
     result = replace(result, claim_id=claim_id)
     if result.witness is not None:
         result = replace(result, witness={"claim_id": claim_id, **result.witness})
@@ -124,7 +128,7 @@ def _shipped_claims() -> list[Claim]:
         set_ = sc.polytope.name
         for base, (src, reading) in _SOURCES.items():
             cid = f"{base}/{set_}"
-            stmt = feasibility.CLAIM_IDS[base]
+            stmt = CLAIM_IDS[base]
             if base == "lemma1.near-b2":
                 stmt += f" (b2 = {sc.switch.b2:g})"
             out.append(Claim(id=cid, source=src, statement=f"{set_}: {stmt}", method=Method.CERTIFICATE,

@@ -32,7 +32,7 @@ import numpy as np
 from hypothesis import strategies as st
 
 from usv_verify.analyses.adversaries import family_from_json
-from usv_verify.analyses.certify import certify_witness
+from usv_verify.analyses.certify.run import certify_witness
 from usv_verify.scenarios.reading import Variant
 from usv_verify.scenarios.safe_set import in_safe_set
 from usv_verify.model.disturbance import Disturbance
@@ -182,7 +182,7 @@ def invariance_verdict(claim_id: str, sc: Scenario, variant: Variant, budget, ca
 
 
 def certified(sc: Scenario, variant: Variant, witness: dict) -> dict:
-    """The witness's trajectory under validated numerics (:func:`usv_verify.analyses.certify.certify_witness`),
+    """The witness's trajectory under validated numerics (:func:`usv_verify.analyses.certify.run.certify_witness`),
     as JSON without its width trace."""
     res = certify_witness(witness, scenario=variant.scenario(sc)).to_json()
     return {k: v for k, v in res.items() if k not in ("width_trace", "width_at_handovers")}

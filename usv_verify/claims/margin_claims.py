@@ -39,7 +39,14 @@ from functools import cached_property
 
 import numpy as np
 
-from usv_verify.analyses import margins as mg
+from usv_verify.analyses.margins.crosscheck import DELAY_TOL, GAIN_SCAN_LIMIT, GAIN_TOL, CrossCheck, crosscheck
+from usv_verify.analyses.margins.delays import PADE_ORDER
+from usv_verify.analyses.margins.frequency_margins import LoopMargins, json_margin, loop_margins, sorted_poles
+from usv_verify.analyses.margins.linearization import Linearization, linearize
+from usv_verify.analyses.margins.loops import (CHANNELS, LoopModel, continuous_loop, is_stable, sampled_loop,
+                                              stability_measure)
+from usv_verify.analyses.margins.lyapunov import LyapunovCertificate, lyapunov_certificate
+from usv_verify.analyses.margins.operating_point import OperatingPoint, equilibrium_point, trajectory_points
 from usv_verify import scenarios as _scenarios
 from usv_verify.model.controller import PAPER_DESIGN, FtppcDesign
 from usv_verify.sim.simulator import Mode, SimOptions, simulate
@@ -84,47 +91,47 @@ class SettledStudy:
     eigenvalue checks), so a process that runs one claim pays for its part only.
     """
 
-    point: mg.OperatingPoint
-    linearization: mg.Linearization
-    continuous: mg.LoopModel
+    point: OperatingPoint
+    linearization: Linearization
+    continuous: LoopModel
     #: the sampling periods of the sampled loops (a scenario file's: its controller period, twice, four times)
     periods: tuple[float, ...] = PERIODS
 
     @cached_property
-    def continuous_margins(self) -> mg.LoopMargins:
-        return mg.loop_margins(self.continuous)
+    def continuous_margins(self) -> LoopMargins:
+        return loop_margins(self.continuous)
 
     @cached_property
-    def continuous_check(self) -> mg.CrossCheck | None:
+    def continuous_check(self) -> CrossCheck | None:
         cm = self.continuous_margins
-        return mg.crosscheck(self.continuous, cm) if cm.stable else None
+        return crosscheck(self.continuous, cm) if cm.stable else None
 
     @cached_property
-    def certificate(self) -> mg.LyapunovCertificate:
-        return mg.lyapunov_certificate(self.continuous)
+    def certificate(self) -> LyapunovCertificate:
+        return lyapunov_certificate(self.continuous)
 
     @cached_property
-    def sampled(self) -> tuple[mg.LoopModel, ...]:
-        return tuple(mg.sampled_loop(self.linearization, h) for h in self.periods)
+    def sampled(self) -> tuple[LoopModel, ...]:
+        return tuple(sampled_loop(self.linearization, h) for h in self.periods)
 
     @cached_property
-    def sampled_margins(self) -> tuple[mg.LoopMargins, ...]:
-        return tuple(mg.loop_margins(s) for s in self.sampled)
+    def sampled_margins(self) -> tuple[LoopMargins, ...]:
+        return tuple(loop_margins(s) for s in self.sampled)
 
     @cached_property
-    def sampled_checks(self) -> tuple[mg.CrossCheck | None, ...]:
-        return tuple(mg.crosscheck(s, m) if m.stable else None for s, m in zip(self.sampled, self.sampled_margins))
+    def sampled_checks(self) -> tuple[CrossCheck | None, ...]:
+        return tuple(crosscheck(s, m) if m.stable else None for s, m in zip(self.sampled, self.sampled_margins))
 
     @cached_property
-    def sampled_certificates(self) -> tuple[mg.LyapunovCertificate, ...]:
-        return tuple(mg.lyapunov_certificate(s) for s in self.sampled)
+    def sampled_certificates(self) -> tuple[LyapunovCertificate, ...]:
+        return tuple(lyapunov_certificate(s) for s in self.sampled)
 
 
 @dataclass(frozen=True, kw_only=True)
 class FrozenRow:
     """Stability of the frozen-time loops at one trajectory point.
 
-    Measures as :func:`usv_verify.analyses.margins.stability_measure` (continuous: max
+    Measures as :func:`usv_verify.analyses.margins.loops.stability_measure` (continuous: max
     Re lambda, 1/s; sampled: max |z| - 1); ``*_kappa_frozen``: the continuous
     loop with the adaptation of eq. 22 switched off (``kappa_hat`` rows reduced
     to ``-b_bar kappa_hat``), which attributes an instability to it.
@@ -144,10 +151,10 @@ class FrozenRow:
 class FrozenStudy:
     """Frozen-time linearizations along the autonomy-mode transient (h = 2.5 ms)."""
 
-    points: tuple[mg.OperatingPoint, ...]
+    points: tuple[OperatingPoint, ...]
     rows: tuple[FrozenRow, ...]
-    margins: tuple[tuple[mg.LoopMargins, mg.LoopMargins], ...]  # at FROZEN_TIMES: continuous, sampled 2.5 ms
-    checks: tuple[tuple[mg.CrossCheck | None, mg.CrossCheck | None], ...]
+    margins: tuple[tuple[LoopMargins, LoopMargins], ...]  # at FROZEN_TIMES: continuous, sampled 2.5 ms
+    checks: tuple[tuple[CrossCheck | None, CrossCheck | None], ...]
 
 
 #: the scenario the studies linearize (None: paper-fig3-pa1); set by :func:`using_scenario`
@@ -214,9 +221,9 @@ def settled_study(design: FtppcDesign = PAPER_DESIGN, ctx: RunContext | None = N
     run context ``ctx``, when one is given)."""
 
     def build():
-        point = mg.equilibrium_point(_scenario(), SETTLED_T, design=design)
-        lin = mg.linearize(point)
-        return SettledStudy(point=point, linearization=lin, continuous=mg.continuous_loop(lin), periods=_periods())
+        point = equilibrium_point(_scenario(), SETTLED_T, design=design)
+        lin = linearize(point)
+        return SettledStudy(point=point, linearization=lin, continuous=continuous_loop(lin), periods=_periods())
 
     return _cached(ctx, "settled", design, build)
 
@@ -238,24 +245,24 @@ def frozen_study(design: FtppcDesign = PAPER_DESIGN, ctx: RunContext | None = No
         active = _ACTIVE.get()
         opts = None if active is None else SimOptions(t_final=max(times), dt=active.dt,
                                                       control_every=active.control_every)
-        pts = mg.trajectory_points(sc, times, design=design, options=opts)
+        pts = trajectory_points(sc, times, design=design, options=opts)
         rows, margins, checks = [], [], []
         for p in pts:
-            lin = mg.linearize(p)
+            lin = linearize(p)
             A = lin.closed_loop
             ev = np.linalg.eigvals(A)
-            samp = mg.sampled_loop(lin, _periods()[0])
+            samp = sampled_loop(lin, _periods()[0])
             Ak = _kappa_frozen(A, design.filt.b_bar)
             rows.append(FrozenRow(
-                t=p.t, continuous=float(ev.real.max()), sampled=mg.stability_measure(samp.closed_loop(), samp.dt),
-                continuous_kappa_frozen=mg.stability_measure(Ak, 0.0), stable_continuous=mg.is_stable(A, 0.0),
-                stable_sampled=mg.is_stable(samp.closed_loop(), samp.dt), stable_kappa_frozen=mg.is_stable(Ak, 0.0),
+                t=p.t, continuous=float(ev.real.max()), sampled=stability_measure(samp.closed_loop(), samp.dt),
+                continuous_kappa_frozen=stability_measure(Ak, 0.0), stable_continuous=is_stable(A, 0.0),
+                stable_sampled=is_stable(samp.closed_loop(), samp.dt), stable_kappa_frozen=is_stable(Ak, 0.0),
                 worst_pole=complex(ev[int(np.argmax(ev.real))])))
             if any(abs(p.t - t) < 1e-9 for t in FROZEN_TIMES):
-                cont = mg.continuous_loop(lin)
-                pair = (mg.loop_margins(cont, multiloop=False), mg.loop_margins(samp, multiloop=False))
+                cont = continuous_loop(lin)
+                pair = (loop_margins(cont, multiloop=False), loop_margins(samp, multiloop=False))
                 margins.append(pair)
-                checks.append(tuple(mg.crosscheck(mod, m) if m.stable else None
+                checks.append(tuple(crosscheck(mod, m) if m.stable else None
                                     for mod, m in zip((cont, samp), pair)))
         return FrozenStudy(points=tuple(pts), rows=tuple(rows), margins=tuple(margins), checks=tuple(checks))
 
@@ -265,7 +272,7 @@ def frozen_study(design: FtppcDesign = PAPER_DESIGN, ctx: RunContext | None = No
 # -- JSON helpers ----------------------------------------------------------------------------
 
 
-def _point_json(p: mg.OperatingPoint) -> dict:
+def _point_json(p: OperatingPoint) -> dict:
     return jsonable({
         "label": p.label, "kind": p.kind.value, "t": p.t, "e_eta": p.e_eta, "V": p.V,
         "e_V": p.V - p.alpha_c, "kappa_hat": p.kappa_hat, "Mhat_max_abs": float(np.abs(p.Mhat).max()),
@@ -278,18 +285,18 @@ def _pole(z: complex) -> list[float]:
     return [float(z.real), float(z.imag)]
 
 
-def _margin_row(m: mg.LoopMargins) -> dict:
+def _margin_row(m: LoopMargins) -> dict:
     """The per-channel numbers a reader wants first."""
     return {
         "loop": m.label, "stable": m.stable, "stability_measure": m.stability_measure,
         "min_damping": m.min_damping, "w_min_damping": m.w_min_damping,
         "channels": {c.channel: {
-            "gain_margin": mg._num(c.gain_margin), "gain_margin_low": mg._num(c.gain_margin_low),
-            "gain_margin_low_db": mg._num(c.gain_margin_low_db), "phase_margin_deg": mg._num(c.phase_margin_deg),
+            "gain_margin": json_margin(c.gain_margin), "gain_margin_low": json_margin(c.gain_margin_low),
+            "gain_margin_low_db": json_margin(c.gain_margin_low_db), "phase_margin_deg": json_margin(c.phase_margin_deg),
             "w_gain_cross": c.w_gain_cross, "w_phase_cross_low": c.w_phase_cross_low,
-            "delay_margin_ms": mg._num(c.delay_margin_s * 1e3), "delay_margin_samples": mg._num(c.delay_margin_samples),
-            "disk_alpha": c.disk_margin_alpha, "disk_gain_range": [mg._num(g) for g in c.disk_gain_range],
-            "disk_phase_deg": mg._num(c.disk_phase_deg),
+            "delay_margin_ms": json_margin(c.delay_margin_s * 1e3), "delay_margin_samples": json_margin(c.delay_margin_samples),
+            "disk_alpha": c.disk_margin_alpha, "disk_gain_range": [json_margin(g) for g in c.disk_gain_range],
+            "disk_phase_deg": json_margin(c.disk_phase_deg),
         } for c in m.channels},
         "multiloop_disk_alpha": None if m.multiloop_disk is None else
         [m.multiloop_disk.alpha_lower, m.multiloop_disk.alpha_upper],
@@ -322,7 +329,7 @@ def check_settled_stable(run=None, *, design: FtppcDesign = PAPER_DESIGN, trajec
     cid = ctx.claim_id or "margins.settled-stable"
     st = settled_study(design, ctx)
     cm, cert = st.continuous_margins, st.certificate
-    poles = mg._sorted_poles(cm.closed_loop_poles)
+    poles = sorted_poles(cm.closed_loop_poles)
     ev = {
         "operating_point": _point_json(st.point),
         "closed_loop_poles": [_pole(z) for z in poles],
@@ -350,7 +357,7 @@ def check_settled_stable(run=None, *, design: FtppcDesign = PAPER_DESIGN, trajec
                    summary=summary + " (radius not above the safety factor: not certified)", evidence=ev)
 
 
-def _trajectory_distance(design: FtppcDesign, point: mg.OperatingPoint) -> dict:
+def _trajectory_distance(design: FtppcDesign, point: OperatingPoint) -> dict:
     """How far the simulated trajectory (h = 2.5 ms) is from the equilibrium at SETTLED_T."""
     sc = _scenario()
     every = 1 if _ACTIVE.get() is None else sc.control_every
@@ -375,7 +382,7 @@ def _replay_settled_stable(witness: dict) -> CheckResult:
     """Recompute the settled linearization's closed-loop eigenvalues (the active scenario's design)."""
     cid = witness["claim_id"]
     cm = settled_study(_active_design()).continuous_margins
-    z = mg._sorted_poles(cm.closed_loop_poles)[0]
+    z = sorted_poles(cm.closed_loop_poles)[0]
     if cm.stable:
         return CheckResult(claim_id=cid, verdict=Verdict.NOT_REFUTED, strength=Strength.NUMERICAL,
                            evidence={"n_cases": 1, "spectral_abscissa": cm.stability_measure},
@@ -403,12 +410,12 @@ def _replay_gain(witness: dict) -> CheckResult:
     """Recompute the closed-loop eigenvalues with one channel's loop gain scaled (paper design)."""
     inp = witness["input"]
     st = settled_study(_active_design())
-    ch = st.continuous.channel(mg.CHANNELS.index(inp["channel"]))
+    ch = st.continuous.channel(CHANNELS.index(inp["channel"]))
     k = float(inp["gain_factor"])
     A = ch.closed_loop(k)
-    meas = mg.stability_measure(A, 0.0)
+    meas = stability_measure(A, 0.0)
     cid = witness["claim_id"]
-    if mg.is_stable(A, 0.0):
+    if is_stable(A, 0.0):
         return CheckResult(claim_id=cid, verdict=Verdict.NOT_REFUTED, strength=Strength.NUMERICAL,
                            evidence={"n_cases": 1, "measure": meas},
                            summary=f"replayed: gain factor {k:g} on {inp['channel']} keeps the loop stable")
@@ -436,7 +443,7 @@ def check_settled_targets(run=None, *, design: FtppcDesign = PAPER_DESIGN) -> Ch
     if not cm.stable:
         return _result(cid, Verdict.FALSIFIED, evidence=ev,
                        summary="the nominal settled loop is unstable: no margin at all",
-                       witness=_witness(cid, {"channel": mg.CHANNELS[0], "gain_factor": 1.0},
+                       witness=_witness(cid, {"channel": CHANNELS[0], "gain_factor": 1.0},
                                         "nominal loop unstable"))
     misses = []
     for c in cm.channels:
@@ -459,9 +466,9 @@ def check_settled_targets(run=None, *, design: FtppcDesign = PAPER_DESIGN) -> Ch
                        summary=f"phase margin below {PHASE_TARGET_DEG:g} deg: {table}",
                        witness=_witness(cid, {"channel": worst.channel, "phase_margin_deg": worst.phase_margin_deg},
                                         "phase margin below target"))
-    ch = st.continuous.channel(mg.CHANNELS.index(worst.channel))
+    ch = st.continuous.channel(CHANNELS.index(worst.channel))
     A = ch.closed_loop(k)
-    z = mg._sorted_poles(np.linalg.eigvals(A))[0]
+    z = sorted_poles(np.linalg.eigvals(A))[0]
     ev["witness_eigenvalue"] = _pole(z)
     lows = ", ".join(f"{c.channel} {c.gain_margin_low:.3f} ({c.gain_margin_low_db:+.2f} dB)" for c in cm.channels)
     summary = (f"a gain factor of {k:g} in the {worst.channel} channel alone destabilizes the settled loop "
@@ -489,12 +496,12 @@ def _replay_frozen(witness: dict) -> CheckResult:
     active = _ACTIVE.get()
     opts = None if active is None else SimOptions(t_final=max(float(inp["t"]), 0.01), dt=active.dt,
                                                   control_every=active.control_every)
-    p, = mg.trajectory_points(_scenario(), [float(inp["t"])], options=opts)
-    lin = mg.linearize(p)
+    p, = trajectory_points(_scenario(), [float(inp["t"])], options=opts)
+    lin = linearize(p)
     dt = float(inp["dt"])
-    A = lin.closed_loop if dt == 0 else mg.sampled_loop(lin, dt).closed_loop()
-    meas = mg.stability_measure(A, dt)
-    if mg.is_stable(A, dt):
+    A = lin.closed_loop if dt == 0 else sampled_loop(lin, dt).closed_loop()
+    meas = stability_measure(A, dt)
+    if is_stable(A, dt):
         return CheckResult(claim_id=cid, verdict=Verdict.NOT_REFUTED, strength=Strength.NUMERICAL,
                            evidence={"n_cases": 1, "measure": meas},
                            summary=f"replayed: the frozen loop at t = {p.t:g} s is stable")
@@ -567,10 +574,10 @@ def _frozen_time(ctx):
 # -- margins.sampled --------------------------------------------------------------------------
 
 
-def _critical_period(lin: mg.Linearization, lo: float, hi: float) -> float | None:
+def _critical_period(lin: Linearization, lo: float, hi: float) -> float | None:
     """The sampling period at which the settled sampled loop loses stability (bisection), None if above ``hi``."""
     def stable(h):
-        return mg.is_stable(mg.sampled_loop(lin, h).closed_loop(), h)
+        return is_stable(sampled_loop(lin, h).closed_loop(), h)
 
     if not stable(lo):
         return lo
@@ -582,13 +589,13 @@ def _critical_period(lin: mg.Linearization, lo: float, hi: float) -> float | Non
     return 0.5 * (lo + hi)
 
 
-def _costs(cont: mg.LoopMargins, samp: mg.LoopMargins) -> dict:
+def _costs(cont: LoopMargins, samp: LoopMargins) -> dict:
     out = {}
     for c, s in zip(cont.channels, samp.channels):
         out[c.channel] = {
             "phase_margin_lost_deg": c.phase_margin_deg - s.phase_margin_deg,
             "gain_margin_low_change": s.gain_margin_low - c.gain_margin_low,
-            "gain_margin_high": [mg._num(c.gain_margin), mg._num(s.gain_margin)],
+            "gain_margin_high": [json_margin(c.gain_margin), json_margin(s.gain_margin)],
             "delay_margin_lost_ms": (c.delay_margin_s - s.delay_margin_s) * 1e3,
             "disk_alpha_lost": c.disk_margin_alpha - s.disk_margin_alpha,
         }
@@ -667,17 +674,17 @@ def _frozen_near_T(design: FtppcDesign) -> dict:
     sc = _scenario()
     times = [round(t, 2) for t in np.arange(8.8, 9.61, 0.1)]
     try:
-        pts = mg.trajectory_points(sc, times, design=design,
+        pts = trajectory_points(sc, times, design=design,
                                    options=SimOptions(t_final=times[-1], control_every=2))
     except Exception as err:  # the trajectory may stop earlier for another design: report, do not fail
         return {"error": f"{type(err).__name__}: {err}"}
     rows = []
     for p in pts:
-        lin = mg.linearize(p)
-        s5 = mg.sampled_loop(lin, 0.005)
+        lin = linearize(p)
+        s5 = sampled_loop(lin, 0.005)
         rows.append({"t": p.t, "max_e_over_psi": float(np.max(np.abs(p.e_eta / p.psi_eta))),
-                     "continuous_abscissa": mg.stability_measure(lin.closed_loop, 0.0),
-                     "sampled_5ms_measure": mg.stability_measure(s5.closed_loop(), 0.005)})
+                     "continuous_abscissa": stability_measure(lin.closed_loop, 0.0),
+                     "sampled_5ms_measure": stability_measure(s5.closed_loop(), 0.005)})
     return {"rows": rows, "note": "frozen-time linearizations about the 5 ms trajectory near T; "
                                   "positive measures: the local loop is unstable where |e|/psi grows"}
 
@@ -688,9 +695,9 @@ def _replay_sampled(witness: dict) -> CheckResult:
     cid = witness["claim_id"]
     h = float(witness["input"]["h"])
     st = settled_study(_active_design())
-    A = mg.sampled_loop(st.linearization, h).closed_loop()
-    meas = mg.stability_measure(A, h)
-    if mg.is_stable(A, h):
+    A = sampled_loop(st.linearization, h).closed_loop()
+    meas = stability_measure(A, h)
+    if is_stable(A, h):
         return CheckResult(claim_id=cid, verdict=Verdict.NOT_REFUTED, strength=Strength.NUMERICAL,
                            evidence={"n_cases": 1, "measure": meas},
                            summary=f"replayed: the settled sampled loop is stable at h = {h * 1e3:g} ms")
@@ -746,8 +753,8 @@ def check_crosscheck(run=None, *, design: FtppcDesign = PAPER_DESIGN, frozen: bo
     ev = {
         "n_cases": len(flat), "domain": f"{len(done)} stable loops x 3 channels x (upper gain, lower gain, delay); "
                                         f"{skipped} nominally unstable loops skipped",
-        "tolerance": {"gain": mg.GAIN_TOL, "delay_continuous": mg.DELAY_TOL, "delay_sampled": "one sample",
-                      "pade_order": mg.PADE_ORDER, "gain_scan_limit": mg.GAIN_SCAN_LIMIT,
+        "tolerance": {"gain": GAIN_TOL, "delay_continuous": DELAY_TOL, "delay_sampled": "one sample",
+                      "pade_order": PADE_ORDER, "gain_scan_limit": GAIN_SCAN_LIMIT,
                       "stability": "eigenvalues more than 1e3 eps ||A||_F inside the boundary"},
         "max_relative_gain_disagreement": max((abs(k.eigen_value - k.value) / k.value for _, k in flat
                                                if k.quantity.startswith("gain") and 0 < k.value < math.inf
@@ -770,7 +777,7 @@ def check_crosscheck(run=None, *, design: FtppcDesign = PAPER_DESIGN, frozen: bo
                "eigen_value": k.eigen_value}
         return _result(cid, Verdict.FALSIFIED, summary, ev, _witness(cid, inp, k.detail))
     summary = (f"all {len(flat)} margins of {len(done)} loops agree with closed-loop eigenvalues (gain probes "
-               f"x(1 -+ {mg.GAIN_TOL:g}), delays x(1 -+ {mg.DELAY_TOL:g}) with Pade({mg.PADE_ORDER}) or +-1 "
+               f"x(1 -+ {GAIN_TOL:g}), delays x(1 -+ {DELAY_TOL:g}) with Pade({PADE_ORDER}) or +-1 "
                f"sample); eigenvalue-only boundaries within {ev['max_relative_gain_disagreement']:.1e} (gain), "
                f"{ev['max_relative_delay_disagreement']:.1e} (delay)")
     return _result(cid, Verdict.NOT_REFUTED, summary, ev)

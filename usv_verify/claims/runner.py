@@ -11,14 +11,13 @@ the last failure is the minimal witness.
 
 from __future__ import annotations
 
-import dataclasses
 from typing import Any, Callable
 
-import numpy as np
 from hypothesis import example, given, seed as hyp_seed
 from hypothesis import strategies as st
 from hypothesis.errors import HypothesisException
 
+from usv_verify._json import jsonable  # re-exported: the claims modules and the session import it from here
 from usv_verify.profiles import Budget
 from usv_verify.verdicts import CheckResult, Strength, Verdict
 
@@ -34,33 +33,6 @@ def hypothesis_distribution(domain: str) -> str:
 
 class PropertyFailed(AssertionError):
     """The claim does not hold for this input (carries a human-readable reason)."""
-
-
-def jsonable(x: Any) -> Any:
-    """A JSON-serialisable copy of ``x`` (numpy arrays and scalars to lists and floats): the package's one
-    JSON encoding, with non-finite numbers as the strings ``"nan"``, ``"inf"``, ``"-inf"`` (documented in
-    ``docs/results.schema.json``), so every document it makes is strict JSON."""
-    if isinstance(x, dict):
-        return {str(k): jsonable(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [jsonable(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return jsonable(x.tolist())
-    if isinstance(x, (np.floating, float)):
-        f = float(x)
-        return f if np.isfinite(f) else repr(f)
-    if isinstance(x, (np.integer,)):
-        return int(x)
-    if isinstance(x, (complex, np.complexfloating)):
-        return [jsonable(float(x.real)), jsonable(float(x.imag))]
-    if isinstance(x, (np.bool_,)):
-        return bool(x)
-    if hasattr(x, "value") and isinstance(getattr(x, "value"), str):
-        return x.value
-    if dataclasses.is_dataclass(x) and not isinstance(x, type):
-        doc = {f.name: jsonable(getattr(x, f.name)) for f in dataclasses.fields(x) if f.init}
-        return {"__type__": type(x).__name__, **doc}
-    return x
 
 
 def property_check(

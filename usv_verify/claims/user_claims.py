@@ -286,10 +286,10 @@ def _b_fig5(f: _File, fam: str, paper):
 
 def _b_feasibility(f: _File, fam: str, paper):
     from . import feasibility_claims as fc
-    from usv_verify.analyses import feasibility
+    from usv_verify.analyses.feasibility.catalogue import CLAIM_IDS
     sc = f.sc
     cid = f.cid(fam)
-    stmt = f"{f.name}: {sc.polytope.name}: {feasibility.CLAIM_IDS[fam]}"
+    stmt = f"{f.name}: {sc.polytope.name}: {CLAIM_IDS[fam]}"
     if fam == "lemma1.near-b2":
         stmt += f" (b2 = {sc.switch.b2:g})"
     return _claim(f, fam, lambda ctx: fc.run_check(fam, sc.polytope, sc.switch.b2, cid), paper=paper,

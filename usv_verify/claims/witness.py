@@ -289,7 +289,7 @@ def _margins_input(w: dict) -> None:
     unknown = sorted(set(inp) - {"channel", "gain_factor", "design", "phase_margin_deg"})
     if unknown:
         _fail(f"witness.input.{unknown[0]}", "is not a field of a margins.settled witness input")
-    from usv_verify.analyses.margins import CHANNELS
+    from usv_verify.analyses.margins.loops import CHANNELS
     ch = require(inp, "channel", str, where="witness.input")
     if ch not in CHANNELS:
         _fail("witness.input.channel", f"must be one of {', '.join(CHANNELS)}, got {ch!r}")
