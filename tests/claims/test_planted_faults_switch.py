@@ -59,21 +59,21 @@ def test_without_the_fault_the_switch_acts_and_any_exit_is_shallow():
 
 
 def test_transparency_catches_a_blend_that_leaks_tau(numpy_engine, monkeypatch):
-    from usv_verify.claims import invariance_claims as ic
+    from usv_verify.claims import switch_claims as sw
 
     def leaky(k_groups, u_h, tau, law=None):
         k = np.min(k_groups, axis=-1)
         return k[..., None] * u_h + 1e-9 * tau, k
 
-    monkeypatch.setattr(ic, "blend", leaky)
+    monkeypatch.setattr(sw, "blend", leaky)
     assert run_claim("thm3.transparency", get_budget("ci")).result.verdict is Verdict.FALSIFIED
 
 
 def test_latch_claim_catches_a_switch_without_memory(numpy_engine, monkeypatch):
-    from usv_verify.claims import invariance_claims as ic
+    from usv_verify.claims import switch_claims as sw
 
     def forgetful(k_prev, cls):
         return np.where(cls.dangerous, 0.0, 1.0)  # hysteresis treated as safe
 
-    monkeypatch.setattr(ic, "update_switch", forgetful)
+    monkeypatch.setattr(sw, "update_switch", forgetful)
     assert run_claim("eq48.latch", get_budget("ci")).result.verdict is Verdict.FALSIFIED

@@ -12,7 +12,7 @@ from .context import RunContext
 from .registry import (REGISTRY, Claim, ClaimRun, Method, claim, claim_ids, defer, get_claim, register_group, run_claim,
                        run_claims)
 from . import closed_loop, envelope, feasibility_claims, symbolic_claims  # noqa: F401  (registration side effects)
-from . import invariance_claims  # noqa: F401
+from . import invariance_claims, switch_claims  # noqa: F401
 from . import controller_claims, plant_claims  # noqa: F401  (registration side effects)
 from . import margin_claims  # noqa: F401
 from . import continuous_claims  # noqa: F401

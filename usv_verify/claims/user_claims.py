@@ -503,23 +503,23 @@ def _selected_readings(cfg) -> list[str]:
 
 
 def _b_switch(f: _File, fam: str, paper):
-    from . import invariance_claims as ic
+    from . import switch_claims as sw
     sc = f.sc
     cid = f.cid(fam)
     scs = {sc.name: sc}
     if fam in ("thm3.transparency", "eq48.latch"):
         which = "transparency" if fam == "thm3.transparency" else "latch"
-        return _claim(f, fam, lambda ctx: ic.switch_properties(ctx.budget, sc.switch, which, cid), paper=paper,
-                      replay=ic.switch_replay(cid, which, sc.switch),
+        return _claim(f, fam, lambda ctx: sw.switch_properties(ctx.budget, sc.switch, which, cid), paper=paper,
+                      replay=sw.switch_replay(cid, which, sc.switch),
                       statement=f"{f.name}: {paper.statement} (at the file's b1 = {sc.switch.b1:g}, "
                                 f"b2 = {sc.switch.b2:g})")
     if fam == "thm3.transparency.closed-loop":
-        return _claim(f, fam, lambda ctx: ic.transparency_closed_loop(ctx.budget, scs, own_sim=True, claim_id=cid),
-                      paper=paper, replay=lambda w: ic.transparency_closed_loop(None, scs, own_sim=True, claim_id=cid),
+        return _claim(f, fam, lambda ctx: sw.transparency_closed_loop(ctx.budget, scs, own_sim=True, claim_id=cid),
+                      paper=paper, replay=lambda w: sw.transparency_closed_loop(None, scs, own_sim=True, claim_id=cid),
                       statement=f"{f.name}: along the file's scenario in shared mode, every sample with k = 1 has "
                                 f"u_s = u_h bitwise")
-    return _claim(f, fam, lambda ctx: ic.switching(ctx.budget, scs, own_sim=True, claim_id=cid), paper=paper,
-                  replay=lambda w: ic.replay_switching(w, scs), validate=ic._validate_switching(scs),
+    return _claim(f, fam, lambda ctx: sw.switching(ctx.budget, scs, own_sim=True, claim_id=cid), paper=paper,
+                  replay=lambda w: sw.replay_switching(w, scs), validate=sw._validate_switching(scs),
                   statement=f"{f.name}: {paper.statement} (the file's step and controller period halved twice, over "
                             f"its horizon)")
 
