@@ -5,7 +5,7 @@ suite's own check modules: the :func:`usv_verify.claims.registry.claim` decorato
 :func:`~usv_verify.claims.registry.defer` for claims built from data). Its claims join the registry,
 so every command that reads claims (``claims``, ``check``, ``report``, ``replay``, ``certify``) runs,
 lists, reports, gates and replays them like the paper's. ``examples/plugins/my_claims.py`` is a
-worked example; README, "Adding your own claims", the short version.
+worked example; docs/guide.md, "Adding your own claims", the short version.
 
 Where plugins come from (the CLI loads both before it reads the registry; nothing is loaded at import):
 

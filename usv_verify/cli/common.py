@@ -18,7 +18,7 @@ __all__ = ["UsageError", "Parser", "positive_float", "positive_int", "pick", "fm
 
 #: one profile vocabulary for ``claims``, ``report`` and ``check`` (same default everywhere)
 PROFILES_HELP = ("quick | standard (default) | thorough; dev is a larger standard run, ci an alias of standard "
-                 "(see README, Profiles)")
+                 "(see docs/guide.md, Profiles)")
 DEFAULT_PROFILE = "standard"
 
 
@@ -110,8 +110,8 @@ def plugin_spec(text: str) -> str:
 def add_plugin(p: argparse.ArgumentParser) -> None:
     p.add_argument("--plugin", type=plugin_spec, action="append", default=[], metavar="MODULE_OR_FILE",
                    help="also load the claims a module (dotted name) or a .py file registers (repeatable); "
-                        f"installed packages' `{PLUGIN_GROUP}` entry points are always loaded (README, Adding "
-                        "your own claims)")
+                        f"installed packages' `{PLUGIN_GROUP}` entry points are always loaded (docs/guide.md, "
+                        "Adding your own claims)")
 
 
 def load_plugins(args) -> None:

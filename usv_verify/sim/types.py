@@ -326,7 +326,7 @@ class SimResult:
         return self.modes[0]
 
     def scenario_summary(self, i: int) -> dict[str, Any]:
-        """The JSON summary of scenario ``i`` (keys documented in the README)."""
+        """The JSON summary of scenario ``i`` (keys documented in docs/guide.md, All commands)."""
         s = self.summary
 
         def f(x):
