@@ -23,7 +23,7 @@ def _params():
     for p in claim_params("group:theorem3"):
         cid = p.values[0]
         c = get_claim(cid)
-        marks = list(p.marks) + [pytest.mark.slow]
+        marks = list(p.marks)
         if "study:handover" in c.tags:
             marks.append(pytest.mark.long_study("hand-over study (15-20 s of CPU per set): tests/claims/test_handover_claims.py "
                                                    "checks its verdicts and planted faults, the report runs it"))

@@ -3,8 +3,10 @@
 Every import statement of ``usv_verify`` counts, deferred ones (inside functions) included. The
 layers, lowest first (``LAYERS``): the flat base modules, the model of the paper, simulation,
 scenarios, analyses, claims, output, and the CLI on top. A module may import its own layer (without
-a cycle) and the layers below it, never one above. The checkers are plain functions of
-``{module: source}`` so that the tests below can show them failing on planted faults.
+a cycle) and the layers below it, never one above; beyond the layers, ``FORBIDDEN`` names imports a
+layer may not make although they go down (output draws the report from its results document alone, so
+it imports neither claims nor analyses). The checkers are plain functions of ``{module: source}`` so
+that the tests below can show them failing on planted faults.
 """
 
 from __future__ import annotations
@@ -36,6 +38,13 @@ LAYERS: dict[str, int] = {
     "usv_verify.cli": 7,
 }
 LAYER_NAMES = ("base", "model", "simulation", "scenarios", "analyses", "claims", "output", "cli")
+#: (importing package, packages it must not import) beyond the layers (pyproject.toml's "forbidden"
+#: import-linter contract): the report page is drawn from the results document alone
+#: (usv_verify.claims.session makes it), so output reads no claim object and runs no analysis. Direct imports
+#: suffice: every other package output may import is below analyses, which the layers keep from importing up.
+FORBIDDEN: tuple[tuple[str, tuple[str, ...]], ...] = (
+    ("usv_verify.output", ("usv_verify.claims", "usv_verify.analyses")),
+)
 
 
 def package_sources(root: Path = PACKAGE_DIR) -> dict[str, str]:
@@ -134,6 +143,20 @@ def upward_imports(edges: dict[str, set[str]]) -> list[str]:
     return bad
 
 
+def _under(module: str, package: str) -> bool:
+    return module == package or module.startswith(package + ".")
+
+
+def forbidden_imports(edges: dict[str, set[str]], rules=FORBIDDEN) -> list[str]:
+    """``"a -> b"`` for every import of a package that ``rules`` forbids ``a``'s package to import."""
+    bad = []
+    for a, targets in sorted(edges.items()):
+        for source, banned in rules:
+            if _under(a, source):
+                bad += [f"{a} -> {b}" for b in sorted(targets) if any(_under(b, p) for p in banned)]
+    return bad
+
+
 def long_functions(modules: dict[str, str], limit: int = MAX_FUNCTION_LINES) -> list[str]:
     """``"module.qualname: N lines"`` of every function or method longer than ``limit`` lines."""
     out = []
@@ -173,6 +196,10 @@ def test_no_import_goes_up_a_layer():
     assert upward_imports(EDGES) == []
 
 
+def test_output_imports_neither_claims_nor_analyses():
+    assert forbidden_imports(EDGES) == []
+
+
 def test_every_module_is_in_a_layer():
     for mod in SOURCES:
         layer_of(mod)
@@ -200,6 +227,17 @@ def test_a_planted_upward_import_is_caught():
     assert upward_imports(import_edges(planted)) == [
         "usv_verify.model.plant (model) -> usv_verify.claims.registry (claims)",
     ]
+
+
+def test_a_planted_import_of_claims_or_analyses_in_output_is_caught():
+    planted = dict(SOURCES)
+    planted["usv_verify.output.render"] += "\n\ndef _late():\n    from usv_verify.claims import session\n"
+    planted["usv_verify.output.page"] += "\n\ndef _later():\n    from .. import analyses\n"
+    assert forbidden_imports(import_edges(planted)) == [
+        "usv_verify.output.page -> usv_verify.analyses",
+        "usv_verify.output.render -> usv_verify.claims.session",
+    ]
+    assert upward_imports(import_edges(planted)) == []  # downward imports: the layers alone allow them
 
 
 def test_a_planted_deferred_cycle_is_caught():

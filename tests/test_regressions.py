@@ -124,7 +124,7 @@ def test_no_dataclass_declares_a_field_twice():
 
 
 def test_report_outcome_has_each_field_once():
-    from usv_verify.output.report import ReportOutcome
+    from usv_verify.cli.report import ReportOutcome
     names = [f.name for f in dataclasses.fields(ReportOutcome)]
     assert len(names) == len(set(names)) and "runs" in names
 

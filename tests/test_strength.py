@@ -140,6 +140,7 @@ def test_property_check_distinct_count_on_many_values():
     assert 1 <= r.evidence["n_cases"] <= 4 <= r.evidence["n_calls"]
 
 
+@pytest.mark.slow
 def test_the_settled_lyapunov_certificate_is_numerical_not_a_proof():
     r = mc.check_settled_stable(None, trajectory=False)
     assert r.verdict is NR and r.strength is NUM and "not proved" in r.summary
@@ -147,6 +148,7 @@ def test_the_settled_lyapunov_certificate_is_numerical_not_a_proof():
     assert math.isfinite(r.evidence["certificate"]["radius"]) and "strength_note" in r.evidence
 
 
+@pytest.mark.slow
 def test_an_invariance_campaign_counts_its_initial_design_as_its_independent_cases():
     """The search counts its initial design's independent draws (not its face pushes, nor CMA-ES): they are
     the campaign's independent cases (a count of 0 made every not-refuted invariance verdict state

@@ -51,6 +51,7 @@ def test_removable_singularities_enclose_their_limits():
         assert abs(float(z.v.mid()) - exact) <= float(z.v.rad()) + 1e-14
 
 
+@pytest.mark.slow
 def test_planted_exit_is_certified():
     r = certify_case(SC, mode="human", horizon=12.0)
     assert r.status == "exit certified" and r.certified
@@ -58,6 +59,7 @@ def test_planted_exit_is_certified():
     assert math.isfinite(r.enclosure_width_max) and r.enclosure_width_max < 1e-6
 
 
+@pytest.mark.slow
 def test_inside_short_run_is_certified():
     r = certify_case(SC, mode="shared", horizon=2.0)
     assert r.status == "inside certified" and r.certified
@@ -67,6 +69,7 @@ def test_inside_short_run_is_certified():
     assert "samples" not in js and js["enclosure_width_max"] == r.enclosure_width_max
 
 
+@pytest.mark.slow
 def test_enclosure_contains_float_trajectory_through_handovers(shared_run):
     r = shared_run
     assert r.t_reached == pytest.approx(11.5) and len(r.handovers) >= 4
@@ -81,6 +84,7 @@ def test_enclosure_contains_float_trajectory_through_handovers(shared_run):
     assert chk["checked"] == len(r.samples) and chk["violations"] == []
 
 
+@pytest.mark.slow
 def test_wrong_enclosure_is_caught(shared_run):
     r = shared_run
     from usv_verify.sim.simulator import SimOptions, simulate

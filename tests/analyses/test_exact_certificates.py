@@ -178,6 +178,7 @@ def test_a_point_on_the_wrong_side_by_one_ulp_fails_exactly():
     assert not ok and top > 0
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("check", ["max_violated", "max_near"])
 def test_lemma1_witness_points_are_checked_exactly(check, monkeypatch):
     P = _random_polytope(3)

@@ -226,6 +226,7 @@ def test_parallel_box_rows_are_inconsistent_pairs():
     assert np.linalg.matrix_rank(PA1.S[:2]) == 1 < np.linalg.matrix_rank(H) == 2
 
 
+@pytest.mark.slow
 def test_flat_set_has_no_strict_double_violation_but_four_active_rows():
     flat = Polytope.box([0.0, -1.0, -1.0], [1.0, 1.0, 1.0], name="flat")
     flat = Polytope(S=flat.S, T=np.where(np.arange(6) == 0, 0.0, flat.T), name="x = 0 slab")  # x <= 0, x >= 0
@@ -381,6 +382,7 @@ def test_invalid_input_raises_invalid_parameter(call, name):
     assert info.value.name == name
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("P", [PA1, HEX], ids=["P_a1", "hex"])
 def test_check_all_covers_every_claim_and_is_json(P):
     results = check_all(P, b2=0.3)

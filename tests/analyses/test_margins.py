@@ -75,6 +75,7 @@ def test_third_order_loop_with_integrator_has_gain_margin_6():
     assert rel_err(m.gain_margin_db, 20 * math.log10(6.0)) < 1e-10
 
 
+@pytest.mark.slow
 def test_open_loop_unstable_loop_has_the_analytic_lower_gain_margin():
     # L = 2/(s - 1): closed-loop pole s = -1; it reaches s = 0 when the gain drops to 1/2
     ch = siso([2.0], [1.0, -1.0])
@@ -253,6 +254,7 @@ def test_kappa_kink_does_not_change_the_settled_spectrum(settled):
         assert np.max(np.abs(ev_a - ev_b)) < 1e-9 * np.max(np.abs(ev_a))
 
 
+@pytest.mark.slow
 def test_paper_settled_margins(settled):
     cm = settled.continuous_margins
     assert cm.stable and cm.stability_measure == pytest.approx(-0.3509, abs=1e-3)
@@ -270,6 +272,7 @@ def test_paper_settled_margins(settled):
     assert settled.certificate.certified
 
 
+@pytest.mark.slow
 def test_paper_margins_agree_with_eigenvalues(settled):
     for check in (settled.continuous_check, *settled.sampled_checks):
         assert check is not None and check.agrees, [k.detail for k in check.checks if not k.agrees]
@@ -298,6 +301,7 @@ def test_infinite_margins_are_explicit_and_json_safe(settled):
         json_margin(math.nan)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("check", [
     pytest.param(lambda: mc.check_settled_stable(None, trajectory=False), id="settled-stable"),
     pytest.param(lambda: mc.check_settled_targets(None), id="settled"),
@@ -326,6 +330,7 @@ def test_a_channel_gain_beyond_the_lower_margin_destabilizes_the_loop(settled):
 MISMATCHED = replace(PAPER_DESIGN, model=CYBERSHIP2.scaled(mass=0.7, damping=1.0), name="FTPPC, M_nom = 0.7 M")
 
 
+@pytest.mark.slow
 def test_underestimated_inertia_is_flagged_by_the_stability_claim():
     # M_nom = 0.7 M scales the loop gain of every channel by 0.7, below the lower margins (0.73-0.74)
     r = mc.check_settled_stable(None, design=MISMATCHED, trajectory=False)
@@ -343,6 +348,7 @@ def test_underestimated_inertia_breaches_the_barrier_in_the_nonlinear_loop():
     assert res.status[0] is Status.BARRIER_BREACHED, res.messages[0]
 
 
+@pytest.mark.slow
 def test_frozen_time_instability_comes_from_the_kappa_adaptation():
     fs = mc.frozen_study(PAPER_DESIGN)
     assert any(not r.stable_continuous for r in fs.rows)

@@ -57,6 +57,7 @@ def test_printed_variant_is_falsified_with_replayable_witness(claim_id: str) -> 
     assert r.witness["lhs_value"] - r.witness["rhs_value"] == pytest.approx(replayed, rel=1e-9)
 
 
+@pytest.mark.slow
 def test_remark7_limits_are_zero_and_first_term_is_linear() -> None:
     r = sym.remark7_limits()
     assert r.verdict is Verdict.PROVED, r.summary
@@ -157,6 +158,7 @@ def test_leftover_derivative_is_error() -> None:
 # ---- the suite -----------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_all_checks_ids_order_and_json(results: dict[str, CheckResult]) -> None:
     assert tuple(results) == sym.CLAIM_IDS
     assert len(set(sym.CLAIM_IDS)) == len(sym.CLAIM_IDS)

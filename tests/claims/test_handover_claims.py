@@ -325,9 +325,11 @@ def test_dwell_rule_holds_on_holds_that_do_not_shrink(pa1, monkeypatch):
 
 
 def test_failing_paths_and_the_figure(pa1):
+    from usv_verify.claims.figure_data import handover_figure_data
     from usv_verify.output.handover_figures import handover_figure
     doc = HC.failing_paths(pa1, SMALL_CTX)
     assert doc["n_failing"] >= 1 and doc["paths"]
-    fig = handover_figure(pa1, doc)
+    record = handover_figure_data(pa1, SMALL_CTX)  # the same paths, as the results document's figure record
+    fig = handover_figure(record)
     assert fig["svg"].startswith("<svg") and fig["kind"] == "handover" and "failing" in fig["caption"]
-    assert handover_figure(pa1, {**doc, "paths": []}) is None
+    assert handover_figure({**record, "data": {**record["data"], "paths": []}}) is None

@@ -20,6 +20,9 @@ from usv_verify.sim import simulator
 from usv_verify.sim.executor import ProcessExecutor
 from usv_verify.verdicts import Strength, Verdict
 
+#: the slow set (campaigns, ladders and certification at the quick budget): `pytest -m slow`, and CI
+pytestmark = pytest.mark.slow
+
 QUICK = get_budget("quick")
 
 

@@ -17,6 +17,9 @@ from usv_verify.profiles import get_budget
 from usv_verify.scenarios.config import load_scenario
 from usv_verify.scenarios.shipped import PAPER_SCENARIOS, scenario_text
 
+#: the slow set (every test runs campaigns over the scenarios' 30 s horizon): `pytest -m slow`, and CI
+pytestmark = pytest.mark.slow
+
 #: a small budget (the comparison is of two runs of the same deterministic search, not of the verdicts'
 #: strength); no certification, which does not depend on where the claim came from
 SMALL = dataclasses.replace(get_budget("quick"), invariance_trajectories=48, certify="none")

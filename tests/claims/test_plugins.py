@@ -106,6 +106,7 @@ def _installed_package(site: Path) -> Path:
 # -- the example and an installed package, end to end ---------------------------------------------------
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("scheduler", [None, "processes"])
 def test_the_example_claim_runs_through_claims(scheduler):
     extra = ["--scheduler", scheduler] if scheduler else []
@@ -161,6 +162,7 @@ def test_check_loads_an_installed_package_by_its_entry_point(full_gate):
     assert list(rows).index("tiny.rotation-det") < list(rows).index(EXAMPLE_ID)  # entry points, then --plugin
 
 
+@pytest.mark.slow
 def test_an_installed_package_is_listed_without_plugin_and_gone_without_its_path(tmp_path):
     site = _installed_package(tmp_path / "site")
     r = _cli("claims", "--list", "--only", "tiny", env={"PYTHONPATH": str(site)})
@@ -193,6 +195,7 @@ def test_a_plugin_claim_that_mismatches_its_expectation_fails_the_gate(tmp_path,
     assert doc["mismatches"][0]["expected"] == "not-refuted" and doc["mismatches"][0]["verdict"] == "falsified"
 
 
+@pytest.mark.slow
 def test_a_plugin_claims_witness_replays_with_its_plugin(tmp_path, capsys, clean_registry):
     bad = _plugin_file(tmp_path, "planted", "fault.planted", x=-2.5)
     out = tmp_path / "w"
@@ -346,6 +349,7 @@ _WORKERS = textwrap.dedent('''
 ''')
 
 
+@pytest.mark.slow
 def test_worker_processes_load_the_parents_plugins():
     r = subprocess.run([sys.executable, "-c", _WORKERS, str(EXAMPLE)], cwd=ROOT, capture_output=True, text=True,
                        timeout=600)

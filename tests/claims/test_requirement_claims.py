@@ -129,6 +129,7 @@ def test_the_example_file_states_gated_and_ungated_requirements():
     assert cfg.scenario.polytope.name == shipped.polytope.name and np.array_equal(cfg.scenario.eta0, shipped.eta0)
 
 
+@pytest.mark.slow
 def test_a_requirement_that_holds_is_not_refuted_with_the_campaigns_evidence():
     cfg = load_scenario(EXAMPLE)
     c = next(c for c in requirement_claims(cfg) if c.id.startswith("req.surge-limit/"))
@@ -143,6 +144,7 @@ def test_a_requirement_that_holds_is_not_refuted_with_the_campaigns_evidence():
     assert r.witness is None
 
 
+@pytest.mark.slow
 def test_a_requirement_on_an_undefined_signal_is_inconclusive_not_holding():
     c = one_claim('''
 [[requirement]]
@@ -156,6 +158,7 @@ stl = "always (abs(z_eta_x) < 0.3)"
     assert "undefined" in r.summary
 
 
+@pytest.mark.slow
 def test_a_monitor_with_min_and_max_swapped_is_caught(monkeypatch):
     """The planted fault makes always (margin >= 0) read the largest margin (positive): the claim
     would come out not-refuted, but its re-check of the decisive run against the reference

@@ -180,6 +180,7 @@ def _fingerprint(r: CheckResult) -> str:
     return json.dumps([r.verdict.value, r.summary, ev], sort_keys=True, default=str)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("key", sorted(KEY_EDITS))
 def test_a_changed_key_changes_what_the_claims_run(key):
     edit, family = KEY_EDITS[key]
@@ -187,6 +188,7 @@ def test_a_changed_key_changes_what_the_claims_run(key):
     assert _fingerprint(base) != _fingerprint(changed), f"{key} did not change {family}"
 
 
+@pytest.mark.slow
 def test_simulation_table_is_recorded_and_used():
     cfg = _cfg(a=(_SIM, "dt = 0.00125      # s"), b=("control_every = 1", "control_every = 2"))
     r = _run(cfg, "thm3.switching")
@@ -199,6 +201,7 @@ def test_simulation_table_is_recorded_and_used():
     assert res.evidence["variant"]["dt"] == 0.00125 and res.evidence["variant"]["control_every"] == 2
 
 
+@pytest.mark.slow
 def test_margins_sample_at_the_files_controller_period():
     cfg = _cfg(a=(_SIM, "dt = 0.00125      # s"))
     r = _run(cfg, "margins.sampled")
@@ -209,6 +212,7 @@ def test_margins_sample_at_the_files_controller_period():
 # -- planted faults: the file's values decide the verdict ------------------------------------------
 
 
+@pytest.mark.slow
 def test_a_fast_filter_at_the_files_period_makes_kappa_negative():
     """h b_bar = 0.0025 * 500 = 1.25 > 1: the Euler update of eq. 22 overshoots below 0 (found)."""
     assert _run(_cfg(), "prop1.kappa-nonneg.euler").verdict is Verdict.NOT_REFUTED
@@ -275,6 +279,7 @@ def _probe(cfg) -> str:
     return json.dumps([_fingerprint(execute(claims[f"{p}/mine"], QUICK).result) for p in _PROBES])
 
 
+@pytest.mark.slow
 def test_every_design_and_vessel_key_changes_what_the_claims_run():
     base = _probe(_cfg())
     silent = []

@@ -4,7 +4,7 @@ One session fixture runs ``usv-verify claims --profile quick --witness-dir DIR``
 scenarios and on a scenario file (a copy of paper-fig3-pa1 under another name, its set narrowed
 and its step changed, so its claims differ from the paper's); every witness file is then replayed
 with ``usv-verify replay FILE`` (the scenario-file ones after the file is deleted: the witness
-carries it), and the replay commands of :func:`usv_verify.output.report.replay_command` are run
+carries it), and the replay commands of :func:`usv_verify.claims.session.replay_command` are run
 as printed (each ``&&`` part through the CLI, in a fresh folder).
 """
 
@@ -117,7 +117,7 @@ def _run_printed(command: str, cwd: Path) -> list[int]:
 
 def test_every_printed_replay_command_runs(written, tmp_path):
     from usv_verify.claims import REGISTRY
-    from usv_verify.output.report import replay_command
+    from usv_verify.claims.session import replay_command
     failures = []
     for folder in written:
         for path in _files(folder):

@@ -63,12 +63,14 @@ def test_witness_error_is_in_the_hierarchy():
     assert str(err) == "witness field 'witness.input.eta0': must be finite"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("cid", CLAIMS)
 def test_genuine_witnesses_validate(genuine, cid):
     c, w = validate_witness(genuine[cid])
     assert c.id == cid and w is genuine[cid]["witness"]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("cid", CLAIMS)
 def test_genuine_witnesses_replay_with_exit_0(genuine, cid, tmp_path):
     out = _cli("replay", str(_write(tmp_path, genuine[cid])))
@@ -187,6 +189,7 @@ CLI_FORGED = [
 ]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("cid,edit,field", CLI_FORGED, ids=["V0", "eta0", "scenario", "variant", "claim-id"])
 def test_cli_refuses_forged_witnesses_with_exit_2_and_one_line(genuine, tmp_path, cid, edit, field):
     out = _cli("replay", str(_write(tmp_path, _forge(genuine, cid, edit))))
@@ -196,6 +199,7 @@ def test_cli_refuses_forged_witnesses_with_exit_2_and_one_line(genuine, tmp_path
     assert lines[0].startswith(f"usv-verify: error: witness field {field!r}: "), lines[0]
 
 
+@pytest.mark.slow
 def test_cli_a_well_formed_witness_that_does_not_reproduce_exits_1(genuine, tmp_path):
     doc = _forge(genuine, "plant.energy-decay", lambda d: d["witness"].update(input=[0.1, 0.0, 0.0]))
     out = _cli("replay", str(_write(tmp_path, doc)))

@@ -112,9 +112,10 @@ def test_progress_on_a_terminal_is_a_bar(capsys):
 
 
 def test_report_fail_on_gate_exits_1_when_the_gate_fails(monkeypatch, tmp_path, capsys):
-    from usv_verify.output import report as report_mod
+    from usv_verify.claims.session import GateOutcome
+    from usv_verify.cli import report as report_mod
     # a gate that fails, without running the report's claims: the outcome object only
-    from usv_verify.output.report import GateOutcome, ReportOutcome
+    from usv_verify.cli.report import ReportOutcome
     failing = GateOutcome(checked=1, mismatches=({"id": "x", "command": "c", "expected": "a", "verdict": "b",
                                                   "summary": "s"},))
 
@@ -236,7 +237,7 @@ def test_a_mismatch_on_a_scenario_file_prints_a_replay_command_that_names_the_fi
     import shlex
     from types import SimpleNamespace
 
-    from usv_verify.output.report import gate_outcome
+    from usv_verify.claims.session import gate_outcome
     from usv_verify.profiles import get_budget
     from usv_verify.claims.registry import ClaimRun
     c = _claim("fam.a/mine", Verdict.NOT_REFUTED, Verdict.FALSIFIED)

@@ -58,7 +58,7 @@ def test_report_rejects_an_unknown_profile(capsys, tmp_path):
 
 def test_an_inconclusive_gated_claim_is_undecided_below_the_standard_budget_and_a_mismatch_at_it():
     from usv_verify.claims.registry import Claim, ClaimRun, Method
-    from usv_verify.output.report import gate_outcome
+    from usv_verify.claims.session import gate_outcome
     from usv_verify.profiles import get_budget
     from usv_verify.verdicts import CheckResult, Strength, Verdict
 

@@ -319,6 +319,7 @@ def special(tmp_path_factory):
     return files
 
 
+@pytest.mark.slow
 def test_special_and_huge_scenario_files_are_refused_fast(special):
     def one(item):
         label, (path, rule) = item
@@ -331,6 +332,7 @@ def test_special_and_huge_scenario_files_are_refused_fast(special):
     assert stat.S_ISFIFO(os.stat(special["fifo"][0]).st_mode)
 
 
+@pytest.mark.slow
 def test_other_commands_refuse_them_the_same_way(special):
     def one(item):
         label, (path, rule) = item
@@ -364,6 +366,7 @@ def test_refused_characters_in_names_are_named_by_code_point(tmp_path, key, ch):
     assert ch not in r.err  # printed escaped, never raw
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("key, value", [("plant.m11", 1e308), ("envelope.eta.psi0", 1e308),
                                         ("controller.k_eta", 1e308), ("simulation.dt", 1e308),
                                         ("simulation.t_final", 5e-324), ("human.gain", [1e308, 1.0, 0.3]),
@@ -384,6 +387,7 @@ def test_the_issues_nonsense_values_name_the_key_written(tmp_path, key, value):
     assert r.seconds < FAST_S
 
 
+@pytest.mark.slow
 def test_every_key_path_of_a_shipped_file_with_a_wrong_value(tmp_path):
     """Every key path of paper-fig3-pa1.toml given every other type, extreme and edge numbers, deleted, or
     joined by an unknown key: ``validate`` gives one line per file; a strict mutation is refused naming
@@ -459,6 +463,7 @@ for argv in json.load(open(sys.argv[1])):
 """
 
 
+@pytest.mark.slow
 def test_every_field_of_every_witness_family_mutated(witness_dir, tmp_path):
     """Every field of every witness written in this session, replaced by other types and extreme numbers or
     deleted, replayed through ``usv_verify.cli.main``: exit 2 with one line, or a replay verdict (0 / 1)
@@ -510,6 +515,7 @@ def _forged(tmp_path: Path, doc, name="w.json") -> Path:
     return f
 
 
+@pytest.mark.slow
 def test_the_issues_witness_cases(witness_dir, tmp_path):
     thm1 = _genuine(witness_dir, "thm1.autonomy")
     inv = _genuine(witness_dir, "thm3.invariance_P_a3")
@@ -568,6 +574,7 @@ def test_the_issues_witness_cases(witness_dir, tmp_path):
         assert d["s"] < 10, (label, d["s"])
 
 
+@pytest.mark.slow
 def test_a_continuous_witness_with_zero_tolerances_is_refused(witness_dir, tmp_path):
     thm1 = _genuine(witness_dir, "thm1.autonomy")
     w = copy.deepcopy(thm1["witness"])
@@ -583,6 +590,7 @@ def test_a_continuous_witness_with_zero_tolerances_is_refused(witness_dir, tmp_p
 # --------------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("args, must", [
     (("--control-every", "9" * 20), "--control-every"),
     (("--t-final", "1", "--control-every", "1000"), "longer than the horizon"),

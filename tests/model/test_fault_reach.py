@@ -227,6 +227,7 @@ def _differs(a, b) -> bool:
     return not same.all()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("key", sorted(SITES))
 def test_a_fault_planted_as_a_value_reaches_the_auto_engine(key):
     """Through one of its callers at least (a fault in ``wrap_angle`` shows in the closed loop, not in
@@ -246,6 +247,7 @@ def test_a_fault_planted_as_a_value_reaches_the_auto_engine(key):
     raise AssertionError(f"a fault in {key} did not change the run through any of {tried}")
 
 
+@pytest.mark.slow
 def test_the_issue_example_base_under_value_rate():
     """Replacing ``FixedTimeEnvelope._base`` changed nothing under ``auto`` before (issue 16)."""
     problem, modes, opts = _configuration("mixed")

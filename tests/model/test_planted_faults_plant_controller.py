@@ -215,6 +215,7 @@ def _param(cid, fault, verdict):
     return pytest.param(cid, fault, verdict, id=f"{cid}-{fault.__name__.lstrip('_')}", marks=marks)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("claim_id, fault, verdict", [_param(*f) for f in FAULTS])
 def test_planted_fault_is_caught(numpy_engine, claim_id, fault, verdict, monkeypatch):
     fault(monkeypatch)

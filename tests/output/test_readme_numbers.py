@@ -1,9 +1,11 @@
-"""README's generated blocks ("What it finds", performance) agree with what the tool produces.
+"""The documentation's generated blocks agree with what the tool produces: "What it finds" in README.md,
+the performance figures in docs/performance.md.
 
 ``scripts/readme_numbers.py`` makes the blocks from a ``results.json`` and the shipped benchmark files;
-README.md carries them between ``<!-- generated:NAME -->`` markers. The slow test makes a fresh quick
-report and fails when README's blocks differ from what the script makes of it (or are missing); the
-fast tests show the comparison catches a changed number, a changed benchmark and a missing block.
+each page carries its own between ``<!-- generated:NAME -->`` markers. The slow test makes a fresh quick
+report and fails when a page's block differs from what the script makes of it (or is missing); the
+fast tests show the comparison catches a changed number, a changed benchmark, a missing block and a
+block on the wrong page.
 """
 
 from __future__ import annotations
@@ -86,26 +88,53 @@ def test_a_changed_number_a_changed_benchmark_and_a_missing_block_are_caught(tmp
 def test_the_check_command_exits_0_1_2(tmp_path, capsys):
     results = tmp_path / "results.json"
     results.write_text(json.dumps(_doc()))
-    readme = tmp_path / "README.md"
-    readme.write_text(rn.render(rn.generate(_doc(), BENCH)) + "\n")
+    blocks = rn.generate(_doc(), BENCH)
+    readme, perf = tmp_path / "README.md", tmp_path / "performance.md"
+    readme.write_text("# x\n\n" + rn.render({"findings": blocks["findings"]}) + "\n")
+    perf.write_text("# Performance\n\n" + rn.render({"performance": blocks["performance"]}) + "\n")
     args = ["--results", str(results), "--benchmarks", str(BENCH)]
     assert rn.main([*args, "--check", str(readme)]) == 0
+    assert rn.main([*args, "--check", str(readme), str(perf)]) == 0
     readme.write_text(readme.read_text().replace("0.00315", "0.00999"))
     assert rn.main([*args, "--check", str(readme)]) == 1
     assert "differs" in capsys.readouterr().err
+    assert rn.main([*args, "--check", str(perf)]) == 0
+    assert rn.main([*args, "--check", str(tmp_path / "missing.md")]) == 2
     assert rn.main(["--results", str(tmp_path / "missing.json")]) == 2
+    capsys.readouterr()
+    assert rn.main([*args, "--block", "performance"]) == 0
+    out = capsys.readouterr().out
+    assert rn.marker("performance") in out and rn.marker("findings") not in out
+
+
+def test_each_block_is_checked_on_its_own_page(tmp_path):
+    """README.md must carry the findings, docs/performance.md the performance figures, each only its own."""
+    assert rn.HOMES == {"findings": "README.md", "performance": "docs/performance.md"}
+    blocks = rn.generate(_doc(), BENCH)
+    readme, perf, other = tmp_path / "README.md", tmp_path / "performance.md", tmp_path / "notes.md"
+    readme.write_text(rn.render({"performance": blocks["performance"]}) + "\n")  # the wrong block
+    perf.write_text("no block here\n")
+    other.write_text("nothing\n")
+    diffs = rn.check_pages([readme, perf, other], blocks)
+    assert len(diffs) == 3, diffs
+    assert "README.md has no block <!-- generated:findings -->" in diffs[0]
+    assert "performance.md has no block <!-- generated:performance -->" in diffs[1]
+    assert "notes.md has no generated block" in diffs[2]
+    other.write_text(rn.render({"findings": blocks["findings"]}) + "\n")  # another page: the blocks it has
+    assert rn.check_pages([other], blocks) == []
 
 
 @pytest.mark.slow
-def test_readme_blocks_agree_with_a_fresh_quick_report_and_the_benchmark_files(tmp_path):
-    from usv_verify.output.report import build_report
+def test_the_pages_blocks_agree_with_a_fresh_quick_report_and_the_benchmark_files(tmp_path):
+    from usv_verify.cli.report import build_report
 
     out = build_report(None, "quick", tmp_path / "report")
     blocks = rn.generate(json.loads(out.json_path.read_text()), BENCH)
-    readme = (ROOT / "README.md").read_text(encoding="utf-8")
-    missing = [n for n in rn.BLOCKS if n not in rn.readme_blocks(readme)]
-    assert not missing, (f"README.md has no generated block(s) {missing}: paste the output of "
-                         "`usv-verify report --profile quick && python scripts/readme_numbers.py` into it")
-    assert rn.differences(readme, blocks) == [], ("README.md disagrees with the tool; regenerate with "
-                                                  "`usv-verify report --profile quick && "
-                                                  "python scripts/readme_numbers.py`")
+    regenerate = ("`usv-verify report --profile quick && python scripts/readme_numbers.py --block NAME`, "
+                  "then `python scripts/readme_numbers.py --check`")
+    for name, home in rn.HOMES.items():
+        text = (ROOT / home).read_text(encoding="utf-8")
+        assert name in rn.readme_blocks(text), (f"{home} has no generated block {name!r}: paste the output of "
+                                                f"{regenerate.replace('NAME', name)} into it")
+        assert rn.differences(text, {name: blocks[name]}, page=home) == [], (
+            f"{home} disagrees with the tool; regenerate with {regenerate.replace('NAME', name)}")

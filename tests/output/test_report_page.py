@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from usv_verify.scenarios.config import load_scenario
-from usv_verify.output.report import build_report
+from usv_verify.cli.report import build_report
 from usv_verify.scenarios.shipped import scenario_text
 
 SCHEMA = Path(__file__).resolve().parents[2] / "docs" / "results.schema.json"
@@ -134,7 +134,7 @@ def test_two_runs_with_the_same_seed_give_the_same_verdicts_and_figures(report, 
 def test_decimation_keeps_every_extremum_and_nan_gap():
     import numpy as np
 
-    from usv_verify.output.figures import BUCKETS, decimate
+    from usv_verify.claims.figure_data import BUCKETS, decimate
 
     rng = np.random.default_rng(5)
     n = 6001  # 15 s of 2.5 ms samples: not a multiple of the bucket width
@@ -160,7 +160,7 @@ def test_decimation_keeps_every_extremum_and_nan_gap():
 def test_switch_signal_keeps_every_switch():
     import numpy as np
 
-    from usv_verify.output.figures import step_points
+    from usv_verify.claims.figure_data import step_points
 
     k = np.ones(6001)
     for a, b in ((100, 101), (2000, 2050), (5999, 6001)):  # a one-sample pulse, a longer one, one at the end
@@ -186,15 +186,16 @@ def test_margin_figure_marks_the_closest_approach():
 
 def test_findings_are_labelled_by_kind():
     from usv_verify.claims.registry import Claim, ClaimRun, Method
-    from usv_verify.output.report import finding_category
+    from usv_verify.claims.session import claim_record
+    from usv_verify.output.findings import finding_category
     from usv_verify.verdicts import CheckResult, Strength, Verdict
 
     def run(tags, summary, witness, evidence=None, method=Method.SIMULATION, source="-", strength=Strength.SAMPLED,
             verdict=Verdict.FALSIFIED):
         c = Claim(id="x/y", source=source, statement="-", method=method, check=None, expected=Verdict.FALSIFIED,
                   tags=tags)
-        return ClaimRun(c, CheckResult(claim_id="x/y", verdict=verdict, summary=summary, witness=witness,
-                                       evidence=evidence or {}, strength=strength), 0.0)
+        return claim_record(ClaimRun(c, CheckResult(claim_id="x/y", verdict=verdict, summary=summary, witness=witness,
+                                                    evidence=evidence or {}, strength=strength), 0.0))
 
     inv = ("study:invariance", "set:P_a1", "reading:consistent")
     assert finding_category(run(inv, "precondition_failed at t = 1 s", {"case": {"status": "precondition_failed"}})) \
@@ -409,7 +410,7 @@ def test_every_registered_claim_has_a_group_of_the_paper_and_new_families_are_re
     from usv_verify.claims import REGISTRY
     from usv_verify.claims.registry import Claim, Method
     from usv_verify.claims.user_claims import user_claims
-    from usv_verify.output.report import CLAIM_GROUPS, claim_group
+    from usv_verify.claims.session import CLAIM_GROUPS, claim_group
     from usv_verify.scenarios.config import load_scenario
     from usv_verify.scenarios.shipped import scenario_text
     from usv_verify.verdicts import Verdict
@@ -436,7 +437,7 @@ def test_every_registered_claim_has_a_group_of_the_paper_and_new_families_are_re
 
 
 def test_headline_is_the_first_clause_outside_brackets():
-    from usv_verify.output.report import headline
+    from usv_verify.output.findings import headline
 
     assert headline("P_a3: leaves P_a by 0.797 mm at t = 3.2 s (found by policy after 2 trajectories; halved)") \
         == "P_a3: leaves P_a by 0.797 mm at t = 3.2 s"
@@ -448,7 +449,7 @@ def test_headline_is_the_first_clause_outside_brackets():
 
 
 def test_numbers_carry_units_and_fields_readable_labels():
-    from usv_verify.output.report import evidence_rows, fmt_length, fmt_value
+    from usv_verify.output.formatting import evidence_rows, fmt_length, fmt_value
 
     assert fmt_length(0.00315) == "3.15 mm" and fmt_length(-2.51) == "-2.51 m" and fmt_length(-0.0008) == "-0.8 mm"
     rows = dict(evidence_rows({"smallest_margin": -0.0007973, "n_cases": 10000, "seconds": 1.5,
@@ -461,7 +462,7 @@ def test_numbers_carry_units_and_fields_readable_labels():
 @pytest.mark.slow
 def test_witnesses_beside_results_json_are_linked_and_replayable(paper_report):
     from usv_verify.claims.witness import validate_witness
-    from usv_verify.output.report import witness_file_name
+    from usv_verify.claims.session import witness_file_name
 
     doc = json.loads(paper_report.json_path.read_text())
     html = paper_report.html_path.read_text()
@@ -479,6 +480,7 @@ def test_witnesses_beside_results_json_are_linked_and_replayable(paper_report):
 
 def test_a_stale_witness_file_is_removed(tmp_path):
     from usv_verify.claims.registry import Claim, ClaimRun, Method
+    from usv_verify.claims.session import claim_record
     from usv_verify.output.report import write_witnesses
     from usv_verify.verdicts import CheckResult, Strength, Verdict
 
@@ -488,7 +490,7 @@ def test_a_stale_witness_file_is_removed(tmp_path):
     (tmp_path / "witnesses").mkdir()
     (tmp_path / "witnesses" / "old_claim.json").write_text("{}")
     (tmp_path / "witnesses" / "notes.txt").write_text("kept")
-    written = write_witnesses([run], tmp_path)
+    written = write_witnesses([claim_record(run)], tmp_path)
     assert sorted(p.name for p in (tmp_path / "witnesses").iterdir()) == ["notes.txt", "x.y_z.json"]
     assert json.loads(written["x.y/z"].read_text()) == {"claim_id": "x.y/z", "witness": {"a": 1.5}}
 
@@ -529,7 +531,7 @@ def test_figures_use_the_scenarios_horizon_and_captions_match_simulate(paper_rep
         caption = _html.unescape(fig.group(1))
         assert f"{sc.t_final:g} s (the scenario's horizon)" in caption
         assert f"switches {int(res.summary.handovers[0])} times" in caption, (name, caption)
-    from usv_verify.output.report import FIG56_STATED, PAPER_FIG34, PAPER_FIG34_STATES
+    from usv_verify.output.page import FIG56_STATED, PAPER_FIG34, PAPER_FIG34_STATES
 
     blocks = re.findall(r'<h3 id="paper-[^"]*">(.*?)</h3>', page)
     figs = sorted({sc.figure for sc in PAPER_SCENARIOS.values()} & set(PAPER_FIG34))
@@ -546,7 +548,8 @@ def test_the_report_draws_the_hand_over_figure_for_a_failing_set_only():
     """Issue 17: the autonomy-only paths from the failing hand-over states, over the set, for each set whose
     thm3.autonomy-after-handover claim is falsified in the run (and none where it is not)."""
     from usv_verify.claims.registry import ClaimRun, get_claim
-    from usv_verify.output.report import _handover_figures
+    from usv_verify.claims.figure_data import handover_figures
+    from usv_verify.output.handover_figures import handover_figure
     from usv_verify.profiles import get_budget
     from usv_verify.scenarios.shipped import get_scenario
     from usv_verify.verdicts import CheckResult, Verdict
@@ -558,6 +561,7 @@ def test_the_report_draws_the_hand_over_figure_for_a_failing_set_only():
                           witness={"x": 1} if verdict is Verdict.FALSIFIED else None)
         return ClaimRun(get_claim(cid), res, 0.0)
     budget = get_budget("quick")
-    assert _handover_figures([run(Verdict.NOT_REFUTED)], [sc], budget) == []
-    figs = _handover_figures([run(Verdict.FALSIFIED)], [sc], budget)
-    assert len(figs) == 1 and figs[0]["svg"].lstrip().startswith("<svg") and "P_a1" in figs[0]["caption"]
+    assert handover_figures([run(Verdict.NOT_REFUTED)], [sc], budget) == []
+    figs = handover_figures([run(Verdict.FALSIFIED)], [sc], budget)
+    drawn = [handover_figure(f) for f in figs]  # the records' data, drawn
+    assert len(figs) == 1 and drawn[0]["svg"].lstrip().startswith("<svg") and "P_a1" in drawn[0]["caption"]

@@ -162,6 +162,7 @@ def test_paper_gates_match_the_claims_registry(name):
         assert gate.expected is get_claim(claim_id).expected, claim_id
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("mode", ["auto", "human", "shared"])
 @pytest.mark.parametrize("name", list(EXPECTED))
 def test_simulation_identical_to_the_python_definition(name, mode):
@@ -472,6 +473,7 @@ def _check_loads_or_config_error(text: str) -> None:
         assert cfg.scenario.name and cfg.gates
 
 
+@pytest.mark.slow
 @get_budget().hypothesis_settings(max_examples=4 * get_budget().max_examples, deadline=None)
 @given(data=st.data())
 @example(data=None)  # the unmutated file

@@ -324,6 +324,7 @@ def rtamt_mismatches(n: int, seed: int) -> list:
     return bad
 
 
+@pytest.mark.slow
 def test_the_monitor_equals_rtamt_on_1000_random_formulas_and_traces():
     """rtamt's discrete-time offline monitor (period 1 s, integer bounds: rtamt requires bounds that are
     multiples of the period) at every sample of the trace, the last ones included: both truncate the

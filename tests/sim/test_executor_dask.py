@@ -32,6 +32,7 @@ def _assert_same_result(a, b):
         np.testing.assert_array_equal(getattr(a.summary, f), getattr(b.summary, f), err_msg=f)
 
 
+@pytest.mark.slow
 def test_chunked_simulation_does_not_depend_on_chunking_or_executor():
     p = _problem()
     modes = ["shared", "human", "auto"] * 3 + ["shared", "shared"]  # rows differ: chunks must keep the order
@@ -93,6 +94,7 @@ def dask_executor():
     ex.close()
 
 
+@pytest.mark.slow
 def test_chunked_simulation_on_a_dask_cluster(dask_executor):
     p = _problem(7)
     o = SimOptions(t_final=0.5, keep_series=False)
@@ -198,6 +200,7 @@ def _cli(*args, timeout=60):
                           timeout=timeout, env=env)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("answer", [None, HTTP_ANSWER], ids=["silent", "http"])
 def test_check_exits_2_within_30_s_on_a_silent_or_foreign_peer(answer):
     pytest.importorskip("distributed")
@@ -271,6 +274,7 @@ def _workers_after_kill9(tmp_path, mode: str) -> list[int]:
     return _survivors_after_kill9(proc)
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not Path("/proc").is_dir(), reason="reads /proc")
 def test_pool_workers_end_with_a_parent_killed_by_sigkill(tmp_path):
     assert _workers_after_kill9(tmp_path, "ours") == []
@@ -282,6 +286,7 @@ def test_pool_workers_end_with_a_parent_killed_by_sigkill(tmp_path):
             os.kill(pid, signal.SIGKILL)
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(not Path("/proc").is_dir(), reason="reads /proc")
 def test_report_workers_end_when_the_cli_is_killed(tmp_path):
     """``kill -9`` of a ``report`` that started its claims pool: no worker outlives it."""
@@ -325,6 +330,7 @@ def _ppid(pid: int) -> int | None:
         return None
 
 
+@pytest.mark.slow
 def test_local_cluster_workers_end_with_their_parent(tmp_path):
     pytest.importorskip("distributed")
     script = tmp_path / "cluster.py"
@@ -408,6 +414,7 @@ def test_ctrl_c_with_a_local_cluster_is_one_line_and_leaves_no_worker(tmp_path, 
     assert not [p for p in kids if _alive(p)]
 
 
+@pytest.mark.slow
 def test_a_local_cluster_leaves_no_gc_callback_in_this_process():
     """The in-process scheduler switches Dask's GC diagnosis on: a gc callback, where Python ignores an
     exception ("Exception ignored in ..."), so a Ctrl-C during a collection was lost and the command
@@ -444,6 +451,7 @@ def test_sigint_deferred_holds_one_interrupt_and_not_a_second():
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
 
 
+@pytest.mark.slow
 def test_sigint_deferred_blocks_sigint_in_processes_started_in_the_block():
     from usv_verify.sim.executor import sigint_deferred
 

@@ -20,7 +20,7 @@ import sys
 from typing import Sequence
 
 from usv_verify import __version__
-from usv_verify.cli import check, claims, replay, report, scenarios, simulate
+from usv_verify.cli import check, claims, render, replay, report, scenarios, simulate
 from usv_verify.cli.common import Parser, UsageError
 from usv_verify.cli.process import Terminated, end_by_sigint, gone_readers, sigterm_unwinds, to_devnull
 from usv_verify.errors import InvalidParameter, UsvVerifyError
@@ -35,6 +35,7 @@ COMMANDS = {
     "replay": (replay.add_parser, replay.run),
     "certify": (replay.add_certify_parser, replay.run_certify),
     "report": (report.add_parser, report.run),
+    "render": (render.add_parser, render.run),
     "check": (check.add_parser, check.run),
 }
 _OPTIONAL = ("validate",)  # command modules added when present (usv_verify/cli/<name>.py)

@@ -1,12 +1,53 @@
-"""``usv-verify report``: run the claims, write safety-report.html and results.json (and witnesses)."""
+"""``usv-verify report``: run the claims, write results.json (and witnesses), then safety-report.html from it.
+
+:func:`build_report` runs a claims session (:func:`usv_verify.claims.session.run_session`: the claims, the
+gate, the figures' data, into one results document) and writes the report folder from that document alone
+(:func:`usv_verify.output.report.write_report`: witnesses, ``results.json`` and the page rendered from the
+text written, replaced together); ``usv-verify render results.json`` redraws the same page later.
+"""
 
 from __future__ import annotations
 
+import time
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Callable
 
-from usv_verify.cli.common import add_config, add_profile, add_scheduler
+from usv_verify.cli.common import add_config, add_plugin, add_profile, add_scheduler, load_plugins
 
 HELP = "run the claims and write safety-report.html and results.json"
+
+
+@dataclass(frozen=True)
+class ReportOutcome:
+    html_path: Path
+    json_path: Path
+    gate: object  # usv_verify.claims.session.GateOutcome
+    counts: dict[str, int]
+    wall_time: float
+    results: dict = field(repr=False)
+    #: the claim runs the results were built from
+    runs: tuple = field(default=(), repr=False)
+    #: claim id -> the witness file written beside results.json (falsified claims with a witness)
+    witnesses: dict[str, Path] = field(default_factory=dict, repr=False)
+
+
+def build_report(configs=None, run=None, out_dir: Path | str = "reports",
+                 progress: Callable[[int, int, str], None] | None = None,
+                 workers: int | None = None) -> ReportOutcome:
+    """Run the claims (the registry for the paper scenarios, or the scenario files' own claims) in the
+    context ``run`` (a :class:`~usv_verify.claims.context.RunContext`, or a budget or profile name), with the
+    figures' computations, and write into ``out_dir``: each falsified claim's witness under ``witnesses/``,
+    ``results.json`` and ``safety-report.html`` drawn from it."""
+    from usv_verify.claims.session import run_session
+    from usv_verify.output.report import write_report
+
+    t0 = time.perf_counter()
+    session = run_session(configs, run, progress=progress, workers=workers)
+    files = write_report(session.document, out_dir)
+    return ReportOutcome(html_path=files.html_path, json_path=files.json_path, gate=session.gate,
+                         counts=session.document["counts"], wall_time=time.perf_counter() - t0,
+                         results=session.document, runs=session.runs, witnesses=files.witnesses)
 
 
 def add_parser(sub) -> None:
@@ -19,9 +60,11 @@ def add_parser(sub) -> None:
                    help="exit 1 when the gate fails or is undecided (default: 0 once the report is written)")
     r.add_argument("--junit", type=Path, metavar="FILE", help="also write the gated claims as JUnit XML to FILE")
     r.add_argument("--summary", type=Path, metavar="FILE", help="also write a Markdown summary to FILE")
+    add_plugin(r)
 
 
 def run(args) -> int:
+    load_plugins(args)  # the installed entry points and --plugin, before any claim is read
     from usv_verify.cli.common import Progress, budget_for, check_out_dir, check_out_file, load_configs, run_context
     configs = load_configs(args.config)
     budget = budget_for(args.profile)
@@ -29,7 +72,6 @@ def run(args) -> int:
     for opt, path in (("--junit", args.junit), ("--summary", args.summary)):
         if path is not None:
             check_out_file(path, opt)
-    from usv_verify.output.report import build_report
     out = build_report(configs, run_context(args, budget, progress=Progress()), args.out,
                        workers=1 if args.scheduler is not None else None)
     from usv_verify.cli.check import publish

@@ -1,6 +1,6 @@
 """What CI systems read: JUnit XML, GitHub Actions annotations, a Markdown summary of the gate.
 
-Pure functions of the claim runs and the gate outcome (:func:`usv_verify.output.report.gate_outcome`);
+Pure functions of the claim runs and the gate outcome (:func:`usv_verify.claims.session.gate_outcome`);
 the CLI decides where they go.
 
 JUnit: one ``testsuite`` (``usv-verify gate``) with one ``testcase`` per gated claim, ``classname`` the

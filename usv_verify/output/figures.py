@@ -1,17 +1,17 @@
 """Figures for the safety report, as self-contained inline SVG strings.
 
-Computing lives elsewhere: every function here only reads result objects
-(simulation series, claim evidence) and draws. Output is deterministic
-(fixed SVG hash salt, no date metadata), so two runs give identical figures.
+Computing lives elsewhere: every function here only draws the arrays it is
+given (series of a results document, claim evidence). Output is deterministic
+(fixed SVG hash salt, no date metadata), so the same data give identical figures.
 
 Figures stay vector (no rasterization) and truthful when series are long:
-a time series is plotted through :func:`decimate`, which cuts it into
-:data:`BUCKETS` buckets and keeps, per bucket, its first and last sample and
-the samples where each plotted quantity is smallest and largest (and the
-edges of NaN gaps), so no spike or dip is lost; a 0/1 switch signal keeps
-exactly its change points (lossless for a step plot). Log and symlog axes
-have no minor ticks and plain-text (Unicode superscript) labels, which keeps
-matplotlib's tick machinery and mathtext out of the hot path.
+the series arrive decimated by :func:`usv_verify.claims.figure_data.decimate`
+(per bucket its first and last sample and the samples where each drawn
+quantity is smallest and largest, and the edges of NaN gaps, so no spike or
+dip is lost; a 0/1 switch signal exactly its change points), and every sample
+given is drawn. Log and symlog axes have no minor ticks and plain-text
+(Unicode superscript) labels, which keeps matplotlib's tick machinery and
+mathtext out of the hot path.
 
 matplotlib is used through its object-oriented API only: each figure is a
 :class:`matplotlib.figure.Figure` made directly on an Agg canvas
@@ -28,12 +28,9 @@ import math
 
 import numpy as np
 
-from usv_verify.model.constraints import Polytope
-
 __all__ = ["trajectory_xy", "error_vs_envelope", "error_ratio", "switch_signal", "margin_over_time",
            "margin_and_switch", "tracking_error_strategies", "closest_approach_hist", "closest_approach_dots",
-           "margins_chart", "bar_chart", "bode_plot", "decimate", "step_points", "series_colours", "BUCKETS",
-           "HALF", "FULL"]
+           "margins_chart", "bar_chart", "bode_plot", "series_colours", "HALF", "FULL", "LOG_FLOOR"]
 
 _RC = {"svg.hashsalt": "usv-verify", "svg.fonttype": "none", "font.size": 9, "axes.grid": True,
        "grid.alpha": 0.3, "figure.dpi": 100, "path.simplify": True}
@@ -43,9 +40,8 @@ PALETTE = ("#0072B2", "#D55E00", "#009E73", "#CC79A7", "#E69F00", "#56B4E9", "#0
            "#44AA99")
 #: figure widths (inches at 100 dpi) for two figures per row and for one full-width figure of the report
 HALF, FULL = 6.4, 12.8
-#: buckets per plotted line (longer series only): a bucket keeps its first and last sample and the minimum
-#: and maximum of each decimated quantity, so a line has at most 4 (a path decimated on x and y: 6) per bucket
-BUCKETS = 400
+#: the floor of a log axis: smaller values (and zeros) are drawn at it
+LOG_FLOOR = 1e-9
 
 
 def series_colours(labels) -> dict[str, str]:
@@ -100,51 +96,6 @@ def _svg(fig) -> str:
     return text[text.index("<svg"):]  # drop the XML prolog and DOCTYPE: inline in HTML
 
 
-# -- decimation ----------------------------------------------------------------------------
-
-
-def decimate(*ys, buckets: int = BUCKETS) -> np.ndarray:
-    """Sorted indices of the samples to plot for the series ``ys`` (each of length N, sharing one x).
-
-    Series of at most ``4 * buckets`` samples are kept whole. Longer ones are
-    cut into ``buckets`` consecutive buckets of equal length; each keeps its
-    first and last sample and, for every ``y`` in ``ys``, the samples of its
-    minimum and maximum (NaN ignored), plus both sides of every change between
-    finite and NaN (so gaps stay gaps). Every extremum of every bucket is
-    plotted: the drawn line covers the same range as the full series in each
-    bucket, and a dip or spike of a single sample survives.
-    """
-    arrays = [np.asarray(y, dtype=float) for y in ys]
-    n = arrays[0].shape[0]
-    if n <= 4 * buckets:
-        return np.arange(n)
-    w = -(-n // buckets)  # samples per bucket (the last one may be shorter)
-    rows = -(-n // w)
-    starts = np.arange(rows) * w
-    keep = [starts, np.minimum(starts + w - 1, n - 1), np.array([n - 1])]
-    pad = rows * w - n
-    for y in arrays:
-        finite = np.isfinite(y)
-        lo = np.pad(np.where(finite, y, np.inf), (0, pad), constant_values=np.inf).reshape(rows, w)
-        hi = np.pad(np.where(finite, y, -np.inf), (0, pad), constant_values=-np.inf).reshape(rows, w)
-        keep.append(starts + np.argmin(lo, axis=1))
-        keep.append(starts + np.argmax(hi, axis=1))
-        edges = np.flatnonzero(finite[1:] != finite[:-1])
-        keep.extend([edges, edges + 1])
-    idx = np.unique(np.concatenate(keep))
-    return idx[idx < n]
-
-
-def step_points(k: np.ndarray) -> np.ndarray:
-    """Indices where a piecewise-constant signal changes (with the first and last sample): lossless for
-    ``step(where="post")``. NaN counts as one value."""
-    k = np.asarray(k, dtype=float)
-    if k.size <= 2:
-        return np.arange(k.size)
-    same = (k[1:] == k[:-1]) | (np.isnan(k[1:]) & np.isnan(k[:-1]))
-    return np.unique(np.concatenate([[0], np.flatnonzero(~same) + 1, [k.size - 1]]))
-
-
 # -- axes ----------------------------------------------------------------------------------
 
 _SUP = str.maketrans("-0123456789", "\u207b\u2070\u00b9\u00b2\u00b3\u2074\u2075\u2076\u2077\u2078\u2079")
@@ -197,38 +148,40 @@ def _equal_aspect(ax, xlim, ylim) -> tuple[tuple[float, float], tuple[float, flo
     return (x0, x1), (mid - half, mid + half)
 
 
-def _xy_region(ax, P: Polytope, xlim, ylim):
-    """Shade the x-y section of P_a (rows that do not involve the heading) inside the view, exactly.
+def _xy_region(ax, region: dict, xlim, ylim):
+    """Shade the x-y section of the set ``region`` (``{"name", "S", "T"}``: the rows ``S eta + T <= 0``; rows
+    that do not involve the heading) inside the view, exactly.
 
     The view rectangle is clipped by each half-plane ``s_j . (x, y) + t_j <= 0``
     (a convex polygon, computed, not sampled); the outline is drawn only along
     the constraint lines, not along the edges of the view.
     """
-    rows = np.flatnonzero(np.abs(P.S[:, 2]) < 1e-12) if P.S.shape[1] > 2 else np.arange(P.m)
+    S, T = np.asarray(region["S"], dtype=float), np.asarray(region["T"], dtype=float)
+    norms = np.linalg.norm(S, axis=1)
+    rows = np.flatnonzero(np.abs(S[:, 2]) < 1e-12) if S.shape[1] > 2 else np.arange(S.shape[0])
     poly = [np.array([xlim[0], ylim[0]]), np.array([xlim[1], ylim[0]]), np.array([xlim[1], ylim[1]]),
             np.array([xlim[0], ylim[1]])]
     for r in rows:
-        poly = _clip_halfplane(poly, P.S[r, :2], float(P.T[r]))
+        poly = _clip_halfplane(poly, S[r, :2], float(T[r]))
         if len(poly) < 3:
             return
     xy = np.array(poly)
     ax.fill(xy[:, 0], xy[:, 1], color="#2e8b57", alpha=0.12, lw=0)
     scale = max(xlim[1] - xlim[0], ylim[1] - ylim[0])
-    on = np.abs(xy @ P.S[rows, :2].T + P.T[rows]) <= 1e-9 * scale * P.row_norms[rows]  # (vertices, rows)
+    on = np.abs(xy @ S[rows, :2].T + T[rows]) <= 1e-9 * scale * norms[rows]  # (vertices, rows)
     for i in range(len(xy)):
         j = (i + 1) % len(xy)
         if np.any(on[i] & on[j]):
             ax.plot(xy[[i, j], 0], xy[[i, j], 1], color="#2e8b57", lw=1.2)
 
 
-def trajectory_xy(P: Polytope, title: str, runs: dict[str, tuple[np.ndarray, str]],
+def trajectory_xy(region: dict, title: str, runs: dict[str, tuple[np.ndarray, str]],
                   reference: np.ndarray | None = None, focus: tuple[str, ...] | None = None) -> str:
-    """x-y paths (``runs``: label -> (eta (N, 3), colour)) over the x-y section of P_a.
+    """x-y paths (``runs``: label -> (xy (N, 2), colour), the first sample marked) over the x-y section of
+    the set ``region`` (see :func:`_xy_region`).
 
     The view covers the runs named in ``focus`` (default: all) and the reference, padded; other runs
-    are drawn clipped to it (a human-only path that leaves far away shows where it leaves). Each path is
-    decimated (:func:`decimate`) on x and y together: every bucket keeps the samples of its extreme x and
-    extreme y.
+    are drawn clipped to it (a human-only path that leaves far away shows where it leaves).
     """
     focus = tuple(runs) if focus is None else focus
     with _style():
@@ -239,15 +192,13 @@ def trajectory_xy(P: Polytope, title: str, runs: dict[str, tuple[np.ndarray, str
         lo, hi = allxy.min(axis=0), allxy.max(axis=0)
         pad = 0.3 * max(hi - lo) + 0.3
         xlim, ylim = _equal_aspect(ax, (lo[0] - pad, hi[0] + pad), (lo[1] - pad, hi[1] + pad))
-        _xy_region(ax, P, xlim, ylim)
+        _xy_region(ax, region, xlim, ylim)
         if reference is not None:
             ref = np.asarray(reference)
-            i = decimate(ref[:, 0], ref[:, 1])
-            ax.plot(ref[i, 0], ref[i, 1], ":", color="k", lw=1, label="reference")
+            ax.plot(ref[:, 0], ref[:, 1], ":", color="k", lw=1, label="reference")
         for label, (eta, colour) in runs.items():
             eta = np.asarray(eta)
-            i = decimate(eta[:, 0], eta[:, 1])
-            ax.plot(eta[i, 0], eta[i, 1], color=colour, lw=1.4, label=label)
+            ax.plot(eta[:, 0], eta[:, 1], color=colour, lw=1.4, label=label)
             ax.plot(eta[0, 0], eta[0, 1], "o", color=colour, ms=3)
         ax.set_xlim(*xlim)
         ax.set_ylim(*ylim)
@@ -255,7 +206,7 @@ def trajectory_xy(P: Polytope, title: str, runs: dict[str, tuple[np.ndarray, str
         ax.set_xlabel("x (m)")
         ax.set_ylabel("y (m)")
         ax.set_title(title)
-        ax.plot([], [], "s", color="#2e8b57", alpha=0.3, label=f"{P.name or 'P_a'} (x-y section)")
+        ax.plot([], [], "s", color="#2e8b57", alpha=0.3, label=f"{region['name'] or 'P_a'} (x-y section)")
         _legend_outside(ax, where="right")
         return _svg(fig)
 
@@ -268,12 +219,10 @@ def error_vs_envelope(t: np.ndarray, e: np.ndarray, psi: np.ndarray, k: float, t
         fig, axes = _subplots(1, 3, figsize=(9.0, 2.8), sharey=True)
         bound = (2 / np.pi) * np.arctan(k)
         for i, ax in enumerate(axes):
-            err = np.maximum(np.abs(e[:, i]), 1e-9)
-            j = decimate(err)
-            ax.semilogy(t[j], err[j], color=AUTO, lw=1.1, label="|e|")
-            j = decimate(psi[:, i])
-            ax.semilogy(t[j], psi[j, i], color=ENV, lw=1.1, label="psi (envelope)")
-            ax.semilogy(t[j], bound * psi[j, i], "--", color=ENV, lw=0.9, label=f"barrier bound {bound:.3g} psi")
+            err = np.maximum(np.abs(e[:, i]), LOG_FLOOR)
+            ax.semilogy(t, err, color=AUTO, lw=1.1, label="|e|")
+            ax.semilogy(t, psi[:, i], color=ENV, lw=1.1, label="psi (envelope)")
+            ax.semilogy(t, bound * psi[:, i], "--", color=ENV, lw=0.9, label=f"barrier bound {bound:.3g} psi")
             ax.set_title(labels[i])
             ax.set_xlabel("t (s)")
         _log_ticks(axes[0].yaxis)  # shared y: one locator and formatter for the three panels
@@ -283,12 +232,12 @@ def error_vs_envelope(t: np.ndarray, e: np.ndarray, psi: np.ndarray, k: float, t
 
 
 def switch_signal(t: np.ndarray, k: np.ndarray, title: str) -> str:
-    """The switch k (0 autonomy, 1 human) as a step plot of its change points (every switch drawn)."""
-    t, k = np.asarray(t), np.asarray(k)
-    i = step_points(k)
+    """The switch k (0 autonomy, 1 human) as a step plot of the samples given (its change points,
+    :func:`usv_verify.claims.figure_data.step_points`, draw every switch)."""
+    t, k = np.asarray(t), np.asarray(k, dtype=float)
     with _style():
         fig, ax = _subplots(figsize=(9.0, 1.8))
-        ax.step(t[i], k[i], where="post", color=SHARED, lw=1.0)
+        ax.step(t, k, where="post", color=SHARED, lw=1.0)
         ax.set_ylim(-0.1, 1.1)
         ax.set_yticks([0, 1], ["autonomy (0)", "human (1)"])
         ax.set_xlabel("t (s)")
@@ -297,10 +246,9 @@ def switch_signal(t: np.ndarray, k: np.ndarray, title: str) -> str:
 
 
 def _margin_curve(ax, t, m, colour, label: str, minima: dict) -> None:
-    """One signed-margin curve (decimated without losing extrema) and its closest approach: the one given in
-    ``minima`` (the simulator's, over every plant step) or else the curve's own, marked and labelled."""
-    i = decimate(m)
-    ax.plot(t[i], m[i], color=colour, lw=1.1, label=label)
+    """One signed-margin curve and its closest approach: the one given in ``minima`` (the simulator's, over
+    every plant step) or else the curve's own, marked and labelled."""
+    ax.plot(t, m, color=colour, lw=1.1, label=label)
     if label not in minima and np.any(np.isfinite(m)):
         k = int(np.nanargmin(m))
         minima[label] = (float(t[k]), float(m[k]))
@@ -396,9 +344,8 @@ def bode_plot(w: np.ndarray, curves: dict[str, tuple[np.ndarray, np.ndarray]], t
         w = np.asarray(w)
         for label, (mag, ph) in curves.items():
             db, ph = 20 * np.log10(np.maximum(np.asarray(mag), 1e-300)), np.asarray(ph)
-            i = decimate(db, ph)
-            a1.semilogx(w[i], db[i], lw=1.1, label=label)
-            a2.semilogx(w[i], ph[i], lw=1.1, label=label)
+            a1.semilogx(w, db, lw=1.1, label=label)
+            a2.semilogx(w, ph, lw=1.1, label=label)
         _log_ticks(a2.xaxis)  # shared x
         a1.axhline(0.0, color="k", lw=0.7)
         a2.axhline(-180.0, color="k", lw=0.7)
@@ -410,22 +357,20 @@ def bode_plot(w: np.ndarray, curves: dict[str, tuple[np.ndarray, np.ndarray]], t
         return _svg(fig)
 
 
-def error_ratio(t: np.ndarray, e: np.ndarray, psi: np.ndarray, k: float, title: str) -> str:
-    """|e_i(t)| / psi_i(t) per degree of freedom against the barrier's guarantee (2/pi) arctan(k), log scale.
+def error_ratio(channels: dict[str, tuple[np.ndarray, np.ndarray]], k: float, title: str) -> str:
+    """|e_i(t)| / psi_i(t) per degree of freedom (``channels``: label (x, y, phi) -> (t, ratio)) against the
+    barrier's guarantee (2/pi) arctan(k), log scale.
 
     Theorem 1's claim is ``|e_i| < psi_i (2/pi) arctan(k)``: on this scale it is one horizontal line for all
     three degrees of freedom.
     """
-    t = np.asarray(t)
     bound = (2 / np.pi) * np.arctan(k)
-    labels = ("x", "y", "phi")
-    colours = series_colours(labels)
+    colours = series_colours(channels)
     with _style():
         fig, ax = _subplots(figsize=(HALF, 2.7))
-        for i, label in enumerate(labels):
-            r = np.maximum(np.abs(e[:, i]) / psi[:, i], 1e-9)
-            j = decimate(r)
-            ax.semilogy(t[j], r[j], color=colours[label], lw=1.0, label=f"|e_{label}| / psi_{label}")
+        for label, (t, r) in channels.items():
+            r = np.maximum(np.asarray(r, dtype=float), LOG_FLOOR)
+            ax.semilogy(np.asarray(t), r, color=colours[label], lw=1.0, label=f"|e_{label}| / psi_{label}")
         ax.axhline(bound, color="k", ls="--", lw=0.9, label=f"barrier guarantee {bound:.3g}")
         ax.axhline(1.0, color=ENV, ls=":", lw=0.9, label="envelope (1)")
         _log_ticks(ax.yaxis)
@@ -436,25 +381,25 @@ def error_ratio(t: np.ndarray, e: np.ndarray, psi: np.ndarray, k: float, title: 
         return _svg(fig)
 
 
-def margin_and_switch(t: np.ndarray, series: dict[str, tuple[np.ndarray, str]], k: np.ndarray, title: str,
-                      minima: dict[str, tuple[float, float]] | None = None) -> str:
-    """The signed margin to P_a (label -> (margin, colour), symlog) above the shared run's switch k_sf.
+def margin_and_switch(series: dict[str, tuple[np.ndarray, np.ndarray, str]], switch: tuple[np.ndarray, np.ndarray],
+                      title: str, minima: dict[str, tuple[float, float]] | None = None) -> str:
+    """The signed margin to P_a (label -> (t, margin, colour), symlog) above the shared run's switch k_sf
+    (``switch``: (t, k) at its change points, drawn as steps).
 
     Each run's closest approach is marked: ``minima`` (label -> (t, margin), e.g. the simulator's summary
     over every plant step) or else the smallest plotted sample.
     """
-    t, k = np.asarray(t), np.asarray(k)
+    tk, k = np.asarray(switch[0]), np.asarray(switch[1], dtype=float)
     minima = dict(minima or {})
     with _style():
         fig, (a1, a2) = _subplots(2, 1, figsize=(HALF, 3.0), sharex=True,
                                      gridspec_kw={"height_ratios": [3, 1]})
-        for label, (m, colour) in series.items():
-            _margin_curve(a1, t, np.asarray(m, dtype=float), colour, label, minima)
+        for label, (t, m, colour) in series.items():
+            _margin_curve(a1, np.asarray(t), np.asarray(m, dtype=float), colour, label, minima)
         _margin_axis(a1)
         a1.set_ylabel("margin (m/rad)")
         a1.set_title(title)
-        i = step_points(k)
-        a2.step(t[i], k[i], where="post", color=SHARED, lw=0.9)
+        a2.step(tk, k, where="post", color=SHARED, lw=0.9)
         a2.set_ylim(-0.15, 1.15)
         a2.set_yticks([0, 1], ["autonomy", "human"])
         a2.set_ylabel("k_sf")
@@ -465,17 +410,15 @@ def margin_and_switch(t: np.ndarray, series: dict[str, tuple[np.ndarray, str]], 
         return _svg(fig)
 
 
-def tracking_error_strategies(t: np.ndarray, errors: dict[str, tuple[np.ndarray, str]],
+def tracking_error_strategies(errors: dict[str, tuple[np.ndarray, np.ndarray, str]],
                               bounds: dict[str, tuple[float, str]], settle: float, title: str) -> str:
-    """Position tracking error (label -> (max(|e_x|, |e_y|) (m), colour)) of several controllers, log scale,
+    """Position tracking error (label -> (t, max(|e_x|, |e_y|) (m), colour)) of several controllers, log scale,
     with the paper's stated bounds (label -> (m, colour), dashed) and the settling time T (dotted)."""
-    t = np.asarray(t)
     with _style():
         fig, ax = _subplots(figsize=(HALF, 2.9))
-        for label, (err, colour) in errors.items():
-            err = np.maximum(np.asarray(err, dtype=float), 1e-9)
-            j = decimate(err)
-            ax.semilogy(t[j], err[j], color=colour, lw=1.1, label=label)
+        for label, (t, err, colour) in errors.items():
+            err = np.maximum(np.asarray(err, dtype=float), LOG_FLOOR)
+            ax.semilogy(np.asarray(t), err, color=colour, lw=1.1, label=label)
         for label, (b, colour) in bounds.items():
             ax.axhline(b, color=colour, ls="--", lw=0.9, label=label)
         ax.axvline(settle, color=ENV, ls=":", lw=0.9, label=f"T = {settle:.4g} s")
