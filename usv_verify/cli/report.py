@@ -40,8 +40,12 @@ def build_report(configs=None, run=None, out_dir: Path | str = "reports",
     figures' computations, and write into ``out_dir``: each falsified claim's witness under ``witnesses/``,
     ``results.json`` and ``safety-report.html`` drawn from it."""
     from usv_verify.claims.session import run_session
+    from usv_verify.output import render  # noqa: F401  (loaded before the claims run: see below)
     from usv_verify.output.report import write_report
 
+    # Hypothesis draws constants from the package modules loaded when a property runs, so a property claim's
+    # cases depend on which modules are imported by then: the page's modules are loaded before the session,
+    # so every report of a process (and of every process) runs its claims with the same modules loaded.
     t0 = time.perf_counter()
     session = run_session(configs, run, progress=progress, workers=workers)
     files = write_report(session.document, out_dir)
