@@ -5,7 +5,7 @@ with its process pool), under different ``PYTHONHASHSEED`` values: string hashin
 order of sets of strings, changes between the two runs, and nothing is shared between them (no
 in-process cache, no warm state). The two files are compared after removing exactly the fields of
 :data:`TIMING_FIELDS`, which is also the list in the docstring of
-:func:`usv_verify.output.report.results_document`.
+:func:`usv_verify.claims.session.results_document`.
 """
 
 from __future__ import annotations
