@@ -3,7 +3,8 @@
     nice -n 10 python benchmarks/engine_flops.py            # counts, throughput, engine ratio
 
 1. **Count** (static, from the kernel's code): the AST of each kernel function of
-   ``usv_verify/sim/compiled.py`` is walked; every float ``+ - * /`` (and ``**``, unary minus,
+   ``usv_verify/sim/compiled_phases.py`` and ``compiled_scalar.py`` is walked (the lanes kernel does the same
+   arithmetic per lane); every float ``+ - * /`` (and ``**``, unary minus,
    augmented assignment) is one flop, every ``math.*`` call one "transcendental" (counted apart; each is
    some 10-40 flops in libm), a call to another kernel function adds that function's count, a ``for``
    over ``range(3)`` multiplies by 3 (over the set's rows by ``m``, its groups by ``g x p``); an ``if``
@@ -30,7 +31,14 @@ import time
 import numba
 import numpy as np
 
-from usv_verify.sim import compiled as C
+from types import SimpleNamespace
+
+from usv_verify.model.constraints import constraint_groups
+from usv_verify.sim import compiled_phases, compiled_scalar
+
+#: the kernel's functions by name: the row-wise phases and the scalar pieces (the lanes kernel,
+#: usv_verify/sim/compiled_lanes.py, does the same arithmetic per lane in the same order)
+C = SimpleNamespace(**{**vars(compiled_scalar), **vars(compiled_phases), "constraint_groups": constraint_groups})
 
 INT_NAMES = {"i", "j", "n", "n0", "n1", "p", "q", "r", "k", "hi", "ri", "c_i"}
 

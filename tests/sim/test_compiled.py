@@ -17,7 +17,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from usv_verify.sim import compiled, simulator
+from usv_verify.sim import compiled, compiled_marshal, simulator
 from usv_verify.model.baselines import classic_ppc_design
 from usv_verify.model.controller import FtppcGains, TermForm
 from usv_verify.model.disturbance import Disturbance
@@ -172,7 +172,7 @@ def test_block_boundaries_do_not_matter(monkeypatch):
     problem, opts = adversarial(sc, 5, seed=5, horizon=2.0)
     opts = dataclasses.replace(opts, keep_series=False, engine="compiled", control_every=2)
     whole = simulate(problem, "shared", opts)
-    monkeypatch.setattr(compiled, "_block_length", lambda problem: 7)
+    monkeypatch.setattr(compiled_marshal, "_block_length", lambda problem: 7)
     pieces = simulate(problem, "shared", opts)
     for f in dataclasses.fields(whole.summary):
         np.testing.assert_array_equal(getattr(whole.summary, f.name), getattr(pieces.summary, f.name), f.name)

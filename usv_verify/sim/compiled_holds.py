@@ -26,11 +26,7 @@ from __future__ import annotations
 import contextlib
 import contextvars
 import functools
-import hashlib
 import math
-import sys
-import time
-from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
@@ -38,8 +34,11 @@ from scipy.integrate._ivp import dop853_coefficients as _dop
 
 from usv_verify.errors import InvalidParameter
 
-from . import compiled as _c
+from . import compiled_jit as _j
 from . import compiled_loop as _L
+from . import compiled_scalar as _s
+from . import compiled_types as _t
+from .compiled_jit import enable_cache, noticed_call
 
 __all__ = ["INTEGRATORS", "preferred_integrator", "choose_integrator", "run_holds", "HoldNumbers", "noticed_call",
            "enable_cache",
@@ -132,7 +131,7 @@ def _scratch(m: int) -> Scratch:
                    e(m, dtype=np.bool_), e(m, dtype=np.bool_))
 
 
-_njit = _c._njit
+_njit = _j.njit
 
 
 @_njit
@@ -226,7 +225,7 @@ def _event(H, i, which, t, y, W, X):
     """Event 0: the barrier (:func:`compiled_loop.barrier_row`); 1: the signed margin to P_a."""
     if which == 0:
         return _L.barrier_row(H, i, t, y, W, X.ed, X.edd)
-    return _c._signed_margin(y, H.S, H.T, H.norms)
+    return _s._signed_margin(y, H.S, H.T, H.norms)
 
 
 @_njit
@@ -294,8 +293,8 @@ def _settled_safe(H, i, t, y, X):
     for r in range(S.shape[0]):
         x = y[0] * S[r, 0] + y[1] * S[r, 1] + y[2] * S[r, 2] + T[r]
         xd = w0 * S[r, 0] + w1 * S[r, 1] + w2 * S[r, 2]
-        g2 = 1.0 / (x + b2) - 1.0 / b2 if x > -b2 else _c._INF
-        g1 = 1.0 / (x + b1) - 1.0 / b1 if x > -b1 else _c._INF
+        g2 = 1.0 / (x + b2) - 1.0 / b2 if x > -b2 else _s._INF
+        g1 = 1.0 / (x + b1) - 1.0 / b1 if x > -b1 else _s._INF
         rs[r] = (x < -b2) or (xd <= g2)
         rd[r] = (x >= -b1) and ((not H.printed_band) or x < 0.0) and (xd >= g1)
     groups = H.groups
@@ -303,12 +302,12 @@ def _settled_safe(H, i, t, y, X):
         for p in range(groups.shape[1]):
             if (not rs[groups[q, p]]) or rd[groups[q, p]]:
                 return False
-    if not _c._signed_margin(y, S, T, H.norms) > 0.0:
+    if not _s._signed_margin(y, S, T, H.norms) > 0.0:
         return False
     _L.reference_row(H, i, t, X.ed, X.edd)
     rate = (w0 - X.edd[0], w1 - X.edd[1], w2 - X.edd[2])
     for p in range(3):
-        if not abs(_c._tracking_error(y, X.ed, p)) <= H.psi_inf_e:
+        if not abs(_s._tracking_error(y, X.ed, p)) <= H.psi_inf_e:
             return False
         if not abs(rate[p]) <= H.psi_inf_v:
             return False
@@ -321,7 +320,7 @@ def _point(H, i, t, y, t_h, acc, X):
     speed, the first recovery; returns the smallest margin at the point. ``acc`` = (min, t_min, face,
     speed, recovered, chunk start) of the chunk."""
     S, T, norms, rm = H.S, H.T, H.norms, X.rm
-    m = _c._INF
+    m = _s._INF
     face = 0
     for r in range(S.shape[0]):
         rm[r] = -(y[0] * S[r, 0] + y[1] * S[r, 1] + y[2] * S[r, 2] + T[r]) / norms[r]
@@ -337,7 +336,7 @@ def _point(H, i, t, y, t_h, acc, X):
 
 @_njit
 def _face_at(H, y):
-    m = _c._INF
+    m = _s._INF
     face = 0
     for r in range(H.S.shape[0]):
         v = -(y[0] * H.S[r, 0] + y[1] * H.S[r, 1] + y[2] * H.S[r, 2] + H.T[r]) / H.norms[r]
@@ -362,7 +361,7 @@ def _chunk(H, i, t, t1, t_h, grid_dt, X, W, rtol, atol, nfev, max_nfev, acc, ev,
     m_last = 0.0
     kg = 0  # next grid point t + kg grid_dt
     while True:
-        min_step = 10.0 * abs(np.nextafter(t, _c._INF) - t)
+        min_step = 10.0 * abs(np.nextafter(t, _s._INF) - t)
         if h_abs < min_step:
             h_abs = min_step
         rejected = False
@@ -431,7 +430,7 @@ def _hold_row(H, i, y0, t_h, hold, chunk, grid_dt, after_exit, max_nfev, rtol, a
     """Hold ``i`` (``hold_continuous``'s loop of chunks): results into ``of[i]``, ``oi[i]``."""
     for k in range(_N):
         X.y[k] = y0[k]
-    acc[0] = _c._INF
+    acc[0] = _s._INF
     acc[3] = math.sqrt(y0[3] * y0[3] + y0[4] * y0[4] + y0[5] * y0[5])
     face0 = 0
     for r in range(H.S.shape[0]):
@@ -523,45 +522,9 @@ class HoldNumbers(NamedTuple):
 _OWN = (_hold_rows,)
 
 
-def enable_cache(kernel, deps) -> None:
-    """numba's on-disk cache for ``kernel`` (``cache=True``, deferred as in :mod:`.compiled`).
-
-    numba keys a cached function by its own file only; these kernels are compiled with the functions of the
-    modules ``deps`` (:mod:`.compiled`, :mod:`.compiled_loop`) inlined, so a cache entry made from other
-    versions of those files is removed first (their hash is kept beside the cache)."""
-    kernel.enable_caching()
-    with contextlib.suppress(OSError, AttributeError):
-        folder = Path(kernel._cache._cache_path)
-        digest = hashlib.sha256(b"".join(Path(m.__file__).read_bytes() for m in deps)).hexdigest()
-        stem = f"{kernel.py_func.__module__.rsplit('.', 1)[-1]}.{kernel.py_func.__name__}"
-        stamp = folder / f"{stem}.deps"
-        if stamp.exists() and stamp.read_text() == digest:
-            return
-        for f in folder.glob(f"{stem}-*.nb[ic]"):
-            f.unlink()
-        stamp.write_text(digest)
-
-
 @functools.cache
 def _enable_cache() -> None:
-    enable_cache(_hold_rows, (_c, _L))
-
-
-#: a first run that compiles for longer than this (s) says so on stderr (a cached run loads in well under)
-COMPILE_NOTICE_S = 1.0
-
-
-def noticed_call(kernel, what: str, *args):
-    """``kernel(*args)``; the process's first call of ``kernel`` that compiled (no on-disk cache yet) for
-    longer than :data:`COMPILE_NOTICE_S` says so, once, on stderr."""
-    first = not kernel.signatures
-    t0 = time.perf_counter()
-    out = kernel(*args)
-    took = time.perf_counter() - t0
-    if first and took > COMPILE_NOTICE_S and any(kernel.stats.cache_misses.values()):
-        print(f"usv-verify: compiled {what} in {took:.1f} s (once; numba caches it on disk for later runs)",
-              file=sys.stderr)
-    return out
+    enable_cache(_hold_rows)
 
 
 def run_holds(problem, clock, y0, t_start, hold: float, *, chunk: float = 0.5, grid_dt: float = 0.0005,
@@ -575,7 +538,7 @@ def run_holds(problem, clock, y0, t_start, hold: float, *, chunk: float = 0.5, g
     B = y0.shape[0]
     H = _L.loop_params(problem, clock, barrier_tol) if params is None else params
     X = _scratch(H.S.shape[0])
-    W = _c._work(H.S.shape[0])
+    W = _t._work(H.S.shape[0])
     of = np.full((B, N_F), np.nan)
     oi = np.zeros((B, N_I), dtype=np.int64)
     args = (H, y0, np.ascontiguousarray(t_start, dtype=float), float(hold), float(chunk), float(grid_dt),

@@ -22,14 +22,22 @@ from typing import NamedTuple
 
 import numpy as np
 
-from usv_verify.model.controller import FtppcDesign
+from usv_verify.model.constraints import Polytope, constraint_groups
+from usv_verify.model.controller import FtppcDesign, FtppcGains
 from usv_verify.model.disturbance import Disturbance
-from usv_verify.model.handover_readings import CappedEnvelopeDesign, NearestShrunkenTarget, SaturatedDesign
+from usv_verify.model.filter import FilterParams
+from usv_verify.model.handover_readings import (
+    CappedEnvelopeDesign,
+    NearestShrunkenTarget,
+    SaturatedDesign,
+)
 from usv_verify.model.performance import ExponentialEnvelope, FixedTimeEnvelope
 from usv_verify.model.plant import VesselParams
 from usv_verify.model.reference import Reference
+from usv_verify.model.shared import DangerousReading, SwitchParams
 
-from . import compiled as _c
+from . import compiled_jit as _j
+from . import compiled_scalar as _s
 
 __all__ = ["LoopParams", "loop_params", "unsupported_reason", "base_design", "rhs_row", "barrier_row",
            "output_row", "N_STATE"]
@@ -91,15 +99,15 @@ def base_design(design):
 
 def unsupported_reason(problem) -> str | None:
     """Why the compiled loop cannot integrate ``problem``'s continuous loop (None: it can)."""
-    if not _c.available():
+    if not _j.available():
         return "numba is not installed"
     ctrl, _ = base_design(problem.controller)
     if ctrl is None:
         return f"controller {type(problem.controller).__name__} is not an FtppcDesign (or a reading's wrapper of one)"
-    known = [("gains", ctrl.gains, _c.FtppcGains), ("filter", ctrl.filt, _c.FilterParams),
+    known = [("gains", ctrl.gains, FtppcGains), ("filter", ctrl.filt, FilterParams),
              ("controller model", ctrl.model, VesselParams), ("plant", problem.plant, VesselParams),
-             ("disturbance", problem.disturbance, Disturbance), ("constraint set", problem.polytope, _c.Polytope),
-             ("switch", problem.switch, _c.SwitchParams)]
+             ("disturbance", problem.disturbance, Disturbance), ("constraint set", problem.polytope, Polytope),
+             ("switch", problem.switch, SwitchParams)]
     for what, obj, typ in known:
         if type(obj) is not typ:
             return f"{what} {type(obj).__name__} is not one the kernel knows"
@@ -127,17 +135,17 @@ def loop_params(problem, clock, barrier_tol: float = 1e-4) -> LoopParams:
     ``psi0_eta``, ``psi0_V``); the reference has 1 or B rows."""
     ctrl, sat = base_design(problem.controller)
     B = int(np.shape(clock.t0)[0])
-    g = _c._controller_scalars(ctrl)
+    g = _s._controller_scalars(ctrl)
     p0e = np.empty((B, 3))
     p0v = np.empty((B, 3))
     pe, pv = np.asarray(clock.psi0_eta, dtype=float), np.asarray(clock.psi0_V, dtype=float)
     for i in range(B):
-        _c._row_setup(i, g, np.ascontiguousarray(pe), np.ascontiguousarray(pv), p0e[i], p0v[i])
-    same_env = bool(g[_c.EE_KIND] == g[_c.EV_KIND] and g[_c.EE_INF] == g[_c.EV_INF]
-                    and g[_c.EE_RATE] == g[_c.EV_RATE] and g[_c.EE_A] == g[_c.EV_A])
+        _s._row_setup(i, g, np.ascontiguousarray(pe), np.ascontiguousarray(pv), p0e[i], p0v[i])
+    same_env = bool(g[_s.EE_KIND] == g[_s.EV_KIND] and g[_s.EE_INF] == g[_s.EV_INF]
+                    and g[_s.EE_RATE] == g[_s.EV_RATE] and g[_s.EE_A] == g[_s.EV_A])
     model, plant, poly, dist = ctrl.model, problem.plant, problem.polytope, problem.disturbance
     lim = problem.actuator_limits
-    f = _c._f64
+    f = _s._f64
     return LoopParams(
         g=g, Cm=np.array([model.m11, model.m22, model.m23]), CM=f(model.M), CD=f(model.D),
         Pm=np.array([plant.m11, plant.m22, plant.m23]), PD=f(plant.D), PMinv=f(plant.Minv),
@@ -147,15 +155,15 @@ def loop_params(problem, clock, barrier_tol: float = 1e-4) -> LoopParams:
         dist=f(np.stack([np.broadcast_to(np.asarray(getattr(dist, k), dtype=float), (3,))
                          for k in ("constant", "amplitude", "omega", "phase")])),
         same_env=same_env, S=f(poly.S), T=f(poly.T), norms=f(poly.row_norms),
-        groups=np.ascontiguousarray(_c.constraint_groups(poly).rows, dtype=np.int64),
+        groups=np.ascontiguousarray(constraint_groups(poly).rows, dtype=np.int64),
         b1=float(problem.switch.b1), b2=float(problem.switch.b2),
-        printed_band=problem.switch.dangerous_reading is _c.DangerousReading.PRINTED,
+        printed_band=problem.switch.dangerous_reading is DangerousReading.PRINTED,
         psi_inf_e=float(ctrl.env_eta.psi_inf), psi_inf_v=float(ctrl.env_V.psi_inf), barrier_tol=float(barrier_tol),
         ref=_reference_rows(problem.reference, B), t0=f(np.broadcast_to(clock.t0, (B,))), p0e=p0e, p0v=p0v)
 
 
 # -- the kernel (compiled on first call; cached on disk with the engine's, see compiled._enable_disk_cache) --
-_njit = _c._njit
+_njit = _j.njit
 
 
 @_njit
@@ -178,19 +186,19 @@ def output_row(H, i, t, y, W, ed, edd):
     tloc = max(t - H.t0[i], 0.0)
     eta, V, ac = y[0:3], y[3:6], y[6:9]
     p0e, p0v = H.p0e[i], H.p0v[i]
-    ok, pe, pe_dot = _c._position_level(g, tloc, p0e, eta, ed, W.ee, W.pse, W.ze, W.ve, W.ce)
-    ok = _c._velocity_level(g, tloc, p0e, p0v, pe, pe_dot, H.same_env, V, ac, W) and ok
-    _c._alpha(eta, edd, W.ze, W.ve, W.ce, W.tmp)
+    ok, pe, pe_dot = _s._position_level(g, tloc, p0e, eta, ed, W.ee, W.pse, W.ze, W.ve, W.ce)
+    ok = _s._velocity_level(g, tloc, p0e, p0v, pe, pe_dot, H.same_env, V, ac, W) and ok
+    _s._alpha(eta, edd, W.ze, W.ve, W.ce, W.tmp)
     for p in range(3):
         om = ac[p] - W.tmp[p]
         kp = y[9 + p]
-        W.acd[p] = -(1.0 / g[_c.F_TAU] + 0.5) * om - kp * math.tanh(kp * om / g[_c.F_M])
-        W.kd[p] = g[_c.F_B] * abs(om) - g[_c.F_BBAR] * kp
-    _c._regressor(V, H.Cm, H.CD, W.w)
+        W.acd[p] = -(1.0 / g[_s.F_TAU] + 0.5) * om - kp * math.tanh(kp * om / g[_s.F_M])
+        W.kd[p] = g[_s.F_B] * abs(om) - g[_s.F_BBAR] * kp
+    _s._regressor(V, H.Cm, H.CD, W.w)
     w = W.w
     for p in range(3):
         mw = y[12 + 3 * p] * w[0] + y[13 + 3 * p] * w[1] + y[14 + 3 * p] * w[2]
-        T4 = _c._ev2_over_2vz(W.zv[p], W.psv[p], W.vv[p], g[_c.G_FORM], g[_c.G_SIGMA])
+        T4 = _s._ev2_over_2vz(W.zv[p], W.psv[p], W.vv[p], g[_s.G_FORM], g[_s.G_SIGMA])
         W.tmp[p] = W.cv[p] - T4 + mw + W.acd[p]
     finite = True
     CM, tmp = H.CM, W.tmp
@@ -234,7 +242,7 @@ def rhs_row(H, i, t, y, W, ed, edd, d, dy):
             d[p] = H.dist[0, p] + H.dist[1, p] * math.sin(H.dist[2, p] * t + H.dist[3, p])
         else:
             d[p] = 0.0
-    _c._derivs(y[0:3], y[3:6], u, d, H.Pm, H.PD, H.PMinv, W.k1e, W.k1v)
+    _s._derivs(y[0:3], y[3:6], u, d, H.Pm, H.PD, H.PMinv, W.k1e, W.k1v)
     for p in range(3):
         dy[p] = W.k1e[p]
         dy[3 + p] = W.k1v[p]
@@ -242,7 +250,7 @@ def rhs_row(H, i, t, y, W, ed, edd, d, dy):
         dy[9 + p] = W.kd[p]
         vz = W.vv[p] * W.zv[p]
         for q in range(3):
-            dy[12 + 3 * p + q] = 0.0 if any_sat else -g[_c.G_RHO] * y[12 + 3 * p + q] - g[_c.G_DELTA] * vz * W.w[q]
+            dy[12 + 3 * p + q] = 0.0 if any_sat else -g[_s.G_RHO] * y[12 + 3 * p + q] - g[_s.G_DELTA] * vz * W.w[q]
     return valid
 
 
@@ -256,5 +264,5 @@ def barrier_row(H, i, t, y, W, ed, edd):
     g, tol = H.g, H.barrier_tol
     me = max(abs(W.ze[0]), abs(W.ze[1]), abs(W.ze[2]))
     mv = max(abs(W.zv[0]), abs(W.zv[1]), abs(W.zv[2]))
-    m = min(g[_c.G_KETA] * (1.0 - tol) - me, g[_c.G_KV] * (1.0 - tol) - mv)
+    m = min(g[_s.G_KETA] * (1.0 - tol) - me, g[_s.G_KV] * (1.0 - tol) - mv)
     return m if math.isfinite(m) else -1.0

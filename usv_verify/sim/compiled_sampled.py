@@ -25,10 +25,18 @@ from typing import NamedTuple
 import numpy as np
 
 from usv_verify.model.controller import ControllerState
+from usv_verify.model.disturbance import Disturbance
+from usv_verify.model.reference import Reference
+from usv_verify.model.shared import BlendLaw
 
 from . import compiled as _c
+from . import compiled_jit as _j
 from . import compiled_loop as _L
-from .compiled_holds import enable_cache, noticed_call
+from . import compiled_marshal as _m
+from . import compiled_phases as _ph
+from . import compiled_scalar as _s
+from . import compiled_types as _t
+from .compiled_jit import enable_cache, noticed_call
 from .types import ClockMode, Mode
 
 __all__ = ["unsupported_reason", "run_sampled_holds", "SampledNumbers"]
@@ -39,20 +47,20 @@ def unsupported_reason(problem, options) -> str | None:
     base, _ = _L.base_design(problem.controller)
     if base is None:
         return f"controller {type(problem.controller).__name__} is not an FtppcDesign (or a reading's wrapper)"
-    if type(problem.disturbance) is not _c.Disturbance or not problem.disturbance.is_zero:
+    if type(problem.disturbance) is not Disturbance or not problem.disturbance.is_zero:
         return "a disturbance (each row's is shifted to its own clock: numpy only)"
     reason = _c.unsupported_reason(_with_base(problem, base), options)
     if reason is not None:
         return reason
     ref = problem.reference
-    if type(ref) not in (_c.Reference, _L.NearestShrunkenTarget):
+    if type(ref) not in (Reference, _L.NearestShrunkenTarget):
         return f"reference {type(ref).__name__} is not one the kernel knows"
     return None
 
 
 def _with_base(problem, base):
     from dataclasses import replace
-    ref = problem.reference if type(problem.reference) is _c.Reference else _c.Reference(c0=np.zeros(3))
+    ref = problem.reference if type(problem.reference) is Reference else Reference(c0=np.zeros(3))
     return replace(problem, controller=base, reference=ref)
 
 
@@ -73,7 +81,7 @@ class SampledNumbers(NamedTuple):
     messages: list
 
 
-_njit = _c._njit
+_njit = _j.njit
 
 
 @_njit
@@ -89,15 +97,15 @@ def _in_rs_settled(P, eta, V, ed, edd, ee, psi_inf, psi_inf_v, rs, rd):
     for r in range(S.shape[0]):
         x = eta[0] * S[r, 0] + eta[1] * S[r, 1] + eta[2] * S[r, 2] + T[r]
         xd = w0 * S[r, 0] + w1 * S[r, 1] + w2 * S[r, 2]
-        g2 = 1.0 / (x + b2) - 1.0 / b2 if x > -b2 else _c._INF
-        g1 = 1.0 / (x + b1) - 1.0 / b1 if x > -b1 else _c._INF
+        g2 = 1.0 / (x + b2) - 1.0 / b2 if x > -b2 else _s._INF
+        g1 = 1.0 / (x + b1) - 1.0 / b1 if x > -b1 else _s._INF
         rs[r] = (x < -b2) or (xd <= g2)
         rd[r] = (x >= -b1) and ((not P.printed_band) or x < 0.0) and (xd >= g1)
     for q in range(P.groups.shape[0]):
         for p in range(P.groups.shape[1]):
             if (not rs[P.groups[q, p]]) or rd[P.groups[q, p]]:
                 return False
-    return _c._signed_margin(eta, S, T, P.norms) > 0.0
+    return _s._signed_margin(eta, S, T, P.norms) > 0.0
 
 
 @_njit
@@ -108,7 +116,7 @@ def _advance(i, P, St, W, frozen):
         vz = W.vv[p] * W.zv[p]
         if not frozen:
             for q in range(3):
-                Mhat[i, p, q] = Mhat[i, p, q] + h * (-g[_c.G_RHO] * Mhat[i, p, q] - g[_c.G_DELTA] * vz * W.w[q])
+                Mhat[i, p, q] = Mhat[i, p, q] + h * (-g[_s.G_RHO] * Mhat[i, p, q] - g[_s.G_DELTA] * vz * W.w[q])
         St.alpha_c[i, p] = St.alpha_c[i, p] + h * W.acd[p]
         St.kappa[i, p] = St.kappa[i, p] + h * W.kd[p]
 
@@ -117,9 +125,9 @@ def _advance(i, P, St, W, frozen):
 def _control_sample(i, n, t, same_env, P, St, X, W, sat, sat_lim, psi_inf, psi_inf_v, M, Mi, active):
     """One control sample of row ``i``; returns whether the row still runs."""
     ed, edd = X.ed[n, i], X.edd[n, i]
-    ok, finite = _c._control_law_row(i, t, ed, edd, same_env, P, St, W)
+    ok, finite = _ph._control_law_row(i, t, ed, edd, same_env, P, St, W)
     if not (ok and finite):
-        St.status[i] = _c.PRECONDITION if n == 0 else (_c.DIVERGED if ok else _c.BREACHED)
+        St.status[i] = _s.PRECONDITION if n == 0 else (_s.DIVERGED if ok else _s.BREACHED)
         St.t_stop[i] = t
         St.alive[i] = False
         return False
@@ -130,7 +138,7 @@ def _control_sample(i, n, t, same_env, P, St, X, W, sat, sat_lim, psi_inf, psi_i
             for p in range(3):
                 M[i, 6 + p] = abs(W.tau[p])
         for p in range(3):
-            M[i, 3 + p] = _c._fmax(M[i, 3 + p], abs(W.tau[p]))
+            M[i, 3 + p] = _s._fmax(M[i, 3 + p], abs(W.tau[p]))
         if _in_rs_settled(P, St.eta[i], St.V[i], ed, edd, W.ee, psi_inf, psi_inf_v, W.rsafe, W.rdang):
             M[i, 9] = t
             Mi[i, 2] = 0
@@ -145,8 +153,8 @@ def _plant_step(i, n, t, P, St, X, W, M, Mi):
     """One RK4 step of row ``i`` and the hold's margins; returns whether the row still runs."""
     V = St.V
     v_prev = math.sqrt(V[i, 0] * V[i, 0] + V[i, 1] * V[i, 1] + V[i, 2] * V[i, 2])
-    if not _c._rk4_row(i, 0, P, St, X, W):
-        St.status[i] = _c.PLANT_DIVERGED
+    if not _ph._rk4_row(i, 0, P, St, X, W):
+        St.status[i] = _s.PLANT_DIVERGED
         St.t_stop[i] = t + P.dt
         St.alive[i] = False
         return False
@@ -156,7 +164,7 @@ def _plant_step(i, n, t, P, St, X, W, M, Mi):
     if Mi[i, 2] == 0:  # recovered: the metrics stopped
         return True
     S, T, norms, eta = P.S, P.T, P.norms, St.eta[i]
-    m = _c._INF
+    m = _s._INF
     face = 0
     for r in range(S.shape[0]):
         v = -(eta[0] * S[r, 0] + eta[1] * S[r, 1] + eta[2] * S[r, 2] + T[r]) / norms[r]
@@ -168,7 +176,7 @@ def _plant_step(i, n, t, P, St, X, W, M, Mi):
         M[i, 10] = P.dt * max(v_prev, v_new)
     if m < 0.0 and math.isnan(M[i, 2]):
         M[i, 2], Mi[i, 1] = t + P.dt, face
-    M[i, 11] = _c._fmax(M[i, 11], v_new)
+    M[i, 11] = _s._fmax(M[i, 11], v_new)
     return True
 
 
@@ -176,7 +184,7 @@ def _plant_step(i, n, t, P, St, X, W, M, Mi):
 def _sampled_rows(P, St, X, W, sat, sat_lim, psi_inf, psi_inf_v, M, Mi):
     """Every row of the batch over the horizon (control samples every ``P.ce`` plant steps)."""
     for i in range(St.eta.shape[0]):
-        same_env = _c._row_setup(i, P.g, St.psi0e, St.psi0v, W.p0e, W.p0v)
+        same_env = _s._row_setup(i, P.g, St.psi0e, St.psi0v, W.p0e, W.p0v)
         for n in range(P.n_steps + 1):
             t = n * P.dt
             if n % P.ce == 0:
@@ -191,7 +199,7 @@ def _sampled_rows(P, St, X, W, sat, sat_lim, psi_inf, psi_inf_v, M, Mi):
 
 @functools.cache
 def _enable_cache() -> None:
-    enable_cache(_sampled_rows, (_c, _L))
+    enable_cache(_sampled_rows)
 
 
 def run_sampled_holds(problem, options, cstate: ControllerState) -> SampledNumbers:
@@ -202,8 +210,8 @@ def run_sampled_holds(problem, options, cstate: ControllerState) -> SampledNumbe
     B = problem.batch
     kproblem = _with_base(problem, base)
     rows = [Mode.AUTO] * B
-    P = _c._params(kproblem, rows, options, [ClockMode.RESTART] * B, [_c.BlendLaw.CONSISTENT] * B, 0.0)
-    St = _c._initial_state(kproblem, P)
+    P = _m._params(kproblem, rows, options, [ClockMode.RESTART] * B, [BlendLaw.CONSISTENT] * B, 0.0)
+    St = _m._initial_state(kproblem, P)
     for name, field in (("alpha_c", "alpha_c"), ("kappa", "kappa_hat"), ("Mhat", "Mhat"), ("t0", "t0"),
                         ("psi0e", "psi0_eta"), ("psi0v", "psi0_V")):
         getattr(St, name)[...] = np.asarray(getattr(cstate, field), dtype=float)
@@ -211,9 +219,9 @@ def run_sampled_holds(problem, options, cstate: ControllerState) -> SampledNumbe
     t = np.arange(P.n_steps + 1) * P.dt
     ed, edd = problem.reference.evaluate(t[:, None, None])
     shape = (t.size, B, 3)
-    X = _c.Exogenous(np.ascontiguousarray(np.broadcast_to(ed, shape)), np.ascontiguousarray(np.broadcast_to(edd, shape)),
+    X = _t.Exogenous(np.ascontiguousarray(np.broadcast_to(ed, shape)), np.ascontiguousarray(np.broadcast_to(edd, shape)),
                      np.zeros((1, 1, 3)), np.zeros((1, 3, 3)))
-    W = _c._work(P.S.shape[0])
+    W = _t._work(P.S.shape[0])
     rm = problem.polytope.row_margins(problem.eta0)
     M = np.full((B, 12), np.nan)
     M[:, 0], M[:, 1], M[:, 3:6], M[:, 10] = rm.min(axis=1), 0.0, 0.0, 0.0
@@ -225,7 +233,7 @@ def run_sampled_holds(problem, options, cstate: ControllerState) -> SampledNumbe
         noticed_call(_sampled_rows, "the sampled hold kernel", P, St, X, W, sat is not None,
                      np.zeros(3) if sat is None else np.asarray(sat, dtype=float), float(base.env_eta.psi_inf),
                      float(base.env_V.psi_inf), M, Mi)
-    statuses, messages = _c._statuses(problem, St)
+    statuses, messages = _m._statuses(problem, St)
     return SampledNumbers(min_margin=M[:, 0], t_min=M[:, 1], face_min=Mi[:, 0], exit_time=M[:, 2],
                           exit_face=Mi[:, 1], peak_speed=M[:, 11], peak_tau=M[:, 3:6], tau0=M[:, 6:9],
                           recovered=M[:, 9], slack=M[:, 10], status=statuses, messages=messages)

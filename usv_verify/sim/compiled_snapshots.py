@@ -18,7 +18,12 @@ from typing import NamedTuple
 import numpy as np
 
 from . import compiled as _c
-from .compiled_holds import enable_cache, noticed_call
+from . import compiled_jit as _j
+from . import compiled_marshal as _m
+from . import compiled_phases as _ph
+from . import compiled_scalar as _s
+from . import compiled_types as _t
+from .compiled_jit import enable_cache, noticed_call
 from .types import initial_accumulators, make_result
 
 __all__ = ["Snapshots", "run_with_snapshots", "unsupported_reason"]
@@ -44,7 +49,7 @@ class Snapshots(NamedTuple):
     holds: np.ndarray
 
 
-_njit = _c._njit
+_njit = _j.njit
 
 
 @_njit
@@ -62,7 +67,7 @@ def _cstate_into(i, St, out, o):
 @_njit
 def _snap_row(i, n0, n1, P, St, A, X, W, rec, count, holds, n_holds, was, t_on, overflow):
     """Row ``i`` over ``n0 <= n < n1`` (:func:`compiled._run_row` without the series) with the records."""
-    same_env = _c._row_setup(i, P.g, St.psi0e, St.psi0v, W.p0e, W.p0v)
+    same_env = _s._row_setup(i, P.g, St.psi0e, St.psi0v, W.p0e, W.p0v)
     cap = rec.shape[1]
     for n in range(n0, n1):
         j = n - n0
@@ -72,8 +77,8 @@ def _snap_row(i, n0, n1, P, St, A, X, W, rec, count, holds, n_holds, was, t_on, 
         if n % P.ce == 0:
             ri = i if P.per_ref else 0
             ed, edd = X.ed[j, ri], X.edd[j, ri]
-            uh = _c._human_input(i, j, t, P, St, A, X, W)
-            just, eng = _c._switch_phase(i, n, t, P, St, A, W)
+            uh = _ph._human_input(i, j, t, P, St, A, X, W)
+            just, eng = _ph._switch_phase(i, n, t, P, St, A, W)
             if was[i] and not eng:  # handed back: a complete hold
                 k = n_holds[i]
                 if k >= holds.shape[1]:
@@ -86,7 +91,7 @@ def _snap_row(i, n0, n1, P, St, A, X, W, rec, count, holds, n_holds, was, t_on, 
                 if c < cap:
                     r = rec[i, c]
                     _cstate_into(i, St, r, _R_PRE)
-                _c._engage_row(i, t, ed, edd, P, St, W)
+                _ph._engage_row(i, t, ed, edd, P, St, W)
                 if c < cap:
                     r = rec[i, c]
                     _cstate_into(i, St, r, _R_POST)
@@ -102,19 +107,19 @@ def _snap_row(i, n0, n1, P, St, A, X, W, rec, count, holds, n_holds, was, t_on, 
                         r[_R_KG + q] = St.kg[i, q]
                 t_on[i] = t
                 count[i] = c + 1
-            if not _c._control_law_phase(i, n, t, just, ed, edd, same_env, P, St, A, W):
+            if not _ph._control_law_phase(i, n, t, just, ed, edd, same_env, P, St, A, W):
                 was[i] = False
                 break
             was[i] = St.engaged[i]
-            _c._blend_phase(i, uh, P, St, W)
-            _c._accumulate_phase(i, n, t, ed, P, St, A, W)
+            _ph._blend_phase(i, uh, P, St, W)
+            _ph._accumulate_phase(i, n, t, ed, P, St, A, W)
         if n == P.n_steps:
             break
-        if not _c._rk4_row(i, j, P, St, X, W):
-            _c._plant_diverged(i, n, t, P, St)
+        if not _ph._rk4_row(i, j, P, St, X, W):
+            _ph._plant_diverged(i, n, t, P, St)
             was[i] = False
             break
-        _c._track_margin(i, t + P.dt, P, St, A, W)
+        _ph._track_margin(i, t + P.dt, P, St, A, W)
 
 
 @_njit
@@ -126,19 +131,19 @@ def _snap_block(n0, n1, P, St, A, X, W, rec, count, holds, n_holds, was, t_on, o
 
 @functools.cache
 def _enable_cache() -> None:
-    enable_cache(_snap_block, (_c,))
+    enable_cache(_snap_block)
 
 
 def run_with_snapshots(problem, modes, options, row_clocks, row_blends, max_per_row: int):
     """``(SimResult, Snapshots)`` of the compiled loop, or None when a row's holds overflow the records."""
-    _c._enable_disk_cache()
+    _j.enable_disk_cache()
     _enable_cache()
     ctrl = problem.controller
     settle_after = ctrl.settling_time if options.settle_after is None else options.settle_after
-    P = _c._params(problem, modes, options, row_clocks, row_blends, settle_after)
-    St = _c._initial_state(problem, P)
+    P = _m._params(problem, modes, options, row_clocks, row_blends, settle_after)
+    St = _m._initial_state(problem, P)
     A = initial_accumulators(problem.polytope, St.eta, St.V)
-    W = _c._work(P.S.shape[0])
+    W = _t._work(P.S.shape[0])
     B, G = problem.batch, P.groups.shape[0]
     samples = P.n_steps // P.ce + 1
     cap = int(min(max_per_row, samples))
@@ -146,14 +151,14 @@ def run_with_snapshots(problem, modes, options, row_clocks, row_blends, max_per_
     holds = np.zeros((B, cap + 1, 3))
     count, n_holds = np.zeros(B, dtype=np.int64), np.zeros(B, dtype=np.int64)
     was, t_on, overflow = np.zeros(B, dtype=np.bool_), np.full(B, np.nan), np.zeros(1, dtype=np.bool_)
-    nb = _c._block_length(problem)
+    nb = _m._block_length(problem)
     with np.errstate(all="ignore"):
         for n0 in range(0, P.n_steps + 1, nb):
             if not St.alive.any():
                 break
             n1 = min(n0 + nb, P.n_steps + 1)
             noticed_call(_snap_block, "the hand-over collection kernel", n0, n1, P, St, A,
-                         _c._exogenous(problem, n0, n1, P.dt), W, rec, count, holds, n_holds, was, t_on, overflow)
+                         _m._exogenous(problem, n0, n1, P.dt), W, rec, count, holds, n_holds, was, t_on, overflow)
     if overflow[0]:
         return None
     t_end = P.n_steps * P.dt
@@ -161,7 +166,7 @@ def run_with_snapshots(problem, modes, options, row_clocks, row_blends, max_per_
         k = n_holds[i]
         holds[i, k] = (t_on[i], t_end - t_on[i], 1.0)
         n_holds[i] = k + 1
-    statuses, messages = _c._statuses(problem, St)
+    statuses, messages = _m._statuses(problem, St)
     res = make_result(problem, (modes, row_clocks, row_blends), options, status=statuses, t_stop=St.t_stop,
                       messages=messages, settle_after=settle_after, acc=A, eta=St.eta, V=St.V, series=None,
                       engine="compiled")

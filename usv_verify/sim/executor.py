@@ -155,8 +155,9 @@ def stop_pool(pool: ProcessPoolExecutor, *, abandon: bool) -> None:
 
 
 def _simulate_rows(problem, rows, mode, options, clocks, blends):
-    from .simulator import simulate
     from dataclasses import replace as _replace
+
+    from .simulator import simulate
 
     sub = _replace(problem, reference=problem.reference.take(rows) if problem.reference.batch > 1 else problem.reference,
                    joystick=problem.joystick.take(rows) if problem.joystick.batch > 1 else problem.joystick,

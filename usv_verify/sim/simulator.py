@@ -33,9 +33,27 @@ from usv_verify.model.plant import VesselParams, body_to_earth, derivatives  # n
 from usv_verify.model.shared import BlendLaw, blend, row_conditions, switch_update_rows  # noqa: F401
 
 from .compiled import choose_engine, run_compiled
-from .types import (COMPLETED, ENGINES, FAULTABLE_STEPS, MAX_STEPS, NON_FINITE_PLANT, Accumulators, ClockMode, Faults,
-                    Mode, Problem, Series, SimOptions, SimResult, Status, Summary, failure_reason,
-                    initial_accumulators, make_result, stop_message)
+from .types import (
+    COMPLETED,
+    ENGINES,
+    FAULTABLE_STEPS,
+    MAX_STEPS,
+    NON_FINITE_PLANT,
+    Accumulators,
+    ClockMode,
+    Faults,
+    Mode,
+    Problem,
+    Series,
+    SimOptions,
+    SimResult,
+    Status,
+    Summary,
+    failure_reason,
+    initial_accumulators,
+    make_result,
+    stop_message,
+)
 
 __all__ = [
     "ENGINES",
