@@ -17,8 +17,9 @@ from usv_verify.sim.executor import WATCHDOG_PERIOD
 def test_sigint_during_claims_exits_cleanly(tmp_path):
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     proc = subprocess.Popen(
-        # the continuous-time Theorem 1 check: tens of seconds of solve_ivp, so 6 s is well inside it
-        [sys.executable, "-m", "usv_verify.cli", "claims", "--only", "thm1.autonomy.continuous", "--profile", "ci",
+        # one set's invariance search: about 85 s at ci on the 2-core machine, so 6 s is well inside it (the
+        # continuous-time Theorem 1 check, used before, is compiled now and ends in a few seconds)
+        [sys.executable, "-m", "usv_verify.cli", "claims", "--only", "thm3.invariance/P_a1", "--profile", "ci",
          "--witness-dir", str(tmp_path / "w")],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
     time.sleep(6.0)
@@ -173,7 +174,7 @@ def test_ctrl_c_stops_the_shell_script_that_runs_the_command(tmp_path):
     """A shell waits for its interrupted child and stops the script only if the child died of SIGINT
     (a plain exit 130 lets it run the next line). Planted fault, measured: with ``main`` as the entry
     point (exit 130) the script printed its next line and ended 0."""
-    script = f"{shlex.quote(sys.executable)} -m usv_verify.cli claims --only thm1.autonomy.continuous --profile ci " \
+    script = f"{shlex.quote(sys.executable)} -m usv_verify.cli claims --only thm3.invariance/P_a1 --profile ci " \
              f"--witness-dir {shlex.quote(str(tmp_path / 'w'))}; echo next-line-ran"
     proc = subprocess.Popen(["bash", "-c", script], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             start_new_session=True)

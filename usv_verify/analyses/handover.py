@@ -878,16 +878,16 @@ def hold_durations(k: np.ndarray, t: np.ndarray) -> tuple[list[float], list[floa
     """Durations (s) of the runs of ``k == 0`` in one row's switch series ``k`` at times ``t``: complete
     holds (ended by a hand-back) and censored ones (still engaged at the end)."""
     on = np.asarray(k) == 0.0
-    done, cens = [], []
-    start = None
-    for j, o in enumerate(on):
-        if o and start is None:
-            start = j
-        elif not o and start is not None:
-            done.append(float(t[j] - t[start]))
-            start = None
-    if start is not None:
-        cens.append(float(t[-1] - t[start]))
+    if on.size == 0:
+        return [], []
+    t = np.asarray(t, dtype=float)
+    edge = np.diff(on.astype(np.int8))
+    starts = np.flatnonzero(edge == 1) + 1  # first sample of each run
+    ends = np.flatnonzero(edge == -1) + 1  # first sample after it
+    if on[0]:
+        starts = np.concatenate([[0], starts])
+    done = (t[ends] - t[starts[:len(ends)]]).tolist()
+    cens = [float(t[-1] - t[starts[-1]])] if len(starts) > len(ends) else []
     return done, cens
 
 

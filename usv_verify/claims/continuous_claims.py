@@ -7,7 +7,9 @@ same generator), re-simulates the batches with failures to list every
 scenario that breached the barrier, and integrates up to N of them
 (:func:`n_cases_for`) in continuous time with
 :func:`usv_verify.sim.continuous.simulate_continuous` (controller inside the
-right-hand side, DOP853, barrier as a terminal event).
+right-hand side, DOP853, barrier as a terminal event; the compiled DOP853, scipy's
+step for step, unless ``solve_ivp`` is preferred or the design is one the kernel
+does not know: each case records its ``continuous_integrator``).
 
 Verdict ``falsified`` if one of them breaches in continuous time too (the
 finding is then about Theorem 1 itself, not the 2.5 ms sampling); otherwise
@@ -81,7 +83,7 @@ def _continuous_record(r) -> dict:
     return {"continuous_status": r.status, "continuous_message": r.message, "continuous_t_stop": r.t_stop,
             "continuous_max_z_over_k": r.max_z_over_k, "continuous_max_abs_z_eta": r.max_abs_z_eta,
             "continuous_max_abs_z_V": r.max_abs_z_V, "continuous_max_abs_error_after_T": r.max_abs_error_after_T,
-            "nfev": r.nfev}
+            "nfev": r.nfev, "continuous_integrator": r.integrator}
 
 
 def thm1_continuous(budget: Budget, design: FtppcDesign = PAPER_DESIGN, *, t_final: float = THM1_T_FINAL,

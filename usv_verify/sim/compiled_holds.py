@@ -123,12 +123,13 @@ class Scratch(NamedTuple):
     rm: np.ndarray
     rs: np.ndarray
     rd: np.ndarray
+    nbad: np.ndarray  # (1,) int64: evaluations of the right-hand side where the controller's output was invalid
 
 
 def _scratch(m: int) -> Scratch:
     e = np.empty
     return Scratch(e((_NSE, _N)), e((_NPOW, _N)), e(_N), e(_N), e(_N), e(_N), e(3), e(3), e(3), e(m),
-                   e(m, dtype=np.bool_), e(m, dtype=np.bool_))
+                   e(m, dtype=np.bool_), e(m, dtype=np.bool_), np.zeros(1, dtype=np.int64))
 
 
 _njit = _j.njit
@@ -144,6 +145,14 @@ def _rms(v, scale):
 
 
 @_njit
+def _rhs(H, i, t, y, X, W, dy):
+    """``dy = f(t, y)`` (:func:`compiled_loop.rhs_row`), counting in ``X.nbad[0]`` the evaluations where the
+    controller's output is invalid (``ClosedLoop.invalid`` of the ``solve_ivp`` path)."""
+    if not _L.rhs_row(H, i, t, y, W, X.ed, X.edd, X.d, dy):
+        X.nbad[0] += 1
+
+
+@_njit
 def _stage(H, i, t, h, s, y, X, W):
     """Stage ``s`` of the tableau: ``K[s] = f(t + c_s h, y + h sum_j a_sj K[j])``."""
     K, yt = X.K, X.yt
@@ -152,7 +161,7 @@ def _stage(H, i, t, h, s, y, X, W):
         for j in range(s):
             acc += K[j, k] * _A[s, j]
         yt[k] = y[k] + acc * h
-    _L.rhs_row(H, i, t + _C[s] * h, yt, W, X.ed, X.edd, X.d, K[s])
+    _rhs(H, i, t + _C[s] * h, yt, X, W, K[s])
 
 
 @_njit
@@ -169,7 +178,7 @@ def _attempt(H, i, t, h, X, W, rtol, atol):
         for j in range(_NS):
             acc += K[j, k] * _B[j]
         yn[k] = y[k] + h * acc
-    _L.rhs_row(H, i, t + h, yn, W, X.ed, X.edd, X.d, K[_NS])
+    _rhs(H, i, t + h, yn, X, W, K[_NS])
     e5 = 0.0
     e3 = 0.0
     for k in range(_N):
@@ -270,7 +279,7 @@ def _initial_step(H, i, t0, t_bound, X, W, rtol, atol):
     h0 = min(h0, span)
     for k in range(_N):
         yt[k] = y[k] + h0 * f[k]
-    _L.rhs_row(H, i, t0 + h0, yt, W, X.ed, X.edd, X.d, K[1])
+    _rhs(H, i, t0 + h0, yt, X, W, K[1])
     d2 = 0.0
     for k in range(_N):
         sc = atol + abs(y[k]) * rtol
@@ -353,7 +362,7 @@ def _chunk(H, i, t, t1, t_h, grid_dt, X, W, rtol, atol, nfev, max_nfev, acc, ev,
     ``X.y`` is the state at ``t_stop`` on return."""
     if nfev + 2 > max_nfev:
         return -2, t, 0.0, max_nfev + 1
-    _L.rhs_row(H, i, t, X.y, W, X.ed, X.edd, X.d, X.f)
+    _rhs(H, i, t, X.y, X, W, X.f)
     h_abs = _initial_step(H, i, t, t1, X, W, rtol, atol)
     nfev += 2
     gb = _event(H, i, 0, t, X.y, W, X)

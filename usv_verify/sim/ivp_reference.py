@@ -25,9 +25,9 @@ from typing import NamedTuple
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from usv_verify.errors import InvalidParameter, coerce_enum
 from usv_verify.model.constraints import constraint_groups
 from usv_verify.model.controller import FilterInit
-from usv_verify.errors import InvalidParameter, coerce_enum
 from usv_verify.model.human import joystick_force
 from usv_verify.model.shared import blend, classify, update_switch
 
