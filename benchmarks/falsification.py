@@ -9,6 +9,13 @@ Usage::
     nice -n 10 python benchmarks/falsification.py --methods usv-verify uniform --part /tmp/a.json
     nice -n 10 python benchmarks/falsification.py --methods psy-taliro-uniform psy-taliro-dual-annealing --part /tmp/b.json
     python benchmarks/falsification.py --merge /tmp/a.json /tmp/b.json
+    # new targets only, merged into the committed results (the old targets are read back, not rerun):
+    nice -n 10 python benchmarks/falsification.py --targets NAME ... --part /tmp/new.json
+    python benchmarks/falsification.py --merge benchmarks/falsification_results.json /tmp/new.json
+
+``--ks`` and ``--hit-n`` change the baselines' control points and the points per arm of the hit rates. The
+last four planted targets are faults with memory (:mod:`planted_faults`: replaced steps of the loop, run on
+the numpy engine only, about ten times the cost of a simulation of the others on this machine).
 
 Every method minimises the same robustness, :class:`usv_verify.analyses.objective.Objective`
 (min over time of the signed margin to P_a; ``[-2, -1]`` for a broken closed loop;
@@ -61,6 +68,9 @@ from usv_verify.analyses.multiscale import arm_label, default_arms, search
 from usv_verify.model.human import Joystick
 from usv_verify.scenarios.reading import Variant
 from usv_verify.scenarios.shipped import get_scenario
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from planted_faults import FrozenIncrementalLever, GrowingGrace, TakeoverHoldoff, TapTakeBack  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 RESULTS = HERE / "falsification_results.json"
@@ -161,7 +171,7 @@ class Target:
     scenario: str
     horizon: float
     variant: Variant
-    kind: str  # "shipped" or "planted"
+    kind: str  # "shipped", "planted" or "control" (a planted target's design without its fault)
     needs: str = ""  # what its counterexamples need, as measured by the hit rates
     init: InitialDomain = field(default_factory=InitialDomain)
 
@@ -386,6 +396,28 @@ PLANTED += [
 ]
 
 
+def _loop_fault(name: str, fault, needs: str) -> Target:
+    """A planted fault with memory (benchmarks/planted_faults.py) on P_a1 from the small initial domain.
+
+    The unfaulted loop is not free of exits there (the control target ``pa1-small-init-unfaulted``): a
+    method's success on a loop fault is the fault's only where its first counterexample comes much sooner
+    than on the control, and replays as an exit of the faulted loop only (the benchmark's README)."""
+    return Target(name, f"P_a1, small initial domain, {fault.description}", "paper-fig3-pa1", PLANTED_HORIZON,
+                  Variant(name=fault.name, faults=fault.faults()), "planted", needs, SMALL_INIT)
+
+
+# faults with memory: numpy engine only (see planted_faults.py), so about 10x the cost of a simulation above
+PLANTED += [
+    _loop_fault("pa1-hold-off-retriggered", TakeoverHoldoff(), "fine time structure"),
+    _loop_fault("pa1-tap-take-back", TapTakeBack(), "fine time structure"),
+    _loop_fault("pa1-lever-frozen-in-auto", FrozenIncrementalLever(), "closed-loop human"),
+    _loop_fault("pa1-grace-growing", GrowingGrace(), "closed-loop human"),
+    # the control of the four: the same design, domain and horizon without a fault
+    Target("pa1-small-init-unfaulted", "P_a1, small initial domain, no fault: the loop faults' control",
+           "paper-fig3-pa1", PLANTED_HORIZON, Variant(name="consistent"), "control", "", SMALL_INIT),
+]
+
+
 # -- summaries, goals, files --------------------------------------------------------------------------
 
 def summarise(runs: dict, budgets) -> dict:
@@ -399,7 +431,11 @@ def summarise(runs: dict, budgets) -> dict:
                        "success_rate": float(np.mean([f is not None for f in firsts]))}
     top = runs[str(max(budgets))] if str(max(budgets)) in runs else next(iter(runs.values()))
     sims, secs = sum(r["n"] for r in top), sum(r["seconds"] for r in top)
-    return {"budgets": out, "median_simulations": out[str(max(budgets))]["median_simulations"],
+    # "anytime": every budget read off the largest budget's runs (the baselines always; usv-verify where it
+    # was run with --anytime); "separate": one search per budget
+    reading = "separate" if all(str(b) in runs for b in budgets) and len(budgets) > 1 else "anytime"
+    return {"budgets": out, "seeds_run": len(top), "budget_reading": reading,
+            "median_simulations": out[str(max(budgets))]["median_simulations"],
             "success_rate": out[str(max(budgets))]["success_rate"], "simulations": sims,
             "seconds": round(secs, 2), "ms_per_simulation": round(1e3 * secs / max(sims, 1), 3),
             "first_arms": [r.get("arm") for r in top] if "arm" in top[0] else None}
@@ -450,11 +486,12 @@ def goals(entry: dict, budgets) -> dict:
     return out
 
 
-def run_part(targets, methods, seeds, budgets, ks, hit_n, progress, part, save):
-    """Every (target, method) not already in ``part``; ``save(part)`` after each (the run can resume)."""
+def run_part(targets, methods, seeds, budgets, ks, hit_n, progress, part, save, anytime=False):
+    """Every (target, method) not already in ``part``; ``save(part)`` after each (the run can resume).
+    ``anytime``: usv-verify too runs once, at the largest budget, read at every budget (as the baselines)."""
     for t in targets:
         e = part["targets"].setdefault(t.name, {"raw": {}})
-        if hit_n and "hit_rates" not in e:
+        if any(hit_n) and "hit_rates" not in e:
             t0 = time.perf_counter()
             e["hit_rates"] = hit_rates(t, *hit_n, ks=ks)
             best = max(e["hit_rates"].items(), key=lambda kv: kv[1]["uniform"]["rate"])
@@ -467,7 +504,7 @@ def run_part(targets, methods, seeds, budgets, ks, hit_n, progress, part, save):
             t0 = time.perf_counter()
             raw = {}
             for c in configs(m, ks):
-                if m == "usv-verify":
+                if m == "usv-verify" and not anytime:
                     raw[c] = {str(b): [run_config(t, m, c, s, b) for s in seeds] for b in budgets}
                 else:
                     raw[c] = {str(max(budgets)): [run_config(t, m, c, s, max(budgets)) for s in seeds]}
@@ -522,17 +559,49 @@ def merge(parts, targets, meta) -> tuple[dict, list]:
                                  "" if r["x"] is None else " ".join(f"{v:.6g}" for v in r["x"])])
         if "hit_rates" in e:  # the arm / resolution with the highest exit rate per kind of sample (None: no exit)
             hr = e["hit_rates"]
+            e["hit_rate_points"] = {kind: max(h[kind]["n"] for h in hr.values() if kind in h)
+                                    for kind in ("uniform", "extremal") if any(kind in h for h in hr.values())}
             e["winning_arm"] = {}
             for kind in ("uniform", "extremal"):
                 if any(kind in h for h in hr.values()):
                     a = max(hr, key=lambda a: (hr[a].get(kind, {}).get("rate", -1), hr[a].get("uniform", {}).get("rate", -1)))
                     e["winning_arm"][kind] = a if hr[a][kind]["exits"] > 0 else None
-        e["goals"] = goals(e, budgets)
+        e["goals"] = goals(e, budgets) if t.kind != "control" else {}  # a control has no goal: it is the background
         res["targets"].append(e)
     met = [x["name"] for x in res["targets"] if x["goals"].get("all_met")]
     res["goals_met_on"] = met
     res["goals_not_met_on"] = [x["name"] for x in res["targets"] if x["goals"] and not x["goals"].get("all_met")]
     return res, rows
+
+
+def part_from_results(res: dict) -> dict:
+    """A part (what :func:`run_part` writes) from a results file, so that new targets can be merged into
+    the committed results without rerunning the old ones: every method's runs at the largest budget as
+    stored, and usv-verify's first-hit counts at the smaller budgets (its searches there are kept as
+    ``{"first": ...}``: the summaries read nothing else of them)."""
+    B = max(res["budgets"])
+    targets = {}
+    for e in res["targets"]:
+        raw = {}
+        for m, cfgs in e["methods"].items():
+            raw[m] = {}
+            for c, s in cfgs.items():
+                runs = {str(B): s["runs"]}
+                if m == "usv-verify":
+                    for b in res["budgets"]:
+                        if b != B:
+                            runs[str(b)] = [{"first": f} for f in s["budgets"][str(b)]["firsts"]]
+                raw[m][c] = runs
+        targets[e["name"]] = {"raw": raw, **({"hit_rates": e["hit_rates"]} if "hit_rates" in e else {})}
+    hr = res["hit_rate_points_per_arm"]
+    meta = {"command": res["command"], "seeds": res["seeds"], "budgets": res["budgets"],
+            "ks": res["control_points"], "hit_n": [hr["uniform"], hr["extremal"]]}
+    return {"targets": targets, "meta": meta}
+
+
+def _load_part(path: Path) -> dict:
+    doc = json.loads(path.read_text())
+    return part_from_results(doc) if isinstance(doc.get("targets"), list) else doc
 
 
 def write(res, rows):
@@ -572,7 +641,13 @@ def main(argv=None):
     ap.add_argument("--targets", nargs="+", default=None, help="target names (default: all)")
     ap.add_argument("--part", type=Path, default=None,
                     help="write this process's raw part here instead of the results (resumes from it if present)")
-    ap.add_argument("--merge", type=Path, nargs="+", default=None, help="merge parts into the results")
+    ap.add_argument("--merge", type=Path, nargs="+", default=None,
+                    help="merge parts (or a results file, e.g. the committed one) into the results")
+    ap.add_argument("--ks", type=int, nargs="+", default=None, help=f"control points of the baselines (default {KS})")
+    ap.add_argument("--anytime", action="store_true",
+                    help="usv-verify runs once per seed at the largest budget, read at every budget (as the baselines)")
+    ap.add_argument("--hit-n", type=int, nargs=2, default=None, metavar=("UNIFORM", "EXTREMAL"),
+                    help=f"points per arm for the hit rates (default {HIT_N[0]} {HIT_N[1]})")
     args = ap.parse_args(argv)
     command = "python " + " ".join(["benchmarks/falsification.py"] + (sys.argv[1:] if argv is None else list(argv)))
     targets = _targets()
@@ -581,7 +656,14 @@ def main(argv=None):
         print(f"[{time.strftime('%H:%M:%S')}] {msg}", flush=True)
 
     if args.merge:
-        parts = [json.loads(p.read_text()) for p in args.merge]
+        parts = [_load_part(p) for p in args.merge]
+        for p, path in zip(parts[1:], args.merge[1:]):
+            # a part may run fewer seeds or other control points (each summary says how many seeds it has);
+            # the budgets at which everything is read must be the same
+            if p["meta"]["budgets"] != parts[0]["meta"]["budgets"] and not set(p["meta"]["budgets"]) <= {
+                    max(parts[0]["meta"]["budgets"])}:
+                ap.error(f"{path}: budgets {p['meta']['budgets']} differ from {args.merge[0]}'s "
+                         f"{parts[0]['meta']['budgets']} (a part may only have the largest)")
         meta = dict(parts[0]["meta"])
         meta["command"] = {"parts": [p["meta"]["command"] for p in parts], "merge": command}
         res, rows = merge(parts, targets, meta)
@@ -594,9 +676,16 @@ def main(argv=None):
         targets = [by["pa1-thresholds-x0.35"], by["pa4-period-x24"]]
         seeds, budgets, ks, hit_n = [0, 1], [30, 100], (5, 20), (32, 0)
     if args.targets:
+        unknown = sorted(set(args.targets) - {t.name for t in targets})
+        if unknown:
+            ap.error(f"unknown targets {unknown}; known: {[t.name for t in targets]}")
         targets = [t for t in targets if t.name in args.targets]
+    if args.hit_n is not None:
+        hit_n = tuple(args.hit_n)
+    if args.ks is not None:
+        ks = tuple(sorted(args.ks))
     meta = {"command": command, "seeds": seeds, "budgets": budgets, "ks": list(ks), "hit_n": list(hit_n),
-            "methods": args.methods}
+            "methods": args.methods, "anytime": args.anytime}
     part = {"targets": {}, "meta": meta}
     if args.part is not None and args.part.exists():
         part = json.loads(args.part.read_text())
@@ -607,7 +696,7 @@ def main(argv=None):
             args.part.write_text(json.dumps(p) + "\n")
 
     t0 = time.perf_counter()
-    run_part(targets, args.methods, seeds, budgets, ks, hit_n, progress, part, save)
+    run_part(targets, args.methods, seeds, budgets, ks, hit_n, progress, part, save, anytime=args.anytime)
     progress(f"done in {time.perf_counter() - t0:.0f} s")
     if args.part is not None and not args.quick:
         return 0

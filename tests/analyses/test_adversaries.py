@@ -8,12 +8,14 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 
 import numpy as np
 import pytest
 
-from usv_verify.analyses.adversaries import (InitialDomain, PiecewiseFamily, PolicyFamily, PulseFamily, StepFamily,
-                                             family_from_json, policy_available, repair)
+from usv_verify.analyses.adversaries import (InitialDomain, PiecewiseFamily, PolicyFamily, PulseFamily,
+                                             PulseTrainFamily, StepFamily, family_from_json, policy_available,
+                                             repair)
 from usv_verify.errors import InvalidParameter, UnknownName
 from usv_verify.model.human import JoystickKind
 from usv_verify.scenarios.shipped import get_scenario
@@ -27,7 +29,8 @@ def pa1():
 
 
 def _families():
-    fams = [PiecewiseFamily(horizon=H, n_segments=6), PulseFamily(horizon=H), StepFamily(horizon=H)]
+    fams = [PiecewiseFamily(horizon=H, n_segments=6), PulseFamily(horizon=H), StepFamily(horizon=H),
+            PulseTrainFamily(horizon=H)]
     if policy_available():
         fams.append(PolicyFamily(horizon=H))
     return fams
@@ -76,10 +79,56 @@ def test_pulse_decodes_onset_and_duration(pa1):
     assert fam.params(x)["t_on"] == pytest.approx(2.0)
 
 
+def test_pulse_train_decodes_period_duty_phase_amplitude(pa1):
+    fam = PulseTrainFamily(horizon=1.0)
+    assert fam.dimension == 18 and fam.lever_dimension == 12
+    x = np.zeros(fam.dimension)
+    x[0:4] = [-1.0, 0.0, 0.0, 1.0]  # u1: the shortest period (2 samples), half on, half a period late, +1
+    x[4:8] = [1.0, -0.5, -1.0, -0.5]  # u2: the longest period (0.5 s = 200 samples), a quarter on, -0.5
+    x[8:12] = [0.0, -1.0, 0.3, 1.0]  # u3: duty 0, a released lever
+    js = fam.decode(pa1, x).joystick
+    assert js.kind is JoystickKind.PIECEWISE and js.times.size == 400
+    assert np.allclose(np.diff(js.times), 0.0025)
+    v = js.values[0]
+    assert np.array_equal(v[:6, 0], [0.0, 1.0, 0.0, 1.0, 0.0, 1.0])
+    assert np.all(v[:50, 1] == -0.5) and np.all(v[50:200, 1] == 0.0) and np.all(v[200:250, 1] == -0.5)
+    assert np.all(v[:, 2] == 0.0)
+    p = fam.params(x)
+    assert p["period"] == pytest.approx([0.005, 0.5, math.sqrt(0.005 * 0.5)], rel=0.05)
+    assert p["on_time"][:2] == pytest.approx([0.0025, 0.125]) and p["on_time"][2] == 0.0
+    assert p["amplitude"] == [1.0, -0.5, 1.0]
+
+
+def test_pulse_train_spans_its_period_range_on_whole_samples(pa1):
+    fam = PulseTrainFamily(horizon=2.0, min_period=0.01, max_period=0.2)
+    x = np.random.default_rng(3).uniform(-1, 1, (200, fam.dimension))
+    period, on, shift, amp = fam._trains(x[:, :12])
+    assert period.min() >= 4 and period.max() <= 80  # 0.01-0.2 s in 2.5 ms samples
+    assert np.all((on >= 0) & (on <= period)) and np.all((shift >= 0) & (shift < period))
+    v = fam.decode(pa1, x).joystick.values
+    assert v.min() >= -1 and v.max() <= 1 and np.all((v == 0) | (v == np.repeat(amp[:, None, :], v.shape[1], 1)))
+
+
+def test_face_seeds_push_at_the_face(pa1):
+    """Every open-loop family's face seed is a constant push along the face's outward normal (the train's
+    with duty 1), the same lever as the piecewise family's."""
+    for fam in [f for f in FAMILIES if f.name != "policy"]:
+        for face in range(pa1.polytope.m):
+            lev = fam.face_seeds(pa1, face)
+            x = np.concatenate([lev, np.zeros(fam.dimension - lev.size)])
+            js = fam.decode(pa1, x[None]).joystick
+            ref = PiecewiseFamily(horizon=H, n_segments=6).face_seeds(pa1, face)[:3]
+            got = js.evaluate_at(np.linspace(0.0, H - 0.01, 17))[:, 0, :]
+            assert np.allclose(got, ref), (fam.name, face)
+
+
 @pytest.mark.parametrize("make", [lambda: PiecewiseFamily(horizon=0.0), lambda: PiecewiseFamily(n_segments=0),
                                   lambda: PiecewiseFamily(n_segments=2.5), lambda: PulseFamily(resolution=-1.0),
-                                  lambda: InitialDomain(init_offset=(-0.1, 0, 0))],
-                         ids=["horizon0", "segments0", "segments-float", "resolution-negative", "negative-offset"])
+                                  lambda: InitialDomain(init_offset=(-0.1, 0, 0)),
+                                  lambda: PulseTrainFamily(min_period=0.004), lambda: PulseTrainFamily(max_period=0.004),
+                                  lambda: PulseTrainFamily(resolution=0.0)],
+                         ids=["horizon0", "segments0", "segments-float", "resolution-negative", "negative-offset",
+                              "train-period-below-two-samples", "train-periods-reversed", "train-resolution0"])
 def test_invalid_family(make):
     with pytest.raises(InvalidParameter):
         make()

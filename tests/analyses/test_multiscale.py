@@ -44,7 +44,7 @@ def test_lifting_across_horizons_is_refused():
 def test_the_arms_cover_every_time_scale():
     labels = [arm_label(f) for f in default_arms(H)]
     assert labels == ["policy", "pulse", "step", "piecewise/3", "piecewise/6", "piecewise/12", "piecewise/24",
-                      "piecewise/48"]
+                      "piecewise/48", "pulse-train"]
 
 
 def _weak_switch(sc):

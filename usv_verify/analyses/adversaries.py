@@ -12,6 +12,8 @@ Families:
 * :class:`PiecewiseFamily` -- open-loop piecewise-constant levers (``n_segments`` control points);
 * :class:`PulseFamily` -- one lever pulse (onset, duration, lever vector) on a zero lever;
 * :class:`StepFamily` -- one lever step (switch time, lever before, lever after);
+* :class:`PulseTrainFamily` -- a periodic on/off lever per channel (period, duty, phase, amplitude) on the
+  control-period grid: the time scales between the control rate and the finest piecewise segment;
 * :class:`PolicyFamily` -- the closed-loop ``policy`` joystick (:data:`POLICY_PARAMETERS`): a human who
   reacts to the state, the switch state and the time of the last switch, evaluated by the engines at
   every control sample.
@@ -43,6 +45,7 @@ __all__ = [
     "PiecewiseFamily",
     "PulseFamily",
     "StepFamily",
+    "PulseTrainFamily",
     "PolicyFamily",
     "Family",
     "FAMILIES",
@@ -356,6 +359,85 @@ class StepFamily(_FamilyBase):
 
 
 @dataclass(frozen=True, kw_only=True)
+class PulseTrainFamily(_FamilyBase):
+    """A periodic on/off lever on each channel: ``D = 12 + 6``.
+
+    Per channel ``c`` four coordinates ``(p, q, r, a)``: period ``P_c``, log-uniform in
+    ``[min_period, max_period]`` (s) and rounded to whole samples of ``resolution`` (at least 2);
+    duty ``(q + 1)/2`` (the share of each period the lever is on, rounded to samples: 0 is a released
+    lever, 1 a constant one); phase ``(r + 1)/2`` of a period; amplitude ``a``. The lever of channel
+    ``c`` is ``a`` while on and 0 while off, on the grid ``0, resolution, 2 resolution, ...`` (default
+    2.5 ms, the shipped control period, so every sample of the controller can see a change).
+
+    Why: the other open-loop arms change the lever at most once per 25 ms grid step (one pulse, one
+    step) or once per segment (the finest piecewise arm: 48 segments, 0.25 s over 12 s). A lever that
+    changes every few control periods for the whole run -- a vibrating or pulsed lever -- is out of
+    their reach; the train covers periods from 2 control periods up to ``max_period`` = 0.5 s, which
+    overlaps the finest segment. Its face seeds are the constant pushes the other arms start from.
+    """
+
+    horizon: float = 15.0
+    resolution: float = 0.0025
+    min_period: float = 0.005
+    max_period: float = 0.5
+    init: InitialDomain = field(default_factory=InitialDomain)
+    name: ClassVar[str] = "pulse-train"
+
+    def __post_init__(self) -> None:
+        _check_horizon(self)
+        object.__setattr__(self, "resolution", v.positive("resolution", self.resolution))
+        object.__setattr__(self, "min_period", v.positive("min_period", self.min_period))
+        object.__setattr__(self, "max_period", v.positive("max_period", self.max_period))
+        if not self.max_period >= self.min_period:
+            raise InvalidParameter("max_period", self.max_period, f"must be >= min_period = {self.min_period!r}")
+        if self.min_period < 2 * self.resolution - 1e-12:
+            raise InvalidParameter("min_period", self.min_period,
+                                   f"must be >= 2 samples of resolution = {self.resolution!r} (on and off)")
+
+    @property
+    def lever_dimension(self) -> int:
+        return 12
+
+    def _trains(self, xl: np.ndarray):
+        """Per row and channel (B, 3): period and on-time in samples, phase shift in samples, amplitude."""
+        p = xl.reshape(-1, 3, 4)
+        lo, hi = math.log(self.min_period), math.log(self.max_period)
+        period = np.maximum(2, np.rint(np.exp(lo + 0.5 * (p[..., 0] + 1.0) * (hi - lo)) / self.resolution))
+        on = np.rint(0.5 * (p[..., 1] + 1.0) * period)
+        shift = np.floor(0.5 * (p[..., 2] + 1.0) * period) % period
+        return period.astype(np.int64), on.astype(np.int64), shift.astype(np.int64), p[..., 3]
+
+    def _joystick(self, xl):
+        period, on, shift, amp = self._trains(xl)
+
+        def levers(t):
+            n = np.rint(t / self.resolution).astype(np.int64)  # (N,) sample index
+            phase = (n[None, :, None] - shift[:, None, :]) % period[:, None, :]  # (B, N, 3)
+            return np.where(phase < on[:, None, :], amp[:, None, :], 0.0)
+        return _grid_joystick(self.resolution, self.horizon, levers)
+
+    def face_seeds(self, sc, face):
+        seed = np.zeros((3, 4))
+        seed[:, 1] = 1.0  # duty 1: a constant push (period and phase at the centre of their ranges)
+        seed[:, 3] = _push_lever(sc, face)
+        return seed.reshape(-1)
+
+    def describe(self) -> str:
+        return (f"a periodic on/off lever per channel (period {self.min_period:g}-{self.max_period:g} s, duty, "
+                f"phase, amplitude in [-1, 1]) on a {self.resolution:g} s grid, horizon {self.horizon:g} s; "
+                f"{self.init.describe()}; D = {self.dimension}")
+
+    def _json_fields(self):
+        return {"resolution": self.resolution, "min_period": self.min_period, "max_period": self.max_period}
+
+    def _lever_params(self, xl):
+        period, on, shift, amp = (a[0] for a in self._trains(xl[None]))
+        r = self.resolution
+        return {"period": (period * r).tolist(), "on_time": (on * r).tolist(), "phase": (shift * r).tolist(),
+                "amplitude": amp.tolist()}
+
+
+@dataclass(frozen=True, kw_only=True)
 class PolicyFamily(_FamilyBase):
     """The closed-loop ``policy`` joystick (``Joystick(kind="policy")``): ``D = 7 + 6``.
 
@@ -404,9 +486,9 @@ class PolicyFamily(_FamilyBase):
         return {name: float(p) for (name, _), p in zip(POLICY_PARAMETERS, xl)}
 
 
-Family = Union[PiecewiseFamily, PulseFamily, StepFamily, PolicyFamily]
+Family = Union[PiecewiseFamily, PulseFamily, StepFamily, PulseTrainFamily, PolicyFamily]
 FAMILIES: dict[str, type] = {"piecewise": PiecewiseFamily, "pulse": PulseFamily, "step": StepFamily,
-                             "policy": PolicyFamily}
+                             "pulse-train": PulseTrainFamily, "policy": PolicyFamily}
 
 
 def family_from_json(doc: dict[str, Any]) -> Family:

@@ -2,8 +2,8 @@
 
 One exact budget of simulated trajectories is shared by *arms*, each an adversary family of
 :mod:`usv_verify.analyses.adversaries` at one resolution (:func:`default_arms`): open-loop
-piecewise-constant levers of 3, 6, 12, 24 and 48 segments, one lever pulse, one lever step, and the
-closed-loop ``policy`` human. Every arm minimises the same robustness
+piecewise-constant levers of 3, 6, 12, 24 and 48 segments, one lever pulse, one lever step, a periodic
+lever pulse train per channel (periods of 2 control periods to 0.5 s) and the closed-loop ``policy`` human. Every arm minimises the same robustness
 (:class:`~usv_verify.analyses.objective.Objective`: the minimum over time of the signed margin to P_a,
 ``<= -1`` when the closed loop breaks), so their results are comparable and no verdict rests on one
 family.
@@ -39,7 +39,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Callable, Sequence
 
 import numpy as np
@@ -49,7 +49,8 @@ from usv_verify.scenarios.reading import Variant
 from usv_verify.scenarios.shipped import Scenario
 from usv_verify.verdicts import clopper_pearson_interval
 
-from .adversaries import Family, InitialDomain, PiecewiseFamily, PolicyFamily, PulseFamily, StepFamily
+from .adversaries import (Family, InitialDomain, PiecewiseFamily, PolicyFamily, PulseFamily, PulseTrainFamily,
+                          StepFamily)
 from .objective import CMA_BOUND, EXTREMAL_P, PENALTY, Evaluation, Objective, StopReason, extremal_points
 
 __all__ = ["RESOLUTIONS", "PATIENCE", "default_arms", "arm_label", "lift", "Run", "ArmStats", "DesignSample",
@@ -66,16 +67,18 @@ GAMMA = 0.95
 def default_arms(horizon: float, init: InitialDomain | None = None,
                  resolutions: Sequence[int] = RESOLUTIONS) -> tuple[Family, ...]:
     """The arms of a campaign over ``horizon`` (s): the policy human, one pulse, one step, then the
-    piecewise levers at ``resolutions`` segments (coarse to fine)."""
+    piecewise levers at ``resolutions`` segments (coarse to fine), then the pulse train (the time scales
+    below the finest segment, down to the control period)."""
     init = InitialDomain() if init is None else init
     fams: list[Family] = [PolicyFamily(horizon=horizon, init=init), PulseFamily(horizon=horizon, init=init),
                           StepFamily(horizon=horizon, init=init)]
     fams += [PiecewiseFamily(horizon=horizon, n_segments=n, init=init) for n in resolutions]
+    fams.append(PulseTrainFamily(horizon=horizon, init=init))
     return tuple(fams)
 
 
 def arm_label(family: Family) -> str:
-    """``piecewise/12``, ``pulse``, ``step``, ``policy``."""
+    """``piecewise/12``, ``pulse``, ``step``, ``pulse-train``, ``policy``."""
     return f"piecewise/{family.n_segments}" if isinstance(family, PiecewiseFamily) else family.name
 
 

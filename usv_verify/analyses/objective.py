@@ -19,7 +19,7 @@ counted against a budget. The search that minimises it is :mod:`usv_verify.analy
 from __future__ import annotations
 
 import enum
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Callable
 
 import numpy as np
@@ -27,7 +27,7 @@ import numpy as np
 from usv_verify.analyses.adversaries import Family, family_from_json, repair
 from usv_verify.scenarios.reading import Variant
 from usv_verify.scenarios.shipped import Scenario
-from usv_verify.sim.simulator import SimOptions, Status, simulate
+from usv_verify.sim.simulator import Status, simulate
 
 __all__ = ["PENALTY", "EXTREMAL_P", "CMA_BOUND", "robustness", "extremal_points", "row_text", "StopReason",
            "Evaluation", "Objective", "replay_case", "trace_chunk"]
@@ -153,8 +153,7 @@ class Objective:
                              names=tuple(f"{sc.name}#{i}" for i in range(B)))
         opts = self.variant.options(self.family.horizon)
         custom = self.trace_robustness is not None
-        opts = SimOptions(t_final=opts.t_final, dt=opts.dt, control_every=opts.control_every, clock=opts.clock,
-                          blend=opts.blend, keep_series=custom, record_every=1)
+        opts = replace(opts, keep_series=custom, record_every=1)  # the variant's faults and engine kept
         res = simulate(problem, [self.variant.mode] * B, opts)
         s = res.summary
         rob = robustness(s.min_margin, [st is not Status.OK for st in res.status])
