@@ -11,7 +11,8 @@ the last failure is the minimal witness.
 
 from __future__ import annotations
 
-from typing import Any, Callable
+import contextlib
+from typing import Any, Callable, Iterator
 
 from hypothesis import example, given, seed as hyp_seed
 from hypothesis import strategies as st
@@ -21,7 +22,40 @@ from usv_verify._json import jsonable  # re-exported: the claims modules and the
 from usv_verify.profiles import Budget
 from usv_verify.verdicts import CheckResult, Strength, Verdict
 
-__all__ = ["PropertyFailed", "property_check", "jsonable", "predicate_replay", "hypothesis_distribution"]
+__all__ = ["PropertyFailed", "property_check", "jsonable", "predicate_replay", "hypothesis_distribution",
+           "without_local_constants"]
+
+
+@contextlib.contextmanager
+def without_local_constants() -> Iterator[bool]:
+    """Hypothesis draws without the constants of "local" code; yields whether it had any to take away.
+
+    Hypothesis (6.131 on) mixes into its draws numeric and string constants it reads from the source of
+    every loaded module it judges local: not under ``site-packages`` and not a test file. That is
+    ``usv_verify`` itself in an editable install (not in a wheel install), a user's ``--plugin`` file, a
+    benchmark script -- so the same claim with the same seed drew differently by install mode and by
+    what the process had imported before. A claim's draws must be a function of its seed alone: inside
+    this block Hypothesis sees no local constant (its own global constants stay). Relies on
+    ``hypothesis.internal.conjecture.providers._get_local_constants``; where a version lacks it there
+    is nothing to take away.
+    """
+    try:
+        from hypothesis.internal.conjecture import providers as _p
+    except ImportError:  # pragma: no cover - an older Hypothesis: no local constants at all
+        yield False
+        return
+    get, cache, Constants = (getattr(_p, n, None) for n in ("_get_local_constants", "CONSTANTS_CACHE", "Constants"))
+    if get is None or cache is None or Constants is None:  # pragma: no cover - other versions
+        yield False
+        return
+    empty = Constants()
+    _p._get_local_constants = lambda: empty
+    cache.cache.clear()  # the allowed constants per choice, computed from the local ones
+    try:
+        yield True
+    finally:
+        _p._get_local_constants = get
+        cache.cache.clear()
 
 
 def hypothesis_distribution(domain: str) -> str:
@@ -87,7 +121,8 @@ def property_check(
         fn = hyp_seed(base_seed)(fn)
     extra = evidence() if evidence is not None else {}
     try:
-        fn()
+        with without_local_constants():
+            fn()
     except PropertyFailed:
         extra = evidence() if evidence is not None else {}
         return CheckResult(
