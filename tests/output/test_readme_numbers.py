@@ -125,11 +125,8 @@ def test_each_block_is_checked_on_its_own_page(tmp_path):
 
 
 @pytest.mark.slow
-def test_the_pages_blocks_agree_with_a_fresh_quick_report_and_the_benchmark_files(tmp_path):
-    from usv_verify.cli.report import build_report
-
-    out = build_report(None, "quick", tmp_path / "report")
-    blocks = rn.generate(json.loads(out.json_path.read_text()), BENCH)
+def test_the_pages_blocks_agree_with_a_fresh_quick_report_and_the_benchmark_files(paper_report):
+    blocks = rn.generate(json.loads(paper_report.json_path.read_text()), BENCH)
     regenerate = ("`usv-verify report --profile quick && python scripts/readme_numbers.py --block NAME`, "
                   "then `python scripts/readme_numbers.py --check`")
     for name, home in rn.HOMES.items():

@@ -307,10 +307,7 @@ class Browser:
         os.close(self._r)
 
 
-@pytest.fixture(scope="module")
-def paper_report(tmp_path_factory):
-    """The quick report on the paper's four scenarios (the page the issue measures)."""
-    return build_report(None, "quick", tmp_path_factory.mktemp("paper") / "out")
+# paper_report: the quick report on the paper's four scenarios, once per session (tests/conftest.py)
 
 
 @pytest.fixture(scope="module")
