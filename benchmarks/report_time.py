@@ -6,8 +6,8 @@ Usage::
     python benchmarks/report_time.py --profile quick      # the quick profile
     python benchmarks/report_time.py --no-warm-up --json benchmarks/report_time.json
 
-A warm-up run (``usv-verify claims --profile quick --only thm3.dwell``, which touches every compiled
-kernel) comes first unless ``--no-warm-up``: numba's first compile after an install is reported apart by
+A warm-up run (``python scripts/compile_kernels.py``: one claim of each kind that reaches a compiled
+kernel, serially) comes first unless ``--no-warm-up``: numba's first compile after an install is reported apart by
 the command itself and is not the job's time. Then ``usv-verify report --profile P --out DIR`` runs as a
 subprocess; the script measures its wall time and the CPU time of the process and all its workers
 (``resource.getrusage(RUSAGE_CHILDREN)``, user + system), and reads from the ``results.json`` it wrote
@@ -83,8 +83,8 @@ def main(argv=None) -> int:
     ap.add_argument("--scheduler", default=None, help="passed to the report (default: its own)")
     args = ap.parse_args(argv)
     if not args.no_warm_up:
-        subprocess.run(["usv-verify", "claims", "--profile", "quick", "--only", "thm3.dwell", "--json"],
-                       capture_output=True, text=True)
+        subprocess.run([sys.executable, str(Path(__file__).resolve().parents[1] / "scripts" / "compile_kernels.py")],
+                       capture_output=True, text=True, check=True)
     extra = ["--scheduler", args.scheduler] if args.scheduler else []
     with tempfile.TemporaryDirectory() as d:
         run = run_report(args.profile, Path(d) / "out", extra)
