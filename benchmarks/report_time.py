@@ -81,14 +81,16 @@ def main(argv=None) -> int:
     ap.add_argument("--top", type=int, default=12, help="families shown one by one (default 12)")
     ap.add_argument("--json", type=Path, metavar="FILE", help="also write the figures as JSON")
     ap.add_argument("--scheduler", default=None, help="passed to the report (default: its own)")
+    ap.add_argument("--out", type=Path, default=None, help="keep the report here (default: a temporary folder)")
     args = ap.parse_args(argv)
     if not args.no_warm_up:
         subprocess.run([sys.executable, str(Path(__file__).resolve().parents[1] / "scripts" / "compile_kernels.py")],
                        capture_output=True, text=True, check=True)
     extra = ["--scheduler", args.scheduler] if args.scheduler else []
     with tempfile.TemporaryDirectory() as d:
-        run = run_report(args.profile, Path(d) / "out", extra)
-        results = json.loads((Path(d) / "out" / "results.json").read_text())
+        out = args.out if args.out is not None else Path(d) / "out"
+        run = run_report(args.profile, out, extra)
+        results = json.loads((out / "results.json").read_text())
     rows = family_shares(results)
     run.update(machine=f"{os.cpu_count()} cores", profile=args.profile, n_claims=len(results["claims"]))
     print(table(run, rows, args.top))
