@@ -372,9 +372,10 @@ HUMAN_ONLY = Variant(name="human-only", mode=Mode.HUMAN)
 FULL_BUDGET = ("consistent",)
 
 #: the verdicts expected of the shipped readings, measured with the standard profile over each scenario's
-#: 30 s horizon (docs/interpretations.md I-44): every reading of every set is falsified, so the table holds
-#: only departures from FALSIFIED (none today)
-_EXPECTED: dict[tuple[str, str], Verdict] = {}
+#: 30 s horizon (docs/interpretations.md I-44). The table holds only departures from FALSIFIED: the
+#: printed eq. 46 on P_a1 (not gated), where 2,500 trajectories come within 0.09 mm of the face, inside the
+#: inter-step slack, without an exit
+_EXPECTED: dict[tuple[str, str], Verdict] = {("printed-eq46", "P_a1"): Verdict.INCONCLUSIVE}
 
 _VARIANTS = [
     ("thm3.invariance", CONSISTENT, True, "Theorem 3.1 (consistent reading)", ("I-21", "I-26", "I-28")),
