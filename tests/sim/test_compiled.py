@@ -26,6 +26,7 @@ from usv_verify.model.human import Joystick
 from usv_verify.analyses.adversaries import PiecewiseFamily
 from usv_verify.scenarios.shipped import get_scenario, scenario_names
 from usv_verify.sim.simulator import SimOptions, Status, simulate
+from _marks import first_fast, slow
 
 pytestmark = pytest.mark.skipif(not compiled.available(), reason="numba is not installed")
 
@@ -98,6 +99,7 @@ def test_shipped_scenarios_every_mode_clock_and_blend(name):
     assert_agree(a, b)
 
 
+@slow
 @pytest.mark.parametrize("name", scenario_names())
 def test_paper_case_over_the_paper_horizon(name):
     sc = get_scenario(name)
@@ -105,7 +107,7 @@ def test_paper_case_over_the_paper_horizon(name):
         assert_agree(*both(sc.problem(), mode, sc.sim_options()))
 
 
-@pytest.mark.parametrize("mode", ["mixed", "human"])
+@pytest.mark.parametrize("mode", first_fast(["mixed", "human"]))
 def test_series_with_stopped_rows_and_decimation(mode):
     """Series as the numpy engine records them: masks of stopped rows, decimation, early end."""
     sc = get_scenario("paper-fig3-pa1")
@@ -120,8 +122,8 @@ def test_series_with_stopped_rows_and_decimation(mode):
     assert_agree(a, b)
 
 
-@pytest.mark.parametrize("variant", ["sigma-guard", "exponential", "mismatch", "disturbance", "saturation",
-                                     "period", "settle"])
+@pytest.mark.parametrize("variant", first_fast(["sigma-guard", "exponential", "mismatch", "disturbance", "saturation",
+                                                "period", "settle"]))
 def test_variants(variant):
     sc = get_scenario("paper-fig3-pa1")
     problem, opts = adversarial(sc, 6, seed=2)
@@ -154,6 +156,7 @@ def test_unequal_gains_per_level():
     assert_agree(*both(problem, modes, opts, clocks=clocks, blends=blends))
 
 
+@slow
 def test_stopped_runs_agree_with_their_messages():
     """The global clock fails the precondition at handover; a coarse controller breaches the barrier."""
     sc = get_scenario("paper-fig3-pa1")
@@ -303,7 +306,7 @@ def _policy_problem(name: str, B: int, seed: int):
                       joystick=Joystick(kind="policy", policy=P), names=tuple(f"p{i}" for i in range(B)))
 
 
-@pytest.mark.parametrize("name", scenario_names())
+@pytest.mark.parametrize("name", first_fast(scenario_names()))
 def test_policy_joysticks_agree_in_every_mode_clock_and_blend(name):
     problem = _policy_problem(name, 24, seed=7)
     modes, clocks, blends = mixed_rows(24)
@@ -313,6 +316,7 @@ def test_policy_joysticks_agree_in_every_mode_clock_and_blend(name):
     assert np.any(a.summary.handovers > 0)  # the policies did meet the switch
 
 
+@slow
 def test_policy_joystick_agrees_on_a_stopping_global_clock_run():
     # the paper-literal clock fails Remark 6 at the first hand-over: the stopped rows' series
     # (the policy evaluated at their frozen state) must agree too

@@ -173,9 +173,11 @@ def test_packed_params_reproduce_the_hold(pa1, states):
 def test_planted_sign_flip_in_the_compiled_plant_is_caught(pa1, states):
     _, _, _, prm = _params(pa1, PAPER_HANDOVER, states, 0)
     bad = prm._replace(PD=-prm.PD)  # the damping of eq. 2 with the wrong sign, in the compiled RHS only
-    ref = H.hold_continuous(pa1, PAPER_HANDOVER, states[0], _engaged(pa1, PAPER_HANDOVER, states)[1][0], None, 5.0,
+    # a 1 s hold covers the own case's exit (0.40 s after the hand-over) at a fifth of the reference's cost
+    ref = H.hold_continuous(pa1, PAPER_HANDOVER, states[0], _engaged(pa1, PAPER_HANDOVER, states)[1][0], None, 1.0,
                             integrator="solve_ivp")
-    assert mismatches(ref, _compiled_outcome(pa1, states, 0, 5.0, bad))
+    assert mismatches(ref, _compiled_outcome(pa1, states, 0, 1.0, prm)) == []
+    assert mismatches(ref, _compiled_outcome(pa1, states, 0, 1.0, bad))
 
 
 def test_planted_displaced_barrier_event_is_caught(pa1, states):
