@@ -25,6 +25,7 @@ from usv_verify.sim.simulator import Faults
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "benchmarks"))
 import falsification as F  # noqa: E402
 import planted_faults as PF  # noqa: E402
+from _marks import first_fast, slow
 
 FACE = 1  # P_a1's face x >= -2, 0.25 m from the reference's start
 H = 10.0  # s: every intended exit happens before 9.1 s
@@ -70,7 +71,7 @@ def _cases(pa1):
 CASES = _cases(get_scenario("paper-fig3-pa1"))
 
 
-@pytest.mark.parametrize("target, intended, coarse", CASES, ids=[c[0].name for c in CASES])
+@pytest.mark.parametrize("target, intended, coarse", first_fast(CASES), ids=[c[0].name for c in CASES])
 def test_the_intended_counterexample_exits_and_a_push_does_not(pa1, target, intended, coarse):
     (fam, x), (_, y) = intended, coarse
     assert type(fam) is type(coarse[0])
@@ -88,6 +89,7 @@ def test_the_unfaulted_loop_holds_the_intended_counterexamples(pa1):
         assert ev.robustness[0] > 0, target.name
 
 
+@slow
 def test_a_faults_memory_lives_for_one_simulation(pa1):
     """The same fault value gives the same result whatever ran before it (a run that ended early
     included): its memory starts afresh at each simulation's first control sample."""

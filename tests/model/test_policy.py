@@ -12,6 +12,7 @@ from usv_verify.errors import InvalidParameter
 from usv_verify.model.human import POLICY_DIM, Joystick, policy_levers
 from usv_verify.scenarios import get_scenario
 from usv_verify.sim.simulator import SimOptions, simulate
+from _marks import first_fast, slow
 
 ETA = np.array([[0.0, 0.0, 0.3]])
 
@@ -60,7 +61,7 @@ def test_levers_are_clipped_and_parameters_validated():
         Joystick(kind="policy", policy=np.zeros(POLICY_DIM)).evaluate(0.0)
 
 
-@pytest.mark.parametrize("engine", ["numpy", "compiled"])
+@pytest.mark.parametrize("engine", first_fast(["compiled", "numpy"]))
 def test_a_policy_reaches_the_simulation(engine):
     """Two policies that differ only in g_back (what the human does after a hand-back) give
     different trajectories in shared mode: the reaction is simulated, not ignored."""

@@ -90,7 +90,7 @@ def adversarial(sc, n, seed, horizon=6.0):
     return problem, SimOptions(t_final=horizon, dt=sc.sim_options().dt)
 
 
-@pytest.mark.parametrize("name", scenario_names())
+@pytest.mark.parametrize("name", first_fast(scenario_names()))
 def test_shipped_scenarios_every_mode_clock_and_blend(name):
     sc = get_scenario(name)
     problem, opts = adversarial(sc, 12, seed=1)
