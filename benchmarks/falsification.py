@@ -632,6 +632,69 @@ def table(res) -> str:
     return "\n".join(lines)
 
 
+def _hit_cell(h: dict) -> str:
+    return "/".join(str(h[k]["exits"]) if k in h else "-" for k in ("uniform", "extremal"))
+
+
+def markdown(res) -> str:
+    """The README's two tables from a results file: exit rates per arm, and the side by side."""
+    B = max(res["budgets"])
+    arms = []
+    for e in res["targets"]:
+        arms += [a for a in e.get("hit_rates", {}) if a not in arms]
+    short = {a: a.replace("piecewise/", "pw").replace(" (piecewise-constant)", "").replace(" (pchip)", "")
+             .replace("uniform/K", "pwc/K").replace("psy-taliro/K", "pchip/K") for a in arms}
+    out = ["| target | n | " + " | ".join(short[a] for a in arms) + " |", "|---|---|" + "---|" * len(arms)]
+    for e in res["targets"]:
+        hr = e.get("hit_rates")
+        if hr:
+            pts = e.get("hit_rate_points") or {k: max(h[k]["n"] for h in hr.values() if k in h)
+                                                for k in ("uniform", "extremal") if any(k in h for h in hr.values())}
+            n = "/".join(str(pts.get(k, 0)) for k in ("uniform", "extremal"))
+            out.append(f"| {e['name']} | {n} | " + " | ".join(_hit_cell(hr[a]) if a in hr else "" for a in arms) + " |")
+    out += ["", "| target | needs | usv-verify median | usv-verify success @" + "/".join(map(str, res["budgets"]))
+            + " | best PSY-TaLiRo (median, success, seeds) | best uniform (median, success, seeds) | 3x PSY | 10x uniform | success |",
+            "|---|---|---|---|---|---|---|---|---|"]
+
+    def best(e, fam):
+        b = e["goals"].get("best", {}).get(fam) if e.get("goals") else None
+        if b is None:  # a control target has no goals: its best configurations are shown all the same
+            cands = [(m, c, s) for m, cs in e["methods"].items() if m != "usv-verify"
+                     and (m.startswith("psy") == (fam == "psy-taliro")) for c, s in cs.items()]
+            if not cands:
+                return "-"
+            m, c, s = min(cands, key=lambda x: _key(x[2], res["budgets"]))
+            b = {"method": m, "config": c, "median_simulations": s["median_simulations"],
+                 "success_rate": s["success_rate"]}
+        s = e["methods"][b["method"]][b["config"]]
+        plus = "+" if b["median_simulations"] >= B else ""
+        return (f"{b['method'].replace('psy-taliro-', 'psy-')}/{b['config']}: {b['median_simulations']:g}{plus}, "
+                f"{b['success_rate']:.1f}, {s.get('seeds_run', len(s.get('runs', [])))}")
+
+    for e in res["targets"]:
+        u = e["methods"].get("usv-verify", {}).get("default")
+        if u is None:
+            continue
+        g = e.get("goals") or {}
+        succ = "/".join(f"{u['budgets'][str(b)]['success_rate']:.1f}" for b in res["budgets"])
+        med = f"{u['median_simulations']:g}" + ("+" if u["median_simulations"] >= B else "")
+
+        def ratio(fam, factor):
+            if f"median_ratio_vs_{fam}" not in g:
+                return "-"
+            lb = ", lower bound" if g.get(f"median_vs_{fam}_is_lower_bound") else ""
+            return f"{'yes' if g[f'median_{factor}x_vs_{fam}'] else 'no'} ({g[f'median_ratio_vs_{fam}']:.2g}x{lb})"
+        if g:
+            miss = [f"@{b}: {w['usv-verify']:.1f} < {w['best_baseline']:.1f}" for b, w in g["success_at_budgets"].items()
+                    if not w["met"]]
+            sc = "yes" if g["success_met"] else "no (" + ", ".join(miss) + ")"
+        else:
+            sc = "(control)"
+        out.append(f"| {e['name']} | {e['needs'] or e['kind']} | {med} | {succ} | {best(e, 'psy-taliro')} | "
+                   f"{best(e, 'uniform')} | {ratio('psy-taliro', 3)} | {ratio('uniform', 10)} | {sc} |")
+    return "\n".join(out)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="smoke run: 2 targets, 2 seeds, K 5/20, budgets 30/100")
@@ -641,6 +704,8 @@ def main(argv=None):
     ap.add_argument("--targets", nargs="+", default=None, help="target names (default: all)")
     ap.add_argument("--part", type=Path, default=None,
                     help="write this process's raw part here instead of the results (resumes from it if present)")
+    ap.add_argument("--markdown", type=Path, default=None, metavar="RESULTS",
+                    help="print the README's tables from a results file (runs nothing)")
     ap.add_argument("--merge", type=Path, nargs="+", default=None,
                     help="merge parts (or a results file, e.g. the committed one) into the results")
     ap.add_argument("--ks", type=int, nargs="+", default=None, help=f"control points of the baselines (default {KS})")
@@ -655,6 +720,9 @@ def main(argv=None):
     def progress(msg):
         print(f"[{time.strftime('%H:%M:%S')}] {msg}", flush=True)
 
+    if args.markdown:
+        print(markdown(json.loads(args.markdown.read_text())))
+        return 0
     if args.merge:
         parts = [_load_part(p) for p in args.merge]
         for p, path in zip(parts[1:], args.merge[1:]):
