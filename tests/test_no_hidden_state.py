@@ -15,6 +15,7 @@ import textwrap
 from pathlib import Path
 
 import pytest
+from _marks import slow
 
 PACKAGE = Path(__file__).resolve().parents[1] / "usv_verify"
 
@@ -54,16 +55,19 @@ def test_import_reads_no_data_file_and_builds_no_claim_from_data():
     assert not got["pyplot"]  # python-control (which imports pyplot) is imported on first use
 
 
+@slow
 def test_the_probe_sees_pyplot_imported_at_import():
     assert _probe("import control")["pyplot"]  # planted: the module-level `import control` margins had
 
 
+@slow
 def test_the_probe_sees_numbas_cache_probe_at_decoration():
     # planted: what njit(cache=True) did for every kernel function at import
     got = _probe("import usv_verify.sim.compiled as c; c._enable_disk_cache()")
     assert any("__pycache__" in p for p in got["opened"]), got["opened"]
 
 
+@slow
 def test_the_probe_sees_a_registry_read_at_import():
     got = _probe("len(usv_verify.claims.REGISTRY)")  # planted: what a module-level loop over the files did
     assert any(p.endswith("paper-fig3-pa1.toml") for p in got["opened"]) and got["pending"] == 0

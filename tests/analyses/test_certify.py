@@ -14,6 +14,7 @@ from usv_verify.analyses.certify.run import certify_case, certify_witness, float
 from usv_verify.analyses.intervals import Dual, atan_over, tan_over
 from usv_verify.model.plant import derivatives
 from usv_verify.scenarios import get_scenario
+from _marks import slow
 
 SC = get_scenario("paper-fig3-pa1")
 
@@ -108,6 +109,7 @@ def test_wrong_enclosure_is_caught(shared_run):
     assert any(v[0] == t and v[1] == j for v in chk["violations"])
 
 
+@slow
 def test_autonomy_mode_certifies_the_barrier():
     r = certify_case(SC, mode="auto", horizon=1.0)
     assert r.certified and r.barrier_max_upper < 1
@@ -115,6 +117,7 @@ def test_autonomy_mode_certifies_the_barrier():
     assert chk["violations"] == []
 
 
+@slow
 def test_witness_replay():
     from usv_verify.analyses.adversaries import PiecewiseFamily
     fam = PiecewiseFamily(horizon=3.0, n_segments=3)
@@ -134,6 +137,7 @@ def test_precision_is_restored():
     assert ctx.prec == before
 
 
+@slow
 def test_policy_joystick_in_arb():
     from usv_verify.model.human import Joystick
     js = Joystick(kind="policy", policy=np.array([0.5, 1.0, 0.1, 1.0, 0.5, 0.2, 0.5]))
@@ -143,6 +147,7 @@ def test_policy_joystick_in_arb():
     assert chk["checked"] == len(r.samples) and chk["violations"] == []
 
 
+@slow
 def test_two_precisions_enclose_the_same_trajectory():
     """Both enclosures hold the exact trajectory: they must overlap at every sample, and the
     128-bit one is the tighter."""

@@ -212,6 +212,7 @@ def test_simulate_refuses_a_series_over_the_size_limit_before_simulating(tmp_pat
     assert not out.exists()
 
 
+@pytest.mark.slow
 def test_the_series_estimate_bounds_the_written_file(tmp_path):
     """The estimate is an upper bound of the JSON actually written (so the limit is never passed)."""
     from usv_verify.cli.simulate import series_megabytes

@@ -97,6 +97,7 @@ def _pid_after(seconds: float) -> int:
     return os.getpid()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("abandon, least, most", [(True, 0.0, 4.0), (False, 6.0, 30.0)],
                          ids=["abandoned-at-once", "polite-waits"])
 def test_stop_pool_abandons_running_tasks_only_when_asked(abandon, least, most):

@@ -12,6 +12,7 @@ import pytest
 from usv_verify.scenarios.config import load_scenario
 from usv_verify.cli.report import build_report
 from usv_verify.scenarios.shipped import scenario_text
+from _marks import slow
 
 SCHEMA = Path(__file__).resolve().parents[2] / "docs" / "results.schema.json"
 EVIL = "<script>alert(1)</script>"
@@ -43,6 +44,7 @@ def _chromium() -> str | None:
     return None
 
 
+@slow  # builds its own quick report (about 30 s)
 def test_results_json_validates_against_the_documented_schema(report):
     jsonschema = pytest.importorskip("jsonschema")
     doc = json.loads(report.json_path.read_text())
@@ -52,6 +54,7 @@ def test_results_json_validates_against_the_documented_schema(report):
     assert doc["gate"]["checked"] >= 2
 
 
+@slow  # builds its own quick report (about 30 s)
 def test_every_claim_has_a_strength_and_no_proof_is_less_than_rigorous(report):
     doc = json.loads(report.json_path.read_text())
     assert doc["claims"]
@@ -64,6 +67,7 @@ def test_every_claim_has_a_strength_and_no_proof_is_less_than_rigorous(report):
             assert ev["violation_probability_upper_95"] == pytest.approx(1 - 0.05 ** (1 / ev["n_cases"]))
 
 
+@slow  # builds its own quick report (about 30 s)
 def test_page_shows_strength_badges_and_the_legend(report):
     html = report.html_path.read_text()
     doc = json.loads(report.json_path.read_text())
@@ -74,6 +78,7 @@ def test_page_shows_strength_badges_and_the_legend(report):
     assert len(badges) >= len(doc["claims"]) + 3  # every claim's row (+ the legend's three)
 
 
+@slow  # builds its own quick report (about 30 s)
 def test_scenario_strings_are_escaped(report):
     html = report.html_path.read_text()
     assert EVIL not in html and "<img src=x" not in html
@@ -83,12 +88,14 @@ def test_scenario_strings_are_escaped(report):
     assert "alert" not in scripts[0]
 
 
+@slow  # builds its own quick report (about 30 s)
 def test_page_is_self_contained(report):
     html = report.html_path.read_text()
     assert not re.search(r'(src|href)\s*=\s*"(https?:)?//', html), "no network resources"
     assert "<style>" in html and html.count("<svg") >= 4
 
 
+@slow  # builds its own quick report (about 30 s)
 def test_page_renders_in_headless_chromium(report, tmp_path):
     chromium = _chromium()
     if chromium is None:

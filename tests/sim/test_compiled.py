@@ -366,8 +366,8 @@ def _phase_case(phase):
     return problem, modes, opts, kw, fields, acted
 
 
-@pytest.mark.parametrize("phase", ["switch", "engage", "control law", "blend and saturate", "accumulate",
-                                   "record", "RK4 step"])
+@pytest.mark.parametrize("phase", first_fast(["switch", "engage", "control law", "blend and saturate",
+                                              "accumulate", "record", "RK4 step"]))
 def test_each_phase_agrees_between_the_engines(phase):
     problem, modes, opts, kw, fields, acted = _phase_case(phase)
     a, b = both(problem, modes, opts, series=True, **kw)

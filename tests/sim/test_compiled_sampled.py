@@ -20,7 +20,13 @@ from usv_verify.claims.handover_claims import HANDOVER_HORIZON, search_families
 from usv_verify.model.handover_readings import PAPER_HANDOVER, READINGS
 from usv_verify.scenarios.shipped import PAPER_SCENARIOS
 from usv_verify.sim.compiled import preferred_engine
-from _marks import first_fast, slow
+from _marks import slow
+from _marks import slow
+
+
+#: every check here compares against hand-over campaigns on the numpy engine (about 30 s of fixtures);
+#: the compiled holds are checked in the fast set by tests/sim/test_compiled_holds.py
+pytestmark = slow
 
 
 @pytest.fixture(scope="module")
@@ -81,8 +87,8 @@ def test_planted_velocity_change_is_caught(camps):
     assert state_mismatches(old.states, bad) == ["0: V"]
 
 
-@pytest.mark.parametrize("reading", first_fast(["paper", *READINGS]))
-@pytest.mark.parametrize("refine", first_fast([1, 2]))
+@pytest.mark.parametrize("reading", ["paper", *READINGS])
+@pytest.mark.parametrize("refine", [1, 2])
 def test_sampled_holds_are_the_numpy_loops(pa1, camps, reading, refine):
     reading = PAPER_HANDOVER if reading == "paper" else READINGS[reading]
     states = camps[1].states
