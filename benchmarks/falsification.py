@@ -515,6 +515,37 @@ def run_part(targets, methods, seeds, budgets, ks, hit_n, progress, part, save, 
     return part
 
 
+def _run_family(t: Target, method: str, config: str, run: dict):
+    """The family whose unit box a run's counterexample ``x`` lives in."""
+    if method == "usv-verify":
+        return next(f for f in default_arms(t.horizon, init=t.init) if arm_label(f) == run["arm"])
+    return family_of("uniform" if method == "uniform" else "psy-taliro", int(config[1:]), t)
+
+
+def fault_or_background(t: Target, raw: dict, budgets) -> dict:
+    """Each first counterexample of a loop-fault target replayed with and without the fault: a *fault*
+    exit leaves only with it, a *background* exit leaves without it too (the control target's exits);
+    per method/config the two counts, so that a success is credited to the fault only where it is."""
+    clean = dataclasses.replace(t.variant, name="consistent", faults=None)
+    out = {}
+    for m, cs in raw.items():
+        for c, runs in cs.items():
+            fault = background = 0
+            for r in runs[str(max(budgets))]:
+                if r.get("first") is None or r.get("x") is None:
+                    continue
+                fam = _run_family(t, m, c, r)
+                x = np.asarray(r["x"], dtype=float)[None]
+                sc = get_scenario(t.scenario)
+                with_fault = float(Objective(sc=sc, family=fam, variant=t.variant)(x).robustness[0])
+                without = float(Objective(sc=sc, family=fam, variant=clean)(x).robustness[0])
+                if with_fault >= 0:
+                    raise RuntimeError(f"{t.name} {m}/{c}: a recorded counterexample does not replay ({with_fault})")
+                fault, background = fault + (without >= 0), background + (without < 0)
+            out[f"{m}/{c}"] = {"fault": fault, "background": background}
+    return out
+
+
 def merge(parts, targets, meta) -> tuple[dict, list]:
     budgets, seeds = meta["budgets"], meta["seeds"]
     res = {"description": "simulations to the first counterexample of forward invariance of P_a "
@@ -566,6 +597,8 @@ def merge(parts, targets, meta) -> tuple[dict, list]:
                 if any(kind in h for h in hr.values()):
                     a = max(hr, key=lambda a: (hr[a].get(kind, {}).get("rate", -1), hr[a].get("uniform", {}).get("rate", -1)))
                     e["winning_arm"][kind] = a if hr[a][kind]["exits"] > 0 else None
+        if t.variant.faults is not None:
+            e["counterexamples"] = fault_or_background(t, raw_all, budgets)
         e["goals"] = goals(e, budgets) if t.kind != "control" else {}  # a control has no goal: it is the background
         res["targets"].append(e)
     met = [x["name"] for x in res["targets"] if x["goals"].get("all_met")]
