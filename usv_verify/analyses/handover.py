@@ -37,6 +37,11 @@ keeps it in P_a. This module measures that step on its own:
 Everything is taken from the :class:`~usv_verify.scenarios.scenario.Scenario`: set, switch, design,
 plant, disturbance, actuator limits (CyberShip II's default when the file has none), plant step,
 controller period and horizon.
+
+Size (about 940 lines): one pipeline, hand-over states -> engagement -> holds -> effort and dwell, whose
+stages share the private loop subclasses and outcome types. Its seams are visible (states
+:func:`collect_handovers`, holds :func:`hold_sampled`/:func:`hold_continuous`, dwell
+:func:`dwell_ladder`); splitting it into a package along them is open work (issue 23).
 """
 
 from __future__ import annotations

@@ -32,6 +32,10 @@ eq. 26, so that ``z' = xi W``.
 References: the paper's eqs. 26-32 and Remark 7; Jin and Xu, "Tangent barrier
 Lyapunov functions for the control of output-constrained nonlinear systems",
 IFAC 2013 (the tan-type barrier with ``2 k^2``).
+
+Why one file (about 800 lines): every check here is one derivation step of the same chain (eq. 26-32,
+Remark 7) over the same exact-zero decision (:func:`_exact_zero`) and the same rational spot points; the
+steps read in the paper's order, and splitting them would scatter one argument over several files.
 """
 
 from __future__ import annotations

@@ -12,6 +12,10 @@
 Every check takes the design under test as a keyword argument (the registered
 check uses the default), so the planted-fault tests inject broken or repaired
 designs without touching the registry.
+
+Why one file (about 890 lines): Theorem 1 and Fig. 5-6 are checked on the same closed-loop runs (the
+autonomy-mode batches and their evidence records); the continuous-time re-run lives in
+:mod:`usv_verify.claims.continuous_claims`.
 """
 
 from __future__ import annotations

@@ -4,6 +4,11 @@ The checks reach the implementation through module attributes at call time
 (``_controller.barrier_terms``, ``_filter.filter_derivatives``,
 ``FtppcDesign.output``/``advance``), so they check what the simulator runs and
 see a fault planted there.
+
+Why one file (about 870 lines): these are the claims about one object, the FTPPC controller of eq. 21-37;
+each claim sits beside its own Hypothesis strategy and replay, and all of them build their cases through
+the same :func:`controller_cases` / :func:`_build_case`. A split by claim (Remark 7, v of eq. 28,
+Proposition 1) is possible along those lines and is left open.
 """
 
 from __future__ import annotations

@@ -26,6 +26,10 @@ bounded rigorously; an interval (arb) version would be needed for that), ``falsi
 recomputing eigenvalues, ``not-refuted`` (``n_cases`` = the points or checks
 computed) otherwise. Every check takes the design under test as a keyword
 argument, so tests can inject a destabilized design.
+
+Why one file (about 800 lines): the margins claims share one operating point, one linearization and one
+loop model per call (cached in the run context), and each claim is a reading of the same
+:mod:`usv_verify.analyses.margins` results; the analyses themselves live in that package.
 """
 
 from __future__ import annotations

@@ -25,6 +25,10 @@ Witnesses carry the scenario file (``scenario_file``: name, source, sha256 and t
 other modules join when those modules exist: requirement claims
 (``usv_verify.claims.requirement_claims.requirement_claims(config)``) and hand-over claims
 (``usv_verify.claims.handover_claims.handover_claims(scenario)``).
+
+Why one file (about 700 lines): it is one mapping, from the paper's claim families to a user's file,
+family by family in the registry's order; each entry is short and they share the file's parameter
+plumbing (the scenario's ``[simulation]``, ``[variants]`` and evidence record).
 """
 
 from __future__ import annotations

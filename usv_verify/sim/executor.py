@@ -34,6 +34,10 @@ Functions and arguments sent to a :class:`ProcessExecutor` go through
 optional dependency: ``pip install 'usv-verify[dask]'``. The local cluster's workers are
 spawned, so a script that starts one needs the usual ``if __name__ == "__main__":`` guard
 (the console script and ``python -m`` are fine; piping a script on stdin is not).
+
+Why one file (about 650 lines): the three executors are one interface (:class:`Executor`) with the
+chunking and the row-order merge that make their results bitwise equal; they are tested against each
+other, and the chunk/merge code they share is most of the file.
 """
 
 from __future__ import annotations
