@@ -157,11 +157,14 @@ def _falsification_rows(f: dict) -> list[str]:
     rows = [f"Falsification, median simulations to the first counterexample over {len(f['seeds'])} seeds (a seed "
             f"that fails counts as the budget, {int(budget):,}) and the success rate at {int(budget):,} "
             f"(`benchmarks/falsification_results.json`; `{f['command']['merge']}`). Goals met on "
-            f"{len(f['goals_met_on'])} of {len(f['targets'])} targets:", "",
+            f"{len(f['goals_met_on'])} of {sum(1 for t in f['targets'] if t['goals'])} targets (the loop faults' "
+            f"baselines ran 1 seed; the control target has no goal):", "",
             "| target | usv-verify | best PSY-TaLiRo (config) | best uniform (config) | 3x / 10x / success |",
             "|---|---|---|---|---|"]
     for t in f["targets"]:
         g = t["goals"]
+        if not g:  # a control target (the background of the loop faults) has no goal
+            continue
         ours = t["methods"]["usv-verify"]["default"]["budgets"][budget]
         psy, uni = g["best"]["psy-taliro"], g["best"]["uniform"]
         marks = "/".join("yes" if g[k] else "no" for k in ("median_3x_vs_psy-taliro", "median_10x_vs_uniform",

@@ -41,7 +41,7 @@ controller period and horizon.
 Size (about 940 lines): one pipeline, hand-over states -> engagement -> holds -> effort and dwell, whose
 stages share the private loop subclasses and outcome types. Its seams are visible (states
 :func:`collect_handovers`, holds :func:`hold_sampled`/:func:`hold_continuous`, dwell
-:func:`dwell_ladder`); splitting it into a package along them is open work (issue 23).
+:func:`dwell_ladder`); splitting it into a package along them is open work.
 """
 
 from __future__ import annotations
