@@ -2,8 +2,8 @@
 
 Usage::
 
-    nice -n 10 python benchmarks/falsification.py            # full run (5 seeds, budgets 100/300/1000/1500,
-                                                             # about 47 min): writes the results and the CSV
+    nice -n 10 python benchmarks/falsification.py --anytime  # full run (5 seeds, budgets 100/300/1000/1500,
+                                                             # several hours with the loop faults at 5 seeds): writes the results and the CSV
     python benchmarks/falsification.py --quick               # smoke run, under 2 minutes, writes nothing
     # the full run split over processes (one at a time on a shared machine), then merged:
     nice -n 10 python benchmarks/falsification.py --methods usv-verify uniform --part /tmp/a.json
@@ -25,8 +25,10 @@ coordinates (the family's :class:`InitialDomain` box) and the same 3 lever chann
 Methods and configurations (``CONFIGS``):
 
 * ``usv-verify``: :func:`usv_verify.analyses.multiscale.search` with its default arms
-  (``default_arms(horizon, init)``) and ``deep_share=0`` (stops at the first counterexample); one run
-  per seed *and per budget* (its initial design is a share of the budget);
+  (``default_arms(horizon, init)``: nine, the pulse train included) and ``deep_share=0`` (stops at the
+  first counterexample); with ``--anytime`` (as measured) one run per seed at the largest budget, read
+  at every budget like the baselines; without it one run per seed *and per budget* (its initial design
+  is a share of the budget);
 * ``psy-taliro-uniform/K``, ``psy-taliro-dual-annealing/K`` for K = 5, 10, 20, 40: PSY-TaLiRo 3.2 set
   up as its users would: ``TestOptions(tspan=(0, T), static_inputs={6 initial-state coordinates},
   signals={u1, u2, u3: SignalInput(control_points=[(-1, 1)] * K)})`` with the default signal factory

@@ -229,6 +229,7 @@ def test_a_planted_upward_import_is_caught():
     ]
 
 
+@pytest.mark.slow
 def test_a_planted_import_of_claims_or_analyses_in_output_is_caught():
     planted = dict(SOURCES)
     planted["usv_verify.output.render"] += "\n\ndef _late():\n    from usv_verify.claims import session\n"

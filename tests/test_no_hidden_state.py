@@ -149,6 +149,7 @@ def _engine_in_worker(budget, engine) -> str:
         return requested_engine()
 
 
+@slow
 def test_a_worker_process_prefers_the_engine_of_its_parent():
     """The engine reaches a worker process as a value (a worker does not inherit the parent's block)."""
     import multiprocessing

@@ -30,6 +30,7 @@ from usv_verify.model.plant import CYBERSHIP2
 from usv_verify.sim.simulator import Mode, SimOptions, Status, rk4_step, simulate
 from usv_verify.model.disturbance import NO_DISTURBANCE
 from usv_verify.verdicts import Verdict
+from _marks import slow
 
 SCENARIO = scenarios.get_scenario("paper-fig3-pa1")
 
@@ -278,6 +279,7 @@ def test_paper_margins_agree_with_eigenvalues(settled):
         assert check is not None and check.agrees, [k.detail for k in check.checks if not k.agrees]
 
 
+@slow
 def test_sampling_costs_margin_and_the_critical_period_is_between_10_and_20_ms(settled):
     pm = [settled.continuous_margins.channels[0].phase_margin_deg] + [
         m.channels[0].phase_margin_deg for m in settled.sampled_margins]

@@ -14,6 +14,7 @@ from usv_verify.analyses.multiscale import search
 from usv_verify.analyses.objective import PENALTY, Objective, StopReason, extremal_points, replay_case, robustness
 from usv_verify.scenarios.reading import Variant
 from usv_verify.scenarios.shipped import get_scenario
+from _marks import slow
 
 H = 3.0  # s: short runs
 
@@ -67,6 +68,7 @@ def test_a_case_the_search_found_replays_to_its_robustness(pa1, family):
     assert ev.robustness[0] == run.robustness
 
 
+@slow
 def test_unrepairable_points_are_penalised_not_simulated(pa1):
     # an initial domain whose every state lies outside R_s: nothing can be simulated
     fam = PiecewiseFamily(horizon=1.0, n_segments=2)

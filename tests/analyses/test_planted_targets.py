@@ -27,6 +27,9 @@ import falsification as F  # noqa: E402
 import planted_faults as PF  # noqa: E402
 from _marks import first_fast, slow
 
+#: the benchmark's loop-fault targets (numpy engine, about 10 s): the slow set
+pytestmark = pytest.mark.slow
+
 FACE = 1  # P_a1's face x >= -2, 0.25 m from the reference's start
 H = 10.0  # s: every intended exit happens before 9.1 s
 

@@ -31,6 +31,7 @@ from usv_verify.model.handover_readings import (NOT_THE_PAPERS, PAPER_HANDOVER, 
 from usv_verify.profiles import get_budget
 from usv_verify.scenarios.shipped import PAPER_SCENARIOS
 from usv_verify.verdicts import Verdict
+from _marks import slow
 
 SMALL = H.HandoverBudget(name="test", samples=0, states=4, perturbations=1, continuous=1, ladder=(1, 2))
 #: the standard profile with the small hand-over budget, and one run context the module's claims share
@@ -324,6 +325,7 @@ def test_dwell_rule_holds_on_holds_that_do_not_shrink(pa1, monkeypatch):
     assert r.verdict is Verdict.NOT_REFUTED, r.summary
 
 
+@slow
 def test_failing_paths_and_the_figure(pa1):
     from usv_verify.claims.figure_data import handover_figure_data
     from usv_verify.output.handover_figures import handover_figure

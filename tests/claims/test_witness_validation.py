@@ -20,6 +20,9 @@ from usv_verify.claims import get_claim
 from usv_verify.claims.witness import WitnessShape, validate_witness
 from usv_verify.errors import InvalidParameter, UsvVerifyError, WitnessError
 
+#: every case edits witnesses a CLI run writes first (about 10 s of fixture): the slow set
+pytestmark = pytest.mark.slow
+
 CLAIMS = ("thm1.autonomy", "fig5.ftppc", "plant.energy-decay", "thm3.invariance/P_a3")
 FILES = {"thm1.autonomy": "thm1.autonomy.json", "fig5.ftppc": "fig5.ftppc.json",
          "plant.energy-decay": "plant.energy-decay.json", "thm3.invariance/P_a3": "thm3.invariance_P_a3.json"}

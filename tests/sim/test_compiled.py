@@ -107,7 +107,8 @@ def test_paper_case_over_the_paper_horizon(name):
         assert_agree(*both(sc.problem(), mode, sc.sim_options()))
 
 
-@pytest.mark.parametrize("mode", first_fast(["mixed", "human"]))
+@slow
+@pytest.mark.parametrize("mode", ["mixed", "human"])
 def test_series_with_stopped_rows_and_decimation(mode):
     """Series as the numpy engine records them: masks of stopped rows, decimation, early end."""
     sc = get_scenario("paper-fig3-pa1")
@@ -147,6 +148,7 @@ def test_variants(variant):
     assert_agree(*both(problem, modes, opts, clocks=clocks, blends=blends))
 
 
+@pytest.mark.slow
 def test_unequal_gains_per_level():
     sc = get_scenario("paper-fig3-pa1")
     problem, opts = adversarial(sc, 6, seed=3)
@@ -306,7 +308,8 @@ def _policy_problem(name: str, B: int, seed: int):
                       joystick=Joystick(kind="policy", policy=P), names=tuple(f"p{i}" for i in range(B)))
 
 
-@pytest.mark.parametrize("name", first_fast(scenario_names()))
+@slow
+@pytest.mark.parametrize("name", scenario_names())
 def test_policy_joysticks_agree_in_every_mode_clock_and_blend(name):
     problem = _policy_problem(name, 24, seed=7)
     modes, clocks, blends = mixed_rows(24)

@@ -26,6 +26,7 @@ from usv_verify.sim import compiled_holds as CH
 from usv_verify.sim import compiled_loop as CL
 from usv_verify.sim.closed_loop import pack
 from usv_verify.sim.continuous import ClosedLoop
+from _marks import slow
 
 #: agreement of the two integrators (rtol 1e-8, atol 1e-10 each; their right-hand sides differ in rounding,
 #: which the stiff loop near the barrier amplifies into different step sequences): metres, seconds
@@ -107,6 +108,7 @@ def _fast(sc):
     return dataclasses.replace(sc, controller=dataclasses.replace(sc.controller, env_eta=fast))
 
 
+@slow
 def test_barrier_event_is_located_to_the_tolerance(pa1, states):
     sc = _fast(pa1)
     ref, new = _both(sc, PAPER_HANDOVER, states, 5.0, 0)

@@ -10,6 +10,7 @@ from usv_verify.sim.continuous import BARRIER_BREACHED, OK, ClosedLoop, simulate
 from usv_verify.errors import InvalidParameter
 from usv_verify.model.performance import FixedTimeEnvelope
 from usv_verify.sim.simulator import Mode, SimOptions, simulate
+from _marks import slow
 
 NOMINAL = {"seed": 0, **{k: 0.1 for k in ("s_pos", "s_head", "s_vel", "s_speed", "s_amp", "s_freq")}}
 EDGE = {"seed": 7, **{k: 1.0 for k in ("s_pos", "s_head", "s_vel", "s_speed", "s_amp", "s_freq")}}
@@ -26,6 +27,7 @@ def _position_gap(problem, t_final, dt, t_grid, sol_eta):
     return float(np.max(np.hypot(*(eta - sol_eta))))
 
 
+@slow
 def test_agrees_with_batched_simulator_at_small_period():
     """At a 0.25 ms controller period the sampled loop is within 5e-4 m of the continuous one, O(h).
 
