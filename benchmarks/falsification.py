@@ -451,13 +451,9 @@ def _key(s: dict, budgets):
     return (s["median_simulations"], *[-s["budgets"][str(b)]["success_rate"] for b in bs], float(np.mean(f)))
 
 
-def goals(entry: dict, budgets) -> dict:
-    ms = entry["methods"]
-    if "usv-verify" not in ms:
-        return {}
-    usv = ms["usv-verify"]["default"]
+def best_configs(ms: dict, budgets) -> dict:
+    """Per baseline family (``psy-taliro``, ``uniform``), its best configuration by :func:`_key`."""
     B = max(budgets)
-    out = {}
     best = {}
     for fam, names in (("psy-taliro", ("psy-taliro-uniform", "psy-taliro-dual-annealing")), ("uniform", ("uniform",))):
         cands = [(m, c, s) for m in names if m in ms for c, s in ms[m].items()]
@@ -466,6 +462,16 @@ def goals(entry: dict, budgets) -> dict:
         m, c, s = min(cands, key=lambda mcs: _key(mcs[2], budgets))
         best[fam] = {"method": m, "config": c, "median_simulations": s["median_simulations"],
                      "success_rate": s["success_rate"], "censored": s["median_simulations"] >= B}
+    return best
+
+
+def goals(entry: dict, budgets) -> dict:
+    ms = entry["methods"]
+    if "usv-verify" not in ms:
+        return {}
+    usv = ms["usv-verify"]["default"]
+    out = {}
+    best = best_configs(ms, budgets)
     out["best"] = best
     u = usv["median_simulations"]
     for fam, factor in (("psy-taliro", 3.0), ("uniform", 10.0)):
@@ -529,6 +535,7 @@ def fault_or_background(t: Target, raw: dict, budgets) -> dict:
     exit leaves only with it, a *background* exit leaves without it too (the control target's exits);
     per method/config the two counts, so that a success is credited to the fault only where it is."""
     clean = dataclasses.replace(t.variant, name="consistent", faults=None)
+    sc = get_scenario(t.scenario)
     out = {}
     for m, cs in raw.items():
         for c, runs in cs.items():
@@ -538,7 +545,6 @@ def fault_or_background(t: Target, raw: dict, budgets) -> dict:
                     continue
                 fam = _run_family(t, m, c, r)
                 x = np.asarray(r["x"], dtype=float)[None]
-                sc = get_scenario(t.scenario)
                 with_fault = float(Objective(sc=sc, family=fam, variant=t.variant)(x).robustness[0])
                 without = float(Objective(sc=sc, family=fam, variant=clean)(x).robustness[0])
                 if with_fault >= 0:
@@ -683,24 +689,17 @@ def markdown(res) -> str:
     for e in res["targets"]:
         hr = e.get("hit_rates")
         if hr:
-            pts = e.get("hit_rate_points") or {k: max(h[k]["n"] for h in hr.values() if k in h)
-                                                for k in ("uniform", "extremal") if any(k in h for h in hr.values())}
-            n = "/".join(str(pts.get(k, 0)) for k in ("uniform", "extremal"))
+            n = "/".join(str(e["hit_rate_points"].get(k, 0)) for k in ("uniform", "extremal"))
             out.append(f"| {e['name']} | {n} | " + " | ".join(_hit_cell(hr[a]) if a in hr else "" for a in arms) + " |")
     out += ["", "| target | needs | usv-verify median | usv-verify success @" + "/".join(map(str, res["budgets"]))
             + " | best PSY-TaLiRo (median, success, seeds) | best uniform (median, success, seeds) | 3x PSY | 10x uniform | success |",
             "|---|---|---|---|---|---|---|---|---|"]
 
     def best(e, fam):
-        b = e["goals"].get("best", {}).get(fam) if e.get("goals") else None
-        if b is None:  # a control target has no goals: its best configurations are shown all the same
-            cands = [(m, c, s) for m, cs in e["methods"].items() if m != "usv-verify"
-                     and (m.startswith("psy") == (fam == "psy-taliro")) for c, s in cs.items()]
-            if not cands:
-                return "-"
-            m, c, s = min(cands, key=lambda x: _key(x[2], res["budgets"]))
-            b = {"method": m, "config": c, "median_simulations": s["median_simulations"],
-                 "success_rate": s["success_rate"]}
+        # a control target has no goals: its best configurations are shown all the same
+        b = best_configs(e["methods"], res["budgets"]).get(fam)
+        if b is None:
+            return "-"
         s = e["methods"][b["method"]][b["config"]]
         plus = "+" if b["median_simulations"] >= B else ""
         return (f"{b['method'].replace('psy-taliro-', 'psy-')}/{b['config']}: {b['median_simulations']:g}{plus}, "
