@@ -73,6 +73,10 @@ def positive_vector3(name: str, value) -> np.ndarray:
 MAX_FILE_BYTES = 1_000_000
 #: deepest nesting of tables/arrays (TOML) or objects/arrays (JSON); the files need at most 6
 MAX_NESTING = 32
+#: most value separators (``,`` and ``=`` outside strings and comments) of a TOML file, counted before
+#: the parser: tomllib spends about 7 us per array entry here, so 150,000 entries (a 900 KB file) cost
+#: over a second; a piecewise joystick at the MAX_SEGMENTS limit writes 40,000 (times, three per value)
+MAX_TOML_VALUES = 60_000
 #: most constraint rows of a set: the groups of Remark 4 are every 3-row subset (C(m, 3)), which the
 #: simulator evaluates at every step; C(24, 3) = 2,024 groups
 MAX_CONSTRAINT_ROWS = 24
@@ -222,6 +226,8 @@ _TOML_SKIP = re.compile(rb'"""[\s\S]*?"""|\'\'\'[\s\S]*?\'\'\'|"(?:[^"\\\n]|\\.)
 
 #: a run of dotted-key parts (``a.b."c".d``, the strings already removed); floats give runs of one dot
 _TOML_DOTS = re.compile(rb"(?<![A-Za-z0-9_-])(?:[A-Za-z0-9_-]*+[ \t]*+\.[ \t]*+)++")
+#: the same runs with at least two dots (a float has one): the only ones whose count is read
+_TOML_DOTS2 = re.compile(rb"(?<![A-Za-z0-9_-])(?:[A-Za-z0-9_-]*+[ \t]*+\.[ \t]*+){2,}+")
 
 
 def text_nesting(data: bytes, kind: str) -> int:
@@ -239,8 +245,18 @@ def text_nesting(data: bytes, kind: str) -> int:
     step = ((b == ord("[")) | (b == ord("{"))).astype(np.int32) - ((b == ord("]")) | (b == ord("}")))
     depth = int(max(0, np.cumsum(step).max()))
     if kind != "json":
-        depth = max(depth, max((m.group().count(b".") + 1 for m in _TOML_DOTS.finditer(stripped)), default=0))
+        dots = max((m.group().count(b".") + 1 for m in _TOML_DOTS2.finditer(stripped)), default=0)
+        if not dots and _TOML_DOTS.search(stripped):
+            dots = 2
+        depth = max(depth, dots)
     return depth
+
+
+def toml_value_count(data: bytes) -> int:
+    """The value separators of a TOML text (``,`` and ``=``, strings and comments left out): an upper
+    bound on its key/value pairs plus array entries, the parser's work, counted in linear time."""
+    stripped = _TOML_SKIP.sub(b"", data)
+    return stripped.count(b",") + stripped.count(b"=")
 
 
 def tree_too_deep(obj: Any, limit: int = MAX_NESTING) -> str | None:
@@ -251,6 +267,8 @@ def tree_too_deep(obj: Any, limit: int = MAX_NESTING) -> str | None:
         if isinstance(x, (dict, list)):
             if depth >= limit:
                 return path or "(top level)"
+            if isinstance(x, list) and not {dict, list} & set(map(type, x)):
+                continue  # a list of scalars (the common case, tested in C)
             items = x.items() if isinstance(x, dict) else enumerate(x)
             for k, val in items:
                 if isinstance(val, (dict, list)):

@@ -5,7 +5,7 @@ For every input the assertions are the same: exit code 2 (an input problem) with
 stderr (``usv-verify: error: ...`` naming the file and the key path or field), never an "unexpected
 failure" or a traceback; exit 1 only where a well-formed witness's replay does not reproduce; the
 process's peak memory (``os.wait4``'s ``ru_maxrss`` of that child) under 1 GB; an invalid scenario file
-refused by ``validate`` within 1.5 s.
+refused by ``validate`` within 1.5 s of the child's CPU time (and 10 s of wall time: no hang).
 
 The corpus:
 
@@ -21,8 +21,10 @@ The corpus:
 * writes: ``simulate --out`` onto a FIFO, a device and a directory; the report pair replaced together
   (``write_pair_atomic`` with ENOSPC injected on the second write, and a failed rename).
 
-Timing on a loaded machine: each "within 1.5 s" is the minimum over up to three runs of the same
-command (a busy core slows one run, not all three), measured from ``Popen`` to exit.
+Timing on a loaded machine: each "within 1.5 s" is the child's own CPU time (``ru_utime + ru_stime``
+from ``os.wait4``), the minimum over up to three runs of the same command. Wall time on a CI machine
+shared with the other test workers ran to 1.9 s for a run that costs 0.9 s of CPU here; CPU time is
+what the validator spends, and a hang (a blocking read) is caught by the wall bound, ``HANG_S``.
 """
 
 from __future__ import annotations
@@ -50,7 +52,8 @@ from usv_verify import _validate as lim
 REPO = Path(__file__).resolve().parents[2]
 SHIPPED = REPO / "usv_verify" / "scenarios" / "files" / "paper-fig3-pa1.toml"
 MAX_RSS_KB = 1024 * 1024  # 1 GB
-FAST_S = 1.5
+FAST_S = 1.5  # CPU seconds of the child
+HANG_S = 10.0  # wall seconds
 POOL = cf.ThreadPoolExecutor(max_workers=2)
 ERROR = "usv-verify: error: "
 
@@ -67,6 +70,12 @@ class Run:
     err: str
     seconds: float
     maxrss_kb: int
+    cpu_s: float = math.nan
+
+    def assert_fast(self, label: str = "") -> None:
+        """Refused fast: under FAST_S of its own CPU time, under HANG_S of wall time."""
+        assert self.cpu_s < FAST_S, (label, "cpu", self.cpu_s)
+        assert self.seconds < HANG_S, (label, "wall", self.seconds)
 
     @property
     def err_lines(self) -> list[str]:
@@ -105,7 +114,8 @@ def run_cli(*args, env: dict | None = None, timeout: float = 120.0, tmp: Path | 
         proc.returncode = os.waitstatus_to_exitcode(status)
         out.seek(0)
         err.seek(0)
-        return Run(proc.returncode, out.read(), err.read(), seconds, usage.ru_maxrss)
+        return Run(proc.returncode, out.read(), err.read(), seconds, usage.ru_maxrss,
+                   usage.ru_utime + usage.ru_stime)
 
 
 def assert_input_error(r: Run, *must: str) -> None:
@@ -122,13 +132,13 @@ def assert_input_error(r: Run, *must: str) -> None:
 
 
 def fastest(*args, tries: int = 3, **kw) -> Run:
-    """The quickest of up to ``tries`` runs (stops at the first under FAST_S)."""
+    """The least CPU of up to ``tries`` runs (stops at the first under FAST_S)."""
     best = None
     for _ in range(tries):
         r = run_cli(*args, **kw)
-        if best is None or r.seconds < best.seconds:
+        if best is None or r.cpu_s < best.cpu_s:
             best = r
-        if best.seconds < FAST_S:
+        if best.cpu_s < FAST_S:
             break
     return best
 
@@ -310,12 +320,14 @@ def special(tmp_path_factory):
     f = d / "huge-name.toml"
     f.write_text(_base_text().replace('name = "paper-fig3-pa1"', 'name = "' + "x" * 900_000 + '"', 1))
     files["900 KB name"] = (f, "at most 100 characters")
-    f = d / "long-T.toml"
-    f.write_text(_base_text().replace("lower = [-2.0, -2.5, -1.57]\nupper = [-1.0, 0.5, 1.57]",
-                                      "S = [[1.0, 0, 0], [0, 1.0, 0], [0, 0, 1.0], [-1.0, 0, 0], [0, -1.0, 0], "
-                                      "[0, 0, -1.0]]\nT = [" + ", ".join(["-1.0"] * 150_000) + "]", 1))
-    assert f.stat().st_size < lim.MAX_FILE_BYTES
-    files["150,000 offsets"] = (f, "set.T")
+    for n, rule in ((150_000, f"at most {lim.MAX_TOML_VALUES}"),  # refused before the parser
+                    (lim.MAX_TOML_VALUES - 100, "set.T")):  # parsed, refused by the schema
+        f = d / f"long-T-{n}.toml"
+        f.write_text(_base_text().replace("lower = [-2.0, -2.5, -1.57]\nupper = [-1.0, 0.5, 1.57]",
+                                          "S = [[1.0, 0, 0], [0, 1.0, 0], [0, 0, 1.0], [-1.0, 0, 0], [0, -1.0, 0], "
+                                          "[0, 0, -1.0]]\nT = [" + ", ".join(["-1.0"] * n) + "]", 1))
+        assert f.stat().st_size < lim.MAX_FILE_BYTES
+        files[f"{n:,} offsets"] = (f, rule)
     return files
 
 
@@ -327,7 +339,7 @@ def test_special_and_huge_scenario_files_are_refused_fast(special):
 
     for label, rule, r in POOL.map(one, special.items()):
         assert_input_error(r, rule)
-        assert r.seconds < FAST_S, (label, r.seconds)
+        r.assert_fast(label)
     # the FIFO is still a FIFO: nothing opened it for writing or replaced it
     assert stat.S_ISFIFO(os.stat(special["fifo"][0]).st_mode)
 
@@ -384,7 +396,7 @@ def test_the_issues_nonsense_values_name_the_key_written(tmp_path, key, value):
     r = fastest("validate", str(f))
     assert_input_error(r, key)
     assert "initial" not in r.err_lines[0].split(": ")[1]  # not blamed on the initial state
-    assert r.seconds < FAST_S
+    r.assert_fast(key)
 
 
 @pytest.mark.slow
@@ -722,9 +734,21 @@ def test_read_bounded_refuses_what_it_must_and_reads_what_it_may(tmp_path):
 
 def test_nesting_is_measured_outside_strings():
     assert lim.text_nesting(b'x = "[[[[[[" # [[[[\ny = [[1]]', "toml") == 2
+    assert lim.text_nesting(b"a.b.c = 1\nx = [1.5, 2.5]", "toml") == 3
+    assert lim.text_nesting(b"x = [1.5, 2.5]", "toml") == 2  # a float reads as one dot, as before
+    assert lim.toml_value_count(b'x = [1, 2, 3] # a, b = c\ny = "a,b=c"\n[t]\nz = {p = 1, q = 2}') == 8
     assert lim.text_nesting(b'{"a": "[[[[\\"[[", "b": [[[]]]}', "json") == 4
     assert lim.tree_too_deep({"a": [[[1]]]}, 3) == "a[0][0]"
     assert lim.tree_too_deep({"a": [[[1]]]}, 4) is None
+    assert lim.tree_too_deep({"a": [1.0, {"b": [[2]]}]}, 3) == "a[1].b"  # a mixed list is walked
+
+
+def test_a_joystick_at_the_segment_limit_is_within_the_value_limit():
+    n = lim.MAX_SEGMENTS
+    text = ("[human]\nkind = \"piecewise\"\ntimes = [" + ", ".join(f"{0.001 * i:.3f}" for i in range(n))
+            + "]\nvalues = [" + ", ".join("[0.5, -0.25, 1.0]" for _ in range(n)) + "]\n").encode()
+    assert len(text) < lim.MAX_FILE_BYTES
+    assert 4 * n - 2 <= lim.toml_value_count(text) < lim.MAX_TOML_VALUES
 
 
 def test_the_memory_estimate_check_can_refuse(tmp_path, monkeypatch):

@@ -265,6 +265,10 @@ def _parse(src: str, raw: bytes, text: str) -> dict:
     if depth > _limits.MAX_NESTING:
         raise ConfigError(src, "", None, f"arrays or inline tables are nested {depth} deep; at most "
                           f"{_limits.MAX_NESTING} levels (docs/limits.md)", show_value=False)
+    values = _limits.toml_value_count(raw)
+    if values > _limits.MAX_TOML_VALUES:
+        raise ConfigError(src, "", None, f"{values} values (array entries and keys); at most "
+                          f"{_limits.MAX_TOML_VALUES} (docs/limits.md)", show_value=False)
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
