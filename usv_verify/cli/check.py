@@ -45,9 +45,9 @@ def run(args) -> int:
         if path is not None:
             check_out_file(path, opt)
     load_plugins(args)
-    from usv_verify.claims.registry import run_claims
+    from usv_verify.cli.common import run_claims_here
     from usv_verify.claims.session import gate_outcome
-    runs = run_claims(gated_claims(configs), run_context(args, budget, progress=Progress()))
+    runs = run_claims_here(gated_claims(configs), run_context(args, budget, progress=Progress()), args)
     gate = gate_outcome(runs, budget, configs)
     publish(runs, gate, budget, junit=args.junit, summary=args.summary)
     if args.json:

@@ -84,8 +84,8 @@ def run(args) -> int:
         for c in claims:
             print(f"{c.id:44s} {c.method.value:16s} {c.source:28s} {c.statement}  [{' '.join(c.tags)}]")
         return 0
-    from usv_verify.claims.registry import run_claims
-    runs = run_claims(claims, run_context(args, budget, progress=None if args.json else Progress()))
+    from usv_verify.cli.common import run_claims_here
+    runs = run_claims_here(claims, run_context(args, budget, progress=None if args.json else Progress()), args)
     if args.witness_dir is not None:
         write_witnesses(runs, args.witness_dir)
     if args.json:

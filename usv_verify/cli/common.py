@@ -14,7 +14,8 @@ from pathlib import Path
 from usv_verify.errors import UsvVerifyError
 
 __all__ = ["UsageError", "Parser", "positive_float", "positive_int", "pick", "fmt", "PROFILES_HELP",
-           "add_profile", "add_scheduler", "add_config", "load_configs", "add_plugin", "load_plugins", "Progress"]
+           "add_profile", "add_scheduler", "add_config", "load_configs", "add_plugin", "load_plugins", "Progress",
+           "run_claims_here"]
 
 #: one profile vocabulary for ``claims``, ``report`` and ``check`` (same default everywhere)
 PROFILES_HELP = ("quick | standard (default) | thorough; dev is a larger standard run, ci an alias of standard "
@@ -155,6 +156,25 @@ def run_context(args, budget=None, progress=None):
     return RunContext(budget=budget if budget is not None else budget_for(getattr(args, "profile", None)),
                       engine=getattr(args, "engine", None), executor=getattr(args, "executor", None),
                       progress=progress)
+
+
+def run_claims_here(claims: list, ctx, args, progress=None) -> list:
+    """Run a command's claims: on :func:`~usv_verify.sim.executor.default_workers` processes (both cores
+    here; the claims of one ``share:`` tag in one process, :func:`usv_verify.claims.parallel.run_claims_parallel`)
+    when no ``--scheduler`` was given and every claim is registered (a worker finds it by id: the paper's
+    claims and the plugins'); otherwise in this process, the campaigns' parts on the scheduler if any (a
+    scenario file's claims are closures, built here). The verdicts are the same either way: every check
+    is deterministic for its budget."""
+    from usv_verify.claims import REGISTRY
+    from usv_verify.claims.registry import run_claims
+    from usv_verify.sim.executor import default_workers
+    progress = progress if progress is not None else ctx.progress
+    registered = all(c.id in REGISTRY and REGISTRY[c.id] is c for c in claims)
+    if getattr(args, "executor", None) is None and registered and len(claims) > 1 and default_workers() > 1:
+        from usv_verify.claims.parallel import run_claims_parallel
+        runs, _ = run_claims_parallel([c.id for c in claims], ctx, progress=progress)
+        return runs
+    return run_claims(claims, ctx, progress=progress)
 
 
 class Progress:
