@@ -52,12 +52,29 @@ def test_removable_singularities_enclose_their_limits():
         assert abs(float(z.v.mid()) - exact) <= float(z.v.rad()) + 1e-14
 
 
+def _hi_margins(X):
+    """Upper ends of the face margins of a sample's position balls (the enclosure's own formula)."""
+    S = [[arb(float(x)) for x in row] for row in SC.polytope.S]
+    T = [arb(float(x)) for x in SC.polytope.T]
+    return [float((-(S[j][0] * X[0] + S[j][1] * X[1] + S[j][2] * X[2] + T[j])
+                   / sum((x * x for x in S[j]), arb(0)).sqrt()).upper()) for j in range(len(T))]
+
+
 @pytest.mark.slow
 def test_planted_exit_is_certified():
     r = certify_case(SC, mode="human", horizon=12.0)
     assert r.status == "exit certified" and r.certified
     assert r.min_margin_upper < 0 and r.min_margin_lower <= r.min_margin_upper
     assert math.isfinite(r.enclosure_width_max) and r.enclosure_width_max < 1e-6
+    # until_exit (the claims' certification) stops at the first sample where the exit is proved: the same
+    # enclosure up to there (a prefix of the full run's samples), the barrier question left open
+    e = certify_case(SC, mode="human", horizon=12.0, until_exit=True)
+    assert e.status == "exit certified" and e.certified and e.min_margin_upper < 0
+    assert e.t_reached < r.t_reached and "first proved exit" in e.message and e.barrier_holds is None
+    assert [t for t, _ in e.samples] == [t for t, _ in r.samples[:len(e.samples)]]
+    assert e.min_margin_upper >= r.min_margin_upper  # the full run can only deepen the margin
+    prev = [t for t, X in r.samples if t < e.t_reached]
+    assert prev and all(min(_hi_margins(X)) >= 0 for _, X in r.samples[:len(prev)])  # not proved before
 
 
 @pytest.mark.slow

@@ -181,9 +181,10 @@ def invariance_verdict(claim_id: str, sc: Scenario, variant: Variant, budget, ca
 
 
 def certified(sc: Scenario, variant: Variant, witness: dict) -> dict:
-    """The witness's trajectory under validated numerics (:func:`usv_verify.analyses.certify.run.certify_witness`),
-    as JSON without its width trace."""
-    res = certify_witness(witness, scenario=variant.scenario(sc)).to_json()
+    """The witness's trajectory under validated numerics (:func:`usv_verify.analyses.certify.run.certify_witness`)
+    up to the first control sample where its exit is proved (the claim's question; the rest of the run
+    would only deepen the margin), as JSON without its width trace."""
+    res = certify_witness(witness, scenario=variant.scenario(sc), until_exit=True).to_json()
     return {k: v for k, v in res.items() if k not in ("width_trace", "width_at_handovers")}
 
 
@@ -258,8 +259,9 @@ def _falsified(claim_id, sc, variant, camp, best: Candidate, fine, evidence, wit
         exit_proved = bool(cert["certified"]) and cert["status"] in ("exit certified", "barrier")
         witness = {**witness, "certified": exit_proved}
         strength = Strength.RIGOROUS if exit_proved else Strength.SAMPLED
-        cert_note = (f"; certified by validated numerics: {cert['status']}, margin in "
-                     f"[{cert['min_margin_lower'] * 1e3:.4g}, {cert['min_margin_upper'] * 1e3:.4g}] mm"
+        cert_note = (f"; certified by validated numerics: {cert['status']} by t = {cert['t_reached']:.4g} s, "
+                     f"smallest margin up to then in [{cert['min_margin_lower'] * 1e3:.4g}, "
+                     f"{cert['min_margin_upper'] * 1e3:.4g}] mm"
                      if exit_proved else f"; validated numerics could not certify it ({cert['status']})")
     first = evidence["first"]
     first_text = (f"first counterexample after {first['simulations']} trajectories ({first['found_by']})"

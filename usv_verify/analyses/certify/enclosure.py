@@ -420,7 +420,9 @@ class _Loop:
         out_c = self.period([self.c[i, 0] for i in range(self.n)], t, u_h, just, n_plant, info, False)
         self.lohner(out_d, out_c)
 
-    def run(self, trace_every: int):
+    def run(self, trace_every: int, until_exit: bool = False) -> bool:
+        """Propagate to the horizon; with ``until_exit``, stop at the first control sample whose whole
+        margin interval is below 0 (the exit is proved there). True when it stopped so, early."""
         n, k = 0, 0
         while True:
             n_plant = min(self.ce, self.n_steps - n)
@@ -428,12 +430,14 @@ class _Loop:
             if k % trace_every == 0:
                 self.trace.append([n * self.dt, self.width_now])
             k += 1
+            if until_exit and self.min_hi < 0 and n_plant > 0:
+                return True
             if n_plant == 0:
-                return
+                return False
             n += n_plant
             if n_plant < self.ce:  # the horizon ends inside a period: no control sample there
                 self.note_sample(n * self.dt, self.hull())
-                return
+                return False
 
 
 class _Stop(Exception):

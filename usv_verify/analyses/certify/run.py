@@ -101,12 +101,14 @@ METHOD = ("per plant step: Picard-Lindelof a-priori box, Taylor series of order 
 def certify_case(scenario, *, mode="shared", clock="restart", blend="consistent", dt=None, control_every=None,
                  horizon=None, eta0=None, V0=None, joystick: Joystick | None = None, prec: int = 53,
                  order: int = 6, trace_every: int = 40, name: str | None = None,
-                 naive: bool = False) -> CertifyResult:
+                 naive: bool = False, until_exit: bool = False) -> CertifyResult:
     """Certify one closed-loop run of ``scenario`` (defaults: its own step, period, horizon, initial
     state and joystick). ``prec`` arb precision (bits); ``order`` of the Taylor series; the width of
     the position enclosure is recorded every ``trace_every`` control samples (``width_trace``).
     ``naive`` propagates the interval hull instead of ``c + B s`` (a measurement of the wrapping
-    effect, not a method to use)."""
+    effect, not a method to use). ``until_exit`` stops at the first control sample where the exit is
+    proved (status ``exit certified``; the margin interval is then that of the smallest margin up to
+    ``t_reached``, and the barrier question is left open: ``barrier_holds`` None)."""
     mode = coerce_enum(Mode, "mode", mode)
     clock, blend = coerce_enum(ClockMode, "clock", clock), coerce_enum(BlendLaw, "blend", blend)
     dt = float(scenario.dt if dt is None else dt)
@@ -123,8 +125,9 @@ def certify_case(scenario, *, mode="shared", clock="restart", blend="consistent"
     t0 = time.perf_counter()
     loop = _Loop(scenario, mode, clock, blend, dt, ce, horizon, eta0, V0, js, order, naive)
     stop_status, message, undecided = None, "", {"count": 0, "first_time": None, "what": None}
+    early = False
     try:
-        loop.run(trace_every)
+        early = loop.run(trace_every, until_exit)
     except Undecided as u:
         stop_status, message = CertStatus.UNDECIDED, f"undecided decision: {u.what}"
         undecided = {"count": 1, "first_time": loop.samples[-1][0] if loop.samples else 0.0, "what": u.what}
@@ -151,13 +154,14 @@ def certify_case(scenario, *, mode="shared", clock="restart", blend="consistent"
         control_every=ce, horizon=horizon, t_reached=t_reached, status=status, certified=certified,
         min_margin_lower=lo, min_margin_upper=hi, t_min_margin_upper=loop.t_min_hi,
         barrier_max_upper=loop.barrier_max,
-        barrier_holds=(None if loop.barrier_max is None or stop_status == CertStatus.UNDECIDED
+        barrier_holds=(None if loop.barrier_max is None or stop_status == CertStatus.UNDECIDED or early
                        else stop_status is None and loop.barrier_max < 1),
         enclosure_width_max=loop.width_max,
         enclosure_width_final=loop.width_now, undecided_switch_decisions=undecided,
         handovers=loop.handovers, width_at_handovers=loop.width_at_handovers,
         method=("NAIVE interval hull propagation; " if naive else "") + METHOD.format(p=order, prec=prec), prec=prec, order=order, seconds=round(seconds, 3),
-        message=message or ("stopped: " + stop_status if stop_status else "completed"),
+        message=message or ("stopped: " + stop_status if stop_status else
+                            f"stopped at the first proved exit, t = {t_reached:.4f} s" if early else "completed"),
         width_trace=loop.trace, samples=loop.samples)
 
 
