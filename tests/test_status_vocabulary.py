@@ -20,6 +20,7 @@ import pytest
 
 import usv_verify
 from usv_verify.analyses import handover as H
+from usv_verify.analyses.handover import continuous as handover_continuous
 from usv_verify.errors import InvalidParameter
 from usv_verify.model.handover_readings import PAPER_HANDOVER
 from usv_verify.model.performance import FixedTimeEnvelope
@@ -122,7 +123,7 @@ def test_the_handover_analysis_ends_with_members(handover_states, monkeypatch):
     assert _is_member(c.status) and type(c.to_json()["status"]) is str
     # this state leaves P_a 0.4 s after the hand-over: a 0.5 s hold must not be worded "inside P_a"
     assert c.exits and c.min_margin < 0 and "inside" not in c.message, c.message
-    monkeypatch.setattr(H, "MAX_NFEV", 10)
+    monkeypatch.setattr(handover_continuous, "MAX_NFEV", 10)  # where hold_continuous reads it, not the package
     c = H.hold_continuous(sc, PAPER_HANDOVER, camp.states[0], cst[0], None, 0.5)
     assert c.status is Status.SOLVER_FAILED, c.message
 
@@ -145,8 +146,8 @@ def test_planted_made_up_status_is_refused_by_the_handover_outcomes():
 
 _PACKAGE = Path(usv_verify.__file__).parent
 #: the modules that produce statuses (types.py defines the members; consumers elsewhere may compare strings)
-PRODUCERS = sorted(p for p in (_PACKAGE / "sim").glob("*.py") if p.name != "types.py") + [
-    _PACKAGE / "analyses" / "handover.py"]
+PRODUCERS = sorted(p for p in (_PACKAGE / "sim").glob("*.py") if p.name != "types.py") + sorted(
+    (_PACKAGE / "analyses" / "handover").glob("*.py"))
 
 
 def _status_literals(source: str) -> list[tuple[int, str]]:

@@ -54,7 +54,7 @@ class Budget:
     #: certify under validated numerics (usv_verify.analyses.certify, ~5-20 s per 15 s trajectory) the
     #: decisive case of these invariance readings: "none", "consistent" (the gated reading) or "all"
     certify: str = "consistent"
-    #: a :class:`usv_verify.analyses.handover.HandoverBudget` replacing the one the hand-over studies derive
+    #: a :class:`usv_verify.analyses.handover.budget.HandoverBudget` replacing the one the hand-over studies derive
     #: from this profile (None: derived; a test's small budget)
     handover: object | None = None
 

@@ -1,12 +1,13 @@
 """The compiled continuous-time holds (sim/compiled_holds.py, sim/compiled_loop.py) against ``solve_ivp``.
 
-The reference is :func:`usv_verify.analyses.handover.hold_continuous` with ``integrator="solve_ivp"`` (the
-right-hand side and both events called back in Python). The compiled path must agree with it on holds that
-leave P_a and come back, holds that stay inside (the nearest-shrunken reading), a hold that runs out of
-evaluations (the saturated reading) and holds that reach the barrier (a fast envelope); the events must be
-located to the tolerance; the integrator must take scipy's DOP853 steps (same evaluation count on short
-holds); and planted faults (a sign flipped in the compiled plant, the barrier event displaced) must be caught
-by the same comparison. The scenario is P_a1 cut to 12 s (its own case hands over at 10.93 s and 11.30 s).
+The reference is :func:`usv_verify.analyses.handover.continuous.hold_continuous` with
+``integrator="solve_ivp"`` (the right-hand side and both events called back in Python). The compiled path must
+agree with it on holds that leave P_a and come back, holds that stay inside (the nearest-shrunken reading), a
+hold that runs out of evaluations (the saturated reading) and holds that reach the barrier (a fast envelope);
+the events must be located to the tolerance; the integrator must take scipy's DOP853 steps (same evaluation
+count on short holds); and planted faults (a sign flipped in the compiled plant, the barrier event displaced)
+must be caught by the same comparison. The scenario is P_a1 cut to 12 s (its own case hands over at 10.93 s
+and 11.30 s).
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from usv_verify.analyses import handover as H
+from usv_verify.analyses.handover import continuous as handover_continuous
 from usv_verify.errors import InvalidParameter
 from usv_verify.model.handover_readings import PAPER_HANDOVER, READINGS
 from usv_verify.model.performance import FixedTimeEnvelope
@@ -87,7 +89,8 @@ def test_compiled_holds_agree_with_solve_ivp(pa1, states, reading, i, hold, expe
 
 
 def test_a_hold_out_of_evaluations_fails_alike(pa1, states, monkeypatch):
-    monkeypatch.setattr(H, "MAX_NFEV", 3000)  # the saturated reading is stiff from the start
+    # read where hold_continuous looks it up (a patch of the package H would change nothing)
+    monkeypatch.setattr(handover_continuous, "MAX_NFEV", 3000)  # the saturated reading is stiff from the start
     ref, new = _both(pa1, READINGS["saturated-antiwindup"], states, 5.0, 0)
     assert ref.status.value == "solver_failed" and mismatches(ref, new) == []
     assert new.nfev == ref.nfev == 3001 and new.message == ref.message
@@ -163,7 +166,7 @@ def _compiled_outcome(sc, states, i, hold, params):
     prob, clock, y0, _ = _params(sc, PAPER_HANDOVER, states, i)
     r = CH.run_holds(prob, clock, y0, np.array([states[i].t]), hold, grid_dt=H.GRID_DT, after_exit=H.AFTER_EXIT,
                      max_nfev=H.MAX_NFEV, params=params)
-    return H._outcome_of(sc, r, 0, hold)
+    return handover_continuous._outcome_of(sc, r, 0, hold)
 
 
 def test_packed_params_reproduce_the_hold(pa1, states):

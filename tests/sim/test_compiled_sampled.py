@@ -1,5 +1,6 @@
 """The compiled sampled holds and hand-over collection (sim/compiled_sampled.py, sim/compiled_snapshots.py)
-against the numpy loops they replace (``_HoldLoop``, ``_SnapshotLoop`` of analyses/handover.py).
+against the numpy loops they replace (``_HoldLoop`` of analyses/handover/sampled.py, ``_SnapshotLoop`` of
+analyses/handover/states.py).
 
 Both run the compiled engine's phases in the numpy loop's order, so they must agree with it to rounding: every
 hand-over state (time, state, reference, controller before and after, switch), every trajectory (status, margin,

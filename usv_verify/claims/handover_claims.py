@@ -23,7 +23,7 @@ claims use its name):
 Readings beyond the paper (:mod:`usv_verify.model.handover_readings`, each labelled "not the paper's")
 run through the first two families as ``thm3.autonomy-after-handover.<reading>/<set>`` and
 ``thm3.handover-effort.<reading>/<set>``, from the same hand-over states and perturbations, so the report
-shows side by side whether each removes the exit. Budget: :func:`usv_verify.analyses.handover.handover_budget`
+shows side by side whether each removes the exit. Budget: :func:`usv_verify.analyses.handover.budget.handover_budget`
 (``handover_*`` fields of the profile where present). Ledger I-50 .. I-54.
 """
 

@@ -1,8 +1,8 @@
 """Continuous-time autonomy holds, compiled: DOP853 with dense output and event location, over a batch of holds.
 
-:func:`usv_verify.analyses.handover.hold_continuous` integrates one hold with ``solve_ivp`` (DOP853, rtol
-1e-8, atol 1e-10) in chunks of 0.5 s, the right-hand side and both events (the barrier, terminal;
-leaving P_a, not terminal) called back in Python, and reads its metrics on a 0.5 ms grid of the
+:func:`usv_verify.analyses.handover.continuous.hold_continuous` integrates one hold with ``solve_ivp``
+(DOP853, rtol 1e-8, atol 1e-10) in chunks of 0.5 s, the right-hand side and both events (the barrier,
+terminal; leaving P_a, not terminal) called back in Python, and reads its metrics on a 0.5 ms grid of the
 dense output. This module runs the same algorithm in machine code, the right-hand side being
 :func:`usv_verify.sim.compiled_loop.rhs_row`:
 
@@ -16,7 +16,7 @@ dense output. This module runs the same algorithm in machine code, the right-han
   test on the grid and at every step end, the first exit and its face, and the same stopping rules.
 
 :func:`run_holds` returns, per hold, the numbers ``hold_continuous`` turns into a
-:class:`~usv_verify.analyses.handover.ContinuousOutcome` (the messages stay there, single-sourced).
+:class:`~usv_verify.analyses.handover.continuous.ContinuousOutcome` (the messages stay there, single-sourced).
 Whether a hold runs here or in ``solve_ivp`` is chosen by :func:`choose_integrator`
 (:func:`preferred_integrator` forces one, e.g. ``solve_ivp`` as the reference).
 """
@@ -294,7 +294,7 @@ def _initial_step(H, i, t0, t_bound, X, W, rtol, atol):
 
 @_njit
 def _settled_safe(H, i, t, y, X):
-    """In R_s and P_a (:func:`usv_verify.analyses.handover.safe_set_test`) and settled on the reference."""
+    """In R_s and P_a (:func:`usv_verify.analyses.handover.budget.safe_set_test`) and settled on the reference."""
     S, T, rs, rd = H.S, H.T, X.rs, X.rd
     b1, b2 = H.b1, H.b2
     c, s = math.cos(y[2]), math.sin(y[2])

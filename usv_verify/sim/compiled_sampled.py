@@ -1,6 +1,6 @@
 """The sampled autonomy hold from given controller states, compiled (the numpy ``_HoldLoop`` of the hand-over study).
 
-:func:`usv_verify.analyses.handover.hold_sampled` holds k = 0 from hand-over states: the numpy engine in
+:func:`usv_verify.analyses.handover.sampled.hold_sampled` holds k = 0 from hand-over states: the numpy engine in
 autonomy mode with each row's controller state installed at n = 0 (no engagement), and the hold's own
 metrics after every plant step (smallest row margin, its time, face and the step's motion, the first
 exit and its face, the peak speed) and at every control sample (the commanded tau at the hand-over and

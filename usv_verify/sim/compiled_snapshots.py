@@ -1,13 +1,13 @@
 """The shared-mode loop with a snapshot at every engagement of the autonomy, compiled (the hand-over collection).
 
-:func:`usv_verify.analyses.handover.collect_handovers` runs shared-mode trajectories in the numpy engine with a
-subclass of its loop that records, at every engagement, the full state (time, eta, V, the reference, the
-controller state before and after the engagement, the switch) and times every hold of the autonomy (to the
-hand-back, or censored at the horizon). This module runs the compiled engine's loop
+:func:`usv_verify.analyses.handover.states.collect_handovers` runs shared-mode trajectories in the numpy
+engine with a subclass of its loop that records, at every engagement, the full state (time, eta, V, the
+reference, the controller state before and after the engagement, the switch) and times every hold of the
+autonomy (to the hand-back, or censored at the horizon). This module runs the compiled engine's loop
 (:func:`usv_verify.sim.compiled._run_row`, the same phases in the same order) with those records added, so
-that the two agree to rounding. :func:`run_with_snapshots` returns the :class:`~usv_verify.sim.types.SimResult`
-and the records as arrays; ``None`` when a row engages more often than the records hold (the caller then
-runs the numpy loop).
+that the two agree to rounding. :func:`run_with_snapshots` returns the
+:class:`~usv_verify.sim.types.SimResult` and the records as arrays; ``None`` when a row engages more often
+than the records hold (the caller then runs the numpy loop).
 """
 
 from __future__ import annotations

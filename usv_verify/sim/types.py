@@ -49,10 +49,10 @@ class Status(enum.StrEnum):
     """How a run ended: the one status vocabulary of every simulation path.
 
     Both engines (:data:`STOP_CODES`), the ``solve_ivp`` paths (:mod:`usv_verify.sim.ivp_reference`,
-    :mod:`usv_verify.sim.continuous`, the continuous hand-over holds of :mod:`usv_verify.analyses.handover`)
-    and the results that carry a status name their endings with these members. A ``StrEnum``: a member
-    equals, hashes, formats and serialises (``.value``, JSON) as its string, so ``status == "ok"`` and
-    ``f"{status}"`` read ``ok``, as the plain strings did.
+    :mod:`usv_verify.sim.continuous`, the continuous hand-over holds of
+    :mod:`usv_verify.analyses.handover.continuous`) and the results that carry a status name their endings
+    with these members. A ``StrEnum``: a member equals, hashes, formats and serialises (``.value``, JSON) as
+    its string, so ``status == "ok"`` and ``f"{status}"`` read ``ok``, as the plain strings did.
     """
 
     OK = "ok"
