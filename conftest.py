@@ -43,7 +43,21 @@ def pytest_report_header(config):
             f"sim_batches={b.sim_batches}, derandomize={b.derandomize}, seed={b.seed}); engine {ENGINE}")
 
 
+def _mark_long(items) -> None:
+    """Mark the long set (``tests/_marks.LONG``) ``slow`` and ``long``."""
+    from _marks import long_reason
+    reach = [it for it in items if it.nodeid.startswith(
+        "tests/model/test_fault_reach.py::test_a_fault_planted_as_a_value_reaches_the_auto_engine[")]
+    index = {it.nodeid: k for k, it in enumerate(sorted(reach, key=lambda it: it.nodeid))}
+    for item in items:
+        if long_reason(item.nodeid, index.get(item.nodeid)) is not None:
+            item.add_marker(pytest.mark.slow)
+            item.add_marker(pytest.mark.long)
+
+
+@pytest.hookimpl(tryfirst=True)
 def pytest_collection_modifyitems(config, items):
+    _mark_long(items)
     if PROFILE not in SHORT_PROFILES:
         return
     for item in items:

@@ -85,3 +85,18 @@ def test_global_clock_failure_is_a_status_not_a_crash(capsys):
     assert rc == 0
     doc = json.loads(out)
     assert doc["status"] == "precondition_failed" and "k_eta" in doc["message"]
+
+
+def test_the_report_states_its_campaign_throughput():
+    from types import SimpleNamespace as NS
+
+    from usv_verify.cli.report import campaign_throughput
+
+    def run(ev):
+        return NS(result=NS(evidence=ev))
+    runs = [run({"n_trajectories": 1000, "seconds": 4.0, "trajectories_per_second": 250.0}),
+            run({"n_trajectories": 500, "seconds": 1.0, "trajectories_per_second": 500.0}),
+            run({"n_trajectories": 7}), run(None)]  # not campaigns
+    line = campaign_throughput(runs)
+    assert line == "campaigns: 1,500 trajectories in 5.0 s of campaign time over 2 claims (300 trajectories/s per process)"
+    assert campaign_throughput(runs[2:]) is None

@@ -82,6 +82,8 @@ def run(args) -> int:
     runs = out.runs or None
     c = out.counts
     print(f"wrote {out.html_path} and {out.json_path} in {out.wall_time:.1f} s")
+    if runs is not None and (rate := campaign_throughput(runs)) is not None:
+        print(rate)
     print("verdicts: " + ", ".join(f"{c.get(v, 0)} {v}" for v in
                                    ("proved", "not-refuted", "falsified", "inconclusive", "error")))
     if runs is not None:
@@ -94,3 +96,17 @@ def run(args) -> int:
     for m in out.gate.undecided:
         print(f"  undecided {m['id']}: {m['why']}")
     return 1 if args.fail_on_gate and not out.gate.passed else 0
+
+
+def campaign_throughput(runs) -> str | None:
+    """The invariance campaigns' throughput (the claims whose evidence has ``trajectories_per_second``):
+    trajectories, campaign time summed over the claims (each in one process) and their ratio, or None."""
+    n, seconds, k = 0, 0.0, 0
+    for r in runs:
+        ev = r.result.evidence or {}
+        if ev.get("trajectories_per_second") is not None and ev.get("seconds"):
+            n, seconds, k = n + int(ev["n_trajectories"]), seconds + float(ev["seconds"]), k + 1
+    if not k:
+        return None
+    return (f"campaigns: {n:,} trajectories in {seconds:.1f} s of campaign time over {k} claims "
+            f"({n / seconds:,.0f} trajectories/s per process)")
