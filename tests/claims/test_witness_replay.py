@@ -32,10 +32,13 @@ def _user_text(name: str = "my-design") -> str:
 
 
 @pytest.fixture(scope="session")
-def written(tmp_path_factory):
+def written(tmp_path_factory, paper_report):
+    """The paper's witnesses as the session's quick report wrote them (``paper_report``: built once per
+    session; ``claims --witness-dir`` writes the same files through the same functions, and writes the
+    user scenario's here)."""
     root = tmp_path_factory.mktemp("witnesses")
-    paper_dir, user_dir = root / "paper", root / "user"
-    assert main(["claims", "--profile", "quick", "--witness-dir", str(paper_dir)]) == 0
+    paper_dir, user_dir = paper_report.json_path.parent / "witnesses", root / "user"
+    assert set(paper_report.witnesses.values()) == set(paper_dir.glob("*.json"))
     cfg = root / "my-design.toml"
     cfg.write_text(_user_text())
     assert main(["claims", "--profile", "quick", "--config", str(cfg), "--witness-dir", str(user_dir)]) == 0
