@@ -202,3 +202,71 @@ def test_autonomy_barrier_question():
     assert r.barrier_holds is True and r.barrier_max_upper < 1
     h = certify_case(SC, mode="human", horizon=0.5)
     assert h.barrier_holds is None and h.barrier_max_upper is None
+
+
+# -- splitting an undecided switch decision --------------------------------------------------------------
+
+
+class _FakeLoop:
+    """Stands in for ``_Loop`` in the branch driver: ``run`` raises a switch decision once (when
+    ``options``) or ends with the given margins; ``fork`` gives the child of each value."""
+
+    def __init__(self, lo=None, hi=None, options=(), children=None, stop=None):
+        self.min_lo, self.min_hi, self.t_min_hi = lo, hi, 1.0
+        self.options, self.children, self.stop = options, children or {}, stop
+        self.samples, self.trace, self.handovers, self.width_at_handovers = [(1.0, [])], [], [], []
+        self.barrier_max, self.width_max, self.width_now = None, 1e-6, 1e-6
+
+    def run(self, trace_every, until_exit=False):
+        from usv_verify.analyses.certify.enclosure import SwitchUndecided, _Stop
+        if self.options:
+            raise SwitchUndecided("switch group 0 at t = 1 s", (400, 0), self.options)
+        if self.stop is not None:
+            raise _Stop(self.stop, "planted")
+        return False
+
+    def fork(self, key, value):
+        assert key == (400, 0)
+        return self.children[value]
+
+
+def _branched(root, branches):
+    from usv_verify.analyses.certify.run import _combine, _run_branches
+    from usv_verify.sim.types import ClockMode, Mode
+    from usv_verify.model.shared import BlendLaw
+    ends, split = _run_branches(root, 40, True, branches)
+    return _combine(ends, split, name="fake", mode=Mode.SHARED, clock=ClockMode.RESTART, blend=BlendLaw.CONSISTENT,
+                    dt=0.0025, control_every=1, horizon=2.0, seconds=0.0, order=6, prec=53, naive=False)
+
+
+def test_a_split_switch_decision_is_certified_only_when_every_branch_is():
+    from usv_verify.sim.types import Status
+    exit_a, exit_b = _FakeLoop(lo=-3e-3, hi=-1e-3), _FakeLoop(lo=-4e-3, hi=-2e-3)
+    r = _branched(_FakeLoop(options=(0.0, 1.0), children={0.0: exit_a, 1.0: exit_b}), branches=4)
+    assert (r.status, r.certified, r.branches) == ("exit certified", True, 2)
+    assert (r.min_margin_lower, r.min_margin_upper) == (-4e-3, -1e-3)  # the hull over the branches
+    assert r.undecided_switch_decisions["split"] == 1 and "2 branches" in r.message
+    inside = _FakeLoop(lo=1e-3, hi=2e-3)
+    r = _branched(_FakeLoop(options=(0.0, 1.0), children={0.0: exit_a, 1.0: inside}), branches=4)
+    assert (r.status, r.certified) == ("undecided", False)  # one branch stays inside: nothing proved
+    barrier = _FakeLoop(lo=1e-3, hi=2e-3, stop=Status.BARRIER_BREACHED)
+    r = _branched(_FakeLoop(options=(0.0, 1.0), children={0.0: exit_a, 1.0: barrier}), branches=4)
+    assert (r.status, r.certified) == ("barrier", True)  # an exit or a certain breach in each branch
+    r = _branched(_FakeLoop(lo=1e-3, hi=2e-3, options=(0.0, 1.0), children={0.0: exit_a, 1.0: exit_b}), branches=1)
+    assert (r.status, r.certified, r.branches) == ("undecided", False, 1)  # no split allowed: as before
+    assert r.undecided_switch_decisions["count"] == 1 and r.undecided_switch_decisions["split"] == 0
+
+
+def test_a_fork_shares_no_mutable_state_with_its_parent():
+    from usv_verify.analyses.certify.enclosure import _Loop
+    loop = _Loop(SC, certify_case.__globals__["Mode"].SHARED, certify_case.__globals__["ClockMode"].RESTART,
+                 certify_case.__globals__["BlendLaw"].CONSISTENT, 0.0025, 1, 0.01, SC.eta0, SC.V0, SC.joystick, 6)
+    loop.run(40)
+    child = loop.fork((4, 0), 0.0)
+    assert child.force == {(4, 0): 0.0} and loop.force == {}
+    assert child.samples == loop.samples[:loop.samples_at] and child.samples is not loop.samples
+    assert child.st is not loop.st and child.st["psi0_eta"] is not loop.st["psi0_eta"]
+    assert child.c is loop.c and child.P is loop.P  # leaves (never changed in place) are shared
+    child.samples.append("x")
+    child.st["t0"] = None
+    assert "x" not in loop.samples and loop.st["t0"] is not None
