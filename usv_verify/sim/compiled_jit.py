@@ -23,6 +23,7 @@ from __future__ import annotations
 import contextlib
 import functools
 import hashlib
+import os
 import sys
 import time
 from pathlib import Path
@@ -100,13 +101,35 @@ def enable_disk_cache() -> int:
 COMPILE_NOTICE_S = 1.0
 
 
+@contextlib.contextmanager
+def compile_lock(kernel):
+    """One process at a time makes the first call of ``kernel`` (an exclusive ``flock`` on a file beside
+    its disk cache): the report's two workers asked for the same kernel at once and both compiled it
+    (2 x 44-51 s for the hand-over collection kernel on a fresh install); the second now waits and loads
+    what the first wrote. Without a writable cache folder or ``fcntl``, no lock."""
+    try:
+        import fcntl
+        fd = os.open(Path(kernel._cache._cache_path) / f"{kernel.py_func.__name__}.compile.lock",
+                     os.O_CREAT | os.O_RDWR, 0o644)
+    except (ImportError, OSError, AttributeError):
+        yield
+        return
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        yield
+    finally:
+        os.close(fd)  # releases the lock
+
+
 def noticed_call(kernel, what: str, *args):
     """``kernel(*args)``; the process's first call of ``kernel`` that compiled (no on-disk cache yet) for
-    longer than :data:`COMPILE_NOTICE_S` says so, once, on stderr."""
+    longer than :data:`COMPILE_NOTICE_S` says so, once, on stderr. The first call holds
+    :func:`compile_lock`, so that processes started together compile a kernel once between them."""
     first = not kernel.signatures
-    t0 = time.perf_counter()
-    out = kernel(*args)
-    took = time.perf_counter() - t0
+    with compile_lock(kernel) if first else contextlib.nullcontext():
+        t0 = time.perf_counter()
+        out = kernel(*args)
+        took = time.perf_counter() - t0
     if first and took > COMPILE_NOTICE_S and any(kernel.stats.cache_misses.values()):
         print(f"usv-verify: compiled {what} in {took:.1f} s (once; numba caches it on disk for later runs)",
               file=sys.stderr)
