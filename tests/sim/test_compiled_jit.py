@@ -14,7 +14,8 @@ class _Kernel:
 
     def __init__(self, folder, seconds=0.0, misses=1):
         self.signatures, self.calls, self.seconds = [], [], seconds
-        self._cache = SimpleNamespace(_cache_path=str(folder))
+        self._cache = SimpleNamespace(_cache_path=str(folder),
+                                      _cache_file=SimpleNamespace(_index_path=str(folder / "kern.nbi")))
         self.py_func = SimpleNamespace(__name__="kern")
         self.stats = SimpleNamespace(cache_misses={"sig": misses})
 
@@ -58,3 +59,12 @@ def test_the_notice_is_printed_once_for_a_long_compile_only(tmp_path, capsys):
 def test_no_writable_cache_folder_means_no_lock(tmp_path):
     k = _Kernel(tmp_path / "missing")
     assert J.noticed_call(k, "the stand-in", 1) == 1
+
+
+def test_a_kernel_cached_on_disk_takes_no_lock(tmp_path):
+    k = _Kernel(tmp_path)
+    (tmp_path / "kern.nbi").write_bytes(b"")  # numba's index of the kernel's disk cache
+    fd = os.open(tmp_path / "kern.compile.lock", os.O_CREAT | os.O_RDWR)
+    fcntl.flock(fd, fcntl.LOCK_EX)  # held elsewhere: a call that took it would block here
+    assert J.noticed_call(k, "the stand-in", 1, 2) == 3
+    os.close(fd)

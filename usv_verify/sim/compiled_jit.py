@@ -121,12 +121,21 @@ def compile_lock(kernel):
         os.close(fd)  # releases the lock
 
 
+def cached_on_disk(kernel) -> bool:
+    """Whether numba's disk cache holds an index for ``kernel`` (a first call then loads, not compiles)."""
+    try:
+        return Path(kernel._cache._cache_file._index_path).exists()
+    except (AttributeError, TypeError):
+        return False
+
+
 def noticed_call(kernel, what: str, *args):
     """``kernel(*args)``; the process's first call of ``kernel`` that compiled (no on-disk cache yet) for
-    longer than :data:`COMPILE_NOTICE_S` says so, once, on stderr. The first call holds
-    :func:`compile_lock`, so that processes started together compile a kernel once between them."""
+    longer than :data:`COMPILE_NOTICE_S` says so, once, on stderr. A first call with nothing on disk
+    holds :func:`compile_lock` (the whole call: numba compiles inside it), so that processes started
+    together compile a kernel once between them; with a cache on disk no call waits for another."""
     first = not kernel.signatures
-    with compile_lock(kernel) if first else contextlib.nullcontext():
+    with compile_lock(kernel) if first and not cached_on_disk(kernel) else contextlib.nullcontext():
         t0 = time.perf_counter()
         out = kernel(*args)
         took = time.perf_counter() - t0
