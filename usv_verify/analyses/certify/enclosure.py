@@ -7,14 +7,12 @@ enclosure in three-valued logic, engagement, the controller
 a Picard-Lindelof a-priori box and a Taylor series with its Lagrange remainder)
 -- keeps the state as ``c + B s`` (Lohner's QR method, :meth:`_Loop.lohner`) and
 bounds every face's margin over continuous time (:meth:`_Loop.note_step`). A
-decision a ball cannot make raises :class:`~usv_verify.analyses.intervals.Undecided`
-(:class:`SwitchUndecided` for a switch group, with the values it may take: a branch point,
-:meth:`_Loop.fork`); a run that stops as the sampled one would raises :class:`_Stop`.
+decision a ball cannot make raises :class:`~usv_verify.analyses.intervals.Undecided`;
+a run that stops as the sampled one would raises :class:`_Stop`.
 """
 
 from __future__ import annotations
 
-import copy
 import math
 
 import numpy as np
@@ -41,27 +39,6 @@ def _lo(x) -> float:
 def _hi(x) -> float:
     v = float(x.upper())
     return math.nextafter(v, math.inf) if arb(v) < x.upper() else v
-
-
-class SwitchUndecided(Undecided):
-    """A switch group's new value that the enclosure cannot decide (eq. 47-48 straddled): ``key`` is
-    ``(control sample index, group)``, ``options`` the values the group may take there."""
-
-    def __init__(self, what: str, key: tuple[int, int], options) -> None:
-        super().__init__(what)
-        self.key, self.options = key, tuple(options)
-
-
-def _containers(x):
-    """``x`` with its lists, dicts and tuples copied (recursively) and everything else shared: the loop's
-    leaves (arb balls, arb matrices, which it replaces and never changes in place, designs) stay one object."""
-    if isinstance(x, list):
-        return [_containers(v) for v in x]
-    if isinstance(x, dict):
-        return {k: _containers(v) for k, v in x.items()}
-    if isinstance(x, tuple):
-        return tuple(_containers(v) for v in x)
-    return x
 
 
 class _Loop:
@@ -106,19 +83,6 @@ class _Loop:
         self.barrier_max = None
         self.width_max = 0.0
         self.width_now = 0.0
-        self.force: dict[tuple[int, int], float] = {}  # switch values fixed for this branch
-        self.next_n, self.samples_done, self.samples_at = 0, 0, 0  # where run() goes on
-
-    def fork(self, key: tuple[int, int], value: float) -> "_Loop":
-        """This run at the control sample of a :class:`SwitchUndecided` ``key``, with the group's value
-        fixed to ``value`` (one of its options): the enclosure is propagated under that value, which
-        encloses every state of the box whose switch takes it."""
-        child = copy.copy(self)
-        for name, v in vars(self).items():
-            setattr(child, name, _containers(v))
-        del child.samples[self.samples_at:]  # the undecided sample is noted again when it is run
-        child.force = {**self.force, key: value}
-        return child
 
     # -- helpers
     def hull(self):
@@ -268,11 +232,7 @@ class _Loop:
                 if safe is not True:
                     poss.add(self.k_groups[gi])
             if len(poss) != 1:
-                key = (int(round(t_f / self.dt)), gi)
-                if self.force.get(key) in poss:
-                    new.append(self.force[key])
-                    continue
-                raise SwitchUndecided(f"switch group {gi} (rows {rows}) at t = {t_f:.4f} s", key, sorted(poss))
+                raise Undecided(f"switch group {gi} (rows {rows}) at t = {t_f:.4f} s")
             new.append(poss.pop())
         return new
 
@@ -461,22 +421,20 @@ class _Loop:
         self.lohner(out_d, out_c)
 
     def run(self, trace_every: int, until_exit: bool = False) -> bool:
-        """Propagate to the horizon (from where this run stopped, for a fork); with ``until_exit``, stop
-        at the first control sample whose whole margin interval is below 0 (the exit is proved there).
-        True when it stopped so, early."""
+        """Propagate to the horizon; with ``until_exit``, stop at the first control sample whose whole
+        margin interval is below 0 (the exit is proved there). True when it stopped so, early."""
+        n, k = 0, 0
         while True:
-            n = self.next_n
             n_plant = min(self.ce, self.n_steps - n)
-            self.samples_at = len(self.samples)
             self.sample(n, n_plant)
-            if self.samples_done % trace_every == 0:
+            if k % trace_every == 0:
                 self.trace.append([n * self.dt, self.width_now])
-            self.samples_done += 1
+            k += 1
             if until_exit and self.min_hi < 0 and n_plant > 0:
                 return True
             if n_plant == 0:
                 return False
-            self.next_n = n = n + n_plant
+            n += n_plant
             if n_plant < self.ce:  # the horizon ends inside a period: no control sample there
                 self.note_sample(n * self.dt, self.hull())
                 return False

@@ -11,7 +11,6 @@ simulator stays inside the enclosure.
 from __future__ import annotations
 
 import enum
-import math
 import time
 from dataclasses import dataclass, field, fields
 from typing import Any
@@ -26,7 +25,7 @@ from usv_verify.model.human import Joystick
 from usv_verify.model.shared import BlendLaw
 from usv_verify.sim.types import ClockMode, Mode, Status
 
-from .enclosure import SwitchUndecided, _hi, _lo, _Loop, _Stop
+from .enclosure import _hi, _lo, _Loop, _Stop
 
 __all__ = ["CertifyResult", "certify_case", "certify_witness", "float_containment"]
 
@@ -72,7 +71,6 @@ class CertifyResult:
     message: str = ""
     width_trace: list[list[float]] = field(default_factory=list)
     samples: list = field(default_factory=list, repr=False)  # (t, [6 arb]) per control sample
-    branches: int = 1  # runs the enclosure was split into at undecided switch decisions
 
     def to_json(self) -> dict[str, Any]:
         return {f.name: getattr(self, f.name) for f in fields(self) if f.name != "samples"}
@@ -103,16 +101,14 @@ METHOD = ("per plant step: Picard-Lindelof a-priori box, Taylor series of order 
 def certify_case(scenario, *, mode="shared", clock="restart", blend="consistent", dt=None, control_every=None,
                  horizon=None, eta0=None, V0=None, joystick: Joystick | None = None, prec: int = 53,
                  order: int = 6, trace_every: int = 40, name: str | None = None,
-                 naive: bool = False, until_exit: bool = False, branches: int = 1) -> CertifyResult:
+                 naive: bool = False, until_exit: bool = False) -> CertifyResult:
     """Certify one closed-loop run of ``scenario`` (defaults: its own step, period, horizon, initial
     state and joystick). ``prec`` arb precision (bits); ``order`` of the Taylor series; the width of
     the position enclosure is recorded every ``trace_every`` control samples (``width_trace``).
     ``naive`` propagates the interval hull instead of ``c + B s`` (a measurement of the wrapping
     effect, not a method to use). ``until_exit`` stops at the first control sample where the exit is
     proved (status ``exit certified``; the margin interval is then that of the smallest margin up to
-    ``t_reached``, and the barrier question is left open: ``barrier_holds`` None). ``branches`` > 1
-    splits a switch decision the enclosure cannot make into one run per value the group may take, up to
-    that many runs in all (:func:`_run_branches`); the status is then the one every branch shares."""
+    ``t_reached``, and the barrier question is left open: ``barrier_holds`` None)."""
     mode = coerce_enum(Mode, "mode", mode)
     clock, blend = coerce_enum(ClockMode, "clock", clock), coerce_enum(BlendLaw, "blend", blend)
     dt = float(scenario.dt if dt is None else dt)
@@ -128,121 +124,45 @@ def certify_case(scenario, *, mode="shared", clock="restart", blend="consistent"
     ctx.prec = prec
     t0 = time.perf_counter()
     loop = _Loop(scenario, mode, clock, blend, dt, ce, horizon, eta0, V0, js, order, naive)
+    stop_status, message, undecided = None, "", {"count": 0, "first_time": None, "what": None}
+    early = False
     try:
-        ends, split = _run_branches(loop, trace_every, until_exit, branches)
+        early = loop.run(trace_every, until_exit)
+    except Undecided as u:
+        stop_status, message = CertStatus.UNDECIDED, f"undecided decision: {u.what}"
+        undecided = {"count": 1, "first_time": loop.samples[-1][0] if loop.samples else 0.0, "what": u.what}
+    except _Stop as s:
+        stop_status, message = s.status, f"{s.status} at t = {loop.samples[-1][0]:.4f} s: {s.why}"
     finally:
         ctx.prec = saved
     seconds = time.perf_counter() - t0
-    return _combine(ends, split, name=name or scenario.name, mode=mode, clock=clock, blend=blend, dt=dt,
-                    control_every=ce, horizon=horizon, seconds=seconds, order=order, prec=prec, naive=naive)
-
-
-@dataclass
-class _End:
-    """How one branch of a certified run ended."""
-
-    loop: _Loop
-    status: CertStatus
-    stop: Any = None  # a Status (barrier, precondition) or CertStatus.UNDECIDED, or None
-    message: str = ""
-    undecided: dict | None = None
-    early: bool = False
-
-
-def _run_branches(loop: _Loop, trace_every: int, until_exit: bool, branches: int) -> tuple[list[_End], int]:
-    """Run ``loop``; at a switch decision the enclosure cannot make (:class:`SwitchUndecided`), go on
-    with one fork per value the group may take while at most ``branches`` runs are open in all (the true
-    run lies in one of them). Returns every branch's end and the number of decisions split."""
-    todo, ends, runs, split = [loop], [], 1, 0
-    while todo:
-        lp = todo.pop(0)
-        try:
-            early = lp.run(trace_every, until_exit)
-        except SwitchUndecided as u:
-            if runs + len(u.options) - 1 <= branches:
-                todo[:0] = [lp.fork(u.key, v) for v in u.options]
-                runs, split = runs + len(u.options) - 1, split + 1
-                continue
-            ends.append(_undecided_end(lp, u))
-        except Undecided as u:
-            ends.append(_undecided_end(lp, u))
-        except _Stop as st:
-            t = lp.samples[-1][0] if lp.samples else 0.0
-            ends.append(_End(lp, _branch_status(lp, st.status), st.status, f"{st.status} at t = {t:.4f} s: {st.why}"))
-        else:
-            ends.append(_End(lp, _branch_status(lp, None), None, "", None, early))
-    return ends, split
-
-
-def _undecided_end(lp: _Loop, u: Undecided) -> _End:
-    t = lp.samples[-1][0] if lp.samples else 0.0
-    return _End(lp, _branch_status(lp, CertStatus.UNDECIDED), CertStatus.UNDECIDED, f"undecided decision: {u.what}",
-                {"count": 1, "first_time": t, "what": u.what})
-
-
-def _branch_status(lp: _Loop, stop) -> CertStatus:
-    if lp.min_hi is not None and lp.min_hi < 0:
-        return CertStatus.EXIT
-    if stop in (Status.BARRIER_BREACHED, Status.PRECONDITION_FAILED):
-        return CertStatus.BARRIER
-    if stop is None and lp.min_lo is not None and lp.min_lo > 0:
-        return CertStatus.INSIDE
-    return CertStatus.UNDECIDED
-
-
-def _combined_status(statuses: set) -> tuple[CertStatus, bool]:
-    """The run's status from its branches': the true run is in one of them, so a status holds when it
-    holds in every branch (an exit or a certain barrier stop in each is still a certain refutation)."""
-    if statuses == {CertStatus.EXIT}:
-        return CertStatus.EXIT, True
-    if statuses <= {CertStatus.EXIT, CertStatus.BARRIER}:
-        return CertStatus.BARRIER, True
-    if statuses == {CertStatus.INSIDE}:
-        return CertStatus.INSIDE, True
-    return CertStatus.UNDECIDED, False
-
-
-def _combine(ends: list[_End], split: int, *, name, mode, clock, blend, dt, control_every, horizon, seconds,
-             order, prec, naive) -> CertifyResult:
-    """One :class:`CertifyResult` of a run's branches: margins and widths hulled over them, the first
-    branch's samples and trace."""
-    first = ends[0].loop
-    status, certified = _combined_status({e.status for e in ends})
-    lo = min(e.loop.min_lo for e in ends if e.loop.min_lo is not None)
-    hi = max(e.loop.min_hi for e in ends if e.loop.min_hi is not None)
-    worst = max(ends, key=lambda e: e.loop.min_hi if e.loop.min_hi is not None else -math.inf)
-    undecided = [e for e in ends if e.undecided is not None]
-    und = ({"count": 0, "first_time": None, "what": None} if not undecided else
-           {"count": len(undecided), "first_time": min(e.undecided["first_time"] for e in undecided),
-            "what": undecided[0].undecided["what"]})
-    und["split"] = split
-    barrier = [e.loop.barrier_max for e in ends if e.loop.barrier_max is not None]
-    open_question = not barrier or any(e.stop == CertStatus.UNDECIDED or e.early for e in ends)
-    message = next((e.message for e in ends if e.status is not CertStatus.EXIT and e.message), "") or ends[0].message
-    if status is CertStatus.UNDECIDED and not message:
-        message = f"the margin interval [{lo:.3g}, {hi:.3g}] contains 0"
-    if not message:
-        message = (f"stopped at the first proved exit, t = {first.samples[-1][0]:.4f} s" if ends[0].early
-                   else "completed")
-    if split:
-        message = f"{len(ends)} branches at {split} undecided switch decisions; " + message
+    t_reached = loop.samples[-1][0] if loop.samples else 0.0
+    lo, hi = loop.min_lo, loop.min_hi
+    if hi < 0:
+        status, certified = CertStatus.EXIT, True
+    elif stop_status in (Status.BARRIER_BREACHED, Status.PRECONDITION_FAILED):
+        status, certified = CertStatus.BARRIER, True
+    elif stop_status == CertStatus.UNDECIDED:
+        status, certified = CertStatus.UNDECIDED, False
+    elif lo > 0:
+        status, certified = CertStatus.INSIDE, True
+    else:
+        status, certified = CertStatus.UNDECIDED, False
+        message = message or f"the margin interval [{lo:.3g}, {hi:.3g}] contains 0"
     return CertifyResult(
-        scenario=name, mode=mode.value, clock=clock.value, blend=blend.value, dt=dt,
-        control_every=control_every, horizon=horizon,
-        t_reached=max(e.loop.samples[-1][0] if e.loop.samples else 0.0 for e in ends), status=status,
-        certified=certified, min_margin_lower=lo, min_margin_upper=hi, t_min_margin_upper=worst.loop.t_min_hi,
-        barrier_max_upper=max(barrier) if barrier else None,
-        barrier_holds=(None if open_question else
-                       all(e.stop is None for e in ends) and max(barrier) < 1),
-        enclosure_width_max=max(e.loop.width_max for e in ends),
-        enclosure_width_final=max(e.loop.width_now for e in ends), undecided_switch_decisions=und,
-        handovers=sorted({t for e in ends for t in e.loop.handovers}),
-        width_at_handovers=sorted(w for e in ends for w in e.loop.width_at_handovers),
-        method=("NAIVE interval hull propagation; " if naive else "") + METHOD.format(p=order, prec=prec)
-               + (f"; an undecided switch decision is split: one branch per value the group may take, "
-                  f"the run's status the one every branch shares ({len(ends)} branches)" if split else ""),
-        prec=prec, order=order, seconds=round(seconds, 3), message=message,
-        width_trace=first.trace, samples=first.samples, branches=len(ends))
+        scenario=name or scenario.name, mode=mode.value, clock=clock.value, blend=blend.value, dt=dt,
+        control_every=ce, horizon=horizon, t_reached=t_reached, status=status, certified=certified,
+        min_margin_lower=lo, min_margin_upper=hi, t_min_margin_upper=loop.t_min_hi,
+        barrier_max_upper=loop.barrier_max,
+        barrier_holds=(None if loop.barrier_max is None or stop_status == CertStatus.UNDECIDED or early
+                       else stop_status is None and loop.barrier_max < 1),
+        enclosure_width_max=loop.width_max,
+        enclosure_width_final=loop.width_now, undecided_switch_decisions=undecided,
+        handovers=loop.handovers, width_at_handovers=loop.width_at_handovers,
+        method=("NAIVE interval hull propagation; " if naive else "") + METHOD.format(p=order, prec=prec), prec=prec, order=order, seconds=round(seconds, 3),
+        message=message or ("stopped: " + stop_status if stop_status else
+                            f"stopped at the first proved exit, t = {t_reached:.4f} s" if early else "completed"),
+        width_trace=loop.trace, samples=loop.samples)
 
 
 def certify_witness(witness: dict, *, scenario=None, **kwargs) -> CertifyResult:
